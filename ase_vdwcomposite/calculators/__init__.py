@@ -1,0 +1,1 @@
+"""ASE plumbing: scene geometry, pair sums, Hessian assembly, terms and the Calculator."""

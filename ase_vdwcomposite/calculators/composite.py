@@ -1,0 +1,156 @@
+"""ASE Calculator for carbon-black/elastomer composites: a sum of terms.
+
+Today the sum has one term, the van der Waals (Everaers) energy between particles of different
+aggregates (:class:`~ase_vdwcomposite.calculators.vdw.VdWTerm`).  The viscoelastic bond term is
+added to :meth:`CompositeCalculator._make_terms` by a later issue; each term computes only what
+is asked, and an absent term costs nothing.
+"""
+import difflib
+
+import numpy as np
+from ase.calculators.calculator import Calculator, all_changes
+
+from .. import units
+from ..potentials.cutoff import DEFAULT_MODE, Cutoff
+from ..potentials.everaers import Everaers
+from .scene import Scene
+from .vdw import VdWTerm
+
+
+class CompositeCalculator(Calculator):
+    """Energy, forces, stress and Hessian of a filler network.
+
+    Aggregates are read from ``atoms.get_tags()`` (one tag per rigid aggregate; pairs inside one
+    copy of an aggregate do not interact).  A scene with pbc[2] False and every z = 0 is computed
+    in 2D (see :mod:`ase_vdwcomposite.calculators.scene`).
+
+    Parameters
+    ----------
+    radius : float
+        Particle radius R, Å (default 500 Å, the paper's 50 nm).
+    hamaker : float
+        Hamaker constant A, eV (default 1e-19 J = 0.62415 eV).
+    sigma : float
+        Lennard-Jones length σ of the Everaers potential, Å (default 3.4 Å, carbon).
+    cutoff : float
+        Centre-distance cutoff r_c, Å (default 8000 Å, the paper's 800 nm).
+    cutoff_mode : {"smooth", "shift", "truncate"}
+        Truncation at r_c (default ``"smooth"``: energy, force and Hessian continuous;
+        ``"truncate"`` is LAMMPS's and the paper's plain cutoff).  See
+        :mod:`ase_vdwcomposite.potentials.cutoff`.
+    switch_width : float or None
+        Width of the ``"smooth"`` switch, Å (default None = 0.1·cutoff).
+    skin : float or None
+        Verlet skin of the neighbour list, Å (default None = 0.05·cutoff).
+    contact_tolerance : float
+        Relative tolerance on the contact distance 2R that joins particles of one aggregate
+        (default 1e-6).
+
+    Properties: ``energy`` and ``free_energy`` (eV), ``forces`` (eV/Å), ``stress`` (eV/Å³, Voigt
+    xx yy zz yz xz xy, (1/V) ∂E/∂ε, tension positive; for 2D V = area × |a₃| and the z components
+    are 0), ``hessian`` (``get_property('hessian')``: scipy BSR (3N, 3N), eV/Å², atom order; zero
+    z rows and columns in 2D).  Per-term energies: :meth:`get_energy_terms`.
+
+    Raises :class:`~ase_vdwcomposite.errors.OverlapError` when particles of different aggregates
+    overlap, naming the two atoms and their gap.
+    """
+
+    implemented_properties = ["energy", "free_energy", "forces", "stress", "hessian"]
+    default_parameters = dict(
+        radius=units.PAPER_RADIUS,
+        hamaker=units.PAPER_HAMAKER,
+        sigma=units.PAPER_SIGMA,
+        cutoff=units.PAPER_CUTOFF,
+        cutoff_mode=DEFAULT_MODE,
+        switch_width=None,
+        skin=None,
+        contact_tolerance=1e-6,
+    )
+
+    def __init__(self, **kwargs):
+        self._terms = None
+        self._used = None
+        super().__init__(**kwargs)
+        if self._terms is None:
+            self._terms = self._make_terms()
+
+    def set(self, **kwargs):
+        unknown = [k for k in kwargs if k not in self.default_parameters]
+        if unknown:
+            k = unknown[0]
+            close = difflib.get_close_matches(k, self.default_parameters, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise TypeError(f"CompositeCalculator got an unknown parameter {k!r}{hint} "
+                            f"Known parameters: {', '.join(self.default_parameters)}")
+        changed = super().set(**kwargs)
+        if changed or self._terms is None:
+            self._terms = self._make_terms()
+        return changed
+
+    def _make_terms(self):
+        p = self.parameters
+        for name in ("contact_tolerance",):
+            if not (np.isfinite(p[name]) and p[name] >= 0):
+                raise ValueError(f"{name} must be a non-negative number, got {p[name]!r}")
+        pot = Everaers(p["radius"], p["sigma"], p["hamaker"])
+        cut = Cutoff(p["cutoff"], p["cutoff_mode"], p["switch_width"])
+        if cut.cutoff <= pot.contact:
+            raise ValueError(f"cutoff {cut.cutoff!r} Å must exceed the contact distance 2R = "
+                             f"{pot.contact!r} Å")
+        skin = 0.05 * cut.cutoff if p["skin"] is None else p["skin"]
+        terms = [VdWTerm(pot, cut, skin, p["contact_tolerance"])]
+        self._used = dict(p)
+        return terms
+
+    @property
+    def terms(self):
+        return list(self._terms)
+
+    def check_state(self, atoms, tol=1e-15):
+        changes = super().check_state(atoms, tol)
+        if self.atoms is not None and "numbers" not in changes:
+            if not np.array_equal(atoms.get_tags(), self.atoms.get_tags()):
+                changes.append("tags")
+        if self._used != dict(self.parameters):  # parameters edited in place, not via set()
+            self._terms = self._make_terms()
+            changes.append("parameters")
+        return changes
+
+    def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
+        super().calculate(atoms, properties, system_changes)
+        scene = Scene.from_atoms(self.atoms)
+        want_f = "forces" in properties
+        want_s = "stress" in properties
+        want_h = "hessian" in properties
+        volume = scene.checked_volume() if want_s else None
+        energy = 0.0
+        forces = np.zeros_like(scene.positions) if want_f else None
+        virial = np.zeros((scene.dim, scene.dim)) if want_s else None
+        hessian = None
+        by_term = {}
+        for term in self._terms:
+            out = term.compute(scene, forces=want_f, virial=want_s, hessian=want_h)
+            by_term[term.name] = out["energy"]
+            energy += out["energy"]
+            if want_f:
+                forces += out["forces"]
+            if want_s:
+                virial += out["virial"]
+            if want_h:
+                hessian = out["hessian"] if hessian is None else hessian + out["hessian"]
+        self.results["energy"] = energy
+        self.results["free_energy"] = energy
+        self.results["energy_terms"] = by_term
+        if want_f:
+            self.results["forces"] = scene.embed(forces)
+        if want_s:
+            s = np.zeros((3, 3))
+            s[:scene.dim, :scene.dim] = virial / volume
+            self.results["stress"] = s.flat[[0, 4, 8, 5, 2, 1]]
+        if want_h:
+            self.results["hessian"] = hessian
+
+    def get_energy_terms(self, atoms=None):
+        """Energy of each term, eV, as a dict (e.g. ``{"vdw": -12.3}``)."""
+        self.get_potential_energy(atoms)
+        return dict(self.results["energy_terms"])

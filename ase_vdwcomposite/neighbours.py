@@ -1,0 +1,349 @@
+"""Periodic Verlet neighbour list with cell lists (numba), for d = 2 or 3 dimensions.
+
+Pairs follow ASE's ``neighbor_list('ijS')`` meaning: D = pos[j] − pos[i] + S @ cell.  The list is a
+*half* list (each unordered pair once: i < j, or i == j with S lexicographically positive), of
+pairs of *different* particles' copies within ``cutoff + skin``, minus the pairs inside one copy of
+one rigid aggregate.  Cutoffs larger than half the cell give several images of one pair (and
+pairs of a particle with its own images); triclinic cells are binned in fractional coordinates.
+
+Aggregates are the sets of atoms with one tag.  Which copies of two particles of one aggregate
+belong to the *same* copy of the aggregate is found by unwrapping each aggregate along its own
+contacts (:func:`aggregate_images`); an aggregate and its own periodic image do interact.
+"""
+import numpy as np
+from numba import njit
+
+from .errors import AggregateError, GeometryError
+
+
+def lattice_geometry(cell, pbc):
+    """Lattice for binning: periodic rows of ``cell`` kept, non-periodic ones replaced by unit
+    vectors spanning the orthogonal complement (positions there are not wrapped).
+
+    Returns ``(lattice, perp)``: (d, d) rows and the distance between lattice planes per axis, Å.
+    Raises :class:`GeometryError` for a degenerate periodic cell, naming the axis.
+    """
+    cell = np.asarray(cell, dtype=float)
+    d = cell.shape[0]
+    pbc = np.asarray(pbc, dtype=bool)
+    lattice = cell.copy()
+    per = np.flatnonzero(pbc)
+    for k in per:
+        if not np.linalg.norm(cell[k]) > 0:
+            raise GeometryError(f"cell vector {k} has zero length but axis {k} is periodic")
+    if per.size:
+        _, sv, vt = np.linalg.svd(cell[per])
+        if sv.min() <= 1e-12 * sv.max():
+            raise GeometryError(f"periodic cell vectors {list(per)} are linearly dependent")
+        complement = vt[per.size:]
+    else:
+        complement = np.eye(d)
+    lattice[~pbc] = complement
+    vol = abs(np.linalg.det(lattice))
+    perp = np.array([vol / _cross_norm(np.delete(lattice, k, axis=0)) for k in range(d)])
+    return lattice, perp
+
+
+def _cross_norm(rows):
+    """|a × b| in 3D, |a| in 2D, 1 in 1D: the (d−1)-volume spanned by the other rows."""
+    if rows.shape[0] == 0:
+        return 1.0
+    if rows.shape[0] == 1:
+        return np.linalg.norm(rows[0])
+    return np.linalg.norm(np.cross(rows[0], rows[1]))
+
+
+@njit(cache=True)
+def _aggregate_images(frac, lattice, pbc, order, starts, contact2):
+    """Integer image per atom that makes each aggregate contiguous; -1-th entry flags failure.
+
+    ``order`` lists atoms grouped by aggregate, ``starts`` the group boundaries.  Returns
+    (images (N, d), bad_group) with bad_group = -1 when every aggregate is connected.
+    """
+    n, d = frac.shape
+    images = np.zeros((n, d), dtype=np.int64)
+    done = np.zeros(n, dtype=np.bool_)
+    queue = np.empty(n, dtype=np.int64)
+    diff = np.empty(d)
+    cart = np.empty(d)
+    for g in range(starts.shape[0] - 1):
+        a, b = starts[g], starts[g + 1]
+        root = order[a]
+        done[root] = True
+        queue[0] = root
+        head, tail = 0, 1
+        while head < tail:
+            i = queue[head]
+            head += 1
+            for kk in range(a, b):
+                j = order[kk]
+                if done[j]:
+                    continue
+                shift = np.zeros(d, dtype=np.int64)
+                for k in range(d):
+                    diff[k] = frac[j, k] + images[i, k] - frac[i, k]
+                    if pbc[k]:
+                        shift[k] = -np.int64(np.floor(diff[k] + 0.5))
+                        diff[k] += shift[k]
+                r2 = 0.0
+                for k in range(d):
+                    cart[k] = 0.0
+                    for m in range(d):
+                        cart[k] += diff[m] * lattice[m, k]
+                    r2 += cart[k] * cart[k]
+                if r2 <= contact2:
+                    for k in range(d):
+                        images[j, k] = images[i, k] + shift[k]
+                    done[j] = True
+                    queue[tail] = j
+                    tail += 1
+        if tail != b - a:
+            return images, g
+    return images, -1
+
+
+def aggregate_images(positions, cell, pbc, tags, contact, tolerance=1e-6):
+    """Images n (N, d) so that positions + n @ cell puts every aggregate in one piece.
+
+    Two particles of one aggregate are in contact when their minimum-image centre distance is at
+    most ``contact · (1 + tolerance)`` (``contact`` = 2R, Å).  Raises :class:`AggregateError`
+    naming the tag and the atoms when an aggregate is not connected by contacts.
+    """
+    positions = np.asarray(positions, dtype=float)
+    lattice, perp = lattice_geometry(cell, pbc)
+    pbc = np.asarray(pbc, dtype=bool)
+    reach = contact * (1 + tolerance)
+    if np.any(perp[pbc] <= 2 * reach):
+        k = int(np.flatnonzero(pbc & (perp <= 2 * reach))[0])
+        raise GeometryError(f"cell is too thin along axis {k} ({perp[k]:.6g} Å between lattice "
+                            f"planes) for particles of contact distance {contact:.6g} Å")
+    frac = positions @ np.linalg.inv(lattice)
+    order = np.argsort(tags, kind="stable")
+    st = tags[order]
+    starts = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1, [len(tags)]))
+    images, bad = _aggregate_images(frac, lattice, pbc, order, starts, reach * reach)
+    if bad >= 0:
+        members = np.sort(order[starts[bad]:starts[bad + 1]])
+        raise AggregateError(
+            f"atoms with tag {int(st[starts[bad]])} do not form one aggregate: the "
+            f"{members.size} atoms {_short(members)} are not all connected by contacts "
+            f"(centre distance {contact:.6g} Å within relative {tolerance:g}, minimum image). "
+            "Tags must be aggregate ids: one tag per rigid aggregate of touching particles.")
+    images[:, ~pbc] = 0
+    return images
+
+
+def _short(idx, n=10):
+    s = ", ".join(str(int(i)) for i in idx[:n])
+    return f"[{s}{', ...' if len(idx) > n else ''}]"
+
+
+@njit(cache=True)
+def _build(frac, lattice, pbc, nbins, reach, tags, body, rc2, capacity):
+    """Half list of (i, j, S_wrapped) within sqrt(rc2) from wrapped fractional coordinates.
+
+    Returns (i, j, S, count); count > capacity means the arrays were too small (call again).
+    """
+    n, d = frac.shape
+    nb = 1
+    for k in range(d):
+        nb *= nbins[k]
+    # bin of each atom, counting sort into bins
+    bin_of = np.empty(n, dtype=np.int64)
+    cnt = np.zeros(nb + 1, dtype=np.int64)
+    for a in range(n):
+        lin = 0
+        for k in range(d):
+            c = np.int64(np.floor(frac[a, k] * nbins[k]))
+            c = min(max(c, 0), nbins[k] - 1)
+            lin = lin * nbins[k] + c
+        bin_of[a] = lin
+        cnt[lin + 1] += 1
+    for b in range(nb):
+        cnt[b + 1] += cnt[b]
+    members = np.empty(n, dtype=np.int64)
+    fill = cnt[:-1].copy()
+    for a in range(n):
+        members[fill[bin_of[a]]] = a
+        fill[bin_of[a]] += 1
+    pos = frac @ lattice
+    i_p = np.empty(capacity, dtype=np.int64)
+    j_p = np.empty(capacity, dtype=np.int64)
+    s_p = np.empty((capacity, d), dtype=np.int64)
+    count = 0
+    nofs = 1
+    for k in range(d):
+        nofs *= 2 * reach[k] + 1
+    coord = np.empty(d, dtype=np.int64)
+    tgt = np.empty(d, dtype=np.int64)
+    shift = np.empty(d, dtype=np.int64)
+    off = np.empty(d)
+    for bi in range(nb):
+        rem = bi
+        for k in range(d - 1, -1, -1):
+            coord[k] = rem % nbins[k]
+            rem //= nbins[k]
+        for o in range(nofs):
+            rem = o
+            ok = True
+            lin = 0
+            for k in range(d - 1, -1, -1):
+                t = coord[k] + rem % (2 * reach[k] + 1) - reach[k]
+                rem //= 2 * reach[k] + 1
+                if pbc[k]:
+                    shift[k] = t // nbins[k]
+                    tgt[k] = t - shift[k] * nbins[k]
+                else:
+                    if t < 0 or t >= nbins[k]:
+                        ok = False
+                    shift[k] = 0
+                    tgt[k] = t
+            if not ok:
+                continue
+            for k in range(d):
+                lin = lin * nbins[k] + tgt[k]
+            for k in range(d):
+                off[k] = 0.0
+                for m in range(d):
+                    off[k] += shift[m] * lattice[m, k]
+            for ii in range(cnt[bi], cnt[bi + 1]):
+                i = members[ii]
+                for jj in range(cnt[lin], cnt[lin + 1]):
+                    j = members[jj]
+                    if j < i:
+                        continue
+                    if j == i:
+                        positive = False
+                        for k in range(d):
+                            if shift[k] != 0:
+                                positive = shift[k] > 0
+                                break
+                        if not positive:
+                            continue
+                    r2 = 0.0
+                    for k in range(d):
+                        x = pos[j, k] + off[k] - pos[i, k]
+                        r2 += x * x
+                    if r2 >= rc2:
+                        continue
+                    if tags[i] == tags[j]:
+                        same = True
+                        for k in range(d):
+                            if shift[k] != body[j, k] - body[i, k]:
+                                same = False
+                                break
+                        if same:
+                            continue
+                    if count < capacity:
+                        i_p[count] = i
+                        j_p[count] = j
+                        for k in range(d):
+                            s_p[count, k] = shift[k]
+                    count += 1
+    return i_p, j_p, s_p, count
+
+
+class NeighbourList:
+    """Verlet list of inter-aggregate pairs within ``cutoff + skin``.
+
+    Parameters
+    ----------
+    cutoff : float
+        Interaction cutoff r_c, Å.
+    skin : float
+        Verlet skin, Å: the list holds pairs within r_c + skin and is rebuilt only when an atom
+        moved more than skin/2 since the last build, or the cell, pbc, tags or number of atoms
+        changed.
+    contact : float
+        Contact centre distance of two particles of one aggregate (2R), Å.
+    contact_tolerance : float
+        Relative tolerance on ``contact`` when unwrapping aggregates (default 1e-6).
+
+    After :meth:`update`, ``i_p``, ``j_p`` (pairs), ``S_p`` (integer shifts, (P, d)) and
+    ``offset_pc`` (S @ cell, Å) describe the pairs of the current atoms; ``images_n`` makes each
+    aggregate contiguous (positions + images_n @ cell); ``builds`` counts rebuilds.
+    """
+
+    def __init__(self, cutoff, skin, contact, contact_tolerance=1e-6):
+        if not (np.isfinite(cutoff) and cutoff > 0):
+            raise ValueError(f"cutoff must be a positive distance in Å, got {cutoff!r}")
+        if not (np.isfinite(skin) and skin >= 0):
+            raise ValueError(f"skin must be a non-negative distance in Å, got {skin!r}")
+        self.cutoff = float(cutoff)
+        self.skin = float(skin)
+        self.contact = float(contact)
+        self.contact_tolerance = float(contact_tolerance)
+        self.builds = 0
+        self._state = None
+
+    def needs_rebuild(self, positions, cell, pbc, tags):
+        if self._state is None:
+            return True
+        pos0, cell0, pbc0, tags0 = self._state
+        if (positions.shape != pos0.shape or not np.array_equal(cell, cell0)
+                or not np.array_equal(pbc, pbc0) or not np.array_equal(tags, tags0)):
+            return True
+        if self.skin == 0:
+            return not np.array_equal(positions, pos0)
+        disp2 = np.einsum("ij,ij->i", positions - pos0, positions - pos0)
+        return bool(disp2.max(initial=0.0) > 0.25 * self.skin**2)
+
+    def update(self, positions, cell, pbc, tags):
+        """Rebuild if needed; returns True when the list was rebuilt.
+
+        ``positions`` (N, d), ``cell`` (d, d) rows, ``pbc`` (d,), ``tags`` (N,) aggregate ids.
+        """
+        positions = np.ascontiguousarray(positions, dtype=float)
+        cell = np.asarray(cell, dtype=float)
+        pbc = np.asarray(pbc, dtype=bool)
+        tags = np.ascontiguousarray(tags, dtype=np.int64)
+        if not self.needs_rebuild(positions, cell, pbc, tags):
+            return False
+        self._rebuild(positions, cell, pbc, tags)
+        self._state = (positions.copy(), cell.copy(), pbc.copy(), tags.copy())
+        self.builds += 1
+        return True
+
+    def _rebuild(self, positions, cell, pbc, tags):
+        n, d = positions.shape
+        rl = self.cutoff + self.skin
+        lattice, perp = lattice_geometry(cell, pbc)
+        frac = positions @ np.linalg.inv(lattice)
+        wrap = np.zeros((n, d), dtype=np.int64)
+        wrap[:, pbc] = np.floor(frac[:, pbc]).astype(np.int64)
+        frac = frac - wrap
+        # non-periodic axes: rescale the extent of the atoms to [0, 1)
+        for k in np.flatnonzero(~pbc):
+            lo, hi = frac[:, k].min(initial=0.0), frac[:, k].max(initial=0.0)
+            span = hi - lo + 1.0
+            lattice[k] *= span
+            perp[k] *= span
+            frac[:, k] = (frac[:, k] - lo) / span
+        nbins = np.maximum(1, np.floor(perp / rl)).astype(np.int64)
+        while np.prod(nbins) > max(8 * n, 64):  # bounded memory for tiny cutoffs in huge cells
+            nbins = np.maximum(1, nbins // 2)
+        reach = np.ceil(rl * nbins / perp).astype(np.int64)
+        reach[~pbc] = np.minimum(reach[~pbc], nbins[~pbc])
+        body = aggregate_images(positions, cell, pbc, tags, self.contact, self.contact_tolerance)
+        # body image relative to the wrapped position: u = w + (wrap + body) @ cell
+        gw = wrap + body
+        density = n / np.prod(perp)
+        vol = np.pi * rl**2 if d == 2 else 4.0 / 3.0 * np.pi * rl**3
+        capacity = int(1.3 * 0.5 * n * density * vol) + 16 * n + 64
+        while True:
+            i_p, j_p, s_p, count = _build(frac, lattice, pbc, nbins, reach, tags, gw,
+                                          rl * rl, capacity)
+            if count <= capacity:
+                break
+            capacity = count
+        i_p, j_p, s_p = i_p[:count].copy(), j_p[:count].copy(), s_p[:count].copy()
+        # shifts relative to the positions as given: S = S_w − wrap_j + wrap_i
+        s_p += wrap[i_p] - wrap[j_p]
+        self.i_p, self.j_p, self.S_p = i_p, j_p, s_p
+        self.offset_pc = s_p @ cell
+        self.images_n = body
+        self._hessian_pattern = None
+
+    @property
+    def npairs(self):
+        return self.i_p.shape[0]

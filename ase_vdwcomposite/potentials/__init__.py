@@ -1,0 +1,1 @@
+"""Pure pair math (numba kernels): the Everaers potential and cutoffs."""
