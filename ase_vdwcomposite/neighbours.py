@@ -81,7 +81,7 @@ def _aggregate_images(frac, lattice, pbc, order, starts, contact2):
                     continue
                 shift = np.zeros(d, dtype=np.int64)
                 for k in range(d):
-                    diff[k] = frac[j, k] + images[i, k] - frac[i, k]
+                    diff[k] = frac[j, k] - frac[i, k] - images[i, k]
                     if pbc[k]:
                         shift[k] = -np.int64(np.floor(diff[k] + 0.5))
                         diff[k] += shift[k]
@@ -93,7 +93,7 @@ def _aggregate_images(frac, lattice, pbc, order, starts, contact2):
                     r2 += cart[k] * cart[k]
                 if r2 <= contact2:
                     for k in range(d):
-                        images[j, k] = images[i, k] + shift[k]
+                        images[j, k] = shift[k]
                     done[j] = True
                     queue[tail] = j
                     tail += 1
@@ -139,10 +139,11 @@ def _short(idx, n=10):
 
 
 @njit(cache=True)
-def _build(frac, lattice, pbc, nbins, reach, tags, body, rc2, capacity):
-    """Half list of (i, j, S_wrapped) within sqrt(rc2) from wrapped fractional coordinates.
+def _build(frac, lattice, pbc, nbins, reach, smax, tags, body, rc2, capacity):
+    """Half list of (i, j, shift id) within sqrt(rc2) from wrapped fractional coordinates.
 
-    Returns (i, j, S, count); count > capacity means the arrays were too small (call again).
+    The wrapped shift S_w of a pair is encoded as sid = Σ_k (S_w[k] + smax[k]) · stride[k].
+    Returns (i, j, sid, count); count > capacity means the arrays were too small (call again).
     """
     n, d = frac.shape
     nb = 1
@@ -168,8 +169,8 @@ def _build(frac, lattice, pbc, nbins, reach, tags, body, rc2, capacity):
         fill[bin_of[a]] += 1
     pos = frac @ lattice
     i_p = np.empty(capacity, dtype=np.int64)
-    j_p = np.empty(capacity, dtype=np.int64)
-    s_p = np.empty((capacity, d), dtype=np.int64)
+    j_p = np.empty(capacity, dtype=np.int32)
+    sid_p = np.empty(capacity, dtype=np.int32)
     count = 0
     nofs = 1
     for k in range(d):
@@ -200,8 +201,10 @@ def _build(frac, lattice, pbc, nbins, reach, tags, body, rc2, capacity):
                     tgt[k] = t
             if not ok:
                 continue
+            sid = 0
             for k in range(d):
                 lin = lin * nbins[k] + tgt[k]
+                sid = sid * (2 * smax[k] + 1) + shift[k] + smax[k]
             for k in range(d):
                 off[k] = 0.0
                 for m in range(d):
@@ -237,10 +240,30 @@ def _build(frac, lattice, pbc, nbins, reach, tags, body, rc2, capacity):
                     if count < capacity:
                         i_p[count] = i
                         j_p[count] = j
-                        for k in range(d):
-                            s_p[count, k] = shift[k]
+                        sid_p[count] = sid
                     count += 1
-    return i_p, j_p, s_p, count
+    return i_p, j_p, sid_p, count
+
+
+@njit(cache=True)
+def _sort_by_first(n, i_p, j_p, sid_p):
+    """Counting sort of the pairs by i: (indptr (n+1), i, j, sid) in CSR order."""
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for q in range(i_p.shape[0]):
+        indptr[i_p[q] + 1] += 1
+    for a in range(n):
+        indptr[a + 1] += indptr[a]
+    fill = indptr[:-1].copy()
+    i2 = np.empty_like(i_p)
+    j2 = np.empty_like(j_p)
+    s2 = np.empty_like(sid_p)
+    for q in range(i_p.shape[0]):
+        t = fill[i_p[q]]
+        fill[i_p[q]] += 1
+        i2[t] = i_p[q]
+        j2[t] = j_p[q]
+        s2[t] = sid_p[q]
+    return indptr, i2, j2, s2
 
 
 class NeighbourList:
@@ -259,9 +282,13 @@ class NeighbourList:
     contact_tolerance : float
         Relative tolerance on ``contact`` when unwrapping aggregates (default 1e-6).
 
-    After :meth:`update`, ``i_p``, ``j_p`` (pairs), ``S_p`` (integer shifts, (P, d)) and
-    ``offset_pc`` (S @ cell, Å) describe the pairs of the current atoms; ``images_n`` makes each
-    aggregate contiguous (positions + images_n @ cell); ``builds`` counts rebuilds.
+    After :meth:`update` the pairs are stored sorted by i (CSR): pair q joins ``i_p[q]`` and
+    ``j_p[q]`` (``indptr_n[i]:indptr_n[i+1]`` are the pairs of atom i) with integer shift
+    ``S_p[q]`` and Cartesian offset ``offset_pc[q]`` = S @ cell (Å), relative to the positions
+    as given.  The compact form the kernels read: ``wrap_nc`` (N, d) Å and ``shift_sc`` (n_s, d)
+    Å with ``sid_p``, so that D = (pos[j] − wrap_nc[j]) − (pos[i] − wrap_nc[i]) +
+    shift_sc[sid_p].  ``images_n`` makes each aggregate contiguous (positions + images_n @
+    cell); ``builds`` counts rebuilds.
     """
 
     def __init__(self, cutoff, skin, contact, contact_tolerance=1e-6):
@@ -330,20 +357,32 @@ class NeighbourList:
         density = n / np.prod(perp)
         vol = np.pi * rl**2 if d == 2 else 4.0 / 3.0 * np.pi * rl**3
         capacity = int(1.3 * 0.5 * n * density * vol) + 16 * n + 64
+        smax = np.where(pbc, reach // nbins + 1, 0).astype(np.int64)
         while True:
-            i_p, j_p, s_p, count = _build(frac, lattice, pbc, nbins, reach, tags, gw,
-                                          rl * rl, capacity)
+            i_p, j_p, sid_p, count = _build(frac, lattice, pbc, nbins, reach, smax, tags, gw,
+                                            rl * rl, capacity)
             if count <= capacity:
                 break
             capacity = count
-        i_p, j_p, s_p = i_p[:count].copy(), j_p[:count].copy(), s_p[:count].copy()
-        # shifts relative to the positions as given: S = S_w − wrap_j + wrap_i
-        s_p += wrap[i_p] - wrap[j_p]
-        self.i_p, self.j_p, self.S_p = i_p, j_p, s_p
-        self.offset_pc = s_p @ cell
+        self.indptr_n, self.i_p, self.j_p, self.sid_p = _sort_by_first(
+            n, i_p[:count], j_p[:count], sid_p[:count])
+        grids = np.meshgrid(*[np.arange(-m, m + 1) for m in smax], indexing="ij")
+        self.shift_s = np.stack([g.ravel() for g in grids], axis=1)  # S_w of each shift id
+        self.shift_sc = self.shift_s @ cell
+        self.wrap_n = wrap
+        self.wrap_nc = wrap @ cell
         self.images_n = body
-        self._hessian_pattern = None
 
     @property
     def npairs(self):
         return self.i_p.shape[0]
+
+    @property
+    def S_p(self):
+        """Integer shifts (P, d) relative to the positions as given (ASE's S)."""
+        return self.shift_s[self.sid_p] - self.wrap_n[self.j_p] + self.wrap_n[self.i_p]
+
+    @property
+    def offset_pc(self):
+        """S @ cell per pair, Å."""
+        return (self.shift_sc[self.sid_p] - self.wrap_nc[self.j_p] + self.wrap_nc[self.i_p])

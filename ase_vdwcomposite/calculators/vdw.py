@@ -44,13 +44,14 @@ class VdWTerm:
         else:
             hdata = EMPTY_HDATA
             slots = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_SLOTS)
-        energy, f, w, worst, n_overlap = everaers_sum(
-            scene.positions, nl.i_p, nl.j_p, nl.offset_pc, self._p, self._c,
-            1 if forces else 0, virial, hessian, *slots, hdata)
+        energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
+            scene.positions - nl.wrap_nc, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, self._p,
+            self._c, 1 if forces else 0, virial, hessian, *slots, hdata)
         if worst >= 0:
             i, j = nl.i_p[worst], nl.j_p[worst]
-            dist = np.linalg.norm(scene.positions[j] + nl.offset_pc[worst] - scene.positions[i])
-            err = OverlapError(i, j, dist - self.potential.contact, nl.S_p[worst])
+            S = nl.S_p[worst]
+            dist = np.linalg.norm(scene.positions[j] + S @ scene.cell - scene.positions[i])
+            err = OverlapError(i, j, dist - self.potential.contact, S)
             if n_overlap > 1:
                 err.args = (err.args[0] + f"; {n_overlap} overlapping pairs in all",)
             raise err

@@ -20,6 +20,8 @@ the first two modes.  The kernels take that form as a 3-vector ``c = (r_on, r_c,
 import numpy as np
 from numba import njit
 
+from .everaers import FASTMATH
+
 MODES = ("truncate", "shift", "smooth")
 DEFAULT_MODE = "smooth"
 #: Default switching width of the "smooth" mode, as a fraction of the cutoff.
@@ -28,7 +30,7 @@ DEFAULT_WIDTH_FRACTION = 0.1
 C_RON, C_RC, C_SHIFT = range(3)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def switch(t):
     """Quintic switch S(t) = 1 − 10t³ + 15t⁴ − 6t⁵ and its derivatives (S, S', S'').
 
@@ -47,19 +49,25 @@ def switch(t):
     return s, ds, d2s
 
 
-@njit(cache=True)
-def apply_cutoff(r, u, du, d2u, c):
-    """Truncated (U, dU/dr, d²U/dr²) at r from the raw values and the cutoff vector ``c``."""
-    if r >= c[C_RC]:
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def apply_cutoff(r2, r, u, g, d2u, c):
+    """Truncated (U, U'/r, U'') from the raw values at squared distance ``r2`` (Å²).
+
+    ``r`` is the distance (Å) or ≤ 0 to take sqrt(r2) where the switch needs it; ``c`` is the
+    cutoff vector (r_on, r_c, e_shift).
+    """
+    if r2 >= c[C_RC] * c[C_RC]:
         return 0.0, 0.0, 0.0
     u = u - c[C_SHIFT]
-    if r <= c[C_RON]:
-        return u, du, d2u
+    if r2 <= c[C_RON] * c[C_RON]:
+        return u, g, d2u
+    if r <= 0.0:
+        r = np.sqrt(r2)
     w = c[C_RC] - c[C_RON]
     s, ds, d2s = switch((r - c[C_RON]) / w)
     ds /= w
     d2s /= w * w
-    return u * s, du * s + u * ds, d2u * s + 2.0 * du * ds + u * d2s
+    return u * s, g * s + u * ds / r, d2u * s + 2.0 * g * r * ds + u * d2s
 
 
 class Cutoff:

@@ -12,25 +12,30 @@ The textbook transcription cancels catastrophically in the tail (the attractive 
 O(y) term by term but O(y³) in sum, y = 4R²/r²; the repulsive bracket is O(1/r⁵) term by term but
 O(R⁶/r¹¹) in sum) and forms r² − 4R² with cancellation near contact.  Here:
 
-* r² − 4R² = (r − 2R)(r + 2R) is formed from the exact gap h = r − 2R;
-* the repulsive bracket is rewritten in powers of h, r + 2R and r (partial fractions);
-* dU_A/dr = (A/6) y³/(r (1 − y)²) and d²U_A/dr² = −(A/6) y³ (7 − 3y)/(r² (1 − y)³) are
-  closed forms free of cancellation;
-* beyond r = 10R both U_A and U_R are evaluated from their convergent series
-  U_A = −(A/6) Σ_{n≥3} (n − 2)/(2n) yⁿ,   U_R = A σ⁶/(37800 r⁶) Σ_{k≥6, even} c_k (R/r)ᵏ;
+* beyond r = 4R the attraction is evaluated from r² alone, in w = 2R²/(r² − 2R²) = y/(2 − y):
+  U_A = −(A/3) w³ Σ_j (1 − 1/(2j + 3)) w²ʲ (all terms positive, 11 terms reach 1e-17),
+  U_A'/r = (2A/3R²) w⁴/(1 − w²)², U_A'' = −(2A/3R²) w⁴ (7 + w)(1 + w)/(1 − w²)³;
+* below 4R, r² − 4R² = (r − 2R)(r + 2R) is formed from the exact gap h = r − 2R, and
+  U_A' = (A/6) y³/(r (1 − y)²), U_A'' = −(A/6) y³ (7 − 3y)/(r² (1 − y)³) are cancellation-free;
+* the repulsive bracket is rewritten in powers of h, r + 2R and r (partial fractions), and beyond
+  r = 10R summed as its series U_R = A σ⁶/(37800 r⁶) Σ_{k≥6, even} c_k (R/r)ᵏ;
 * beyond ``r_rep`` (computed per parameter set) the repulsion is below 2⁻⁵⁶ of the attraction
   in value, first and second derivative and is not evaluated at all.
 
 Centre distances r ≤ 2R (overlap) give U = +inf, dU/dr = −inf, d²U/dr² = +inf.
 """
-from math import comb, inf, log1p
+from math import comb, inf, log, sqrt
 
 import numpy as np
 from numba import njit
 
-# Series of the attractive bracket: B(y) = y³ Σ_m ATT_COEF[m] yᵐ, ATT_COEF[m] = (m+1)/(2(m+3)).
-_N_ATT = 14
-ATT_COEF = np.array([(m + 1) / (2.0 * (m + 3)) for m in range(_N_ATT)])
+# Attraction beyond 4R: U_A = -(A/3) w³ Σ_j W_COEF[j] w²ʲ, W_COEF[j] = 1 − 1/(2j + 3);
+# w² ≤ 1/49 there, so 10 terms leave < 2e-17 relative.  Evaluated by Estrin's scheme (short
+# dependency chain) in _w_series.
+W_COEF = np.array([1.0 - 1.0 / (2 * j + 3) for j in range(10)])
+_W0, _W1, _W2, _W3, _W4, _W5, _W6, _W7, _W8, _W9 = (float(c) for c in W_COEF)
+#: numba fastmath flags of every kernel: only FMA contraction (no reassociation).
+FASTMATH = {"contract"}
 
 
 def _rep_series_coefficient(k):
@@ -51,15 +56,26 @@ REP_COEF = np.array([float(_rep_series_coefficient(6 + 2 * j)) for j in range(_N
 REP_COEF_D1 = np.array([(12 + 2 * j) * REP_COEF[j] for j in range(_N_REP)])
 REP_COEF_D2 = np.array([(12 + 2 * j) * (13 + 2 * j) * REP_COEF[j] for j in range(_N_REP)])
 
-#: Beyond SERIES_START·R the series forms are used.
+#: Beyond FAR_START·R the attraction is evaluated from r² in the variable w.
+FAR_START = 4.0
+#: Beyond SERIES_START·R the repulsion is evaluated from its series.
 SERIES_START = 10.0
 
 # Layout of the parameter vector the kernels take (precomputed once, as LAMMPS init_one).
-P_RADIUS, P_KREP, P_KATT, P_RREP, P_RSERIES = range(5)
-N_PARAMS = 5
+P_RADIUS, P_KREP, P_KATT, P_RREP2, P_RFAR2, P_RSERIES = range(6)
+N_PARAMS = 6
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _w_series(v):
+    """Σ_j W_COEF[j] vʲ (Estrin)."""
+    v2 = v * v
+    v4 = v2 * v2
+    return ((_W0 + _W1 * v) + v2 * (_W2 + _W3 * v)
+            + v4 * ((_W4 + _W5 * v) + v2 * (_W6 + _W7 * v)) + v4 * v4 * (_W8 + _W9 * v))
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def _horner(coef, t):
     s = 0.0
     for m in range(coef.shape[0] - 1, -1, -1):
@@ -67,79 +83,132 @@ def _horner(coef, t):
     return s
 
 
-@njit(cache=True)
-def everaers_pair(r, p, order):
-    """Energy (eV) and, for ``order`` ≥ 1 / ≥ 2, first (eV/Å) and second (eV/Å²) derivative
-    of the Everaers potential at centre distance ``r`` (Å); ``p`` from :meth:`Everaers.params`.
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _inverses(r, R):
+    """1/(r − 2R), 1/(r + 2R), 1/r from one division."""
+    h = r - 2.0 * R
+    rp = r + 2.0 * R
+    inv = 1.0 / (h * rp * r)
+    return rp * r * inv, h * r * inv, h * rp * inv
 
-    Derivatives not asked for are returned as 0.
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _repulsion_direct(R, krep, ih, ip, ir, order):
+    """U_R, U_R'/r, U_R'' from the partial-fraction form (r ≤ 10R)."""
+    ih2 = ih * ih
+    ip2 = ip * ip
+    ir2 = ir * ir
+    ih5 = ih2 * ih2 * ih
+    ip5 = ip2 * ip2 * ip
+    ir5 = ir2 * ir2 * ir
+    R2 = R * R
+    s0 = (ih5 * (1.0 - 10.0 * R * ih + 30.0 * R2 * ih2)
+          + ip5 * (1.0 + 10.0 * R * ip + 30.0 * R2 * ip2)
+          - 2.0 * ir5 + 60.0 * R2 * ir5 * ir2)
+    u = krep * s0 * ir
+    g = 0.0
+    d2u = 0.0
+    if order >= 1:
+        ih6 = ih5 * ih
+        ip6 = ip5 * ip
+        ir6 = ir5 * ir
+        s1 = (-ih6 * (5.0 - 60.0 * R * ih + 210.0 * R2 * ih2)
+              - ip6 * (5.0 + 60.0 * R * ip + 210.0 * R2 * ip2)
+              + 10.0 * ir6 - 420.0 * R2 * ir6 * ir2)
+        g = krep * (s1 - s0 * ir) * ir2
+        if order >= 2:
+            s2 = (ih6 * ih * (30.0 - 420.0 * R * ih + 1680.0 * R2 * ih2)
+                  + ip6 * ip * (30.0 + 420.0 * R * ip + 1680.0 * R2 * ip2)
+                  - 60.0 * ir6 * ir + 3360.0 * R2 * ir6 * ir * ir2)
+            d2u = krep * (s2 - 2.0 * s1 * ir + 2.0 * s0 * ir2) * ir
+    return u, g, d2u
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _repulsion_series(R, krep, ir, order):
+    """U_R, U_R'/r, U_R'' from the tail series (r > 10R)."""
+    ir2 = ir * ir
+    t = R * R * ir2
+    ir6t3 = ir2 * ir2 * ir2 * t * t * t
+    u = krep * ir6t3 * _horner(REP_COEF, t)
+    g = 0.0
+    d2u = 0.0
+    if order >= 1:
+        g = -krep * ir6t3 * ir2 * _horner(REP_COEF_D1, t)
+        if order >= 2:
+            d2u = krep * ir6t3 * ir2 * _horner(REP_COEF_D2, t)
+    return u, g, d2u
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def everaers_pair(r2, r, p, order):
+    """Everaers potential of one pair: (U eV, U'/r eV/Å², U'' eV/Å²).
+
+    ``r2`` is the squared centre distance (Å²); ``r`` the distance (Å) when the caller has it
+    exactly, or ≤ 0 to have it derived from ``r2`` where needed (the bulk loops: beyond 4R and
+    ``r_rep`` no square root is taken).  ``order`` 0: energy only; 1: and U'/r; 2: and U''.
+    Derivatives not asked for are returned as 0.  ``p`` from :meth:`Everaers.params`.
     """
     R = p[P_RADIUS]
-    h = r - 2.0 * R
-    if h <= 0.0:
-        return inf, -inf, inf
-    krep = p[P_KREP]
     katt = p[P_KATT]
-    ir = 1.0 / r
+    krep = p[P_KREP]
+    g = 0.0
+    d2u = 0.0
+    if r2 >= p[P_RFAR2]:
+        R2 = R * R
+        w = 2.0 * R2 / (r2 - 2.0 * R2)
+        w2 = w * w
+        u = -2.0 * katt * w * w2 * _w_series(w2)
+        if order >= 1:
+            iq = 1.0 / (1.0 - w2)
+            c = 4.0 * katt / R2 * w2 * w2 * iq * iq
+            g = c
+            if order >= 2:
+                d2u = -c * (7.0 + w) * (1.0 + w) * iq
+        if r2 >= p[P_RREP2]:
+            return u, g, d2u
+        if r <= 0.0:
+            r = sqrt(r2)
+        if r > p[P_RSERIES]:
+            ur, gr, d2ur = _repulsion_series(R, krep, 1.0 / r, order)
+        else:
+            ih, ip, ir = _inverses(r, R)
+            ur, gr, d2ur = _repulsion_direct(R, krep, ih, ip, ir, order)
+        return u + ur, g + gr, d2u + d2ur
+    if r <= 0.0:
+        r = sqrt(r2)
+    if r <= 2.0 * R:
+        return inf, -inf, inf
+    ih, ip, ir = _inverses(r, R)
     ir2 = ir * ir
     y = 4.0 * R * R * ir2
     y3 = y * y * y
-    series = r > p[P_RSERIES]
-    if series:
-        omy = 1.0 - y
-        u = -katt * y3 * _horner(ATT_COEF, y)
-    else:
-        rp = r + 2.0 * R
-        omy = h * rp * ir2  # 1 - y without cancellation
-        u = -katt * (0.5 * y / omy + 0.5 * y + log1p(-y))
-    du = 0.0
-    d2u = 0.0
+    omy = (r - 2.0 * R) * (r + 2.0 * R) * ir2  # 1 - y without cancellation
+    iomy = r * r * ih * ip
+    u = -katt * (0.5 * y * iomy + 0.5 * y + log(omy))
     if order >= 1:
-        du = katt * y3 * ir / (omy * omy)
+        g = katt * y3 * ir2 * iomy * iomy
         if order >= 2:
-            d2u = -katt * y3 * (7.0 - 3.0 * y) * ir2 / (omy * omy * omy)
-    if r < p[P_RREP]:
-        if series:
-            t = 0.25 * y  # (R/r)²
-            ir6t3 = ir2 * ir2 * ir2 * t * t * t
-            u += krep * ir6t3 * _horner(REP_COEF, t)
-            if order >= 1:
-                du -= krep * ir6t3 * ir * _horner(REP_COEF_D1, t)
-                if order >= 2:
-                    d2u += krep * ir6t3 * ir2 * _horner(REP_COEF_D2, t)
-        else:
-            ih = 1.0 / h
-            ip = 1.0 / rp
-            ih2 = ih * ih
-            ip2 = ip * ip
-            ih5 = ih2 * ih2 * ih
-            ip5 = ip2 * ip2 * ip
-            ir5 = ir2 * ir2 * ir
-            R2 = R * R
-            s0 = (ih5 * (1.0 - 10.0 * R * ih + 30.0 * R2 * ih2)
-                  + ip5 * (1.0 + 10.0 * R * ip + 30.0 * R2 * ip2)
-                  - 2.0 * ir5 + 60.0 * R2 * ir5 * ir2)
-            u += krep * s0 * ir
-            if order >= 1:
-                ih6 = ih5 * ih
-                ip6 = ip5 * ip
-                ir6 = ir5 * ir
-                s1 = (-ih6 * (5.0 - 60.0 * R * ih + 210.0 * R2 * ih2)
-                      - ip6 * (5.0 + 60.0 * R * ip + 210.0 * R2 * ip2)
-                      + 10.0 * ir6 - 420.0 * R2 * ir6 * ir2)
-                du += krep * (s1 - s0 * ir) * ir
-                if order >= 2:
-                    s2 = (ih6 * ih * (30.0 - 420.0 * R * ih + 1680.0 * R2 * ih2)
-                          + ip6 * ip * (30.0 + 420.0 * R * ip + 1680.0 * R2 * ip2)
-                          - 60.0 * ir6 * ir + 3360.0 * R2 * ir6 * ir * ir2)
-                    d2u += krep * (s2 - 2.0 * s1 * ir + 2.0 * s0 * ir2) * ir
-    return u, du, d2u
+            d2u = -katt * y3 * (7.0 - 3.0 * y) * ir2 * iomy * iomy * iomy
+    if r2 >= p[P_RREP2]:
+        return u, g, d2u
+    ur, gr, d2ur = _repulsion_direct(R, krep, ih, ip, ir, order)
+    return u + ur, g + gr, d2u + d2ur
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def everaers_single(r, p, order):
+    """(U eV, dU/dr eV/Å, d²U/dr² eV/Å²) at centre distance ``r`` (Å), like LAMMPS ``single``."""
+    u, g, d2u = everaers_pair(r * r, r, p, order)
+    if u == inf:
+        return inf, -inf, inf
+    return u, g * r, d2u
 
 
 @njit(cache=True)
 def _everaers_array(r, p, order, out):
     for k in range(r.shape[0]):
-        u, du, d2u = everaers_pair(r[k], p, order)
+        u, du, d2u = everaers_single(r[k], p, order)
         out[k] = u if order == 0 else (du if order == 1 else d2u)
 
 
@@ -179,8 +248,10 @@ class Everaers:
         p[P_KREP] = self.hamaker * self.sigma**6 / 37800.0
         p[P_KATT] = self.hamaker / 6.0
         p[P_RSERIES] = SERIES_START * self.radius
-        p[P_RREP] = inf
-        p[P_RREP] = _negligible_repulsion_start(p)
+        p[P_RFAR2] = (FAR_START * self.radius) ** 2
+        p[P_RREP2] = inf
+        self.r_rep = _negligible_repulsion_start(p)
+        p[P_RREP2] = self.r_rep**2
         self._p = p
 
     @property
@@ -215,15 +286,15 @@ class Everaers:
 
     def single(self, r):
         """(U, dU/dr, d²U/dr²) of one pair at centre distance ``r`` (Å)."""
-        return everaers_pair(float(r), self._p, 2)
+        return everaers_single(float(r), self._p, 2)
 
     def minimum(self):
         """(r_min, U_min): centre distance (Å) and energy (eV) of the well."""
         from scipy.optimize import brentq
         R, s = self.radius, self.sigma
         # dU/dr < 0 at h = 0.1 σ (repulsive wall) and > 0 at 5 σ, for every R/σ ≥ 1 tried
-        r = brentq(lambda r: everaers_pair(r, self._p, 1)[1],
-                   2 * R + 0.1 * s, 2 * R + 5 * s, xtol=1e-14 * R, rtol=4e-16)
+        r = brentq(lambda r: everaers_single(r, self._p, 1)[1],
+                   2 * R + 0.1 * s, 2 * R + 5 * s, xtol=1e-14 * R, rtol=1e-15)
         return r, self.energy(r)
 
     def __repr__(self):
@@ -245,8 +316,8 @@ def _negligible_repulsion_start(p):
     r = 2 * R * (1 + np.logspace(-3, 4, 1400))
     worst = 0.0
     for k, rk in enumerate(r):
-        full = everaers_pair(rk, p, 2)
-        att = everaers_pair(rk, q, 2)
+        full = everaers_single(rk, p, 2)
+        att = everaers_single(rk, q, 2)
         ratio = max(abs(f - a) / abs(a) for f, a in zip(full, att))
         if ratio >= 2.0**-56:
             worst = rk
