@@ -72,7 +72,8 @@ class CompositeCalculator(Calculator):
         self._used = None
         super().__init__(**kwargs)
         if self._terms is None:
-            self._terms = self._make_terms()
+            self._terms = self._make_terms(self.parameters)
+            self._used = dict(self.parameters)
 
     def set(self, **kwargs):
         unknown = [k for k in kwargs if k not in self.default_parameters]
@@ -82,13 +83,16 @@ class CompositeCalculator(Calculator):
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise TypeError(f"CompositeCalculator got an unknown parameter {k!r}{hint} "
                             f"Known parameters: {', '.join(self.default_parameters)}")
+        candidate = dict(self.parameters or self.get_default_parameters()) | kwargs
+        terms = self._make_terms(candidate)  # validates before anything is stored
         changed = super().set(**kwargs)
         if changed or self._terms is None:
-            self._terms = self._make_terms()
+            self._terms = terms
+            self._used = dict(self.parameters)
+            self.reset()
         return changed
 
-    def _make_terms(self):
-        p = self.parameters
+    def _make_terms(self, p):
         for name in ("contact_tolerance",):
             if not (np.isfinite(p[name]) and p[name] >= 0):
                 raise ValueError(f"{name} must be a non-negative number, got {p[name]!r}")
@@ -98,9 +102,7 @@ class CompositeCalculator(Calculator):
             raise ValueError(f"cutoff {cut.cutoff!r} Å must exceed the contact distance 2R = "
                              f"{pot.contact!r} Å")
         skin = 0.05 * cut.cutoff if p["skin"] is None else p["skin"]
-        terms = [VdWTerm(pot, cut, skin, p["contact_tolerance"])]
-        self._used = dict(p)
-        return terms
+        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])]
 
     @property
     def terms(self):
@@ -112,7 +114,8 @@ class CompositeCalculator(Calculator):
             if not np.array_equal(atoms.get_tags(), self.atoms.get_tags()):
                 changes.append("tags")
         if self._used != dict(self.parameters):  # parameters edited in place, not via set()
-            self._terms = self._make_terms()
+            self._terms = self._make_terms(self.parameters)
+            self._used = dict(self.parameters)
             changes.append("parameters")
         return changes
 

@@ -1,0 +1,246 @@
+"""CompositeCalculator: derivatives by finite differences, invariances, caching, bad input."""
+import numpy as np
+import pytest
+from ase import Atoms
+
+from ase_vdwcomposite import AggregateError, CompositeCalculator, GeometryError, OverlapError
+from ase_vdwcomposite.build import random_composite
+from ase_vdwcomposite.numerical import numerical_forces, numerical_hessian, numerical_stress
+
+# Small but dense scenes with a short cutoff, so that near-contact pairs, the well and the
+# switching zone are all exercised.
+KW = dict(cutoff=2500.0, cutoff_mode="smooth")
+
+
+def scene(dim, seed=0, cell=None, n=(4, 4, 3, 3, 2, 1)):
+    atoms = random_composite(list(n), area_fraction=0.3 if dim == 2 else 0.15, dim=dim,
+                             seed=seed, min_gap=1.0)
+    if cell is not None:
+        atoms.set_cell(cell, scale_atoms=True)
+    return atoms
+
+
+def skewed(atoms):
+    """The same periodic system described by a triclinic cell: a2 → a2 + a1 (and a3 → a3 + a1
+    in 3D), positions unchanged."""
+    cell = np.array(atoms.cell)
+    cell[1] += cell[0]
+    if atoms.pbc[2]:
+        cell[2] += cell[0]
+    out = atoms.copy()
+    out.set_cell(cell, scale_atoms=False)
+    return out
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_triclinic_description_of_the_same_lattice(dim):
+    atoms = scene(dim, seed=9)
+    atoms.calc = CompositeCalculator(**KW)
+    tri = skewed(atoms)
+    tri.calc = CompositeCalculator(**KW)
+    assert tri.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
+    assert np.abs(tri.get_forces() - atoms.get_forces()).max() \
+        < 1e-12 * np.abs(atoms.get_forces()).max()
+    assert np.abs(tri.get_stress() - atoms.get_stress()).max() \
+        < 1e-11 * np.abs(atoms.get_stress()).max()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("tri", [False, True])
+def test_forces_are_minus_energy_gradient(dim, tri):
+    atoms = scene(dim)
+    if tri:
+        atoms = skewed(atoms)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    f = atoms.get_forces()
+    idx = list(range(0, len(atoms), 3))
+    fd = numerical_forces(atoms, calc, idx, d=1e-3, dims=dim)
+    scale = np.abs(f).max()
+    assert scale > 1e-4
+    assert np.abs(f[idx, :dim] - fd[:, :dim]).max() < 1e-6 * scale
+    if dim == 2:
+        assert np.all(f[:, 2] == 0.0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("mode", ["truncate", "shift", "smooth"])
+def test_stress_is_strain_derivative(dim, mode):
+    atoms = skewed(scene(dim, seed=1))
+    calc = CompositeCalculator(cutoff=2500.0, cutoff_mode=mode)
+    atoms.calc = calc
+    s = atoms.get_stress()
+    comps = [0, 1, 5] if dim == 2 else range(6)
+    fd = numerical_stress(atoms, calc, d=1e-7, components=comps)
+    assert np.abs(s).max() > 0
+    assert np.abs(s[list(comps)] - fd[list(comps)]).max() < 1e-5 * np.abs(s).max()
+    if dim == 2:
+        assert np.all(s[[2, 3, 4]] == 0.0)
+        assert atoms.get_volume() == pytest.approx(
+            abs(np.linalg.det(atoms.cell[:2, :2])) * atoms.cell[2, 2])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_hessian_symmetric_and_equal_to_force_differences(dim):
+    atoms = scene(dim, seed=2)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    H = calc.get_property("hessian", atoms)
+    assert H.shape == (3 * len(atoms),) * 2 and H.blocksize == (3, 3)
+    Hd = H.toarray()
+    assert np.abs(Hd - Hd.T).max() <= 1e-12 * np.abs(Hd).max()
+    idx = [0, 5, len(atoms) - 1]
+    fd = numerical_hessian(atoms, calc, idx, d=1e-4)
+    cols = [3 * i + k for i in idx for k in range(3)]
+    ks = [c for c in range(len(cols)) if cols[c] % 3 < dim]
+    rows = [r for r in range(3 * len(atoms)) if r % 3 < dim]
+    err = np.abs(Hd[np.ix_(rows, [cols[c] for c in ks])] - fd[np.ix_(rows, ks)]).max()
+    assert err < 1e-5 * np.abs(Hd).max()
+    # translation invariance: every row sums to zero over atoms
+    assert np.abs(Hd.reshape(len(atoms), 3, len(atoms), 3).sum(axis=2)).max() \
+        < 1e-10 * np.abs(Hd).max()
+    if dim == 2:
+        assert not Hd[2::3].any() and not Hd[:, 2::3].any()
+
+
+def test_hessian_in_several_images():
+    # a cell smaller than the cutoff: pairs appear in several images and with own images
+    atoms = random_composite([3, 2, 1], lengths=[3600.0, 3300.0], seed=5, min_gap=1.0)
+    calc = CompositeCalculator(cutoff=5000.0)
+    atoms.calc = calc
+    f = atoms.get_forces()
+    fd = numerical_forces(atoms, calc, range(len(atoms)), dims=2)
+    assert np.abs(f[:, :2] - fd[:, :2]).max() < 1e-6 * np.abs(f).max()
+    Hd = calc.get_property("hessian", atoms).toarray()
+    fdh = numerical_hessian(atoms, calc, [0], d=1e-4)
+    assert np.abs(Hd[:, :2] - fdh[:, :2])[np.arange(3 * len(atoms)) % 3 < 2].max() \
+        < 1e-5 * np.abs(Hd).max()
+
+
+def test_translation_and_wrapping_invariance():
+    atoms = scene(2, seed=3)
+    atoms.calc = CompositeCalculator(**KW)
+    e0, f0, s0 = atoms.get_potential_energy(), atoms.get_forces(), atoms.get_stress()
+    moved = atoms.copy()
+    moved.translate([1234.5, -777.0, 0.0])
+    moved.wrap()  # aggregates now straddle the periodic boundaries
+    moved.calc = CompositeCalculator(**KW)
+    assert moved.get_potential_energy() == pytest.approx(e0, rel=1e-12)
+    assert np.abs(moved.get_forces() - f0).max() < 1e-12 * np.abs(f0).max()
+    assert np.abs(moved.get_stress() - s0).max() < 1e-11 * np.abs(s0).max()
+    # one periodic image further away: nothing changes either
+    moved.positions[moved.get_tags() == 2] += moved.cell[0]
+    assert moved.get_potential_energy() == pytest.approx(e0, rel=1e-12)
+
+
+def test_rotation_invariance_3d():
+    atoms = scene(3, seed=4)
+    atoms.pbc = False
+    atoms.calc = CompositeCalculator(**KW)
+    e0 = atoms.get_potential_energy()
+    atoms.rotate(37.0, (1, 2, 3), center="COM")
+    assert atoms.get_potential_energy() == pytest.approx(e0, rel=1e-12)
+
+
+def test_only_inter_aggregate_pairs_and_energy_terms():
+    # two touching dimers: only the two pairs across aggregates count
+    R = 500.0
+    pos = np.array([[0, 0, 0], [2 * R, 0, 0], [0, 2 * R + 5.0, 0], [2 * R, 2 * R + 5.0, 0]])
+    atoms = Atoms("C4", positions=pos, cell=[10000, 10000, 1000], pbc=(1, 1, 0), tags=[0, 0, 1, 1])
+    calc = CompositeCalculator(cutoff=2000.0, cutoff_mode="truncate")
+    atoms.calc = calc
+    pot = calc.terms[0].potential
+    d2 = np.hypot(2 * R, 2 * R + 5.0)
+    assert atoms.get_potential_energy() == pytest.approx(2 * pot.energy(2 * R + 5.0)
+                                                         + 2 * pot.energy(d2), rel=1e-13)
+    assert calc.get_energy_terms() == {"vdw": atoms.get_potential_energy()}
+    assert calc.get_property("free_energy", atoms) == atoms.get_potential_energy()
+
+
+def test_cache_notices_tags_and_parameters():
+    atoms = scene(2, seed=6)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    e0 = atoms.get_potential_energy()
+    tags = atoms.get_tags()
+    atoms.set_tags(np.where(tags == 1, 0, tags))  # merge two aggregates: AggregateError
+    with pytest.raises(AggregateError):
+        atoms.get_potential_energy()
+    atoms.set_tags(tags)
+    assert atoms.get_potential_energy() == e0
+    calc.parameters["hamaker"] *= 2  # edited in place, not through set()
+    assert atoms.get_potential_energy() == pytest.approx(2 * e0, rel=1e-12)
+    calc.set(hamaker=calc.parameters["hamaker"] / 4)
+    assert atoms.get_potential_energy() == pytest.approx(0.5 * e0, rel=1e-12)
+
+
+def test_overlap_error_names_atoms_and_gap():
+    atoms = scene(2, seed=7)
+    tags = atoms.get_tags()
+    a = int(np.flatnonzero(tags == 0)[0])
+    b = int(np.flatnonzero(tags == 1)[0])
+    atoms.positions[tags == 1] += atoms.positions[a] - atoms.positions[b] + [999.0, 0, 0]
+    atoms.calc = CompositeCalculator(**KW)
+    with pytest.raises(OverlapError) as err:
+        atoms.get_potential_energy()
+    assert {err.value.i, err.value.j} >= {a, b} or err.value.gap < 0
+    assert err.value.gap <= -1.0 + 1e-9
+    assert f"atoms {err.value.i} and {err.value.j}" in str(err.value)
+    assert "overlap" in str(err.value)
+
+
+@pytest.mark.parametrize("kw, exc, match", [
+    (dict(radius=-500.0), ValueError, "radius must be a positive"),
+    (dict(radius=0.0), ValueError, "radius must be a positive"),
+    (dict(cutoff=900.0), ValueError, "must exceed the contact distance"),
+    (dict(hamakr=1.0), TypeError, "unknown parameter 'hamakr'; did you mean 'hamaker'"),
+    (dict(cutoff_mode="lammps"), ValueError, "unknown cutoff mode"),
+])
+def test_bad_parameters(kw, exc, match):
+    with pytest.raises(exc, match=match):
+        CompositeCalculator(**kw)
+    calc = CompositeCalculator()
+    with pytest.raises(exc, match=match):
+        calc.set(**kw)
+
+
+def test_nan_position_names_the_atom():
+    atoms = scene(2)
+    atoms.positions[4, 1] = np.nan
+    atoms.calc = CompositeCalculator(**KW)
+    with pytest.raises(GeometryError, match="atom 4 has a non-finite position"):
+        atoms.get_potential_energy()
+
+
+def test_zero_cell_vector_in_periodic_direction():
+    atoms = scene(2)
+    atoms.cell[1] = 0.0
+    atoms.calc = CompositeCalculator(**KW)
+    with pytest.raises(GeometryError, match="cell vector 1 has zero length"):
+        atoms.get_potential_energy()
+
+
+def test_untagged_atoms_are_rejected():
+    atoms = scene(2)
+    atoms.set_tags(0)
+    atoms.calc = CompositeCalculator(**KW)
+    with pytest.raises(AggregateError, match="tag 0 do not form one aggregate"):
+        atoms.get_potential_energy()
+
+
+def test_2d_stress_needs_third_cell_vector():
+    atoms = scene(2)
+    atoms.cell[2] = 0.0
+    atoms.calc = CompositeCalculator(**KW)
+    atoms.get_forces()  # energy and forces need no volume
+    with pytest.raises(GeometryError, match="third cell vector"):
+        atoms.get_stress()
+
+
+def test_2d_scene_out_of_plane_is_computed_in_3d():
+    atoms = scene(2, seed=8)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    e2 = atoms.get_potential_energy()
+    atoms.positions[:, 2] += 1e-9  # no longer a 2D scene, but the same physics
+    assert atoms.get_potential_energy() == pytest.approx(e2, rel=1e-12)
