@@ -11,7 +11,7 @@ belong to the *same* copy of the aggregate is found by unwrapping each aggregate
 contacts (:func:`aggregate_images`); an aggregate and its own periodic image do interact.
 """
 import numpy as np
-from numba import njit
+from ._jit import jit
 
 from .errors import AggregateError, GeometryError
 
@@ -53,7 +53,7 @@ def _cross_norm(rows):
     return np.linalg.norm(np.cross(rows[0], rows[1]))
 
 
-@njit(cache=True)
+@jit
 def _aggregate_images(frac, lattice, pbc, order, starts, contact2):
     """Integer image per atom that makes each aggregate contiguous; -1-th entry flags failure.
 
@@ -138,7 +138,7 @@ def _short(idx, n=10):
     return f"[{s}{', ...' if len(idx) > n else ''}]"
 
 
-@njit(cache=True)
+@jit
 def _build(frac, lattice, pbc, nbins, reach, smax, tags, body, rc2, capacity):
     """Half list of (i, j, shift id) within sqrt(rc2) from wrapped fractional coordinates.
 
@@ -245,7 +245,7 @@ def _build(frac, lattice, pbc, nbins, reach, smax, tags, body, rc2, capacity):
     return i_p, j_p, sid_p, count
 
 
-@njit(cache=True)
+@jit
 def _sort_by_first(n, i_p, j_p, sid_p):
     """Counting sort of the pairs by i: (indptr (n+1), i, j, sid) in CSR order."""
     indptr = np.zeros(n + 1, dtype=np.int64)

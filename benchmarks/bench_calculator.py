@@ -61,22 +61,30 @@ def run(sizes, cutoffs, repeat, lammps=True):
             scene = Scene.from_atoms(atoms)
             nl = term.neighbours
             npair = pairs_within(nl, scene.positions, scene.cell, rc)
-            t_ef = best_time(lambda: term.compute(scene, forces=True), repeat)
-            t_efh = best_time(lambda: term.compute(scene, forces=True, hessian=True), repeat)
+            lmp = None
+            if lammps:
+                from ase_vdwcomposite.lammps_colloid import LammpsColloid
+                lmp = LammpsColloid(atoms, calc.parameters["radius"], calc.parameters["sigma"],
+                                    calc.parameters["hamaker"], rc)
+                steps = max(2, int(2e6 / max(npair, 1)))
+            # interleave ours and LAMMPS so that both see the same machine load; keep minima
+            t_ef = t_efh = t_lmp = np.inf
+            for _ in range(repeat):
+                t_ef = min(t_ef, best_time(lambda: term.compute(scene, forces=True), 1))
+                if lmp is not None:
+                    t_lmp = min(t_lmp, lmp.time_per_evaluation(steps))
+                t_efh = min(t_efh, best_time(
+                    lambda: term.compute(scene, forces=True, hessian=True), 1))
+            if lmp is not None:
+                lmp.close()
+            else:
+                t_lmp = np.nan
 
             def rebuild():
                 nl._state = None
                 nl.update(scene.positions, scene.cell, scene.pbc, scene.tags)
 
             t_nl = best_time(rebuild, max(1, repeat // 2))
-            t_lmp = np.nan
-            if lammps:
-                from ase_vdwcomposite.lammps_colloid import LammpsColloid
-                lmp = LammpsColloid(atoms, calc.parameters["radius"], calc.parameters["sigma"],
-                                    calc.parameters["hamaker"], rc)
-                steps = max(2, int(2e6 / max(npair, 1)))
-                t_lmp = min(lmp.time_per_evaluation(steps) for _ in range(repeat))
-                lmp.close()
             rows.append(dict(n=len(atoms), rc=rc, pairs=npair, ef=t_ef, efh=t_efh, nl=t_nl,
                              lmp=t_lmp))
             r = rows[-1]

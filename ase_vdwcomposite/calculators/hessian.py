@@ -5,10 +5,10 @@ Hessian evaluation then scatters pair blocks into fixed slots (no sorting on the
 """
 import numpy as np
 import scipy.sparse
-from numba import njit
+from .._jit import jit
 
 
-@njit(cache=True)
+@jit
 def _pattern(n, i_p, j_p):
     npair = i_p.shape[0]
     # candidate columns per row: the diagonal plus both directions of every pair

@@ -18,9 +18,8 @@ All three reduce to one form: U_c = S(t) (U − e_shift) for r < r_c, with r_on 
 the first two modes.  The kernels take that form as a 3-vector ``c = (r_on, r_c, e_shift)``.
 """
 import numpy as np
-from numba import njit
+from .._jit import jit
 
-from .everaers import FASTMATH
 
 MODES = ("truncate", "shift", "smooth")
 DEFAULT_MODE = "smooth"
@@ -30,17 +29,14 @@ DEFAULT_WIDTH_FRACTION = 0.1
 C_RON, C_RC, C_SHIFT = range(3)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@jit(inline="always")
 def switch(t):
     """Quintic switch S(t) = 1 − 10t³ + 15t⁴ − 6t⁵ and its derivatives (S, S', S'').
 
     S(0) = 1, S(1) = 0, S' and S'' vanish at both ends (C² switch).  t outside [0, 1] is
-    clamped to the end values — the switch is flat there by construction.
+    clamped (branch-free), which gives exactly (1, 0, 0) and (0, 0, 0) there.
     """
-    if t <= 0.0:
-        return 1.0, 0.0, 0.0
-    if t >= 1.0:
-        return 0.0, 0.0, 0.0
+    t = min(max(t, 0.0), 1.0)
     t2 = t * t
     omt = 1.0 - t
     s = 1.0 - t2 * t * (10.0 - 15.0 * t + 6.0 * t2)
@@ -49,7 +45,16 @@ def switch(t):
     return s, ds, d2s
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@jit(inline="always")
+def switched(r, u, g, d2u, r_on, width):
+    """(U S, (U S)'/r, (U S)'') at distance r (Å) for the switch on [r_on, r_on + width]."""
+    s, ds, d2s = switch((r - r_on) / width)
+    ds /= width
+    d2s /= width * width
+    return u * s, g * s + u * ds / r, d2u * s + 2.0 * g * r * ds + u * d2s
+
+
+@jit(inline="always")
 def apply_cutoff(r2, r, u, g, d2u, c):
     """Truncated (U, U'/r, U'') from the raw values at squared distance ``r2`` (Å²).
 
@@ -63,11 +68,7 @@ def apply_cutoff(r2, r, u, g, d2u, c):
         return u, g, d2u
     if r <= 0.0:
         r = np.sqrt(r2)
-    w = c[C_RC] - c[C_RON]
-    s, ds, d2s = switch((r - c[C_RON]) / w)
-    ds /= w
-    d2s /= w * w
-    return u * s, g * s + u * ds / r, d2u * s + 2.0 * g * r * ds + u * d2s
+    return switched(r, u, g, d2u, c[C_RON], c[C_RC] - c[C_RON])
 
 
 class Cutoff:

@@ -27,15 +27,13 @@ Centre distances r ≤ 2R (overlap) give U = +inf, dU/dr = −inf, d²U/dr² = +
 from math import comb, inf, log, sqrt
 
 import numpy as np
-from numba import njit
+from .._jit import jit
 
 # Attraction beyond 4R: U_A = -(A/3) w³ Σ_j W_COEF[j] w²ʲ, W_COEF[j] = 1 − 1/(2j + 3);
 # w² ≤ 1/49 there, so 10 terms leave < 2e-17 relative.  Evaluated by Estrin's scheme (short
 # dependency chain) in _w_series.
 W_COEF = np.array([1.0 - 1.0 / (2 * j + 3) for j in range(10)])
 _W0, _W1, _W2, _W3, _W4, _W5, _W6, _W7, _W8, _W9 = (float(c) for c in W_COEF)
-#: numba fastmath flags of every kernel: only FMA contraction (no reassociation).
-FASTMATH = {"contract"}
 
 
 def _rep_series_coefficient(k):
@@ -66,7 +64,7 @@ P_RADIUS, P_KREP, P_KATT, P_RREP2, P_RFAR2, P_RSERIES = range(6)
 N_PARAMS = 6
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@jit(inline="always")
 def _w_series(v):
     """Σ_j W_COEF[j] vʲ (Estrin)."""
     v2 = v * v
@@ -75,7 +73,7 @@ def _w_series(v):
             + v4 * ((_W4 + _W5 * v) + v2 * (_W6 + _W7 * v)) + v4 * v4 * (_W8 + _W9 * v))
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@jit
 def _horner(coef, t):
     s = 0.0
     for m in range(coef.shape[0] - 1, -1, -1):
@@ -83,7 +81,7 @@ def _horner(coef, t):
     return s
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@jit(inline="always")
 def _inverses(r, R):
     """1/(r − 2R), 1/(r + 2R), 1/r from one division."""
     h = r - 2.0 * R
@@ -92,7 +90,7 @@ def _inverses(r, R):
     return rp * r * inv, h * r * inv, h * rp * inv
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@jit(inline="always")
 def _repulsion_direct(R, krep, ih, ip, ir, order):
     """U_R, U_R'/r, U_R'' from the partial-fraction form (r ≤ 10R)."""
     ih2 = ih * ih
@@ -124,7 +122,7 @@ def _repulsion_direct(R, krep, ih, ip, ir, order):
     return u, g, d2u
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@jit(inline="always")
 def _repulsion_series(R, krep, ir, order):
     """U_R, U_R'/r, U_R'' from the tail series (r > 10R)."""
     ir2 = ir * ir
@@ -140,7 +138,27 @@ def _repulsion_series(R, krep, ir, order):
     return u, g, d2u
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@jit(inline="always")
+def far_attraction(r2, R, katt, order):
+    """U_A, U_A'/r, U_A'' (eV, eV/Å², eV/Å²) from r² alone; valid for r ≥ 4R (w² ≤ 1/49).
+
+    Branch-free, so that bulk loops over many far pairs vectorise.
+    """
+    R2 = R * R
+    w = 2.0 * R2 / (r2 - 2.0 * R2)
+    w2 = w * w
+    u = -2.0 * katt * w * w2 * _w_series(w2)
+    g = 0.0
+    d2u = 0.0
+    if order >= 1:
+        iq = 1.0 / (1.0 - w2)
+        g = 4.0 * katt / R2 * w2 * w2 * iq * iq
+        if order >= 2:
+            d2u = -g * (7.0 + w) * (1.0 + w) * iq
+    return u, g, d2u
+
+
+@jit(inline="always")
 def everaers_pair(r2, r, p, order):
     """Everaers potential of one pair: (U eV, U'/r eV/Å², U'' eV/Å²).
 
@@ -155,16 +173,7 @@ def everaers_pair(r2, r, p, order):
     g = 0.0
     d2u = 0.0
     if r2 >= p[P_RFAR2]:
-        R2 = R * R
-        w = 2.0 * R2 / (r2 - 2.0 * R2)
-        w2 = w * w
-        u = -2.0 * katt * w * w2 * _w_series(w2)
-        if order >= 1:
-            iq = 1.0 / (1.0 - w2)
-            c = 4.0 * katt / R2 * w2 * w2 * iq * iq
-            g = c
-            if order >= 2:
-                d2u = -c * (7.0 + w) * (1.0 + w) * iq
+        u, g, d2u = far_attraction(r2, R, katt, order)
         if r2 >= p[P_RREP2]:
             return u, g, d2u
         if r <= 0.0:
@@ -196,7 +205,7 @@ def everaers_pair(r2, r, p, order):
     return u + ur, g + gr, d2u + d2ur
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@jit
 def everaers_single(r, p, order):
     """(U eV, dU/dr eV/Å, d²U/dr² eV/Å²) at centre distance ``r`` (Å), like LAMMPS ``single``."""
     u, g, d2u = everaers_pair(r * r, r, p, order)
@@ -205,7 +214,7 @@ def everaers_single(r, p, order):
     return u, g * r, d2u
 
 
-@njit(cache=True)
+@jit
 def _everaers_array(r, p, order, out):
     for k in range(r.shape[0]):
         u, du, d2u = everaers_single(r[k], p, order)
