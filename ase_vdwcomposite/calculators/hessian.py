@@ -76,6 +76,7 @@ class HessianPattern:
         (self.indptr, self.indices, self.slot_ij, self.slot_ji,
          self.slot_d) = _pattern(self.n, i_p, j_p)
 
+
     @property
     def nblocks(self):
         return self.indices.shape[0]
