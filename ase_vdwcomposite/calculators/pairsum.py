@@ -12,20 +12,31 @@ import numpy as np
 
 from .._jit import jit
 from ..potentials.cutoff import C_RC, C_RON, C_SHIFT, apply_cutoff, switched
-from ..potentials.everaers import P_KATT, P_RADIUS, P_RFAR2, P_RREP2, everaers_pair, far_attraction
+from ..potentials.everaers import (P_KATT, P_KREP, P_RADIUS, P_RFAR2, P_RREP2, P_RSERIES,
+                                   _inverses, _repulsion_direct, everaers_pair, far_attraction)
 
 CHUNK = 512
 
 
 @jit(inline="always")
-def far_values(nv, r2, u, g, h, R, katt, shift, r_on, width, switch):
-    """U − e_shift, U'/r, U'' (with the cutoff switch if ``switch``) of nv FAR pairs.
-    ``switch`` is a literal at every call, so that the loop is branch-free and vectorises."""
+def vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, rep, switch):
+    """U − e_shift, U'/r, U'' of nv FAR pairs (``rep`` False: attraction only) or MID pairs
+    (``rep`` True: and the partial-fraction repulsion), with the cutoff switch if ``switch``.
+    ``rep`` and ``switch`` are literals at every call, so that the loop is branch-free and
+    vectorises."""
     for m in range(nv):
         a, b, e = far_attraction(r2[m], R, katt, 2)
+        if rep or switch:
+            r = np.sqrt(r2[m])
+        if rep:
+            ih, ip, ir = _inverses(r, R)
+            ar, br, er = _repulsion_direct(R, krep, ih, ip, ir, 2)
+            a += ar
+            b += br
+            e += er
         a -= shift
         if switch:
-            a, b, e = switched(np.sqrt(r2[m]), a, b, e, r_on, width)
+            a, b, e = switched(r, a, b, e, r_on, width)
         u[m] = a
         g[m] = b
         h[m] = e
@@ -97,13 +108,16 @@ def accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_v
 
 
 @jit(inline="always")
-def flush_far(d, nf, fi, fj, fq, fd, fr2, fu, fg, fh, R, katt, shift, r_on, width, forces,
-              virial, order, want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata):
+def flush_vector(d, rep, nv, vi, vj, vq, vd, vr2, vu, vg, vh, p, c, forces, virial, order,
+                 want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata):
+    """Evaluate (``vector_values``) and accumulate nv buffered FAR or MID pairs."""
+    R, katt, krep = p[P_RADIUS], p[P_KATT], p[P_KREP]
+    shift, r_on, width = c[C_SHIFT], c[C_RON], c[C_RC] - c[C_RON]
     if width > 0.0:
-        far_values(nf, fr2, fu, fg, fh, R, katt, shift, r_on, width, True)
+        vector_values(nv, vr2, vu, vg, vh, R, katt, krep, shift, r_on, width, rep, True)
     else:
-        far_values(nf, fr2, fu, fg, fh, R, katt, shift, r_on, width, False)
-    return accumulate(d, nf, fi, fj, fq, fd, fr2, fu, fg, fh, forces, virial, order,
+        vector_values(nv, vr2, vu, vg, vh, R, katt, krep, shift, r_on, width, rep, False)
+    return accumulate(d, nv, vi, vj, vq, vd, vr2, vu, vg, vh, forces, virial, order,
                       want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
 
 
@@ -134,26 +148,31 @@ def _make_everaers_sum(d):
         n = pos.shape[0]
         rc2 = c[C_RC] * c[C_RC]
         far2 = max(p[P_RFAR2], p[P_RREP2])
-        R = p[P_RADIUS]
-        katt = p[P_KATT]
-        shift = c[C_SHIFT]
-        r_on = c[C_RON]
-        width = c[C_RC] - c[C_RON]
+        mid_lo2 = p[P_RFAR2]
+        mid_hi2 = min(p[P_RREP2], p[P_RSERIES] * p[P_RSERIES])
         korder = 2 if want_hessian else (1 if (order >= 1 or want_virial) else 0)
         energy = 0.0
         forces = np.zeros((n, d))
         virial = np.zeros((d, d))
         over = np.array([0, -1])  # number of overlapping pairs, the closest one
         over_r2 = np.array([np.inf])
-        # chunk buffers: FAR pairs (f*) and the OTHERS (o*)
+        # chunk buffers: FAR pairs (f*), MID pairs (m*) and the OTHERS (o*)
         fi = np.empty(CHUNK, np.int32)
         fj = np.empty(CHUNK, np.int32)
         fq = np.zeros(CHUNK, np.int64)
-        fd = np.empty((CHUNK, d))  # separations are written here first, then moved if OTHER
+        fd = np.empty((CHUNK, d))  # separations are written here first, then moved if not FAR
         fr2 = np.empty(CHUNK)
         fu = np.empty(CHUNK)
         fg = np.empty(CHUNK)
         fh = np.empty(CHUNK)
+        mi = np.empty(CHUNK, np.int32)
+        mj = np.empty(CHUNK, np.int32)
+        mq = np.zeros(CHUNK, np.int64)
+        md = np.empty((CHUNK, d))
+        mr2 = np.empty(CHUNK)
+        mu = np.empty(CHUNK)
+        mg = np.empty(CHUNK)
+        mh = np.empty(CHUNK)
         oi = np.empty(CHUNK, np.int32)
         oj = np.empty(CHUNK, np.int32)
         oq = np.empty(CHUNK, np.int64)
@@ -163,6 +182,7 @@ def _make_everaers_sum(d):
         og = np.empty(CHUNK)
         oh = np.empty(CHUNK)
         nf = 0
+        nm = 0
         no = 0
         for i in range(n):
             for q in range(indptr[i], indptr[i + 1]):
@@ -183,10 +203,24 @@ def _make_everaers_sum(d):
                         fq[nf] = q
                     nf += 1
                     if nf == CHUNK:
-                        energy += flush_far(d, nf, fi, fj, fq, fd, fr2, fu, fg, fh, R, katt,
-                                            shift, r_on, width, forces, virial, order,
-                                            want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                        energy += flush_vector(d, False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p,
+                                               c, forces, virial, order, want_virial,
+                                               want_hessian, slot_ij, slot_ji, slot_d, hdata)
                         nf = 0
+                elif r2 >= mid_lo2 and r2 < mid_hi2:
+                    mi[nm] = i
+                    mj[nm] = j
+                    mr2[nm] = r2
+                    if want_hessian:
+                        mq[nm] = q
+                    for k in range(d):
+                        md[nm, k] = fd[nf, k]
+                    nm += 1
+                    if nm == CHUNK:
+                        energy += flush_vector(d, True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p,
+                                               c, forces, virial, order, want_virial,
+                                               want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                        nm = 0
                 else:
                     oi[no] = i
                     oj[no] = j
@@ -200,8 +234,12 @@ def _make_everaers_sum(d):
                                               korder, over, over_r2, forces, virial, order,
                                               want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
                         no = 0
-        energy += flush_far(d, nf, fi, fj, fq, fd, fr2, fu, fg, fh, R, katt, shift, r_on, width,
-                            forces, virial, order, want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+        energy += flush_vector(d, False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p, c, forces,
+                               virial, order, want_virial, want_hessian, slot_ij, slot_ji,
+                               slot_d, hdata)
+        energy += flush_vector(d, True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p, c, forces,
+                               virial, order, want_virial, want_hessian, slot_ij, slot_ji,
+                               slot_d, hdata)
         energy += flush_other(d, no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over,
                               over_r2, forces, virial, order, want_virial, want_hessian,
                               slot_ij, slot_ji, slot_d, hdata)
