@@ -42,7 +42,7 @@ def vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, rep, switc
         h[m] = e
 
 
-@jit(inline="always")
+@jit
 def other_values(nv, ei, ej, eq, dv, r2, u, g, h, p, c, order, over, over_r2):
     """Full kernel for nv buffered pairs; pairs with r ≤ 2R are counted in over[0] (the
     closest, at r² = over_r2[0], in over[1]) and dropped.  Returns the number kept."""
@@ -70,9 +70,20 @@ def other_values(nv, ei, ej, eq, dv, r2, u, g, h, p, c, order, over, over_r2):
     return kept
 
 
-@jit(inline="always")
-def accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_virial,
+@jit
+def accumulate(ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_virial,
                want_hessian, slot_ij, slot_ji, slot_d, hdata):
+    """Energy of ne evaluated pairs; adds their forces, virial and Hessian blocks."""
+    if dv.shape[1] == 2:  # literal dimension: the loops over it unroll
+        return _accumulate(2, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order,
+                           want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+    return _accumulate(3, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order,
+                       want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+
+
+@jit(inline="always")
+def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_virial,
+                want_hessian, slot_ij, slot_ji, slot_d, hdata):
     energy = 0.0
     for m in range(ne):
         energy += u[m]
@@ -107,25 +118,50 @@ def accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_v
     return energy
 
 
-@jit(inline="always")
-def flush_vector(d, rep, nv, vi, vj, vq, vd, vr2, vu, vg, vh, p, c, forces, virial, order,
+@jit
+def _far(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, False)
+
+
+@jit
+def _far_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, True)
+
+
+@jit
+def _mid(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True, False)
+
+
+@jit
+def _mid_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True, True)
+
+
+@jit
+def flush_vector(rep, nv, vi, vj, vq, vd, vr2, vu, vg, vh, p, c, forces, virial, order,
                  want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata):
     """Evaluate (``vector_values``) and accumulate nv buffered FAR or MID pairs."""
-    R, katt, krep = p[P_RADIUS], p[P_KATT], p[P_KREP]
-    shift, r_on, width = c[C_SHIFT], c[C_RON], c[C_RC] - c[C_RON]
-    if width > 0.0:
-        vector_values(nv, vr2, vu, vg, vh, R, katt, krep, shift, r_on, width, rep, True)
+    args = (nv, vr2, vu, vg, vh, p[P_RADIUS], p[P_KATT], p[P_KREP], c[C_SHIFT], c[C_RON],
+            c[C_RC] - c[C_RON])
+    if c[C_RC] > c[C_RON]:
+        if rep:
+            _mid_switched(*args)
+        else:
+            _far_switched(*args)
+    elif rep:
+        _mid(*args)
     else:
-        vector_values(nv, vr2, vu, vg, vh, R, katt, krep, shift, r_on, width, rep, False)
-    return accumulate(d, nv, vi, vj, vq, vd, vr2, vu, vg, vh, forces, virial, order,
+        _far(*args)
+    return accumulate(nv, vi, vj, vq, vd, vr2, vu, vg, vh, forces, virial, order,
                       want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
 
 
-@jit(inline="always")
-def flush_other(d, no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2, forces,
+@jit
+def flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2, forces,
                 virial, order, want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata):
     kept = other_values(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2)
-    return accumulate(d, kept, oi, oj, oq, od, or2, ou, og, oh, forces, virial, order,
+    return accumulate(kept, oi, oj, oq, od, or2, ou, og, oh, forces, virial, order,
                       want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
 
 
@@ -203,7 +239,7 @@ def _make_everaers_sum(d):
                         fq[nf] = q
                     nf += 1
                     if nf == CHUNK:
-                        energy += flush_vector(d, False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p,
+                        energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p,
                                                c, forces, virial, order, want_virial,
                                                want_hessian, slot_ij, slot_ji, slot_d, hdata)
                         nf = 0
@@ -217,7 +253,7 @@ def _make_everaers_sum(d):
                         md[nm, k] = fd[nf, k]
                     nm += 1
                     if nm == CHUNK:
-                        energy += flush_vector(d, True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p,
+                        energy += flush_vector(True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p,
                                                c, forces, virial, order, want_virial,
                                                want_hessian, slot_ij, slot_ji, slot_d, hdata)
                         nm = 0
@@ -230,17 +266,17 @@ def _make_everaers_sum(d):
                         od[no, k] = fd[nf, k]
                     no += 1
                     if no == CHUNK:
-                        energy += flush_other(d, no, oi, oj, oq, od, or2, ou, og, oh, p, c,
+                        energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c,
                                               korder, over, over_r2, forces, virial, order,
                                               want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
                         no = 0
-        energy += flush_vector(d, False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p, c, forces,
+        energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p, c, forces,
                                virial, order, want_virial, want_hessian, slot_ij, slot_ji,
                                slot_d, hdata)
-        energy += flush_vector(d, True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p, c, forces,
+        energy += flush_vector(True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p, c, forces,
                                virial, order, want_virial, want_hessian, slot_ij, slot_ji,
                                slot_d, hdata)
-        energy += flush_other(d, no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over,
+        energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over,
                               over_r2, forces, virial, order, want_virial, want_hessian,
                               slot_ij, slot_ji, slot_d, hdata)
         n_overlap = over[0]
