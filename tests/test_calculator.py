@@ -204,27 +204,28 @@ def test_bad_parameters(kw, exc, match):
         calc.set(**kw)
 
 
-def test_nan_position_names_the_atom():
-    atoms = scene(2)
+def _nan_position(atoms):
     atoms.positions[4, 1] = np.nan
-    atoms.calc = CompositeCalculator(**KW)
-    with pytest.raises(GeometryError, match="atom 4 has a non-finite position"):
-        atoms.get_potential_energy()
 
 
-def test_zero_cell_vector_in_periodic_direction():
-    atoms = scene(2)
+def _zero_cell_vector(atoms):
     atoms.cell[1] = 0.0
-    atoms.calc = CompositeCalculator(**KW)
-    with pytest.raises(GeometryError, match="cell vector 1 has zero length"):
-        atoms.get_potential_energy()
 
 
-def test_untagged_atoms_are_rejected():
-    atoms = scene(2)
+def _untagged(atoms):
     atoms.set_tags(0)
+
+
+@pytest.mark.parametrize("spoil, exc, match", [
+    (_nan_position, GeometryError, "atom 4 has a non-finite position"),
+    (_zero_cell_vector, GeometryError, "cell vector 1 has zero length"),
+    (_untagged, AggregateError, "tag 0 do not form one aggregate"),
+])
+def test_bad_atoms_give_errors_naming_the_culprit(spoil, exc, match):
+    atoms = scene(2)
+    spoil(atoms)
     atoms.calc = CompositeCalculator(**KW)
-    with pytest.raises(AggregateError, match="tag 0 do not form one aggregate"):
+    with pytest.raises(exc, match=match):
         atoms.get_potential_energy()
 
 

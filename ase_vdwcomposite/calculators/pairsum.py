@@ -165,6 +165,14 @@ def flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2
                       want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
 
 
+@jit(inline="always")
+def buffers(d):
+    """Chunk buffers: pair ends i, j, pair index q, separation (CHUNK, d), r², U, U'/r, U''."""
+    return (np.empty(CHUNK, np.int32), np.empty(CHUNK, np.int32), np.zeros(CHUNK, np.int64),
+            np.empty((CHUNK, d)), np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK),
+            np.empty(CHUNK))
+
+
 def _make_everaers_sum(d):
     @jit
     def everaers_sum(pos, indptr, j_p, sid_p, shift_sc, p, c, order, want_virial,
@@ -192,31 +200,11 @@ def _make_everaers_sum(d):
         virial = np.zeros((d, d))
         over = np.array([0, -1])  # number of overlapping pairs, the closest one
         over_r2 = np.array([np.inf])
-        # chunk buffers: FAR pairs (f*), MID pairs (m*) and the OTHERS (o*)
-        fi = np.empty(CHUNK, np.int32)
-        fj = np.empty(CHUNK, np.int32)
-        fq = np.zeros(CHUNK, np.int64)
-        fd = np.empty((CHUNK, d))  # separations are written here first, then moved if not FAR
-        fr2 = np.empty(CHUNK)
-        fu = np.empty(CHUNK)
-        fg = np.empty(CHUNK)
-        fh = np.empty(CHUNK)
-        mi = np.empty(CHUNK, np.int32)
-        mj = np.empty(CHUNK, np.int32)
-        mq = np.zeros(CHUNK, np.int64)
-        md = np.empty((CHUNK, d))
-        mr2 = np.empty(CHUNK)
-        mu = np.empty(CHUNK)
-        mg = np.empty(CHUNK)
-        mh = np.empty(CHUNK)
-        oi = np.empty(CHUNK, np.int32)
-        oj = np.empty(CHUNK, np.int32)
-        oq = np.empty(CHUNK, np.int64)
-        od = np.empty((CHUNK, d))
-        or2 = np.empty(CHUNK)
-        ou = np.empty(CHUNK)
-        og = np.empty(CHUNK)
-        oh = np.empty(CHUNK)
+        # chunk buffers of FAR pairs (f*), MID pairs (m*) and the OTHERS (o*); separations
+        # are written into fd first and copied when the pair is not FAR
+        fi, fj, fq, fd, fr2, fu, fg, fh = buffers(d)
+        mi, mj, mq, md, mr2, mu, mg, mh = buffers(d)
+        oi, oj, oq, od, or2, ou, og, oh = buffers(d)
         nf = 0
         nm = 0
         no = 0
