@@ -93,9 +93,17 @@ class CompositeCalculator(Calculator):
         return changed
 
     def _make_terms(self, p):
-        for name in ("contact_tolerance",):
-            if not (np.isfinite(p[name]) and p[name] >= 0):
-                raise ValueError(f"{name} must be a non-negative number, got {p[name]!r}")
+        """The terms of the energy for parameters ``p`` (validated here, before use).
+
+        Every term has ``name`` and ``compute(scene, forces, virial, hessian)`` returning a dict
+        with ``energy`` and what was asked.  The viscoelastic bond term joins this list when the
+        scene has bonds; a term that is absent costs nothing.
+        """
+        if not (np.isfinite(p["contact_tolerance"]) and p["contact_tolerance"] >= 0):
+            raise ValueError("contact_tolerance must be a non-negative number, got "
+                             f"{p['contact_tolerance']!r}")
+        if p["skin"] is not None and not (np.isfinite(p["skin"]) and p["skin"] >= 0):
+            raise ValueError(f"skin must be a non-negative distance in Å, got {p['skin']!r}")
         pot = Everaers(p["radius"], p["sigma"], p["hamaker"])
         cut = Cutoff(p["cutoff"], p["cutoff_mode"], p["switch_width"])
         if cut.cutoff <= pot.contact:
