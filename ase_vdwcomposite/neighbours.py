@@ -53,19 +53,36 @@ def _cross_norm(rows):
     return np.linalg.norm(np.cross(rows[0], rows[1]))
 
 
-@jit
-def _aggregate_images(frac, lattice, pbc, order, starts, contact2):
-    """Integer image per atom that makes each aggregate contiguous; -1-th entry flags failure.
+@jit(inline="always")
+def _image_r2(frac, lattice, pbc, a, b, img_a, base, o, d):
+    """|x_b + (base + o) − x_a − img_a|² in Å² (fractional → Cartesian); o is an offset index
+    in {−1, 0, 1}^d (0 on non-periodic axes)."""
+    r2 = 0.0
+    for k in range(d):
+        x = 0.0
+        for m in range(d):
+            sm = base[m] + (o // 3**m) % 3 - 1 if pbc[m] else 0
+            x += (frac[b, m] + sm - frac[a, m] - img_a[m]) * lattice[m, k]
+        r2 += x * x
+    return r2
 
-    ``order`` lists atoms grouped by aggregate, ``starts`` the group boundaries.  Returns
-    (images (N, d), bad_group) with bad_group = -1 when every aggregate is connected.
+
+@jit
+def _aggregate_images(frac, lattice, pbc, order, starts, lo2, hi2):
+    """Integer image per atom that makes each aggregate contiguous, and a check of the result.
+
+    ``order`` lists atoms grouped by aggregate, ``starts`` the group boundaries.  Two particles
+    of one aggregate are in contact when lo2 ≤ r² ≤ hi2 for one of their images.  Returns
+    (images (N, d), status, group, atom a, atom b, r²): status 0 ok; 1 group not connected (a: an
+    atom not reached, b: its nearest reached one); 2 a and b of one copy overlap (r² < lo2);
+    3 a and an image of b of another copy of the same aggregate are closer than sqrt(hi2).
     """
     n, d = frac.shape
+    nofs = 3**d
     images = np.zeros((n, d), dtype=np.int64)
     done = np.zeros(n, dtype=np.bool_)
     queue = np.empty(n, dtype=np.int64)
-    diff = np.empty(d)
-    cart = np.empty(d)
+    base = np.zeros(d, dtype=np.int64)
     for g in range(starts.shape[0] - 1):
         a, b = starts[g], starts[g + 1]
         root = order[a]
@@ -79,56 +96,94 @@ def _aggregate_images(frac, lattice, pbc, order, starts, contact2):
                 j = order[kk]
                 if done[j]:
                     continue
-                shift = np.zeros(d, dtype=np.int64)
                 for k in range(d):
-                    diff[k] = frac[j, k] - frac[i, k] - images[i, k]
-                    if pbc[k]:
-                        shift[k] = -np.int64(np.floor(diff[k] + 0.5))
-                        diff[k] += shift[k]
-                r2 = 0.0
-                for k in range(d):
-                    cart[k] = 0.0
-                    for m in range(d):
-                        cart[k] += diff[m] * lattice[m, k]
-                    r2 += cart[k] * cart[k]
-                if r2 <= contact2:
-                    for k in range(d):
-                        images[j, k] = shift[k]
-                    done[j] = True
-                    queue[tail] = j
-                    tail += 1
+                    base[k] = -np.int64(np.floor(frac[j, k] - frac[i, k] - images[i, k] + 0.5))
+                for o in range(nofs):
+                    r2 = _image_r2(frac, lattice, pbc, i, j, images[i], base, o, d)
+                    if lo2 <= r2 <= hi2:
+                        for k in range(d):
+                            images[j, k] = base[k] + (o // 3**k) % 3 - 1 if pbc[k] else 0
+                        done[j] = True
+                        queue[tail] = j
+                        tail += 1
+                        break
         if tail != b - a:
-            return images, g
-    return images, -1
+            # name an atom that was not reached and its nearest reached member
+            best, ba, bb = np.inf, -1, -1
+            for kk in range(a, b):
+                j = order[kk]
+                if done[j]:
+                    continue
+                for ll in range(a, b):
+                    i = order[ll]
+                    if not done[i]:
+                        continue
+                    for k in range(d):
+                        base[k] = -np.int64(np.floor(frac[j, k] - frac[i, k] - images[i, k]
+                                                     + 0.5))
+                    for o in range(nofs):
+                        r2 = _image_r2(frac, lattice, pbc, i, j, images[i], base, o, d)
+                        if r2 < best:
+                            best, ba, bb = r2, j, i
+            return images, 1, g, ba, bb, best
+        # the copies: no overlap inside one, no contact between two
+        for kk in range(a, b):
+            i = order[kk]
+            for ll in range(kk, b):
+                j = order[ll]
+                for o in range(nofs):
+                    periodic_offset = True  # offsets along non-periodic axes do not exist
+                    for k in range(d):
+                        if not pbc[k] and (o // 3**k) % 3 != 1:
+                            periodic_offset = False
+                    if not periodic_offset:
+                        continue
+                    if o == (nofs - 1) // 2:  # the same copy
+                        if i != j:
+                            r2 = _image_r2(frac, lattice, pbc, i, j, images[i], images[j],
+                                           o, d)
+                            if r2 < lo2:
+                                return images, 2, g, i, j, r2
+                        continue
+                    r2 = _image_r2(frac, lattice, pbc, i, j, images[i], images[j], o, d)
+                    if r2 <= hi2:
+                        return images, 3, g, i, j, r2
+    return images, 0, -1, -1, -1, 0.0
 
 
-def aggregate_images(positions, cell, pbc, tags, contact, tolerance=1e-6):
+def aggregate_images(positions, cell, pbc, tags, contact, tolerance=1e-4):
     """Images n (N, d) so that positions + n @ cell puts every aggregate in one piece.
 
-    Two particles of one aggregate are in contact when their minimum-image centre distance is at
-    most ``contact · (1 + tolerance)`` (``contact`` = 2R, Å).  Raises :class:`AggregateError`
-    naming the tag and the atoms when an aggregate is not connected by contacts.
+    Two particles of one aggregate are in contact when the centre distance of some image pair
+    lies within ``contact · (1 ± tolerance)`` (``contact`` = 2R, Å).  Raises
+    :class:`AggregateError` naming the tag and atoms when an aggregate is not connected by
+    contacts, when two of its particles overlap, or when it touches its own periodic image.
     """
     positions = np.asarray(positions, dtype=float)
     lattice, perp = lattice_geometry(cell, pbc)
     pbc = np.asarray(pbc, dtype=bool)
-    reach = contact * (1 + tolerance)
-    if np.any(perp[pbc] <= 2 * reach):
-        k = int(np.flatnonzero(pbc & (perp <= 2 * reach))[0])
-        raise GeometryError(f"cell is too thin along axis {k} ({perp[k]:.6g} Å between lattice "
-                            f"planes) for particles of contact distance {contact:.6g} Å")
     frac = positions @ np.linalg.inv(lattice)
     order = np.argsort(tags, kind="stable")
     st = tags[order]
     starts = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1, [len(tags)]))
-    images, bad = _aggregate_images(frac, lattice, pbc, order, starts, reach * reach)
-    if bad >= 0:
-        members = np.sort(order[starts[bad]:starts[bad + 1]])
-        raise AggregateError(
-            f"atoms with tag {int(st[starts[bad]])} do not form one aggregate: the "
-            f"{members.size} atoms {_short(members)} are not all connected by contacts "
-            f"(centre distance {contact:.6g} Å within relative {tolerance:g}, minimum image). "
-            "Tags must be aggregate ids: one tag per rigid aggregate of touching particles.")
+    lo, hi = contact * (1 - tolerance), contact * (1 + tolerance)
+    images, status, g, a, b, r2 = _aggregate_images(frac, lattice, pbc, order, starts,
+                                                    lo * lo, hi * hi)
+    if status:
+        tag = int(st[starts[g]])
+        dist = float(np.sqrt(r2))
+        members = np.sort(order[starts[g]:starts[g + 1]])
+        what = {
+            1: f"atom {a} is not in contact with the others: its nearest member is atom {b} at "
+               f"{dist:.6g} Å (contact: {contact:.6g} Å within relative {tolerance:g}); "
+               f"members {_short(members)}. Tags must be aggregate ids: one tag per rigid "
+               "aggregate of touching particles",
+            2: f"its atoms {a} and {b} overlap (centre distance {dist:.6g} Å < {contact:.6g} Å)",
+            3: f"it touches or overlaps its own periodic image: atom {a} and an image of atom "
+               f"{b} are {dist:.6g} Å apart (≤ {contact:.6g} Å); the cell is too small for "
+               "this aggregate",
+        }[status]
+        raise AggregateError(f"aggregate with tag {tag}: {what}")
     images[:, ~pbc] = 0
     return images
 
@@ -280,7 +335,7 @@ class NeighbourList:
     contact : float
         Contact centre distance of two particles of one aggregate (2R), Å.
     contact_tolerance : float
-        Relative tolerance on ``contact`` when unwrapping aggregates (default 1e-6).
+        Relative tolerance on ``contact`` when unwrapping aggregates (default 1e-4).
 
     After :meth:`update` the pairs are stored sorted by i (CSR): pair q joins ``i_p[q]`` and
     ``j_p[q]`` (``indptr_n[i]:indptr_n[i+1]`` are the pairs of atom i) with integer shift
@@ -291,7 +346,7 @@ class NeighbourList:
     cell); ``builds`` counts rebuilds.
     """
 
-    def __init__(self, cutoff, skin, contact, contact_tolerance=1e-6):
+    def __init__(self, cutoff, skin, contact, contact_tolerance=1e-4):
         if not (np.isfinite(cutoff) and cutoff > 0):
             raise ValueError(f"cutoff must be a positive distance in Å, got {cutoff!r}")
         if not (np.isfinite(skin) and skin >= 0):
@@ -346,7 +401,7 @@ class NeighbourList:
             lattice[k] *= span
             perp[k] *= span
             frac[:, k] = (frac[:, k] - lo) / span
-        nbins = np.maximum(1, np.floor(perp / rl)).astype(np.int64)
+        nbins = np.floor(np.clip(perp / rl, 1, max(8 * n, 64))).astype(np.int64)
         while np.prod(nbins) > max(8 * n, 64):  # bounded memory for tiny cutoffs in huge cells
             nbins = np.maximum(1, nbins // 2)
         reach = np.ceil(rl * nbins / perp).astype(np.int64)

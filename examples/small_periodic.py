@@ -52,7 +52,8 @@ def main(argv=None):
     print(f"stress xx yy xy {stress[0]:.4e} {stress[1]:.4e} {stress[5]:.4e} eV/Å³ "
           f"(V = area × {atoms.cell[2, 2]:.0f} Å)")
     print(f"Hessian         {hess.shape[0]}x{hess.shape[1]} BSR, {hess.nnz} stored entries")
-    print(f"timing          first call {t_first:.3f} s (includes numba loading), "
+    print(f"timing          first call {t_first:.3f} s (numba loads its cache, or compiles "
+          "on the very first run), "
           f"energy+forces {1e3 * t_ef:.2f} ms, Hessian {1e3 * t_h:.2f} ms")
 
     fig, ax = plt.subplots(figsize=(6, 6))
@@ -65,6 +66,7 @@ def main(argv=None):
         pc = PatchCollection([Circle(p, R) for p in pos[keep]], cmap="tab20",
                              edgecolor="k", linewidth=0.2)
         pc.set_array(tags[keep] % 20)
+        pc.set_clim(0, 19)  # the same colour for an aggregate in every periodic copy
         ax.add_collection(pc)
     fmag = np.linalg.norm(f[:, :2], axis=1)
     pos = atoms.positions[:, :2] % [lx, ly]

@@ -219,7 +219,8 @@ def _untagged(atoms):
 @pytest.mark.parametrize("spoil, exc, match", [
     (_nan_position, GeometryError, "atom 4 has a non-finite position"),
     (_zero_cell_vector, GeometryError, "cell vector 1 has zero length"),
-    (_untagged, AggregateError, "tag 0 do not form one aggregate"),
+    (_untagged, AggregateError, r"tag 0: atom \d+ is not in contact with the others: its "
+                                r"nearest member is atom \d+ at [\d.]+ Å"),
 ])
 def test_bad_atoms_give_errors_naming_the_culprit(spoil, exc, match):
     atoms = scene(2)
@@ -245,3 +246,47 @@ def test_2d_scene_out_of_plane_is_computed_in_3d():
     e2 = atoms.get_potential_energy()
     atoms.positions[:, 2] += 1e-9  # no longer a 2D scene, but the same physics
     assert atoms.get_potential_energy() == pytest.approx(e2, rel=1e-12)
+
+
+def test_hessian_storage_reused_only_when_free():
+    atoms = scene(2, seed=10)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    H1 = calc.get_property("hessian", atoms).toarray()
+    held = calc.get_property("hessian", atoms)  # cached: the same matrix
+    atoms.positions[0, 0] += 1e-3
+    H2 = calc.get_property("hessian", atoms)
+    assert not np.shares_memory(H2.data, held.data)  # a matrix still held is never reused
+    assert np.array_equal(held.toarray(), H1)
+    del held, H2
+    calc.results.clear()
+    atoms.positions[0, 0] -= 1e-3
+    address = calc.terms[0]._hbuf.ctypes.data  # no reference kept
+    H3 = calc.get_property("hessian", atoms)
+    assert H3.data.ctypes.data == address  # nobody held the old storage: reused
+    assert np.array_equal(H3.toarray(), H1)
+
+
+def test_parameters_edited_in_place_without_atoms_argument():
+    atoms = scene(2, seed=11)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    e0 = atoms.get_potential_energy()
+    calc.parameters["hamaker"] *= 3
+    assert calc.get_potential_energy() == pytest.approx(3 * e0, rel=1e-12)  # no atoms given
+
+
+def test_builder_never_overlaps_an_aggregate_with_its_own_image():
+    built = 0
+    for seed in range(8):  # seeds 1, 3, 4 used to give self-overlapping scenes
+        try:
+            atoms = random_composite([12], lengths=[4200.0, 4200.0], seed=seed)
+        except RuntimeError as err:  # a chain too long for this cell: said so, not built
+            assert "found no free place" in str(err)
+            continue
+        built += 1
+        atoms.calc = CompositeCalculator(cutoff=2000.0)
+        assert np.isfinite(atoms.get_potential_energy())
+    assert built >= 2
+    with pytest.raises(ValueError, match="aggregate 1 has size 0"):
+        random_composite([3, 0], lengths=[9000.0, 9000.0])

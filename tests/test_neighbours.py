@@ -100,7 +100,7 @@ def test_disconnected_aggregate_is_an_error_naming_the_tag():
     atoms = random_composite([3, 3], lengths=[20000.0, 20000.0], seed=2)
     tags = atoms.get_tags()
     tags[:] = 0  # forgot to tag the aggregates
-    with pytest.raises(AggregateError, match=r"tag 0 do not form one aggregate.*\[0, 1, 2, 3"):
+    with pytest.raises(AggregateError, match=r"tag 0: atom 3 is not in contact.*\[0, 1, 2, 3"):
         aggregate_images(atoms.positions[:, :2], atoms.cell[:2, :2], np.array([True, True]),
                          tags, 1000.0)
 
@@ -128,3 +128,37 @@ def test_zero_length_periodic_cell_vector():
         NeighbourList(10.0, 0.0, contact=1.0).update(
             np.zeros((2, 2)), np.array([[10.0, 0], [0, 0]]), np.array([True, True]),
             np.arange(2))
+
+
+def test_aggregate_touching_its_own_image_is_an_error():
+    # a 3-particle chain whose end meets the image of its start (review repro): before, the
+    # overlap was taken for a contact and the energy came out as 1e26 eV
+    e = 4e-7
+    pos = np.array([[0.0, 0.0], [1000 * (1 + e), 0.0], [2000 * (1 + e), 0.0]])
+    for lx in (2500.0, 3000 * (1 + e)):
+        with pytest.raises(AggregateError, match="own periodic image"):
+            aggregate_images(pos, np.diag([lx, 5000.0]), np.array([True, True]),
+                             np.zeros(3, int), 1000.0)
+
+
+def test_overlap_inside_one_aggregate_is_an_error():
+    a = np.radians(150.0)  # atom 2 touches atom 1 but sits 518 Å from atom 0
+    pos = np.array([[0.0, 0.0], [1000.0, 0.0], [1000 + 1000 * np.cos(a), 1000 * np.sin(a)]])
+    with pytest.raises(AggregateError, match="atoms 0 and 2 overlap|atoms 2 and 0 overlap"):
+        aggregate_images(pos, np.diag([9000.0, 9000.0]), np.array([True, True]),
+                         np.zeros(3, int), 1000.0)
+
+
+def test_single_particle_in_a_skewed_cell_is_accepted():
+    # nearest image 2088 Å away although only 1680 Å lie between lattice planes
+    cell = np.array([[2100.0, 0.0], [1500.0, 2000.0]])
+    images = aggregate_images(np.zeros((1, 2)), cell, np.array([True, True]), np.zeros(1, int),
+                              1000.0)
+    assert images.shape == (1, 2)
+
+
+def test_far_out_along_an_open_axis():
+    pos = np.array([[0.0, 0.0, 0.0], [5000.0, 0.0, 1e25]])
+    nl = NeighbourList(3000.0, 10.0, contact=1000.0)
+    nl.update(pos, np.diag([9000.0, 9000.0, 1.0]), np.array([True, True, False]), np.arange(2))
+    assert nl.npairs == 0

@@ -63,6 +63,9 @@ def random_composite(sizes, radius=500.0, area_fraction=None, lengths=None, dim=
     """
     rng = np.random.default_rng(seed)
     sizes = [int(s) for s in sizes]
+    bad = [k for k, s in enumerate(sizes) if s < 1]
+    if bad:
+        raise ValueError(f"aggregate {bad[0]} has size {sizes[bad[0]]}; sizes must be >= 1")
     if min_gap is None:
         min_gap = 0.01 * radius
     if lengths is None:
@@ -79,7 +82,8 @@ def random_composite(sizes, radius=500.0, area_fraction=None, lengths=None, dim=
         body = random_walk_aggregate(size, radius, dim, rng)
         for attempt in range(max_attempts):
             pos = body @ random_rotation(dim, rng).T + rng.uniform(0, 1, dim) * lengths
-            if not _clashes(pos, grid, placed_pos, lengths, nbin, reach):
+            if not (_clashes(pos, grid, placed_pos, lengths, nbin, reach)
+                    or _meets_own_image(pos, lengths, reach)):
                 break
         else:
             raise RuntimeError(
@@ -116,4 +120,17 @@ def _clashes(pos, grid, placed, lengths, nbin, reach):
                 d -= lengths * np.round(d / lengths)
                 if d @ d < reach * reach:
                     return True
+    return False
+
+
+def _meets_own_image(pos, lengths, reach):
+    """Whether an aggregate comes within ``reach`` of one of its own periodic images."""
+    d = pos[None, :, :] - pos[:, None, :]
+    dim = len(lengths)
+    for shift in np.array(np.meshgrid(*[[-1, 0, 1]] * dim, indexing="ij")).reshape(dim, -1).T:
+        if not shift.any():
+            continue
+        x = d + shift * lengths
+        if np.einsum("abk,abk->ab", x, x).min() < reach * reach:
+            return True
     return False

@@ -44,7 +44,10 @@ class CompositeCalculator(Calculator):
         Verlet skin of the neighbour list, Å (default None = 0.05·cutoff).
     contact_tolerance : float
         Relative tolerance on the contact distance 2R that joins particles of one aggregate
-        (default 1e-6).
+        (default 1e-4).  Affine cell deformations (``set_cell(scale_atoms=True)``, ASE's
+        numerical stress, cell filters) stretch aggregates; beyond this strain their contacts
+        break and :class:`~ase_vdwcomposite.errors.AggregateError` is raised — move aggregates
+        rigidly with the cell instead.
 
     Properties: ``energy`` and ``free_energy`` (eV), ``forces`` (eV/Å), ``stress`` (eV/Å³, Voigt
     xx yy zz yz xz xy, (1/V) ∂E/∂ε, tension positive; for 2D V = area × |a₃| and the z components
@@ -64,7 +67,7 @@ class CompositeCalculator(Calculator):
         cutoff_mode=DEFAULT_MODE,
         switch_width=None,
         skin=None,
-        contact_tolerance=1e-6,
+        contact_tolerance=1e-4,
     )
 
     def __init__(self, **kwargs):
@@ -126,6 +129,13 @@ class CompositeCalculator(Calculator):
             self._used = dict(self.parameters)
             changes.append("parameters")
         return changes
+
+    def get_property(self, name, atoms=None, allow_calculation=True):
+        if self._used != dict(self.parameters):  # ASE skips check_state when atoms is None
+            self._terms = self._make_terms(self.parameters)
+            self._used = dict(self.parameters)
+            self.results = {}
+        return super().get_property(name, atoms, allow_calculation)
 
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
         super().calculate(atoms, properties, system_changes)

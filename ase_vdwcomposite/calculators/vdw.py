@@ -24,7 +24,7 @@ class VdWTerm:
 
     name = "vdw"
 
-    def __init__(self, potential, cutoff, skin, contact_tolerance=1e-6):
+    def __init__(self, potential, cutoff, skin, contact_tolerance=1e-4):
         self.potential = potential
         self.cutoff = cutoff
         self._p = potential.params
@@ -37,7 +37,8 @@ class VdWTerm:
         """Zeroed block storage for a new Hessian: the previous one's when nothing else holds
         it any more (a fresh array of hundreds of MB costs page faults), else a new one."""
         buf = self._hbuf
-        if buf is None or buf.shape[0] != nblocks or sys.getrefcount(buf) > 2:
+        # references when free: self._hbuf, the local name and getrefcount's argument
+        if buf is None or buf.shape[0] != nblocks or sys.getrefcount(buf) > 3:
             buf = np.zeros((nblocks, 3, 3))
         else:
             buf.fill(0.0)
