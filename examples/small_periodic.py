@@ -40,6 +40,8 @@ def main(argv=None):
         atoms.positions[0, 0] += 1e-3  # defeat the cache: a real re-evaluation each time
         atoms.get_forces()
     t_ef = (time.perf_counter() - t0) / n
+    atoms.calc.get_property("hessian", atoms)  # first call: loads the kernels, builds the pattern
+    atoms.positions[0, 0] += 1e-3
     t0 = time.perf_counter()
     hess = atoms.calc.get_property("hessian", atoms)
     t_h = time.perf_counter() - t0
