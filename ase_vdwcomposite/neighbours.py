@@ -54,31 +54,42 @@ def _cross_norm(rows):
 
 
 @jit(inline="always")
-def _image_r2(frac, lattice, pbc, a, b, img_a, base, o, d):
-    """|x_b + (base + o) − x_a − img_a|² in Å² (fractional → Cartesian); o is an offset index
-    in {−1, 0, 1}^d (0 on non-periodic axes)."""
+def _image_r2(frac, lattice, a, b, img_a, base, off):
+    """|x_b + base + off − x_a − img_a|² in Å² (fractional images, Cartesian result)."""
+    d = frac.shape[1]
     r2 = 0.0
     for k in range(d):
         x = 0.0
         for m in range(d):
-            sm = base[m] + (o // 3**m) % 3 - 1 if pbc[m] else 0
-            x += (frac[b, m] + sm - frac[a, m] - img_a[m]) * lattice[m, k]
+            x += (frac[b, m] + base[m] + off[m] - frac[a, m] - img_a[m]) * lattice[m, k]
         r2 += x * x
     return r2
 
 
+@jit(inline="always")
+def nearest_image(frac, pbc, a, b, img_a, out):
+    """Image of b (fractional, periodic axes only) nearest to a's image img_a, into ``out``."""
+    for k in range(frac.shape[1]):
+        out[k] = -np.int64(np.floor(frac[b, k] - frac[a, k] - img_a[k] + 0.5)) if pbc[k] else 0
+
+
 @jit
-def _aggregate_images(frac, lattice, pbc, order, starts, lo2, hi2):
+def _aggregate_images(frac, lattice, pbc, offsets, order, starts, lo2, hi2, perp_min):
     """Integer image per atom that makes each aggregate contiguous, and a check of the result.
 
-    ``order`` lists atoms grouped by aggregate, ``starts`` the group boundaries.  Two particles
-    of one aggregate are in contact when lo2 ≤ r² ≤ hi2 for one of their images.  Returns
-    (images (N, d), status, group, atom a, atom b, r²): status 0 ok; 1 group not connected (a: an
-    atom not reached, b: its nearest reached one); 2 a and b of one copy overlap (r² < lo2);
-    3 a and an image of b of another copy of the same aggregate are closer than sqrt(hi2).
+    ``order`` lists atoms grouped by aggregate, ``starts`` the group boundaries; ``offsets``
+    (n_o, d) are the neighbouring images searched ({−1, 0, 1} on periodic axes, 0 elsewhere;
+    row 0 is the zero offset; only it is needed for distances below half of ``perp_min``, the
+    smallest distance between lattice planes).  Two particles of one aggregate are in contact when
+    lo2 ≤ r² ≤ hi2 for one of their images.  Returns (images (N, d), status, group, atom a,
+    atom b, r²): status 0 ok; 1 group not connected (a: an atom not reached, b: its nearest
+    reached one); 2 a and b of one copy overlap (r² < lo2); 3 a and an image of b of another
+    copy of the same aggregate are closer than sqrt(hi2).
     """
     n, d = frac.shape
-    nofs = 3**d
+    nofs = offsets.shape[0]
+    hi = np.sqrt(hi2)
+    nofs_contact = nofs if 2.0 * hi >= perp_min else 1  # rounding finds the nearest image
     images = np.zeros((n, d), dtype=np.int64)
     done = np.zeros(n, dtype=np.bool_)
     queue = np.empty(n, dtype=np.int64)
@@ -96,13 +107,12 @@ def _aggregate_images(frac, lattice, pbc, order, starts, lo2, hi2):
                 j = order[kk]
                 if done[j]:
                     continue
-                for k in range(d):
-                    base[k] = -np.int64(np.floor(frac[j, k] - frac[i, k] - images[i, k] + 0.5))
-                for o in range(nofs):
-                    r2 = _image_r2(frac, lattice, pbc, i, j, images[i], base, o, d)
+                nearest_image(frac, pbc, i, j, images[i], base)
+                for o in range(nofs_contact):
+                    r2 = _image_r2(frac, lattice, i, j, images[i], base, offsets[o])
                     if lo2 <= r2 <= hi2:
                         for k in range(d):
-                            images[j, k] = base[k] + (o // 3**k) % 3 - 1 if pbc[k] else 0
+                            images[j, k] = base[k] + offsets[o, k]
                         done[j] = True
                         queue[tail] = j
                         tail += 1
@@ -118,11 +128,9 @@ def _aggregate_images(frac, lattice, pbc, order, starts, lo2, hi2):
                     i = order[ll]
                     if not done[i]:
                         continue
-                    for k in range(d):
-                        base[k] = -np.int64(np.floor(frac[j, k] - frac[i, k] - images[i, k]
-                                                     + 0.5))
+                    nearest_image(frac, pbc, i, j, images[i], base)
                     for o in range(nofs):
-                        r2 = _image_r2(frac, lattice, pbc, i, j, images[i], base, o, d)
+                        r2 = _image_r2(frac, lattice, i, j, images[i], base, offsets[o])
                         if r2 < best:
                             best, ba, bb = r2, j, i
             return images, 1, g, ba, bb, best
@@ -131,21 +139,13 @@ def _aggregate_images(frac, lattice, pbc, order, starts, lo2, hi2):
             i = order[kk]
             for ll in range(kk, b):
                 j = order[ll]
-                for o in range(nofs):
-                    periodic_offset = True  # offsets along non-periodic axes do not exist
-                    for k in range(d):
-                        if not pbc[k] and (o // 3**k) % 3 != 1:
-                            periodic_offset = False
-                    if not periodic_offset:
-                        continue
-                    if o == (nofs - 1) // 2:  # the same copy
-                        if i != j:
-                            r2 = _image_r2(frac, lattice, pbc, i, j, images[i], images[j],
-                                           o, d)
-                            if r2 < lo2:
-                                return images, 2, g, i, j, r2
-                        continue
-                    r2 = _image_r2(frac, lattice, pbc, i, j, images[i], images[j], o, d)
+                r2 = _image_r2(frac, lattice, i, j, images[i], images[j], offsets[0])
+                if i != j and r2 < lo2:  # the same copy
+                    return images, 2, g, i, j, r2
+                if np.sqrt(r2) + hi < perp_min:  # no other copy of j can come within hi
+                    continue
+                for o in range(1, nofs):
+                    r2 = _image_r2(frac, lattice, i, j, images[i], images[j], offsets[o])
                     if r2 <= hi2:
                         return images, 3, g, i, j, r2
     return images, 0, -1, -1, -1, 0.0
@@ -167,8 +167,11 @@ def aggregate_images(positions, cell, pbc, tags, contact, tolerance=1e-4):
     st = tags[order]
     starts = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1, [len(tags)]))
     lo, hi = contact * (1 - tolerance), contact * (1 + tolerance)
-    images, status, g, a, b, r2 = _aggregate_images(frac, lattice, pbc, order, starts,
-                                                    lo * lo, hi * hi)
+    axes = [np.array([0, -1, 1]) if p else np.array([0]) for p in pbc]
+    offsets = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    perp_min = perp[pbc].min(initial=np.inf)
+    images, status, g, a, b, r2 = _aggregate_images(frac, lattice, pbc, offsets, order, starts,
+                                                    lo * lo, hi * hi, perp_min)
     if status:
         tag = int(st[starts[g]])
         dist = float(np.sqrt(r2))
