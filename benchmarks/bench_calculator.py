@@ -6,7 +6,9 @@ thread (min over repeats, neighbour list built once beforehand):
 
 * ours: energy+forces (E+F), and E+F+Hessian (as a ratio to E+F);
 * LAMMPS ``pair_style colloid`` (plain cutoff) on the same configuration, in the same run;
-* the neighbour-list build.
+* the neighbour-list build (cell lists, aggregate unwrapping and validation).
+
+Both codes use the same neighbour skin (``--skin``, default LAMMPS's 2 Å).
 
 "per pair" divides by the number of pairs within the cutoff.  Run:
 
@@ -47,14 +49,14 @@ def pairs_within(nl, positions, cell, rc):
     return int(np.count_nonzero(np.einsum("ij,ij->i", d, d) < rc * rc))
 
 
-def run(sizes, cutoffs, repeat, lammps=True):
+def run(sizes, cutoffs, repeat, lammps=True, skin=2.0):
     rows = []
     for n in sizes:
         nagg = max(2, n // 10)
         atoms = random_composite([15] * (nagg // 2) + [5] * (nagg - nagg // 2),
                                  area_fraction=0.26, seed=1)
         for rc in cutoffs:
-            calc = CompositeCalculator(cutoff=rc, cutoff_mode="truncate")
+            calc = CompositeCalculator(cutoff=rc, cutoff_mode="truncate", skin=skin)
             atoms.calc = calc
             atoms.get_forces()
             term = calc.terms[0]
@@ -65,7 +67,7 @@ def run(sizes, cutoffs, repeat, lammps=True):
             if lammps:
                 from ase_vdwcomposite.lammps_colloid import LammpsColloid
                 lmp = LammpsColloid(atoms, calc.parameters["radius"], calc.parameters["sigma"],
-                                    calc.parameters["hamaker"], rc)
+                                    calc.parameters["hamaker"], rc, skin=skin)
                 steps = max(2, int(2e6 / max(npair, 1)))
             # interleave ours and LAMMPS so that both see the same machine load; keep minima
             t_ef = t_efh = t_lmp = np.inf
@@ -104,11 +106,15 @@ def main(argv=None):
     ap.add_argument("--sizes", type=int, nargs="+", default=[500, 5000, 50000])
     ap.add_argument("--cutoffs", type=float, nargs="+", default=[8000.0, 3000.0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--skin", type=float, default=2.0,
+                    help="neighbour skin of both codes, Å (default 2, LAMMPS metal default; "
+                         "the calculator's own default is 5 %% of the cutoff)")
     ap.add_argument("--no-lammps", action="store_true")
     a = ap.parse_args(argv)
-    print("one thread; 2D, 26 % area fraction; ns/pr and LMP: ns per pair within the cutoff")
+    print(f"one thread; 2D, 26 % area fraction; skin {a.skin:g} Å for both codes; ns/pr and "
+          "LMP: ns per pair within the cutoff")
     print(HEADER)
-    run(a.sizes, a.cutoffs, a.repeat, lammps=not a.no_lammps)
+    run(a.sizes, a.cutoffs, a.repeat, lammps=not a.no_lammps, skin=a.skin)
 
 
 if __name__ == "__main__":
