@@ -324,6 +324,19 @@ def _sort_by_first(n, i_p, j_p, sid_p):
     return indptr, i2, j2, s2
 
 
+@jit
+def _moved_beyond(positions, pos0, limit2):
+    """Whether any atom moved by more than sqrt(limit2) (any move at all when limit2 == 0)."""
+    for a in range(positions.shape[0]):
+        r2 = 0.0
+        for k in range(positions.shape[1]):
+            x = positions[a, k] - pos0[a, k]
+            r2 += x * x
+        if r2 > limit2 or (limit2 == 0.0 and r2 > 0.0) or r2 != r2:
+            return True
+    return False
+
+
 class NeighbourList:
     """Verlet list of inter-aggregate pairs within ``cutoff + skin``.
 
@@ -368,10 +381,7 @@ class NeighbourList:
         if (positions.shape != pos0.shape or not np.array_equal(cell, cell0)
                 or not np.array_equal(pbc, pbc0) or not np.array_equal(tags, tags0)):
             return True
-        if self.skin == 0:
-            return not np.array_equal(positions, pos0)
-        disp2 = np.einsum("ij,ij->i", positions - pos0, positions - pos0)
-        return bool(disp2.max(initial=0.0) > 0.25 * self.skin**2)
+        return _moved_beyond(positions, pos0, 0.25 * self.skin**2)
 
     def update(self, positions, cell, pbc, tags):
         """Rebuild if needed; returns True when the list was rebuilt.
