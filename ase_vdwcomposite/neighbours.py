@@ -11,6 +11,7 @@ belong to the *same* copy of the aggregate is found by unwrapping each aggregate
 contacts (:func:`aggregate_images`); an aggregate and its own periodic image do interact.
 """
 import numpy as np
+
 from ._jit import jit
 
 from .errors import AggregateError, GeometryError

@@ -98,8 +98,8 @@ def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_
         for m in range(ne):
             gm = g[m]
             for k in range(d):
-                for l in range(d):
-                    virial[k, l] += gm * dv[m, k] * dv[m, l]
+                for kk in range(d):
+                    virial[k, kk] += gm * dv[m, k] * dv[m, kk]
     if want_hessian:
         # K = U'' n⊗n + (U'/r)(I − n⊗n); H_ii += K, H_jj += K, H_ij −= K, H_ji −= K
         for m in range(ne):
@@ -107,14 +107,14 @@ def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_
             a = (h[m] - gm) / r2[m]
             si, sj, sd_i, sd_j = slot_ij[q], slot_ji[q], slot_d[i], slot_d[j]
             for k in range(d):
-                for l in range(d):
-                    kk = a * dv[m, k] * dv[m, l]
-                    if k == l:
+                for c in range(d):
+                    kk = a * dv[m, k] * dv[m, c]
+                    if k == c:
                         kk += gm
-                    hdata[si, k, l] -= kk
-                    hdata[sj, k, l] -= kk
-                    hdata[sd_i, k, l] += kk
-                    hdata[sd_j, k, l] += kk
+                    hdata[si, k, c] -= kk
+                    hdata[sj, k, c] -= kk
+                    hdata[sd_i, k, c] += kk
+                    hdata[sd_j, k, c] += kk
     return energy
 
 
@@ -256,7 +256,8 @@ def _make_everaers_sum(d):
                     if no == CHUNK:
                         energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c,
                                               korder, over, over_r2, forces, virial, order,
-                                              want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                                              want_virial, want_hessian, slot_ij, slot_ji,
+                                              slot_d, hdata)
                         no = 0
         energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p, c, forces,
                                virial, order, want_virial, want_hessian, slot_ij, slot_ji,

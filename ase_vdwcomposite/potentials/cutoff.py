@@ -18,6 +18,7 @@ All three reduce to one form: U_c = S(t) (U − e_shift) for r < r_c, with r_on 
 the first two modes.  The kernels take that form as a 3-vector ``c = (r_on, r_c, e_shift)``.
 """
 import numpy as np
+
 from .._jit import jit
 
 

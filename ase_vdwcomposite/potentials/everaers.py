@@ -13,7 +13,7 @@ O(y) term by term but O(y³) in sum, y = 4R²/r²; the repulsive bracket is O(1/
 O(R⁶/r¹¹) in sum) and forms r² − 4R² with cancellation near contact.  Here:
 
 * beyond r = 4R the attraction is evaluated from r² alone, in w = 2R²/(r² − 2R²) = y/(2 − y):
-  U_A = −(A/3) w³ Σ_j (1 − 1/(2j + 3)) w²ʲ (all terms positive, 11 terms reach 1e-17),
+  U_A = −(A/3) w³ Σ_j (1 − 1/(2j + 3)) w²ʲ (all terms positive, 10 terms reach 2e-17),
   U_A'/r = (2A/3R²) w⁴/(1 − w²)², U_A'' = −(2A/3R²) w⁴ (7 + w)(1 + w)/(1 − w²)³;
 * below 4R, r² − 4R² = (r − 2R)(r + 2R) is formed from the exact gap h = r − 2R, and
   U_A' = (A/6) y³/(r (1 − y)²), U_A'' = −(A/6) y³ (7 − 3y)/(r² (1 − y)³) are cancellation-free;
@@ -27,6 +27,7 @@ Centre distances r ≤ 2R (overlap) give U = +inf, dU/dr = −inf, d²U/dr² = +
 from math import comb, inf, log, sqrt
 
 import numpy as np
+
 from .._jit import jit
 
 # Attraction beyond 4R: U_A = -(A/3) w³ Σ_j W_COEF[j] w²ʲ, W_COEF[j] = 1 − 1/(2j + 3);
