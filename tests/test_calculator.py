@@ -248,23 +248,15 @@ def test_2d_scene_out_of_plane_is_computed_in_3d():
     assert atoms.get_potential_energy() == pytest.approx(e2, rel=1e-12)
 
 
-def test_hessian_storage_reused_only_when_free():
+def test_a_held_hessian_is_not_changed_by_the_next_one():
     atoms = scene(2, seed=10)
     calc = CompositeCalculator(**KW)
     atoms.calc = calc
-    H1 = calc.get_property("hessian", atoms).toarray()
-    held = calc.get_property("hessian", atoms)  # cached: the same matrix
-    atoms.positions[0, 0] += 1e-3
+    held = calc.get_property("hessian", atoms)
+    H1 = held.toarray()
+    atoms.positions[0, 0] += 50.0
     H2 = calc.get_property("hessian", atoms)
-    assert not np.shares_memory(H2.data, held.data)  # a matrix still held is never reused
-    assert np.array_equal(held.toarray(), H1)
-    del held, H2
-    calc.results.clear()
-    atoms.positions[0, 0] -= 1e-3
-    address = calc.terms[0]._hbuf.ctypes.data  # no reference kept
-    H3 = calc.get_property("hessian", atoms)
-    assert H3.data.ctypes.data == address  # nobody held the old storage: reused
-    assert np.array_equal(H3.toarray(), H1)
+    assert np.array_equal(held.toarray(), H1) and not np.array_equal(H2.toarray(), H1)
 
 
 def test_parameters_edited_in_place_without_atoms_argument():

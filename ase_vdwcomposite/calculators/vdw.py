@@ -1,6 +1,4 @@
 """The van der Waals term: Everaers pairs between particles of different aggregates."""
-import sys
-
 import numpy as np
 
 from ..errors import OverlapError
@@ -31,19 +29,6 @@ class VdWTerm:
         self._c = cutoff.vector(potential)
         self.neighbours = NeighbourList(cutoff.cutoff, skin, potential.contact, contact_tolerance)
         self._pattern = None
-        self._hbuf = None
-
-    def _hessian_buffer(self, nblocks):
-        """Zeroed block storage for a new Hessian: the previous one's when nothing else holds
-        it any more (a fresh array of hundreds of MB costs page faults), else a new one."""
-        buf = self._hbuf
-        # references when free: self._hbuf, the local name and getrefcount's argument
-        if buf is None or buf.shape[0] != nblocks or sys.getrefcount(buf) > 3:
-            buf = np.zeros((nblocks, 3, 3))
-        else:
-            buf.fill(0.0)
-        self._hbuf = buf
-        return buf
 
     def compute(self, scene, forces=False, virial=False, hessian=False):
         """Energy (eV) and, on request, forces (N, d) eV/Å, virial (d, d) eV and Hessian (BSR)."""
@@ -54,7 +39,7 @@ class VdWTerm:
             if self._pattern is None:
                 self._pattern = HessianPattern(scene.natoms, nl.i_p, nl.j_p)
             pat = self._pattern
-            hdata = self._hessian_buffer(pat.nblocks)
+            hdata = np.zeros((pat.nblocks, 3, 3))
             slots = (pat.slot_ij, pat.slot_ji, pat.slot_d)
         else:
             hdata = EMPTY_HDATA
