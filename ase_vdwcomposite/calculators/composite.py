@@ -124,18 +124,22 @@ class CompositeCalculator(Calculator):
         if self.atoms is not None and "numbers" not in changes:
             if not np.array_equal(atoms.get_tags(), self.atoms.get_tags()):
                 changes.append("tags")
-        if self._used != dict(self.parameters):  # parameters edited in place, not via set()
-            self._terms = self._make_terms(self.parameters)
-            self._used = dict(self.parameters)
+        if self._sync_parameters():
             changes.append("parameters")
         return changes
 
     def get_property(self, name, atoms=None, allow_calculation=True):
-        if self._used != dict(self.parameters):  # ASE skips check_state when atoms is None
-            self._terms = self._make_terms(self.parameters)
-            self._used = dict(self.parameters)
+        if self._sync_parameters():  # ASE skips check_state when atoms is None
             self.results = {}
         return super().get_property(name, atoms, allow_calculation)
+
+    def _sync_parameters(self):
+        """Rebuild the terms if ``parameters`` was edited in place (not through ``set``)."""
+        if self._used == dict(self.parameters):
+            return False
+        self._terms = self._make_terms(self.parameters)
+        self._used = dict(self.parameters)
+        return True
 
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
         super().calculate(atoms, properties, system_changes)
