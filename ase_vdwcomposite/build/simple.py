@@ -58,7 +58,8 @@ def random_composite(sizes, radius=500.0, area_fraction=None, lengths=None, dim=
     lz : float
         Length of the third cell vector of a 2D scene, Å (V = area × lz for stress).
 
-    Tags are aggregate ids; ``atoms.info`` holds ``radius`` and ``dimension``.  2D scenes have
+    Tags are aggregate ids, numbered along a space-filling (Morton) curve of the aggregate
+    centres, atoms grouped by aggregate; ``atoms.info`` holds ``radius`` and ``dimension``.  2D scenes have
     z = 0 and pbc (True, True, False).
     """
     rng = np.random.default_rng(seed)
@@ -95,7 +96,7 @@ def random_composite(sizes, radius=500.0, area_fraction=None, lengths=None, dim=
             grid.setdefault(key, []).append(len(placed_pos))
             placed_pos.append(p)
             placed_tag.append(tag)
-    positions = np.array(placed_pos)
+    positions, tags = _spatial_order(np.array(placed_pos), np.array(placed_tag), lengths)
     if dim == 2:
         positions = np.column_stack([positions, np.zeros(len(positions))])
         cell = np.diag([lengths[0], lengths[1], lz])
@@ -104,9 +105,27 @@ def random_composite(sizes, radius=500.0, area_fraction=None, lengths=None, dim=
         cell = np.diag(lengths)
         pbc = True
     atoms = Atoms(f"C{len(positions)}", positions=positions, cell=cell, pbc=pbc)
-    atoms.set_tags(placed_tag)
+    atoms.set_tags(tags)
     atoms.info.update(radius=float(radius), dimension=int(dim))
     return atoms
+
+
+def _spatial_order(positions, tags, lengths):
+    """Renumber aggregates (and their atoms) along a Morton curve of their centres, so that
+    aggregates close in space are close in atom order — memory locality for pair loops and
+    the Hessian.  Tags become 0, 1, ... in that order."""
+    n = tags.max() + 1
+    centres = np.array([positions[tags == t].mean(axis=0) for t in range(n)])
+    cells = np.floor(np.mod(centres, lengths) / lengths * 1024).astype(np.int64)
+    code = np.zeros(n, dtype=np.int64)
+    for bit in range(10):
+        for k in range(len(lengths)):
+            code |= ((cells[:, k] >> bit) & 1) << (bit * len(lengths) + k)
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(code, kind="stable")] = np.arange(n)
+    new_tags = rank[tags]
+    order = np.argsort(new_tags, kind="stable")
+    return positions[order], new_tags[order]
 
 
 def _clashes(pos, grid, placed, lengths, nbin, reach):

@@ -72,18 +72,18 @@ def other_values(nv, ei, ej, eq, dv, r2, u, g, h, p, c, order, over, over_r2):
 
 @jit
 def accumulate(ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_virial,
-               want_hessian, slot_ij, slot_ji, slot_d, hdata):
+               want_hessian, slot_ij, slot_ji, hdiag, hdata):
     """Energy of ne evaluated pairs; adds their forces, virial and Hessian blocks."""
     if dv.shape[1] == 2:  # literal dimension: the loops over it unroll
         return _accumulate(2, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order,
-                           want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                           want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata)
     return _accumulate(3, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order,
-                       want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                       want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata)
 
 
 @jit(inline="always")
 def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_virial,
-                want_hessian, slot_ij, slot_ji, slot_d, hdata):
+                want_hessian, slot_ij, slot_ji, hdiag, hdata):
     energy = 0.0
     for m in range(ne):
         energy += u[m]
@@ -101,11 +101,13 @@ def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_
                 for kk in range(d):
                     virial[k, kk] += gm * dv[m, k] * dv[m, kk]
     if want_hessian:
-        # K = U'' n⊗n + (U'/r)(I − n⊗n); H_ii += K, H_jj += K, H_ij −= K, H_ji −= K
+        # K = U'' n⊗n + (U'/r)(I − n⊗n); H_ij −= K, H_ji −= K into the BSR blocks, and
+        # H_ii += K, H_jj += K into the compact per-atom array hdiag (N, 3, 3), which stays in
+        # cache where the BSR data does not; the caller adds hdiag to the diagonal blocks
         for m in range(ne):
             i, j, q, gm = ei[m], ej[m], eq[m], g[m]
             a = (h[m] - gm) / r2[m]
-            si, sj, sd_i, sd_j = slot_ij[q], slot_ji[q], slot_d[i], slot_d[j]
+            si, sj = slot_ij[q], slot_ji[q]
             for k in range(d):
                 for c in range(d):
                     kk = a * dv[m, k] * dv[m, c]
@@ -113,8 +115,8 @@ def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_
                         kk += gm
                     hdata[si, k, c] -= kk
                     hdata[sj, k, c] -= kk
-                    hdata[sd_i, k, c] += kk
-                    hdata[sd_j, k, c] += kk
+                    hdiag[i, k, c] += kk
+                    hdiag[j, k, c] += kk
     return energy
 
 
@@ -140,7 +142,7 @@ def _mid_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
 
 @jit
 def flush_vector(rep, nv, vi, vj, vq, vd, vr2, vu, vg, vh, p, c, forces, virial, order,
-                 want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata):
+                 want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata):
     """Evaluate (``vector_values``) and accumulate nv buffered FAR or MID pairs."""
     args = (nv, vr2, vu, vg, vh, p[P_RADIUS], p[P_KATT], p[P_KREP], c[C_SHIFT], c[C_RON],
             c[C_RC] - c[C_RON])
@@ -154,15 +156,15 @@ def flush_vector(rep, nv, vi, vj, vq, vd, vr2, vu, vg, vh, p, c, forces, virial,
     else:
         _far(*args)
     return accumulate(nv, vi, vj, vq, vd, vr2, vu, vg, vh, forces, virial, order,
-                      want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                      want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata)
 
 
 @jit
 def flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2, forces,
-                virial, order, want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata):
+                virial, order, want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata):
     kept = other_values(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2)
     return accumulate(kept, oi, oj, oq, od, or2, ou, og, oh, forces, virial, order,
-                      want_virial, want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                      want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata)
 
 
 @jit(inline="always")
@@ -176,14 +178,15 @@ def buffers(d):
 def _make_everaers_sum(d):
     @jit
     def everaers_sum(pos, indptr, j_p, sid_p, shift_sc, p, c, order, want_virial,
-                     want_hessian, slot_ij, slot_ji, slot_d, hdata):
+                     want_hessian, slot_ij, slot_ji, hdiag, hdata):
         """Sum the truncated Everaers potential over the pairs.
 
         ``pos`` (N, d) Å, wrapped as the neighbour list's ``wrap_nc`` says; pair q (CSR:
         ``indptr[i]:indptr[i+1]`` for atom i) joins i and the image j_p[q] +
         shift_sc[sid_p[q]] (Å).  ``order`` 0: energy only, 1: + forces.  With ``want_hessian``
-        the (d × d) pair blocks are added into ``hdata`` (nblocks, 3, 3; zeroed by the caller)
-        at the slots of the Hessian pattern.
+        the (d × d) off-diagonal pair blocks are added into ``hdata`` (nblocks, 3, 3; zeroed by
+        the caller) at the slots of the Hessian pattern, the diagonal ones into ``hdiag``
+        (N, 3, 3; zeroed), to be added to the diagonal slots by the caller.
 
         Returns (energy eV, forces (N, d) eV/Å, virial (d, d) eV = Σ U'(r) D⊗D / r,
         overlap pair index (−1 if none: otherwise the pair of smallest centre distance ≤ 2R),
@@ -229,7 +232,7 @@ def _make_everaers_sum(d):
                     if nf == CHUNK:
                         energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p,
                                                c, forces, virial, order, want_virial,
-                                               want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                                               want_hessian, slot_ij, slot_ji, hdiag, hdata)
                         nf = 0
                 elif r2 >= mid_lo2 and r2 < mid_hi2:
                     mi[nm] = i
@@ -243,7 +246,7 @@ def _make_everaers_sum(d):
                     if nm == CHUNK:
                         energy += flush_vector(True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p,
                                                c, forces, virial, order, want_virial,
-                                               want_hessian, slot_ij, slot_ji, slot_d, hdata)
+                                               want_hessian, slot_ij, slot_ji, hdiag, hdata)
                         nm = 0
                 else:
                     oi[no] = i
@@ -257,17 +260,17 @@ def _make_everaers_sum(d):
                         energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c,
                                               korder, over, over_r2, forces, virial, order,
                                               want_virial, want_hessian, slot_ij, slot_ji,
-                                              slot_d, hdata)
+                                              hdiag, hdata)
                         no = 0
         energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p, c, forces,
                                virial, order, want_virial, want_hessian, slot_ij, slot_ji,
-                               slot_d, hdata)
+                               hdiag, hdata)
         energy += flush_vector(True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p, c, forces,
                                virial, order, want_virial, want_hessian, slot_ij, slot_ji,
-                               slot_d, hdata)
+                               hdiag, hdata)
         energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over,
                               over_r2, forces, virial, order, want_virial, want_hessian,
-                              slot_ij, slot_ji, slot_d, hdata)
+                              slot_ij, slot_ji, hdiag, hdata)
         n_overlap = over[0]
         worst = over[1]
         if n_overlap:

@@ -40,10 +40,11 @@ class VdWTerm:
                 self._pattern = HessianPattern(scene.natoms, nl.i_p, nl.j_p)
             pat = self._pattern
             hdata = np.zeros((pat.nblocks, 3, 3))
-            slots = (pat.slot_ij, pat.slot_ji, pat.slot_d)
+            hdiag = np.zeros((scene.natoms, 3, 3))
+            slots = (pat.slot_ij, pat.slot_ji, hdiag)
         else:
             hdata = EMPTY_HDATA
-            slots = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_SLOTS)
+            slots = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
         energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
             scene.positions - nl.wrap_nc, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, self._p,
             self._c, 1 if forces else 0, virial, hessian, *slots, hdata)
@@ -61,5 +62,6 @@ class VdWTerm:
         if virial:
             out["virial"] = w
         if hessian:
+            hdata[self._pattern.slot_d] += hdiag
             out["hessian"] = self._pattern.matrix(hdata)
         return out
