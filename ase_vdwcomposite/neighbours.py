@@ -379,8 +379,9 @@ class NeighbourList:
         if self._state is None:
             return True
         pos0, cell0, pbc0, tags0 = self._state
-        if (positions.shape != pos0.shape or not np.array_equal(cell, cell0)
-                or not np.array_equal(pbc, pbc0) or not np.array_equal(tags, tags0)):
+        # byte comparisons: exact, and an order of magnitude cheaper than np.array_equal here
+        if (positions.shape != pos0.shape or cell.tobytes() != cell0.tobytes()
+                or pbc.tobytes() != pbc0.tobytes() or tags.tobytes() != tags0.tobytes()):
             return True
         return _moved_beyond(positions, pos0, 0.25 * self.skin**2)
 
