@@ -120,6 +120,9 @@ def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_
     return energy
 
 
+# Four explicit specialisations of vector_values with literal flags, each compiled once and
+# vectorised.  (A factory would be shorter, but numba cannot cache closures that capture
+# functions: every process would recompile.)
 @jit
 def _far(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
     vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, False)
