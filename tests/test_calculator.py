@@ -282,3 +282,17 @@ def test_builder_never_overlaps_an_aggregate_with_its_own_image():
     assert built >= 2
     with pytest.raises(ValueError, match="aggregate 1 has size 0"):
         random_composite([3, 0], lengths=[9000.0, 9000.0])
+
+
+def test_check_state_names_what_changed():
+    atoms = scene(2, seed=12)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    atoms.get_potential_energy()
+    assert calc.check_state(atoms) == []
+    changed = atoms.copy()
+    changed.positions[3, 0] += 1e-12
+    changed.set_initial_charges(np.ones(len(atoms)))
+    changed.cell[2, 2] += 1.0
+    changed.set_tags(changed.get_tags()[::-1])
+    assert set(calc.check_state(changed)) == {"positions", "initial_charges", "cell", "tags"}

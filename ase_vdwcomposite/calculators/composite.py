@@ -119,11 +119,21 @@ class CompositeCalculator(Calculator):
     def terms(self):
         return list(self._terms)
 
+    _ARRAYS = ("positions", "numbers", "initial_charges", "initial_magmoms", "tags")
+
     def check_state(self, atoms, tol=1e-15):
-        changes = super().check_state(atoms, tol)
-        if self.atoms is not None and "numbers" not in changes:
-            if not np.array_equal(atoms.get_tags(), self.atoms.get_tags()):
-                changes.append("tags")
+        """What changed since the last calculation: ASE's checks (positions, numbers, cell, pbc,
+        initial charges and magnetic moments) by exact comparison, plus tags and parameters.
+        (ASE's own ``compare_atoms`` costs more than a 500-particle energy+forces.)"""
+        if self.atoms is None:
+            changes = list(all_changes)
+        else:
+            old, new = self.atoms, atoms
+            changes = [k for k in self._ARRAYS if not _same(old.arrays.get(k), new.arrays.get(k))]
+            if not _same(old.cell.array, new.cell.array):
+                changes.append("cell")
+            if not _same(old.pbc, new.pbc):
+                changes.append("pbc")
         if self._sync_parameters():
             changes.append("parameters")
         return changes
@@ -179,3 +189,10 @@ class CompositeCalculator(Calculator):
         """Energy of each term, eV, as a dict (e.g. ``{"vdw": -12.3}``)."""
         self.get_potential_energy(atoms)
         return dict(self.results["energy_terms"])
+
+
+def _same(a, b):
+    """Exact equality of two optional arrays (shape, dtype and bytes)."""
+    if a is None or b is None:
+        return a is None and b is None
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
