@@ -31,7 +31,8 @@ def lattice_geometry(cell, pbc):
     per = np.flatnonzero(pbc)
     for k in per:
         if not np.linalg.norm(cell[k]) > 0:
-            raise GeometryError(f"cell vector {k} has zero length but axis {k} is periodic")
+            raise GeometryError(f"cell vector {k} has zero length but axis {k} is periodic "
+                                "(set a cell or make that axis non-periodic)")
     if per.size:
         _, sv, vt = np.linalg.svd(cell[per])
         if sv.min() <= 1e-12 * sv.max():

@@ -59,8 +59,8 @@ def random_composite(sizes, radius=500.0, area_fraction=None, lengths=None, dim=
         Length of the third cell vector of a 2D scene, Å (V = area × lz for stress).
 
     Tags are aggregate ids, numbered along a space-filling (Morton) curve of the aggregate
-    centres, atoms grouped by aggregate; ``atoms.info`` holds ``radius`` and ``dimension``.  2D scenes have
-    z = 0 and pbc (True, True, False).
+    centres, atoms grouped by aggregate; ``atoms.info`` holds ``radius`` and ``dimension``.
+    2D scenes have z = 0 and pbc (True, True, False).
     """
     rng = np.random.default_rng(seed)
     sizes = [int(s) for s in sizes]

@@ -5,6 +5,7 @@ Hessian evaluation then scatters pair blocks into fixed slots (no sorting on the
 """
 import numpy as np
 import scipy.sparse
+
 from .._jit import jit
 
 
@@ -75,7 +76,6 @@ class HessianPattern:
         self.n = int(n)
         (self.indptr, self.indices, self.slot_ij, self.slot_ji,
          self.slot_d) = _pattern(self.n, i_p, j_p)
-
 
     @property
     def nblocks(self):

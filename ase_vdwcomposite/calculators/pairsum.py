@@ -3,10 +3,12 @@
 The pair math is the single-pair kernel of :mod:`ase_vdwcomposite.potentials.everaers`
 truncated by :mod:`ase_vdwcomposite.potentials.cutoff`, so bulk, Hessian and single-pair values
 agree (to rounding: vector and scalar code may contract different FMAs).  Pairs are processed in
-chunks.  A first pass computes separations and puts the pairs into two buffers: FAR pairs
-(r ≥ max(4R, r_rep): attraction only, one branch-free formula of r², evaluated in a loop that
-vectorises — most pairs at the paper's cutoff) and the OTHERS (evaluated one by one with the
-full kernel).  A last pass per buffer accumulates forces, virial and Hessian blocks.
+chunks.  A first pass computes separations and puts the pairs into three buffers: FAR pairs
+(r ≥ max(4R, r_rep): attraction only, one branch-free formula of r² — most pairs at the paper's
+cutoff), MID pairs (4R ≤ r < r_rep, r ≤ 10R: attraction plus the partial-fraction repulsion,
+branch-free too), both evaluated in loops that vectorise, and the OTHERS (near contact, tail
+repulsion series: one by one with the full kernel).  A last pass per buffer accumulates
+forces, virial and Hessian blocks.
 """
 import numpy as np
 

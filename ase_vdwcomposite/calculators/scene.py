@@ -32,10 +32,6 @@ class Scene:
         if not np.isfinite(cell).all():
             raise GeometryError(f"the cell has non-finite entries: {cell.tolist()}")
         pbc = np.array(atoms.get_pbc(), dtype=bool)
-        for k in np.flatnonzero(pbc):
-            if not np.linalg.norm(cell[k]) > 0:
-                raise GeometryError(f"cell vector {k} has zero length but axis {k} is periodic "
-                                    "(set a cell or make that axis non-periodic)")
         tags = np.asarray(atoms.get_tags(), dtype=np.int64)
         two_d = (not pbc[2] and not pos[:, 2].any() and not cell[:2, 2].any())
         if two_d:

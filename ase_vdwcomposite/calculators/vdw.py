@@ -41,13 +41,13 @@ class VdWTerm:
             pat = self._pattern
             hdata = np.zeros((pat.nblocks, 3, 3))
             hdiag = np.zeros((scene.natoms, 3, 3))
-            slots = (pat.slot_ij, pat.slot_ji, hdiag)
+            hargs = (pat.slot_ij, pat.slot_ji, hdiag)
         else:
             hdata = EMPTY_HDATA
-            slots = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
+            hargs = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
         energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
             scene.positions - nl.wrap_nc, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, self._p,
-            self._c, 1 if forces else 0, virial, hessian, *slots, hdata)
+            self._c, 1 if forces else 0, virial, hessian, *hargs, hdata)
         if worst >= 0:
             i, j = nl.i_p[worst], nl.j_p[worst]
             S = nl.S_p[worst]

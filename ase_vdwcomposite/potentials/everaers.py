@@ -325,7 +325,7 @@ def _negligible_repulsion_start(p):
     q[P_KREP] = 0.0
     r = 2 * R * (1 + np.logspace(-3, 4, 1400))
     worst = 0.0
-    for k, rk in enumerate(r):
+    for rk in r:
         full = everaers_single(rk, p, 2)
         att = everaers_single(rk, q, 2)
         ratio = max(abs(f - a) / abs(a) for f, a in zip(full, att))
