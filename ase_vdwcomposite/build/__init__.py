@@ -1,4 +1,11 @@
-"""Builders: configurations of rigid aggregates as ``ase.Atoms``."""
+"""Builders: configurations of rigid aggregates as ``ase.Atoms``.
+
+:func:`composite` is the paper's recipe (DLA aggregates placed by random sequential adsorption);
+``simple.random_composite`` places random-walk clusters, for tests and benchmarks.
+"""
+from .composite import composite
+from .rsa import PlacementError, cell_for_fraction, place, random_rotation
 from .simple import random_composite, random_walk_aggregate
 
-__all__ = ["random_composite", "random_walk_aggregate"]
+__all__ = ["composite", "PlacementError", "cell_for_fraction", "place", "random_rotation",
+           "random_composite", "random_walk_aggregate"]

@@ -1,0 +1,236 @@
+"""Random sequential adsorption of rigid aggregates into a periodic cell (2D or 3D).
+
+Each aggregate in turn gets a uniformly random centre in the cell and a uniformly random
+orientation; the try is rejected when any of its particles comes closer than a minimum surface
+gap to a particle of an aggregate already placed, or to a periodic image of itself (images
+included, any cell shape).  After ``max_attempts`` rejections of one aggregate placement stops
+with :class:`PlacementError`, which says how far it got.
+
+The overlap test is a numba kernel over a cell list in fractional coordinates (bins at least one
+interaction reach wide in perpendicular distance), so one try costs about a microsecond.
+"""
+import numpy as np
+
+from .._jit import jit
+from ..neighbours import lattice_geometry
+
+
+class PlacementError(RuntimeError):
+    """Random sequential adsorption found no free place for an aggregate."""
+
+
+def random_rotation(dim, rng):
+    """Uniformly random proper rotation matrix (dim × dim) from ``rng``."""
+    if dim == 2:
+        a = rng.uniform(0, 2 * np.pi)
+        return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def particle_measure(radius, dim):
+    """Area (2D, Å²) or volume (3D, Å³) of one particle of radius ``radius`` (Å)."""
+    return np.pi * radius**2 if dim == 2 else 4.0 / 3.0 * np.pi * radius**3
+
+
+def cell_for_fraction(nparticles, radius, fraction, dim):
+    """Side of the square (2D) or cube (3D) cell, Å, in which ``nparticles`` of radius
+    ``radius`` (Å) cover the area (volume) fraction ``fraction``."""
+    if not (0 < fraction < 1):
+        raise ValueError(f"fraction must be an area/volume fraction in (0, 1), got {fraction!r}")
+    return (nparticles * particle_measure(radius, dim) / fraction) ** (1.0 / dim)
+
+
+@jit
+def _bin_of(f, nbin):
+    b = 0
+    for k in range(f.shape[0]):
+        i = int(np.floor(f[k] * nbin[k]))
+        i = min(max(i, 0), nbin[k] - 1)
+        b = b * nbin[k] + i
+    return b
+
+
+@jit
+def _image_clash(df, lattice, reach2):
+    """Whether some image of the fractional displacement ``df`` (wrapped to [−½, ½)) is
+    shorter than the reach."""
+    d = df.shape[0]
+    nimg = 3**d
+    for m in range(nimg):
+        code = m
+        r2 = 0.0
+        for c in range(d):
+            x = 0.0
+            mm = code
+            for k in range(d):
+                s = mm % 3 - 1
+                mm //= 3
+                x += (df[k] + s) * lattice[k, c]
+            r2 += x * x
+        if r2 < reach2:
+            return True
+    return False
+
+
+@jit
+def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2):
+    """Whether an aggregate at fractional positions ``frac_new`` (k, d; wrapped into [0, 1))
+    clears every placed particle (cell list ``head``/``nxt`` over ``frac_all``) and its own
+    periodic images (from its unwrapped fractional positions ``unwrapped``)."""
+    k, d = frac_new.shape
+    df = np.empty(d)
+    base = np.empty(d)
+    shift = np.empty(d)
+    nimg = 3**d
+    # own images: pairs p, q (p == q included) at every non-zero lattice shift near −df
+    for p in range(k):
+        for q in range(k):
+            for c in range(d):
+                df[c] = unwrapped[q, c] - unwrapped[p, c]
+                base[c] = -np.floor(df[c] + 0.5)
+            for m in range(nimg):
+                mm = m
+                zero = True
+                for c in range(d):
+                    shift[c] = base[c] + mm % 3 - 1
+                    mm //= 3
+                    if shift[c] != 0:
+                        zero = False
+                if zero:
+                    continue
+                r2 = 0.0
+                for c in range(d):
+                    x = 0.0
+                    for kk in range(d):
+                        x += (df[kk] + shift[kk]) * lattice[kk, c]
+                    r2 += x * x
+                if r2 < reach2:
+                    return False
+    # placed particles in neighbouring bins
+    nb = np.empty(d, dtype=np.int64)
+    lo = np.empty(d, dtype=np.int64)
+    hi = np.empty(d, dtype=np.int64)
+    for p in range(k):
+        for c in range(d):
+            nb[c] = min(max(int(np.floor(frac_new[p, c] * nbin[c])), 0), nbin[c] - 1)
+            if nbin[c] < 3:
+                lo[c], hi[c] = 0, nbin[c] - 1
+            else:
+                lo[c], hi[c] = nb[c] - 1, nb[c] + 1
+        total = 1
+        for c in range(d):
+            total *= hi[c] - lo[c] + 1
+        for m in range(total):
+            mm = m
+            b = 0
+            for c in range(d):
+                span = hi[c] - lo[c] + 1
+                i = (lo[c] + mm % span) % nbin[c]
+                mm //= span
+                b = b * nbin[c] + i
+            j = head[b]
+            while j >= 0:
+                for c in range(d):
+                    x = frac_all[j, c] - frac_new[p, c]
+                    df[c] = x - np.floor(x + 0.5)
+                if _image_clash(df, lattice, reach2):
+                    return False
+                j = nxt[j]
+    return True
+
+
+def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None):
+    """Place rigid aggregates by random sequential adsorption in a fully periodic cell.
+
+    Parameters
+    ----------
+    shapes : list of (k, d) arrays
+        Body-frame particle positions of each aggregate, Å, in placement order.
+    cell : (d, d) array
+        Periodic cell, rows are lattice vectors, Å.
+    min_gap : float
+        Smallest surface gap between particles of different aggregates (and between an
+        aggregate and its own images), Å.
+    rng : numpy.random.Generator
+    max_attempts : int
+        Tries per aggregate before :class:`PlacementError`.
+    radius : float
+        Particle radius R, Å (contact distance 2R).
+
+    Returns ``(positions (N, d), index (N,))``: positions (not wrapped into the cell, every
+    aggregate in one piece) and the placement index of each particle's aggregate.
+    """
+    lattice = np.asarray(cell, dtype=float)
+    d = lattice.shape[0]
+    if not (np.isfinite(min_gap) and min_gap >= 0):
+        raise ValueError(f"min_gap must be a non-negative length in Å, got {min_gap!r}")
+    if int(max_attempts) < 1:
+        raise ValueError(f"max_attempts must be >= 1, got {max_attempts!r}")
+    reach = 2 * radius + min_gap
+    _, perp = lattice_geometry(lattice, np.ones(d, bool))
+    nbin = np.maximum(1, np.floor(perp / reach)).astype(np.int64)
+    if np.prod(nbin.astype(float)) > 5e7:
+        raise ValueError(f"cell of {perp.tolist()} Å needs {np.prod(nbin):.3g} bins; too large")
+    inv = np.linalg.inv(lattice)
+    ntotal = sum(len(s) for s in shapes)
+    frac_all = np.empty((ntotal, d))
+    head = np.full(int(np.prod(nbin)), -1, dtype=np.int64)
+    nxt = np.full(ntotal, -1, dtype=np.int64)
+    positions = np.empty((ntotal, d))
+    index = np.empty(ntotal, dtype=np.int64)
+    filled = 0
+    reach2 = reach * reach
+    for a, body in enumerate(shapes):
+        body = np.asarray(body, dtype=float)
+        for _ in range(int(max_attempts)):
+            pos = body @ random_rotation(d, rng).T + rng.uniform(0, 1, d) @ lattice
+            unwrapped = pos @ inv
+            frac = unwrapped - np.floor(unwrapped)
+            if _fits(unwrapped, frac, frac_all, head, nxt, nbin, lattice, reach2):
+                break
+        else:
+            done = sum(len(s) for s in shapes[:a])
+            measure = done * particle_measure(radius, d) / abs(np.linalg.det(lattice))
+            raise PlacementError(
+                f"random sequential adsorption placed {a} of {len(shapes)} aggregates ({done} of "
+                f"{ntotal} particles, fraction {measure:.3f}); aggregate {a} ({len(body)} "
+                f"particles) found no free place in {max_attempts} attempts with min_gap "
+                f"{min_gap:g} Å. Lower the fraction or min_gap, try another seed, or raise "
+                "max_attempts")
+        for p in range(len(body)):
+            i = filled + p
+            frac_all[i] = frac[p]
+            b = _bin_of(frac[p], nbin)
+            nxt[i] = head[b]
+            head[b] = i
+        positions[filled:filled + len(body)] = pos
+        index[filled:filled + len(body)] = a
+        filled += len(body)
+    return positions, index
+
+
+def spatial_order(positions, index, cell):
+    """Renumber aggregates (and their atoms) along a Morton curve of their centres, so that
+    aggregates close in space are close in atom order — memory locality for the pair loops and
+    the Hessian.  Returns ``(positions, tags)`` with tags 0, 1, ... in that order and atoms
+    grouped by tag."""
+    cell = np.asarray(cell, dtype=float)
+    dim = cell.shape[0]
+    n = index.max() + 1
+    counts = np.bincount(index, minlength=n)
+    centres = np.zeros((n, dim))
+    np.add.at(centres, index, positions)
+    centres /= counts[:, None]
+    frac = centres @ np.linalg.inv(cell)
+    cells = np.floor((frac - np.floor(frac)) * 1024).astype(np.int64)
+    code = np.zeros(n, dtype=np.int64)
+    for bit in range(10):
+        for k in range(dim):
+            code |= ((cells[:, k] >> bit) & 1) << (bit * dim + k)
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(code, kind="stable")] = np.arange(n)
+    tags = rank[index]
+    order = np.argsort(tags, kind="stable")
+    return positions[order], tags[order]

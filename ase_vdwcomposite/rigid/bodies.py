@@ -1,0 +1,234 @@
+"""Rigid aggregates: particle coordinates ↔ rigid-body coordinates, for d = 2 or 3.
+
+A rigid body ``a`` is a set of particles ``n`` with fixed body-frame vectors ``b_n`` (Å, centred on
+the body's centre of mass).  Its pose is a centre ``c_a`` (Å) and a rotation ``R_a`` (d × d,
+proper), and its particles sit at (unwrapped) positions
+
+    u_n = c_a + R_a b_n .
+
+Rotations are parametrised by an angle θ (2D, rad) or a rotation vector φ (3D, rad, axis × angle)
+*relative to a reference orientation* R0:  R = exp([φ]×) R0.  Generalised forces follow from
+particle forces f_n with arms ``a_n = R_a b_n``: force F_a = Σ f_n and torque τ_a = Σ a_n × f_n
+(2D: the scalar z component).  Then −∂E/∂c = F and −∂E/∂θ = τ exactly in 2D; in 3D
+−∂E/∂φ = J_l(φ)ᵀ τ with :func:`left_jacobian`, which is the identity at φ = 0.
+
+Array names carry their index: ``_n`` particles, ``_a`` aggregates.
+"""
+import numpy as np
+
+
+def group(tags):
+    """Aggregates from tags: ``(agg_n, tags_a)``, aggregate index 0…A−1 of every particle (in
+    order of increasing tag) and the tag of every aggregate."""
+    tags = np.asarray(tags)
+    tags_a, agg_n = np.unique(tags, return_inverse=True)
+    return agg_n.reshape(-1).astype(np.intp), tags_a
+
+
+def rotation_matrices(angles, dim):
+    """Rotation matrices from angles (2D: (A,) rad) or rotation vectors (3D: (A, 3) rad);
+    (A, d, d).  Rodrigues' formula with series for small angles (exact to rounding at 0)."""
+    angles = np.asarray(angles, dtype=float)
+    if dim == 2:
+        c, s = np.cos(angles), np.sin(angles)
+        return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    phi = angles.reshape(-1, 3)
+    t2 = np.einsum("ak,ak->a", phi, phi)
+    t = np.sqrt(t2)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    # sin t / t and (1 − cos t) / t², with Taylor series below 1e-4 (error < 1e-17)
+    a = np.where(small, 1 - t2 / 6 + t2 * t2 / 120, np.sin(ts) / ts)
+    b = np.where(small, 0.5 - t2 / 24 + t2 * t2 / 720, (1 - np.cos(ts)) / ts**2)
+    k = skew(phi)
+    return np.eye(3) + a[:, None, None] * k + b[:, None, None] * (k @ k)
+
+
+def skew(v):
+    """[v]× for (A, 3) vectors: (A, 3, 3) with [v]× w = v × w."""
+    v = np.asarray(v, dtype=float).reshape(-1, 3)
+    z = np.zeros(len(v))
+    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1),
+                     np.stack([v[:, 2], z, -v[:, 0]], -1),
+                     np.stack([-v[:, 1], v[:, 0], z], -1)], -2)
+
+
+def rotation_angles(rotations):
+    """Inverse of :func:`rotation_matrices`: 2D angles in (−π, π], 3D rotation vectors of
+    length ≤ π, from (A, d, d) proper rotations."""
+    rotations = np.asarray(rotations, dtype=float)
+    if rotations.shape[-1] == 2:
+        return np.arctan2(rotations[:, 1, 0], rotations[:, 0, 0])
+    # axis from the antisymmetric part, angle from atan2 (accurate at 0 and near π)
+    w = 0.5 * np.stack([rotations[:, 2, 1] - rotations[:, 1, 2],
+                        rotations[:, 0, 2] - rotations[:, 2, 0],
+                        rotations[:, 1, 0] - rotations[:, 0, 1]], -1)
+    s = np.linalg.norm(w, axis=1)
+    c = 0.5 * (np.trace(rotations, axis1=1, axis2=2) - 1)
+    t = np.arctan2(s, c)
+    out = np.where((s > 1e-12)[:, None], w * (t / np.where(s > 0, s, 1))[:, None], w)
+    near_pi = c < -0.99
+    if near_pi.any():
+        # sin t is tiny: take the axis from the symmetric part R + Rᵀ = 2 cos t I + 2(1−cos t) k kᵀ
+        for a in np.flatnonzero(near_pi):
+            m = (rotations[a] + rotations[a].T) / 2 - c[a] * np.eye(3)
+            col = np.argmax(np.diag(m))
+            axis = m[:, col] / np.linalg.norm(m[:, col])
+            if axis @ w[a] < 0:
+                axis = -axis
+            out[a] = axis * t[a]
+    return out
+
+
+def left_jacobian(phi):
+    """Left Jacobian J_l(φ) of SO(3), (A, 3, 3): d exp([φ]×) = [J_l(φ) dφ]× exp([φ]×)."""
+    phi = np.asarray(phi, dtype=float).reshape(-1, 3)
+    t2 = np.einsum("ak,ak->a", phi, phi)
+    t = np.sqrt(t2)
+    small = t < 1e-3
+    ts = np.where(small, 1.0, t)
+    b = np.where(small, 0.5 - t2 / 24 + t2 * t2 / 720, (1 - np.cos(ts)) / ts**2)
+    c = np.where(small, 1 / 6 - t2 / 120 + t2 * t2 / 5040, (ts - np.sin(ts)) / ts**3)
+    k = skew(phi)
+    return np.eye(3) + b[:, None, None] * k + c[:, None, None] * (k @ k)
+
+
+def cross(a, f):
+    """a × f for (N, d) rows: (N,) z component in 2D, (N, 3) in 3D."""
+    if a.shape[1] == 2:
+        return a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0]
+    return np.cross(a, f)
+
+
+class RigidBodies:
+    """Membership and body-frame vectors of rigid aggregates.
+
+    Parameters
+    ----------
+    agg_n : (N,) int
+        Aggregate index 0…A−1 of every particle (see :func:`group`).
+    body_n : (N, d) float
+        Body-frame vector of every particle, Å, centred on its aggregate's centre of mass.
+    masses_n : (N,) float, optional
+        Masses, amu (default 1); they weight centres and the projection of momenta.
+    """
+
+    def __init__(self, agg_n, body_n, masses_n=None):
+        self.agg_n = np.asarray(agg_n, dtype=np.intp)
+        self.body_n = np.asarray(body_n, dtype=float)
+        self.natoms, self.dim = self.body_n.shape
+        self.naggregates = int(self.agg_n.max()) + 1 if self.natoms else 0
+        self.masses_n = (np.ones(self.natoms) if masses_n is None
+                         else np.asarray(masses_n, dtype=float))
+        self.mass_a = np.bincount(self.agg_n, self.masses_n, self.naggregates)
+        self.count_a = np.bincount(self.agg_n, minlength=self.naggregates)
+        # order/starts: particles grouped by aggregate, for reduceat sums
+        self._order = np.argsort(self.agg_n, kind="stable")
+        self._starts = np.concatenate(([0], np.cumsum(self.count_a)[:-1]))
+        self.rank_a = self._ranks()
+
+    @classmethod
+    def from_positions(cls, positions_n, tags, masses_n=None):
+        """Bodies from *unwrapped* positions (N, d), Å (every aggregate in one piece), and tags.
+        Returns ``(bodies, centres_a)``; the reference orientation is the identity."""
+        positions_n = np.asarray(positions_n, dtype=float)
+        agg_n, _ = group(tags)
+        probe = cls(agg_n, np.zeros_like(positions_n), masses_n)
+        centres_a = probe.centres(positions_n)
+        return cls(agg_n, positions_n - centres_a[agg_n], masses_n), centres_a
+
+    def sum(self, values_n):
+        """Σ over the particles of each aggregate: (A, ...) from (N, ...)."""
+        values_n = np.asarray(values_n)
+        return np.add.reduceat(values_n[self._order], self._starts, axis=0)
+
+    def centres(self, positions_n):
+        """Centres of mass (A, d) of unwrapped positions (N, d), Å."""
+        return self.sum(positions_n * self.masses_n[:, None]) / self.mass_a[:, None]
+
+    def _ranks(self):
+        """Rank of each body's shape: 0 single particle, 1 linear, else d (2D: 2, 3D: 3)."""
+        if not self.natoms:
+            return np.zeros(0, dtype=int)
+        g = self.sum(np.einsum("ni,nj->nij", self.body_n, self.body_n))
+        ev = np.linalg.eigvalsh(g)
+        scale = np.maximum(ev[:, -1], 1e-300)
+        return (ev > 1e-12 * scale[:, None]).sum(axis=1) * (ev[:, -1] > 0)
+
+    def rotational_dof(self):
+        """Rotational degrees of freedom per aggregate (A,): 2D 0/1, 3D 0/2/3."""
+        if self.dim == 2:
+            return (self.rank_a > 0).astype(int)
+        return np.choose(np.minimum(self.rank_a, 2), [0, 2, 3])
+
+    def positions(self, centres_a, rotations_a):
+        """Unwrapped particle positions (N, d), Å, from centres (A, d) and rotations (A, d, d)."""
+        a = self.agg_n
+        return centres_a[a] + np.einsum("nij,nj->ni", rotations_a[a], self.body_n)
+
+    def fit(self, positions_n):
+        """Closest rigid poses to unwrapped positions (N, d) (mass-weighted least squares,
+        Kabsch): ``(centres_a, rotations_a, rms_a)`` with rms the residual per aggregate, Å.
+        Single particles get the identity; a linear 3D body a rotation about its axis that is
+        arbitrary (it moves no particle)."""
+        positions_n = np.asarray(positions_n, dtype=float)
+        centres_a = self.centres(positions_n)
+        rel = (positions_n - centres_a[self.agg_n]) * self.masses_n[:, None]
+        m = self.sum(np.einsum("ni,nj->nij", rel, self.body_n))  # Σ m u' bᵀ
+        if self.dim == 2:
+            ang = np.arctan2(m[:, 1, 0] - m[:, 0, 1], m[:, 0, 0] + m[:, 1, 1])
+            rot = rotation_matrices(ang, 2)
+        else:
+            u, _, vt = np.linalg.svd(m)
+            det = np.sign(np.linalg.det(u @ vt))
+            det[det == 0] = 1
+            u[:, :, 2] *= det[:, None]
+            rot = u @ vt
+            rot[self.rank_a == 0] = np.eye(3)
+        res = positions_n - self.positions(centres_a, rot)
+        rms = np.sqrt(self.sum(np.einsum("ni,ni->n", res, res)) / self.count_a)
+        return centres_a, rot, rms
+
+    def arms(self, rotations_a):
+        """Arms a_n = R_a b_n (N, d), Å."""
+        return np.einsum("nij,nj->ni", rotations_a[self.agg_n], self.body_n)
+
+    def generalised_forces(self, forces_n, arms_n):
+        """Force (A, d), eV/Å, and torque, eV (2D: (A,) z component; 3D: (A, 3)), on every
+        aggregate from particle forces (N, d) and arms (N, d)."""
+        return self.sum(forces_n), self.sum(cross(arms_n, forces_n))
+
+    def inertia(self, arms_n, masses_n=None):
+        """Inertia, amu·Å²: 2D (A,) Σ m|a|², 3D (A, 3, 3) Σ m(|a|² I − a aᵀ)."""
+        m = self.masses_n if masses_n is None else masses_n
+        a2 = np.einsum("ni,ni->n", arms_n, arms_n)
+        if self.dim == 2:
+            return self.sum(m * a2)
+        t = a2[:, None, None] * np.eye(3) - np.einsum("ni,nj->nij", arms_n, arms_n)
+        return self.sum(m[:, None, None] * t)
+
+    def project(self, vectors_n, arms_n, masses_n=None):
+        """Rigid-body part of particle vectors (N, d) (forces or momenta): the field
+        m_n (A_a + α_a × a_n) with the same total and the same moment Σ a × v per aggregate.
+        Masses default to the bodies' own."""
+        m = self.masses_n if masses_n is None else np.asarray(masses_n, dtype=float)
+        total, moment = self.generalised_forces(vectors_n, arms_n)
+        inertia = self.inertia(arms_n, m)
+        lin = total / self.sum(m)[:, None]
+        if self.dim == 2:
+            alpha = np.divide(moment, inertia, out=np.zeros_like(moment), where=inertia > 0)
+            ang = alpha[self.agg_n][:, None] * np.stack([-arms_n[:, 1], arms_n[:, 0]], -1)
+        else:
+            alpha = np.einsum("aij,aj->ai", np.linalg.pinv(inertia, rcond=1e-10, hermitian=True),
+                              moment)
+            ang = np.cross(alpha[self.agg_n], arms_n)
+        return m[:, None] * (lin[self.agg_n] + ang)
+
+    def subset(self, indices):
+        """Bodies of the particles ``indices`` (in that order); body vectors re-centred."""
+        indices = np.asarray(indices, dtype=np.intp)
+        agg, _ = group(self.agg_n[indices])
+        body = self.body_n[indices]
+        new = RigidBodies(agg, body, self.masses_n[indices])
+        shift = new.centres(body)
+        return RigidBodies(agg, body - shift[agg], self.masses_n[indices])

@@ -1,0 +1,193 @@
+"""``RigidAggregates``: an ASE constraint that keeps every aggregate (atoms of one tag) rigid.
+
+Positions may change only by a rigid motion of each aggregate (2D scenes: in-plane translation
+and rotation about z; 3D: full rigid motion); forces and momenta are projected onto rigid-body
+modes.  So ASE's optimisers (FIRE, BFGS, ...) and MD drive rigid aggregates unchanged.
+
+The constraint is deliberately **not stored in files**: ASE rebuilds only its own constraint
+classes when reading, and a third-party ``todict`` makes ``ase.io.read``, ``ase gui`` and
+``ase db`` fail on the file (DESIGN-NOTES §2).  ASE skips constraints without ``todict`` when
+writing a trajectory; everything the constraint needs (tags, positions, ``info['radius']``) is in
+every frame, and :meth:`RigidAggregates.attach` rebuilds it with one call.
+"""
+import numpy as np
+
+from ..calculators.scene import Scene
+from ..errors import AggregateError
+from ..neighbours import aggregate_images
+from .bodies import RigidBodies
+
+
+class RigidAggregates:
+    """Keep the aggregates of ``atoms`` (atoms sharing a tag) rigid in their current shape.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        Tags are aggregate ids; the current positions define each aggregate's shape.  Aggregates
+        may straddle periodic boundaries (they are unwrapped along their contacts).
+    radius : float, optional
+        Particle radius R, Å; contacts are at centre distance 2R.  Default: ``atoms.info['radius']``.
+    tolerance : float
+        Relative tolerance of a contact distance (default 1e-4).
+
+    Whether the scene is 2D (z = 0, pbc[2] False, in-plane cell) or 3D is decided here, once.
+    Raises :class:`~ase_vdwcomposite.AggregateError` naming the tag and atoms when an
+    aggregate is not a connected cluster of touching particles.
+    """
+
+    def __init__(self, atoms, radius=None, tolerance=1e-4):
+        if radius is None:
+            if "radius" not in atoms.info:
+                raise ValueError("RigidAggregates needs the particle radius: atoms.info has no "
+                                 "'radius'; pass radius= (Å)")
+            radius = atoms.info["radius"]
+        radius = float(radius)
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
+        self.radius, self.tolerance = radius, float(tolerance)
+        scene = Scene.from_atoms(atoms)
+        self.dim = scene.dim
+        self.images_n = self._unwrap(scene)
+        u = scene.positions + self.images_n @ scene.cell
+        self.bodies, _ = RigidBodies.from_positions(u, scene.tags, atoms.get_masses())
+        self._last = None
+
+    @classmethod
+    def attach(cls, atoms, radius=None, tolerance=1e-4):
+        """Build the constraint from ``atoms`` (e.g. a frame read from a trajectory) and attach
+        it, replacing any ``RigidAggregates`` already there; returns it."""
+        con = cls(atoms, radius, tolerance)
+        atoms.set_constraint([c for c in atoms.constraints if not isinstance(c, cls)] + [con])
+        return con
+
+    def _unwrap(self, scene):
+        return aggregate_images(scene.positions, scene.cell, scene.pbc, scene.tags,
+                                2 * self.radius, self.tolerance)
+
+    @property
+    def todict(self):
+        raise AttributeError(
+            "RigidAggregates is not stored in files (ASE cannot rebuild third-party "
+            "constraints when reading); it is rebuilt from tags and positions with "
+            "RigidAggregates.attach(atoms). To write an ase.db row, drop it first: "
+            "atoms.set_constraint()")
+
+    # --- geometry of the current state -------------------------------------------------------
+    def _check(self, atoms):
+        if len(atoms) != self.bodies.natoms:
+            raise ValueError(f"RigidAggregates was built for {self.bodies.natoms} atoms, "
+                             f"the atoms have {len(atoms)}")
+
+    def _cell(self, atoms):
+        d = self.dim
+        return atoms.cell.array[:d, :d]
+
+    def _unwrapped(self, atoms):
+        """Unwrapped current positions (N, d) and the images used; re-derives the images when
+        the positions were wrapped (or otherwise re-imaged) since the last call."""
+        d = self.dim
+        pos = atoms.positions[:, :d]
+        cell = self._cell(atoms)
+        u = pos + self.images_n @ cell
+        if self._last is not None and np.array_equal(self._last[0], atoms.positions) \
+                and np.array_equal(self._last[1], cell):
+            return u
+        if self.bodies.fit(u)[2].max(initial=0.0) > 1e-6 * self.radius:
+            self.images_n = self._unwrap(Scene.from_atoms(atoms))
+            u = pos + self.images_n @ cell
+            worst = self.bodies.fit(u)[2]
+            if worst.max(initial=0.0) > 1e-6 * self.radius:
+                a = int(np.argmax(worst))
+                members = np.flatnonzero(self.bodies.agg_n == a)[:10].tolist()
+                raise AggregateError(
+                    f"aggregate {a} (atoms {members}...) is no longer rigid: its shape differs "
+                    f"from the one the constraint was built with by {worst[a]:.3g} Å rms. "
+                    "Positions were changed past the constraint (e.g. set_cell(scale_atoms=True) "
+                    "or positions[...] = ...); use RigidAggregates.set_cell for cell changes")
+        return u
+
+    def arms(self, atoms):
+        """Arms a_n = r_n − c_a (N, d) of the current state, Å."""
+        u = self._unwrapped(atoms)
+        return u - self.bodies.centres(u)[self.bodies.agg_n]
+
+    # --- ASE constraint protocol -------------------------------------------------------------
+    def adjust_positions(self, atoms, new):
+        """Replace ``new`` by the closest rigid motion of every aggregate (least squares)."""
+        self._check(atoms)
+        d = self.dim
+        self._unwrapped(atoms)  # refresh the images if the positions were re-imaged
+        shift = self.images_n @ self._cell(atoms)
+        centres, rot, _ = self.bodies.fit(new[:, :d] + shift)
+        new[:, :d] = self.bodies.positions(centres, rot) - shift
+        if d == 2:
+            new[:, 2] = atoms.positions[:, 2]
+        self._last = (new.copy(), self._cell(atoms).copy())
+
+    def adjust_forces(self, atoms, forces):
+        """Project forces onto rigid-body modes (same total force and torque per aggregate)."""
+        self._project(atoms, forces)
+
+    def adjust_momenta(self, atoms, momenta):
+        """Project momenta onto rigid-body motions (same momentum and angular momentum)."""
+        self._project(atoms, momenta)
+
+    def _project(self, atoms, vectors):
+        self._check(atoms)
+        d = self.dim
+        vectors[:, :d] = self.bodies.project(vectors[:, :d], self.arms(atoms))
+        if d == 2:
+            vectors[:, 2] = 0.0
+
+    def get_removed_dof(self, atoms):
+        """3N minus the rigid-body degrees of freedom (2D: 2 + rotation per aggregate; 3D: 3 +
+        0, 2 or 3 rotations for a single particle, a line, or a general body)."""
+        kept = self.bodies.naggregates * self.dim + int(self.bodies.rotational_dof().sum())
+        return 3 * len(atoms) - kept
+
+    def index_shuffle(self, atoms, ind):
+        """Keep the constraint for ``atoms[ind]`` (subsets keep their shapes)."""
+        ind = np.arange(len(atoms))[ind]
+        if len(np.unique(ind)) != len(ind):
+            raise IndexError("RigidAggregates: repeated atom indices")
+        self.bodies = self.bodies.subset(ind)
+        self.images_n = self.images_n[ind]
+        self._last = None
+
+    def repeat(self, m, n):
+        raise NotImplementedError(
+            "RigidAggregates cannot follow atoms.repeat(): the copies would share tags. Remove "
+            "it (atoms.set_constraint()), repeat, give each copy new tags, and attach again")
+
+    def copy(self):
+        new = RigidAggregates.__new__(RigidAggregates)
+        new.__dict__.update(self.__dict__)
+        new.images_n = self.images_n.copy()
+        new.bodies = self.bodies  # never modified in place (index_shuffle replaces it)
+        return new
+
+    def __repr__(self):
+        return (f"RigidAggregates({self.bodies.naggregates} aggregates, {self.bodies.natoms} "
+                f"atoms, {self.dim}D, radius={self.radius:g} Å)")
+
+    # --- rigid cell changes ------------------------------------------------------------------
+    def set_cell(self, atoms, cell):
+        """Change the cell with aggregate centres following it affinely and orientations kept
+        (``atoms.set_cell(cell, scale_atoms=True)`` would distort aggregates).  For a 2D scene
+        only the in-plane 2 × 2 block of ``cell`` deforms the positions."""
+        self._check(atoms)
+        d = self.dim
+        old = self._cell(atoms)
+        u = self._unwrapped(atoms)
+        c = self.bodies.centres(u)
+        cell = np.array(cell, dtype=float)
+        if cell.shape == (3,):
+            cell = np.diag(cell)
+        new_cell = cell[:d, :d]
+        c_new = c @ np.linalg.solve(old, new_cell)
+        pos = atoms.positions.copy()
+        pos[:, :d] = u + (c_new - c)[self.bodies.agg_n] - self.images_n @ new_cell
+        atoms.set_cell(cell, scale_atoms=False)
+        atoms.positions[:] = pos  # exact rigid motion: no projection needed
+        self._last = (atoms.positions.copy(), new_cell.copy())
