@@ -153,7 +153,7 @@ class RigidBodies:
         g = self.sum(np.einsum("ni,nj->nij", self.body_n, self.body_n))
         ev = np.linalg.eigvalsh(g)
         scale = np.maximum(ev[:, -1], 1e-300)
-        return (ev > 1e-12 * scale[:, None]).sum(axis=1) * (ev[:, -1] > 0)
+        return (ev > 1e-12 * scale[:, None]).sum(axis=1) * (self.count_a > 1)
 
     def rotational_dof(self):
         """Rotational degrees of freedom per aggregate (A,): 2D 0/1, 3D 0/2/3."""
@@ -215,12 +215,13 @@ class RigidBodies:
         total, moment = self.generalised_forces(vectors_n, arms_n)
         inertia = self.inertia(arms_n, m)
         lin = total / self.sum(m)[:, None]
+        turns = self.rank_a > 0  # single particles do not turn (their arms are rounding noise)
         if self.dim == 2:
-            alpha = np.divide(moment, inertia, out=np.zeros_like(moment), where=inertia > 0)
+            alpha = np.divide(moment, inertia, out=np.zeros_like(moment), where=turns)
             ang = alpha[self.agg_n][:, None] * np.stack([-arms_n[:, 1], arms_n[:, 0]], -1)
         else:
             alpha = np.einsum("aij,aj->ai", np.linalg.pinv(inertia, rcond=1e-10, hermitian=True),
-                              moment)
+                              moment) * turns[:, None]
             ang = np.cross(alpha[self.agg_n], arms_n)
         return m[:, None] * (lin[self.agg_n] + ang)
 

@@ -109,8 +109,7 @@ class RigidAggregates:
 
     def arms(self, atoms):
         """Arms a_n = r_n − c_a (N, d) of the current state, Å."""
-        u = self._unwrapped(atoms)
-        return u - self.bodies.centres(u)[self.bodies.agg_n]
+        return self.bodies.arms(self.bodies.fit(self._unwrapped(atoms))[1])
 
     # --- ASE constraint protocol -------------------------------------------------------------
     def adjust_positions(self, atoms, new):

@@ -1,0 +1,171 @@
+"""RigidAggregates: ASE's constraint protocol, optimisers keep aggregates rigid."""
+import numpy as np
+import pytest
+from ase import Atoms
+from ase.optimize import BFGS, FIRE
+
+from ase_vdwcomposite import AggregateError, CompositeCalculator, RigidAggregates
+from ase_vdwcomposite.build.simple import random_composite
+from ase_vdwcomposite.neighbours import aggregate_images
+
+R = 500.0
+
+
+def intra_distances(atoms):
+    """Distances within aggregates (unwrapped along contacts: aggregates may exceed half the
+    cell, so minimum-image distances would be wrong)."""
+    tags = atoms.get_tags()
+    img = aggregate_images(atoms.positions, atoms.cell.array, atoms.pbc, tags, 2 * R)
+    u = atoms.positions + img @ atoms.cell.array
+    d = np.linalg.norm(u[:, None] - u[None], axis=2)
+    return d[tags[:, None] == tags[None, :]]
+
+
+def scene(dim, seed=1, sizes=(5, 3, 1, 4)):
+    atoms = random_composite(list(sizes), radius=R, area_fraction=0.3 if dim == 2 else 0.15,
+                             dim=dim, seed=seed, min_gap=6.0)
+    atoms.wrap()  # aggregates straddle the periodic boundaries
+    return atoms
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_adjust_positions_gives_rigid_motion_closest_to_the_request(dim):
+    atoms = scene(dim)
+    con = RigidAggregates.attach(atoms)
+    ref = intra_distances(atoms)
+    rng = np.random.default_rng(0)
+    old = atoms.get_positions()
+    move = rng.normal(scale=50.0, size=old.shape)
+    atoms.set_positions(old + move)
+    new = atoms.get_positions()
+    assert np.abs(intra_distances(atoms) - ref).max() < 1e-8
+    if dim == 2:
+        assert not new[:, 2].any()
+    # a rigid move is kept as it is
+    atoms.set_positions(new + [300.0, -200.0, 0.0])
+    assert np.abs(atoms.get_positions() - new - [300.0, -200.0, 0.0]).max() < 1e-9
+    assert "aggregates" in repr(con)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_forces_projected_onto_rigid_modes_keep_force_and_torque(dim):
+    atoms = scene(dim)
+    con = RigidAggregates(atoms)
+    atoms.calc = CompositeCalculator(cutoff=3000.0)
+    raw = atoms.get_forces(apply_constraint=False)
+    f = raw.copy()
+    con.adjust_forces(atoms, f)
+    arms = con.arms(atoms)
+    b = con.bodies
+    for x, y in zip(b.generalised_forces(f[:, :dim], arms), b.generalised_forces(raw[:, :dim],
+                                                                                  arms)):
+        assert np.allclose(x, y, atol=1e-12 * np.abs(raw).max() * 1e4)
+    g = f.copy()
+    con.adjust_forces(atoms, g)
+    assert np.allclose(g, f, atol=1e-14)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_removed_degrees_of_freedom(dim):
+    atoms = scene(dim, sizes=(5, 2, 1))
+    con = RigidAggregates(atoms)
+    kept = {2: 3 + 3 + 2, 3: 6 + 5 + 3}[dim]
+    assert con.get_removed_dof(atoms) == 3 * len(atoms) - kept
+
+
+@pytest.mark.parametrize("opt", [FIRE, BFGS])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_ase_optimisers_relax_and_keep_aggregates_rigid(opt, dim):
+    # two trimers 3 Å apart straddling the periodic boundary, a single particle nearby
+    pos = np.array([[-600, 0, 0], [400, 0, 0], [400, 1000, 0],
+                    [1403, 0, 0], [2403, 0, 0], [2403, -1000, 0], [-1603, 0, 0]], float)
+    if dim == 3:
+        pos[:, 2] = [0, 0, 300, 0, 0, -400, 0]
+    pos[:, 0] += 2550.0
+    atoms = Atoms("C7", positions=pos, cell=[8000, 8000, 8000], tags=[0, 0, 0, 1, 1, 1, 2],
+                  pbc=(True, True, dim == 3))
+    if dim == 3:
+        atoms.positions[:, 2] -= 0  # distances: make the trimers touch exactly
+    atoms.info["radius"] = R
+    if dim == 3:  # the z offsets above break contacts: rebuild touching trimers in 3D
+        v = np.array([0.0, 600.0, 800.0])
+        atoms.positions[2] = atoms.positions[1] + v
+        atoms.positions[5] = atoms.positions[4] - v
+    atoms.wrap()
+    RigidAggregates.attach(atoms)
+    ref = intra_distances(atoms)
+    atoms.calc = CompositeCalculator(cutoff=3000.0)
+    e0 = atoms.get_potential_energy()
+    o = opt(atoms, logfile=None, maxstep=0.2)
+    o.run(fmax=1e-3, steps=2000)
+    assert np.sqrt((atoms.get_forces() ** 2).sum(axis=1)).max() < 1e-3
+    assert atoms.get_potential_energy() < e0 - 1.0  # moved into the well (≈ −11 eV per pair)
+    assert np.abs(intra_distances(atoms) - ref).max() < 1e-8
+    if dim == 2:
+        assert not atoms.positions[:, 2].any()
+
+
+def test_wrapping_between_calls_is_followed():
+    atoms = scene(2)
+    RigidAggregates.attach(atoms)
+    ref = intra_distances(atoms)
+    atoms.positions += [1234.0, 777.0, 0.0]
+    atoms.wrap()  # bypasses constraints, re-images particles
+    atoms.set_positions(atoms.positions + 1.0)
+    assert np.abs(intra_distances(atoms) - ref).max() < 1e-8
+
+
+def test_distortion_behind_the_constraint_is_an_error_naming_the_aggregate():
+    atoms = scene(2)
+    RigidAggregates.attach(atoms)
+    atoms.positions[0] += [0.0, 50.0, 0.0]  # bypasses the constraint: aggregate 0 distorted
+    with pytest.raises(AggregateError, match="aggregate with tag 0|aggregate 0"):
+        atoms.set_positions(atoms.positions)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_set_cell_moves_centres_affinely_and_keeps_shapes(dim):
+    atoms = scene(dim)
+    con = RigidAggregates.attach(atoms)
+    ref = intra_distances(atoms)
+    centres = con.bodies.centres(con._unwrapped(atoms))
+    cell = atoms.cell.array.copy()
+    new = cell.copy()
+    new[0] *= 1.5
+    new[1] /= 1.5
+    con.set_cell(atoms, new)
+    assert np.allclose(atoms.cell.array, new)
+    assert np.abs(intra_distances(atoms) - ref).max() < 1e-8
+    after = con.bodies.centres(con._unwrapped(atoms))
+    d = atoms.info["dimension"]
+    frac0 = centres @ np.linalg.inv(cell[:d, :d])
+    frac1 = after @ np.linalg.inv(new[:d, :d])
+    assert np.allclose(frac0, frac1, atol=1e-12)
+
+
+def test_index_shuffle_copy_repeat_and_no_todict():
+    atoms = scene(3)
+    con = RigidAggregates.attach(atoms)
+    sub = atoms[[4, 0, 1, 2]]
+    assert isinstance(sub.constraints[0], RigidAggregates)
+    ref = intra_distances(sub)
+    sub.set_positions(sub.positions + np.random.default_rng(3).normal(size=(4, 3)))
+    assert np.abs(intra_distances(sub) - ref).max() < 1e-8
+    c2 = con.copy()
+    assert c2.bodies.natoms == len(atoms) and c2 is not con
+    assert not hasattr(con, "todict")
+    with pytest.raises(AttributeError, match="RigidAggregates.attach"):
+        con.todict()
+    with pytest.raises(NotImplementedError, match="share tags"):
+        atoms.repeat((2, 1, 1))
+
+
+def test_needs_a_radius_and_contacts():
+    atoms = scene(2)
+    del atoms.info["radius"]
+    with pytest.raises(ValueError, match="radius"):
+        RigidAggregates(atoms)
+    atoms = scene(2)
+    atoms.positions[0] += [0, 30, 0]
+    with pytest.raises(AggregateError, match="not in contact"):
+        RigidAggregates(atoms)
