@@ -1,0 +1,48 @@
+"""The vdwcomposite command line."""
+import subprocess
+import sys
+from importlib.metadata import entry_points
+
+import pytest
+from ase.io import read
+
+from ase_vdwcomposite.cli import main
+from ase_vdwcomposite.gui import CONFIG
+
+
+def test_console_script_is_registered():
+    (ep,) = entry_points(group="console_scripts", name="vdwcomposite")
+    assert ep.value == "ase_vdwcomposite.cli:main"
+
+
+def test_build_writes_structure_picture_and_summary(tmp_path, capsys):
+    out = tmp_path / "s.traj"
+    png = tmp_path / "s.png"
+    assert main(["build", "--fraction", "0.30", "--seed", "1", "-o", str(out),
+                 "--png", str(png)]) == 0
+    text = capsys.readouterr().out
+    assert "500 particles in 50 aggregates (25 × 15, 25 × 5); area fraction 0.300" in text
+    assert "seed 1" in text and "cell 3618.0 × 3618.0 nm (2D, lz = 100 nm)" in text
+    atoms = read(out)
+    assert len(atoms) == 500 and atoms.info["seed"] == 1
+    assert png.stat().st_size > 10000
+
+
+def test_build_errors_are_clear(tmp_path, capsys):
+    assert main(["build", "--mixture", "40x15", "--fraction", "0.6", "--max-attempts", "20",
+                 "--seed", "1", "-o", str(tmp_path / "x.traj")]) == 2
+    assert "placed" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["build", "--mixture", "25y15", "--fraction", "0.3"])
+    assert "COUNTxSIZE" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="exactly one"):
+        main(["build"])
+
+
+def test_view_prints_the_gui_config(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view",
+                          "--print-config"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == str(CONFIG)
+    out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view",
+                          "--print-config", "--radius", "250"], capture_output=True, text=True)
+    assert '{"C": 250.0}' in open(out.stdout.strip()).read()
