@@ -13,7 +13,7 @@ from .errors import AggregateError, GeometryError, OverlapError
 from .neighbours import NeighbourList
 from .potentials.cutoff import Cutoff
 from .potentials.everaers import Everaers
-from .rigid import RigidAggregates
+from .rigid import RigidAggregates, RigidNewton, minimise
 
-__all__ = ["units", "RigidAggregates", "CompositeCalculator", "Everaers", "Cutoff", "NeighbourList",
+__all__ = ["units", "RigidAggregates", "RigidNewton", "minimise", "CompositeCalculator", "Everaers", "Cutoff", "NeighbourList",
            "OverlapError", "AggregateError", "GeometryError"]

@@ -1,18 +1,12 @@
-"""Rigid aggregates: body coordinates (``bodies.py``) and the ASE constraint (``constraint.py``)."""
-from .bodies import (
-           RigidBodies,
-           group,
-           left_jacobian,
-           rotation_angles,
-           rotation_matrices,
-)
+"""Rigid aggregates: body coordinates (``bodies.py``), the ASE constraint (``constraint.py``),
+the energy over rigid-body coordinates (``jacobian.py``, ``system.py``) and the minimisers
+(``minimise.py``, ``optimizer.py``)."""
+from .bodies import RigidBodies, group, left_jacobian, rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
+from .minimise import METHODS, MinimiseResult, minimise
+from .optimizer import RigidNewton
+from .system import RigidSystem
 
-__all__ = [
-           "RigidAggregates",
-           "RigidBodies",
-           "group",
-           "left_jacobian",
-           "rotation_angles",
-           "rotation_matrices",
-]
+__all__ = ["METHODS", "MinimiseResult", "RigidAggregates", "RigidBodies", "RigidNewton",
+           "RigidSystem", "group", "left_jacobian", "minimise", "rotation_angles",
+           "rotation_matrices"]

@@ -1,0 +1,206 @@
+"""Gradient and Hessian of the energy in rigid-body coordinates (numba), d = 2 or 3.
+
+Coordinates of aggregate a, measured from the current pose: centre displacement δc (Å) and a
+rotation scaled by a length L (Å): q_rot = L·θ (2D) or L·φ (3D rotation vector), so every
+component of the gradient is in eV/Å (force, and torque / L).  With arms a_n = r_n − c_a and
+particle forces f_n (eV/Å):
+
+* gradient: g_c = −Σ f_n,  g_rot = −(Σ a_n × f_n) / L;
+* Hessian: Jᵀ H J with J_n = [I | ∂r_n/∂q_rot] (2D: (−a_y, a_x)/L; 3D: e_k × a_n / L), plus
+  the curvature of the rotation at q_rot = 0: 2D  Σ f_n·a_n / L²;  3D  −Σ [½(f aᵀ + a fᵀ) −
+  (f·a) I] / L².
+
+The particle Hessian comes as the calculator's BSR blocks (3 × 3, atom order).  ``dof_ak`` maps
+each aggregate's k = d + (1 | 3) coordinates to positions in the reduced vector (−1: removed,
+e.g. the rotation of a single particle).
+"""
+import numpy as np
+
+from .._jit import jit
+
+
+@jit
+def _jacobian(a, inv_l, d, jac):
+    """J (d × k) of a particle with arm ``a`` into ``jac``."""
+    k = jac.shape[1]
+    for r in range(d):
+        for c in range(k):
+            jac[r, c] = 0.0
+        jac[r, r] = 1.0
+    if d == 2:
+        jac[0, 2] = -a[1] * inv_l
+        jac[1, 2] = a[0] * inv_l
+    else:
+        # e_x × a = (0, −a_z, a_y), e_y × a = (a_z, 0, −a_x), e_z × a = (−a_y, a_x, 0)
+        jac[1, 3] = -a[2] * inv_l
+        jac[2, 3] = a[1] * inv_l
+        jac[0, 4] = a[2] * inv_l
+        jac[2, 4] = -a[0] * inv_l
+        jac[0, 5] = -a[1] * inv_l
+        jac[1, 5] = a[0] * inv_l
+
+
+@jit
+def rigid_gradient(forces_n, arms_n, agg_n, dof_ak, length, ndof):
+    """Reduced gradient (ndof,), eV/Å."""
+    n, d = forces_n.shape
+    g = np.zeros(ndof)
+    inv_l = 1.0 / length
+    for i in range(n):
+        a = agg_n[i]
+        f = forces_n[i]
+        r = arms_n[i]
+        for c in range(d):
+            if dof_ak[a, c] >= 0:
+                g[dof_ak[a, c]] -= f[c]
+        if d == 2:
+            if dof_ak[a, 2] >= 0:
+                g[dof_ak[a, 2]] -= (r[0] * f[1] - r[1] * f[0]) * inv_l
+        else:
+            t0 = r[1] * f[2] - r[2] * f[1]
+            t1 = r[2] * f[0] - r[0] * f[2]
+            t2 = r[0] * f[1] - r[1] * f[0]
+            if dof_ak[a, 3] >= 0:
+                g[dof_ak[a, 3]] -= t0 * inv_l
+            if dof_ak[a, 4] >= 0:
+                g[dof_ak[a, 4]] -= t1 * inv_l
+            if dof_ak[a, 5] >= 0:
+                g[dof_ak[a, 5]] -= t2 * inv_l
+    return g
+
+
+@jit
+def _curvature(forces_n, arms_n, agg_n, dof_ak, length, out_rows, out_cols, out_vals, pos):
+    """Rotation curvature entries appended to COO arrays from ``pos``; returns the new end."""
+    n, d = forces_n.shape
+    inv_l2 = 1.0 / (length * length)
+    for i in range(n):
+        a = agg_n[i]
+        f = forces_n[i]
+        r = arms_n[i]
+        fa = 0.0
+        for c in range(d):
+            fa += f[c] * r[c]
+        if d == 2:
+            q = dof_ak[a, 2]
+            if q >= 0:
+                out_rows[pos] = q
+                out_cols[pos] = q
+                out_vals[pos] = fa * inv_l2
+                pos += 1
+        else:
+            for k in range(3):
+                qk = dof_ak[a, 3 + k]
+                if qk < 0:
+                    continue
+                for m in range(3):
+                    qm = dof_ak[a, 3 + m]
+                    if qm < 0:
+                        continue
+                    v = -0.5 * (f[m] * r[k] + f[k] * r[m])
+                    if k == m:
+                        v += fa
+                    out_rows[pos] = qk
+                    out_cols[pos] = qm
+                    out_vals[pos] = v * inv_l2
+                    pos += 1
+    return pos
+
+
+@jit
+def _block(ji, blk, jm, kj, out):
+    """out (k × k) = J_iᵀ K J_m for one d × d particle block K."""
+    d, k = ji.shape
+    for r in range(d):
+        for c in range(k):
+            s = 0.0
+            for t in range(d):
+                s += blk[r, t] * jm[t, c]
+            kj[r, c] = s
+    for p in range(k):
+        for c in range(k):
+            s = 0.0
+            for r in range(d):
+                s += ji[r, p] * kj[r, c]
+            out[p, c] = s
+
+
+@jit
+def rigid_hessian_coo(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, forces_n,
+                      with_curvature):
+    """Jᵀ H J (and the rotation curvature) as COO triplets (duplicates to be summed)."""
+    n, d = arms_n.shape
+    k = dof_ak.shape[1]
+    nb = indices.shape[0]
+    size = nb * k * k + (n * 9 if with_curvature else 0)
+    rows = np.empty(size, dtype=np.int64)
+    cols = np.empty(size, dtype=np.int64)
+    vals = np.empty(size)
+    ji = np.empty((d, k))
+    jm = np.empty((d, k))
+    kj = np.empty((d, k))
+    hk = np.empty((k, k))
+    inv_l = 1.0 / length
+    pos = 0
+    for i in range(n):
+        _jacobian(arms_n[i], inv_l, d, ji)
+        ai = agg_n[i]
+        for b in range(indptr[i], indptr[i + 1]):
+            m = indices[b]
+            am = agg_n[m]
+            _jacobian(arms_n[m], inv_l, d, jm)
+            _block(ji, blocks[b], jm, kj, hk)
+            for p in range(k):
+                qp = dof_ak[ai, p]
+                if qp < 0:
+                    continue
+                for c in range(k):
+                    qc = dof_ak[am, c]
+                    if qc >= 0 and hk[p, c] != 0.0:
+                        rows[pos] = qp
+                        cols[pos] = qc
+                        vals[pos] = hk[p, c]
+                        pos += 1
+    if with_curvature:
+        pos = _curvature(forces_n, arms_n, agg_n, dof_ak, length, rows, cols, vals, pos)
+    return rows[:pos], cols[:pos], vals[:pos]
+
+
+@jit
+def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, forces_n,
+                        with_curvature, out):
+    """Jᵀ H J (plus the rotation curvature) added into the dense (ndof, ndof) array ``out``.
+    Uses the symmetry of H: each pair block once, its transpose added alongside."""
+    n, d = arms_n.shape
+    k = dof_ak.shape[1]
+    jac = np.empty((n, d, k))
+    inv_l = 1.0 / length
+    for i in range(n):
+        _jacobian(arms_n[i], inv_l, d, jac[i])
+    kj = np.empty((d, k))
+    hk = np.empty((k, k))
+    for i in range(n):
+        ai = agg_n[i]
+        for b in range(indptr[i], indptr[i + 1]):
+            m = indices[b]
+            if m < i:
+                continue
+            am = agg_n[m]
+            _block(jac[i], blocks[b], jac[m], kj, hk)
+            for p in range(k):
+                qp = dof_ak[ai, p]
+                if qp < 0:
+                    continue
+                for c in range(k):
+                    qc = dof_ak[am, c]
+                    if qc >= 0:
+                        out[qp, qc] += hk[p, c]
+                        if m != i:
+                            out[qc, qp] += hk[p, c]
+    if with_curvature:
+        rows = np.empty(n * 9, dtype=np.int64)
+        cols = np.empty(n * 9, dtype=np.int64)
+        vals = np.empty(n * 9)
+        end = _curvature(forces_n, arms_n, agg_n, dof_ak, length, rows, cols, vals, 0)
+        for t in range(end):
+            out[rows[t], cols[t]] += vals[t]

@@ -1,0 +1,375 @@
+"""Quasi-static equilibrium of rigid aggregates: energy minimisation over rigid-body coordinates.
+
+Convergence is the paper's test, ‖g‖₂ ≤ gtol, over all rigid-body coordinates, with rotations
+scaled by a length L (default the particle radius R): g = (−F_a, −τ_a / L) per aggregate, in
+eV/Å.  So gtol = 0.01 means forces of 0.01 eV/Å and torques of 0.01 eV/Å · L, in 2-norm over the
+whole system.
+
+Methods (``method=``):
+
+* ``"newton"`` (default): trust-region Newton on the analytic reduced Hessian; the trust-region
+  subproblem is solved exactly in the eigenbasis (Moré–Sorensen, hard case included), a dense
+  method for up to a few thousand coordinates.  Every step is shortened so that no pair of
+  particles can close more than half its gap along the step's whole path (translation plus the
+  arc of the rotation): no overlap and no passing through, by construction.
+* ``"trust-exact"``, ``"trust-krylov"``, ``"trust-ncg"``, ``"L-BFGS-B"``: scipy's methods on the
+  same coordinates (sparse Hessian for the Krylov and Newton-CG ones), with the same safety
+  bound applied as a barrier (an unsafe trial point has infinite energy, so it is rejected).
+"""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize
+import scipy.sparse
+from threadpoolctl import threadpool_limits
+
+from ..errors import OverlapError
+from .bodies import left_jacobian, rotation_matrices
+from .system import RigidSystem
+
+METHODS = ("newton", "trust-exact", "trust-krylov", "trust-ncg", "L-BFGS-B")
+
+
+@dataclass
+class MinimiseResult:
+    """Outcome of :func:`minimise`.
+
+    ``status`` is ``"converged"``, ``"step limit"`` or ``"no progress"``; ``converged`` is True
+    only when ‖g‖₂ ≤ gtol was measured at the returned state.
+    """
+    converged: bool
+    status: str
+    message: str
+    gradient_norm: float    #: ‖g‖₂ at the returned state, eV/Å
+    energy: float           #: eV
+    nit: int                #: iterations (trial steps)
+    nfev: int               #: energy + force evaluations
+    nhev: int               #: Hessian evaluations
+    method: str
+    gtol: float
+    wall_time: float        #: s
+    min_gap: float = np.nan  #: smallest surface gap between aggregates at the end, Å
+    history: list = field(default_factory=list)  #: (energy, ‖g‖) after each accepted step
+
+    def __str__(self):
+        return (f"{self.method}: {self.status} after {self.nit} iterations ({self.nfev} "
+                f"evaluations, {self.nhev} Hessians, {self.wall_time:.3g} s): ‖g‖ = "
+                f"{self.gradient_norm:.3g} eV/Å (gtol {self.gtol:g}), E = {self.energy:.10g} eV")
+
+
+def minimise(atoms, gtol=0.01, method="newton", maxiter=10000, *, length=None, fraction=0.5,
+             callback=None, trust_radius=10.0, max_trust_radius=1000.0):
+    """Minimise the energy of ``atoms`` over the rigid-body coordinates of its aggregates.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        With a :class:`~ase_vdwcomposite.CompositeCalculator`; aggregates from the attached
+        :class:`~ase_vdwcomposite.RigidAggregates` or the tags.  Updated in place.
+    gtol : float
+        Convergence: ‖g‖₂ ≤ gtol, eV/Å (torques divided by ``length``).
+    method : str
+        One of :data:`METHODS` (default ``"newton"``).
+    maxiter : int
+        Iteration limit (then ``status == "step limit"``).
+    length : float, optional
+        Rotation length scale L, Å (default: the particle radius).
+    fraction : float
+        Largest fraction of any pair's gap a step may close (0 < fraction < 1; default 0.5).
+    callback : callable, optional
+        ``callback(system, result_so_far)`` after every accepted step.
+    trust_radius, max_trust_radius : float
+        Initial and largest trust radius of the Newton method, Å.
+
+    Returns
+    -------
+    MinimiseResult
+
+    Raises :class:`~ase_vdwcomposite.OverlapError` before any work when the start overlaps.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if not (np.isfinite(gtol) and gtol > 0):
+        raise ValueError(f"gtol must be a positive gradient norm in eV/Å, got {gtol!r}")
+    if not (0 < fraction < 1):
+        raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
+    if int(maxiter) < 0:
+        raise ValueError(f"maxiter must be >= 0, got {maxiter!r}")
+    system = RigidSystem(atoms, length)
+    t0 = time.perf_counter()
+    # the dense algebra is small: BLAS threads only contend (7× slower eigh on 2 busy cores)
+    with threadpool_limits(limits=1, user_api="blas"):
+        if method == "newton":
+            res = _newton(system, gtol, int(maxiter), fraction, callback, trust_radius,
+                          max_trust_radius)
+        else:
+            res = _scipy(system, gtol, int(maxiter), method, fraction, callback)
+    system.write()
+    res.wall_time = time.perf_counter() - t0
+    res.nfev, res.nhev = system.nevaluations, system.nhessians
+    return res
+
+
+# --- Newton trust region ---------------------------------------------------------------------
+def trust_region_step(lam, vecs, g, radius):
+    """Exact minimiser of gᵀp + ½pᵀHp over ‖p‖ ≤ radius, with H = V diag(lam) Vᵀ.
+
+    Returns ``(p, predicted change, on_boundary)``.
+    """
+    gt = vecs.T @ g
+    lmin = lam[0]
+    if lmin > 0:
+        pt = -gt / lam
+        if np.linalg.norm(pt) <= radius:
+            return vecs @ pt, float(gt @ pt + 0.5 * (lam * pt) @ pt), False
+
+    def norm(mu):
+        return np.linalg.norm(gt / (lam + mu))
+
+    lo = max(0.0, -lmin)
+    gnorm = np.linalg.norm(gt)
+    # hard case: g (nearly) orthogonal to the lowest eigenvectors
+    tiny = lam - lmin <= 1e-12 * max(1.0, abs(lmin))
+    if np.linalg.norm(gt[tiny]) <= 1e-14 * max(gnorm, 1e-300):
+        safe = lam + lo
+        pt = np.where(tiny, 0.0, -gt / np.where(tiny, 1.0, safe))
+        rest = radius**2 - pt @ pt
+        if rest >= 0:
+            pt[np.flatnonzero(tiny)[0]] += np.sqrt(rest)
+            return vecs @ pt, float(gt @ pt + 0.5 * (lam * pt) @ pt), True
+    hi = lo + gnorm / radius + 1e-300
+    mu = hi
+    # Newton on 1/‖p(μ)‖ − 1/Δ (convex, monotone), safeguarded by the bracket [lo, hi]
+    for _ in range(100):
+        q = gt / (lam + mu)
+        pn = np.linalg.norm(q)
+        phi = 1.0 / pn - 1.0 / radius
+        if abs(pn - radius) <= 1e-6 * radius:
+            break
+        if phi > 0:
+            hi = mu
+        else:
+            lo = mu
+        dphi = (q @ (q / (lam + mu))) / pn**3
+        step = phi / dphi
+        mu_new = mu - step
+        mu = mu_new if lo < mu_new < hi else 0.5 * (lo + hi)
+    pt = -gt / (lam + mu)
+    return vecs @ pt, float(gt @ pt + 0.5 * (lam * pt) @ pt), True
+
+
+class NewtonTrustRegion:
+    """Trust-region Newton iterations on a :class:`RigidSystem` (see the module docstring).
+
+    ``step()`` makes one trial step and returns whether it was accepted; ``gradient_norm``
+    and ``energy`` describe the current (accepted) state.
+    """
+
+    def __init__(self, system, fraction=0.5, radius=10.0, max_radius=1000.0):
+        self.system, self.fraction = system, fraction
+        self.radius, self.max_radius = float(radius), float(max_radius)
+        self.energy, forces, hess = system.evaluate(hessian=True)
+        self._take(forces, hess)
+        self.rejections = 0
+        self.alpha = 1.0
+
+    def _take(self, forces, hess):
+        arms = self.system.arms()
+        self.g = self.system.gradient(forces, arms)
+        self.h = self.system.hessian(hess, forces, arms)
+        self.gradient_norm = float(np.linalg.norm(self.g))
+
+    @property
+    def stuck(self):
+        return self.radius < 1e-10 or self.rejections > 60
+
+    def step(self):
+        system, g, h = self.system, self.g, self.h
+        lam, vecs = np.linalg.eigh(h)
+        p, _, boundary = trust_region_step(lam, vecs, g, self.radius)
+        alpha, _ = system.step_bound(p, self.fraction)
+        self.alpha = alpha
+        if alpha < 1.0:
+            p = alpha * p
+            boundary = False
+        pred = float(g @ p + 0.5 * p @ (h @ p))
+        centres, rotations = system.moved(p)
+        try:
+            e_new, f_new, hess_new = system.evaluate(centres, rotations, hessian=True)
+        except OverlapError:  # excluded by the step bound; a rejection if it happens
+            e_new = np.inf
+        actual = e_new - self.energy
+        scale = 1e-13 * max(1.0, abs(self.energy))
+        if abs(pred) < scale and np.isfinite(e_new):
+            rho = 1.0 if actual <= scale else -1.0  # rounding level: judge by the sign only
+        else:
+            rho = actual / pred if pred < 0 else -1.0
+        if rho < 0.25:
+            self.radius = 0.25 * float(np.linalg.norm(p))
+        elif rho > 0.75 and boundary:
+            self.radius = min(2.0 * self.radius, self.max_radius)
+        if rho > 1e-4 and np.isfinite(e_new):
+            system.accept(centres, rotations)
+            self.energy = e_new
+            self._take(f_new, hess_new)
+            self.rejections = 0
+            return True
+        self.rejections += 1
+        return False
+
+
+def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius):
+    opt = NewtonTrustRegion(system, fraction, radius, max_radius)
+    res = MinimiseResult(False, "step limit", "", opt.gradient_norm, opt.energy, 0, 0, 0,
+                         "newton", gtol, 0.0)
+    while True:
+        gnorm = opt.gradient_norm
+        res.gradient_norm, res.energy = gnorm, opt.energy
+        if gnorm <= gtol:
+            res.converged, res.status = True, "converged"
+            res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
+            break
+        if res.nit >= maxiter:
+            res.message = f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å"
+            break
+        if opt.stuck:
+            res.status = "no progress"
+            res.message = (f"no progress: {opt.rejections} rejected steps in a row, trust "
+                           f"radius {opt.radius:.3g} Å, ‖g‖ = {gnorm:.3g} eV/Å")
+            break
+        res.nit += 1
+        if opt.step():
+            res.history.append((opt.energy, opt.gradient_norm, opt.alpha, opt.radius))
+            if callback is not None:
+                callback(system, res)
+    _, res.min_gap = system.step_bound(np.zeros(system.ndof), fraction)
+    return res
+
+
+# --- scipy methods ---------------------------------------------------------------------------
+def _scipy(system, gtol, maxiter, method, fraction, callback):
+    """scipy.optimize.minimize on coordinates x relative to the start pose (3D rotations as
+    rotation vectors from the start orientation, gradient exact through the SO(3) Jacobian, the
+    Hessian exact at x_rot = 0 and transformed by it elsewhere)."""
+    c0, r0 = system.centres.copy(), system.rotations.copy()
+    d = system.dim
+    keep = system.dof_ak >= 0
+    L = system.length
+    state = {"anchor": np.zeros(system.ndof), "cache": None}
+
+    def pose(x):
+        full = np.zeros(system.dof_ak.shape)
+        full[keep] = x[system.dof_ak[keep]]
+        rot = full[:, d:] / L
+        return c0 + full[:, :d], rotation_matrices(rot[:, 0] if d == 2 else rot, d) @ r0, rot
+
+    def jac_rot(rot):
+        """(A, 3, 3) J_l(φ) for 3D; None in 2D (θ is additive)."""
+        return None if d == 2 else left_jacobian(rot)
+
+    def evaluate(x, hessian=False):
+        c = state["cache"]
+        if c is not None and np.array_equal(c[0], x) and (c[4] is not None or not hessian):
+            return c
+        centres, rotations, rot = pose(x)
+        system.centres, system.rotations = centres, rotations  # for the safety bound
+        try:
+            e, f, hess = system.evaluate(centres, rotations, hessian=hessian)
+        except OverlapError:
+            e, f, hess = np.inf, None, None
+        state["cache"] = (x.copy(), e, f, rot, hess if hessian else None)
+        return state["cache"]
+
+    def safe(x):
+        """Whether the straight step from the last accepted point to x is safe."""
+        ca, ra, _ = pose(state["anchor"])
+        cx, rx, _ = pose(x)
+        system.centres, system.rotations = ca, ra
+        q = system.step_between(ca, ra, cx, rx)
+        alpha, _ = system.step_bound(q, fraction)
+        return alpha >= 1.0
+
+    def fun(x):
+        if not safe(x):
+            return np.inf
+        return evaluate(x)[1]
+
+    def grad_at(x, rotations, forces, rot):
+        g = system.gradient(forces, system.arms(rotations))
+        if d == 3:
+            jl = jac_rot(rot)
+            full = np.zeros(system.dof_ak.shape)
+            full[keep] = g[system.dof_ak[keep]]
+            full[:, 3:] = np.einsum("aji,aj->ai", jl, full[:, 3:])
+            g = full[keep]
+        return g
+
+    def jac(x):
+        xx, e, f, rot, _ = evaluate(x)
+        if f is None:
+            return np.full(system.ndof, np.nan)
+        return grad_at(x, pose(x)[1], f, rot)
+
+    def hess(x):
+        xx, e, f, rot, h = evaluate(x, hessian=True)
+        rotations = pose(x)[1]
+        dense = method == "trust-exact"
+        hq = system.hessian(h, f, system.arms(rotations), dense=dense)
+        if d == 3:
+            jl = jac_rot(rot)
+            t = scipy.sparse.lil_matrix(scipy.sparse.eye(system.ndof))
+            for a in range(system.dof_ak.shape[0]):
+                idx = system.dof_ak[a, 3:]
+                if (idx >= 0).all():
+                    t[np.ix_(idx, idx)] = jl[a]
+            t = t.tocsr()
+            hq = t.T @ (hq @ t) if dense else (t.T @ (hq @ t)).tocsr()
+            hq = np.asarray(hq) if dense else hq
+        return hq
+
+    res = MinimiseResult(False, "step limit", "", np.nan, np.nan, 0, 0, 0, method, gtol, 0.0)
+
+    def cb(intermediate_result):
+        x = intermediate_result.x
+        state["anchor"] = np.array(x, dtype=float)
+        res.nit += 1
+        _, e, f, rot, _ = evaluate(state["anchor"])
+        g = jac(state["anchor"])
+        res.history.append((e, float(np.linalg.norm(g))))
+        if callback is not None:
+            system.centres, system.rotations = pose(state["anchor"])[:2]
+            callback(system, res)
+        if np.linalg.norm(g) <= gtol:
+            raise StopIteration
+
+    x0 = np.zeros(system.ndof)
+    fun(x0)
+    options = {"maxiter": maxiter, "gtol": gtol} if method != "L-BFGS-B" else {
+        "maxiter": maxiter, "gtol": 0.0, "ftol": 0.0, "maxcor": 30}
+    kwargs = {"jac": jac, "callback": cb, "options": options, "method": method}
+    if method != "L-BFGS-B":
+        kwargs["hess"] = hess
+    if method == "trust-exact":
+        kwargs["options"] = {"maxiter": maxiter, "gtol": gtol}
+    out = scipy.optimize.minimize(fun, x0, **kwargs)
+    x = state["anchor"] if len(res.history) else x0
+    if out.success or out.status == 1 or np.isfinite(out.fun):
+        xe = np.asarray(out.x, dtype=float)
+        if np.isfinite(fun(xe)) and evaluate(xe)[1] <= evaluate(x)[1]:
+            x = xe
+    centres, rotations, rot = pose(x)
+    system.centres, system.rotations = centres, rotations
+    e, f, _ = system.evaluate(centres, rotations)
+    gnorm = float(np.linalg.norm(system.gradient(f, system.arms())))
+    res.energy, res.gradient_norm = e, gnorm
+    if gnorm <= gtol:
+        res.converged, res.status = True, "converged"
+        res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
+    elif res.nit >= maxiter:
+        res.message = f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å"
+    else:
+        res.status = "no progress"
+        res.message = f"no progress: scipy stopped ({out.message}), ‖g‖ = {gnorm:.3g} eV/Å"
+    _, res.min_gap = system.step_bound(np.zeros(system.ndof), fraction)
+    return res
