@@ -12,9 +12,12 @@ Methods (``method=``):
   method for up to a few thousand coordinates.  Every step is shortened so that no pair of
   particles can close more than half its gap along the step's whole path (translation plus the
   arc of the rotation): no overlap and no passing through, by construction.
-* ``"trust-exact"``, ``"trust-krylov"``, ``"trust-ncg"``, ``"L-BFGS-B"``: scipy's methods on the
-  same coordinates (sparse Hessian for the Krylov and Newton-CG ones), with the same safety
-  bound applied as a barrier (an unsafe trial point has infinite energy, so it is rejected).
+* ``"lbfgs"``: limited-memory BFGS with a backtracking (Armijo) line search whose first trial
+  is capped by the same step bound; no Hessian, for large systems.
+* ``"trust-exact"``, ``"trust-krylov"``, ``"trust-ncg"``: scipy's trust-region methods on the
+  same coordinates (the Krylov and Newton-CG ones on the sparse Hessian), with the step bound
+  applied as a barrier: an unsafe trial point has infinite energy, so it is rejected.
+  (scipy's L-BFGS-B is not offered: its line search cannot cross such a barrier.)
 """
 import time
 from dataclasses import dataclass, field
@@ -28,7 +31,7 @@ from ..errors import OverlapError
 from .bodies import left_jacobian, rotation_matrices
 from .system import RigidSystem
 
-METHODS = ("newton", "trust-exact", "trust-krylov", "trust-ncg", "L-BFGS-B")
+METHODS = ("newton", "lbfgs", "trust-exact", "trust-krylov", "trust-ncg")
 
 
 @dataclass
@@ -103,6 +106,8 @@ def minimise(atoms, gtol=0.01, method="newton", maxiter=10000, *, length=None, f
         if method == "newton":
             res = _newton(system, gtol, int(maxiter), fraction, callback, trust_radius,
                           max_trust_radius)
+        elif method == "lbfgs":
+            res = _lbfgs(system, gtol, int(maxiter), fraction, callback)
         else:
             res = _scipy(system, gtol, int(maxiter), method, fraction, callback)
     system.write()
@@ -247,6 +252,80 @@ def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius):
     return res
 
 
+# --- L-BFGS ------------------------------------------------------------------------------------
+def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0):
+    """L-BFGS over rigid-body coordinates (re-based at every accepted point; s and y are in the
+    world frame, so pairs stay consistent to first order).  ``curvature`` (eV/Å²) sets the
+    first step −g / curvature."""
+    energy, forces, _ = system.evaluate()
+    g = system.gradient(forces, system.arms())
+    res = MinimiseResult(False, "step limit", "", float(np.linalg.norm(g)), energy, 0, 0, 0,
+                         "lbfgs", gtol, 0.0)
+    pairs = []
+    fails = 0
+    while True:
+        gnorm = float(np.linalg.norm(g))
+        res.gradient_norm, res.energy = gnorm, energy
+        if gnorm <= gtol:
+            res.converged, res.status = True, "converged"
+            res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
+            break
+        if res.nit >= maxiter:
+            res.message = f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å"
+            break
+        if fails > 3:
+            res.status = "no progress"
+            res.message = f"no progress: line search failed, ‖g‖ = {gnorm:.3g} eV/Å"
+            break
+        res.nit += 1
+        q = g.copy()
+        coef = []
+        for s_, y_, rho in reversed(pairs):
+            a = rho * (s_ @ q)
+            coef.append(a)
+            q -= a * y_
+        gamma = (pairs[-1][0] @ pairs[-1][1]) / (pairs[-1][1] @ pairs[-1][1]) if pairs \
+            else 1.0 / curvature
+        r = gamma * q
+        for (s_, y_, rho), a in zip(pairs, reversed(coef)):
+            r += s_ * (a - rho * (y_ @ r))
+        d = -r
+        slope = float(g @ d)
+        if slope >= 0:
+            pairs.clear()
+            d, slope = -g / curvature, -float(g @ g) / curvature
+        alpha, _ = system.step_bound(d, fraction)
+        t = min(1.0, alpha)
+        for _ in range(40):
+            centres, rotations = system.moved(t * d)
+            try:
+                e_new, f_new, _ = system.evaluate(centres, rotations)
+            except OverlapError:
+                e_new = np.inf
+            if e_new <= energy + 1e-4 * t * slope:
+                break
+            t *= 0.5
+        else:
+            fails += 1
+            pairs.clear()
+            continue
+        fails = 0
+        system.accept(centres, rotations)
+        g_new = system.gradient(f_new, system.arms())
+        s_, y_ = t * d, g_new - g
+        sy = float(s_ @ y_)
+        if sy > 1e-12 * float(np.linalg.norm(s_) * np.linalg.norm(y_)):
+            pairs.append((s_, y_, 1.0 / sy))
+            if len(pairs) > memory:
+                pairs.pop(0)
+        energy, g = e_new, g_new
+        res.history.append((energy, float(np.linalg.norm(g)), t, np.nan))
+        if callback is not None:
+            callback(system, res)
+    _, res.min_gap = system.step_bound(np.zeros(system.ndof), fraction)
+    return res
+
+
 # --- scipy methods ---------------------------------------------------------------------------
 def _scipy(system, gtol, maxiter, method, fraction, callback):
     """scipy.optimize.minimize on coordinates x relative to the start pose (3D rotations as
@@ -313,6 +392,9 @@ def _scipy(system, gtol, maxiter, method, fraction, callback):
 
     def hess(x):
         xx, e, f, rot, h = evaluate(x, hessian=True)
+        if f is None:  # scipy builds the model at rejected trial points too: any H will do
+            return np.eye(system.ndof) if method == "trust-exact" else \
+                scipy.sparse.identity(system.ndof, format="csr")
         rotations = pose(x)[1]
         dense = method == "trust-exact"
         hq = system.hessian(h, f, system.arms(rotations), dense=dense)
@@ -343,15 +425,21 @@ def _scipy(system, gtol, maxiter, method, fraction, callback):
         if np.linalg.norm(g) <= gtol:
             raise StopIteration
 
+    hcache = {}
+
+    def hessp(x, p):
+        if "x" not in hcache or not np.array_equal(hcache["x"], x):
+            hcache["x"], hcache["h"] = x.copy(), hess(x)
+        return hcache["h"] @ p
+
     x0 = np.zeros(system.ndof)
     fun(x0)
-    options = {"maxiter": maxiter, "gtol": gtol} if method != "L-BFGS-B" else {
-        "maxiter": maxiter, "gtol": 0.0, "ftol": 0.0, "maxcor": 30}
-    kwargs = {"jac": jac, "callback": cb, "options": options, "method": method}
-    if method != "L-BFGS-B":
-        kwargs["hess"] = hess
+    kwargs = {"jac": jac, "callback": cb, "method": method,
+              "options": {"maxiter": maxiter, "gtol": gtol}}
     if method == "trust-exact":
-        kwargs["options"] = {"maxiter": maxiter, "gtol": gtol}
+        kwargs["hess"] = hess
+    else:
+        kwargs["hessp"] = hessp
     out = scipy.optimize.minimize(fun, x0, **kwargs)
     x = state["anchor"] if len(res.history) else x0
     if out.success or out.status == 1 or np.isfinite(out.fun):

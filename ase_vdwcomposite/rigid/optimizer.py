@@ -78,7 +78,6 @@ class RigidNewton(Optimizer):
         t = time.strftime("%H:%M:%S")
         self.logfile.write(f"{name}:  {self.nsteps:4d} {t:>8} {self.newton.energy:15.6f}  "
                            f"{self.newton.gradient_norm:12.6f} {self.newton.radius:11.4g}\n")
-        self.logfile.flush()
 
     def todict(self):
         d = super().todict()

@@ -1,0 +1,201 @@
+"""Rigid-body minimisation: derivatives in rigid-body coordinates, convergence, safety."""
+import numpy as np
+import pytest
+from ase import Atoms
+from ase.io import read
+
+from ase_vdwcomposite import (CompositeCalculator, OverlapError, RigidAggregates, RigidNewton,
+                              minimise)
+from ase_vdwcomposite.build.simple import random_composite
+from ase_vdwcomposite.rigid.minimise import METHODS, trust_region_step
+from ase_vdwcomposite.rigid.system import RigidSystem
+
+R = 500.0
+SIGMA = 3.4
+
+
+def scene(dim, seed=1, sizes=(5, 3, 1, 4, 2), gap=3.0, fraction=None, pull=0.05):
+    """Random aggregates (a single particle among them), wrapped into the cell; the first
+    seed from ``seed`` on whose start has ‖g‖ > ``pull`` eV/Å (something to minimise)."""
+    for s in range(seed, seed + 50):
+        atoms = random_composite(list(sizes), radius=R,
+                                 area_fraction=fraction or (0.35 if dim == 2 else 0.2),
+                                 dim=dim, seed=s, min_gap=gap)
+        atoms.wrap()
+        RigidAggregates.attach(atoms)
+        atoms.calc = CompositeCalculator(cutoff=3000.0)
+        if reduced_gradient_norm(atoms) > pull:
+            return atoms
+    raise RuntimeError("no scene with a pull")
+
+
+def reduced_gradient_norm(atoms, length=R):
+    """‖g‖ from the calculator's atomic forces, independently of the minimiser's kernels."""
+    con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
+    con = RigidAggregates(atoms) if con is None else con
+    d = con.dim
+    f = atoms.get_forces(apply_constraint=False)[:, :d]
+    force, torque = con.bodies.generalised_forces(f, con.arms(atoms))
+    single = con.bodies.rotational_dof() == 0
+    torque = np.where(single if d == 2 else single[:, None], 0.0, torque)
+    return float(np.sqrt((force**2).sum() + (torque**2).sum() / length**2))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_reduced_gradient_and_hessian_by_finite_differences(dim):
+    atoms = scene(dim)
+    system = RigidSystem(atoms)
+    e0, f, hess = system.evaluate(hessian=True)
+    arms = system.arms()
+    g = system.gradient(f, arms)
+    h = system.hessian(hess, f, arms)
+    hs = system.hessian(hess, f, arms, dense=False).toarray()
+    assert np.allclose(h, hs, rtol=1e-12, atol=1e-12 * np.abs(h).max())
+    assert np.allclose(h, h.T, atol=1e-10 * np.abs(h).max())
+
+    def energy(q):
+        return system.evaluate(*system.moved(q))[0]
+
+    step = 1e-3
+    n = system.ndof
+    fd_g = np.array([(energy(step * e) - energy(-step * e)) / (2 * step) for e in np.eye(n)])
+    assert np.allclose(g, fd_g, rtol=1e-6, atol=1e-7 * np.abs(g).max())
+    rng = np.random.default_rng(0)
+    for _ in range(6):  # directional second derivatives vᵀHw
+        v, w = rng.normal(size=n), rng.normal(size=n)
+        hh = 4e-3  # rotations of 8e-6 rad: larger steps see the wall's fourth derivative
+        fd = (energy(hh * (v + w)) - energy(hh * (v - w)) - energy(hh * (w - v))
+              + energy(-hh * (v + w))) / (4 * hh * hh)
+        assert fd == pytest.approx(v @ h @ w, rel=1e-4, abs=1e-6 * np.abs(h).max())
+
+
+def test_trust_region_subproblem_is_exact_including_the_hard_case():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 6))
+    h = a + a.T
+    lam, vecs = np.linalg.eigh(h)
+    g = rng.normal(size=6)
+    for radius in (0.1, 1.0, 10.0):
+        p, pred, _ = trust_region_step(lam, vecs, g, radius)
+        assert np.linalg.norm(p) <= radius * (1 + 1e-6)
+        assert pred == pytest.approx(g @ p + 0.5 * p @ h @ p)
+        for _ in range(300):  # no point in the ball does better
+            x = rng.normal(size=6)
+            x *= radius * rng.uniform() ** (1 / 6) / np.linalg.norm(x)
+            assert g @ x + 0.5 * x @ h @ x >= pred - 1e-9
+    g_hard = vecs[:, 1:] @ rng.normal(size=5)  # orthogonal to the lowest eigenvector
+    p, pred, on = trust_region_step(lam, vecs, g_hard, 10.0)
+    assert on and np.linalg.norm(p) == pytest.approx(10.0, rel=1e-6)
+    assert pred < g_hard @ (-g_hard) * 1e-3
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("dim", [2, 3])
+def test_methods_converge_and_report_true_gradient_norm(method, dim):
+    atoms = scene(dim)
+    ref = [np.linalg.norm(np.diff(atoms.positions[atoms.get_tags() == t], axis=0), axis=1)
+           for t in np.unique(atoms.get_tags())]
+    res = minimise(atoms, gtol=1e-3, method=method, maxiter=3000)
+    assert res.converged and res.status == "converged", str(res)
+    assert res.gradient_norm <= 1e-3
+    assert reduced_gradient_norm(atoms) == pytest.approx(res.gradient_norm, rel=1e-6, abs=1e-9)
+    assert res.energy == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
+    assert res.min_gap > 0 and res.nfev >= res.nit > 0
+    # the atoms stay rigid aggregates: the constraint still fits exactly
+    con = atoms.constraints[0]
+    assert con.bodies.fit(con._unwrapped(atoms))[2].max() < 1e-8
+    del ref
+
+
+def test_no_accepted_step_overlaps_or_passes_through():
+    # a particle pulled toward a 5-particle aggregate from far: long steps are tempting
+    pos = np.array([[0, 0, 0], [1000, 0, 0], [2000, 0, 0], [1000, 1000, 0], [1000, -1000, 0],
+                    [1000, 2100, 0]], float)
+    atoms = Atoms("C6", positions=pos, cell=[20000, 20000, 1000], pbc=(1, 1, 0),
+                  tags=[0, 0, 0, 0, 0, 1])
+    atoms.info["radius"] = R
+    atoms.calc = CompositeCalculator(cutoff=6000.0)
+    seen = []
+
+    def watch(system, res):
+        p = system.positions()
+        seen.append((p[5, 1] - p[3, 1], np.linalg.norm(p[:5] - p[5], axis=1).min()))
+
+    for method in ("newton", "trust-exact"):
+        seen.clear()
+        start = atoms.copy()
+        start.calc = CompositeCalculator(cutoff=6000.0)
+        res = minimise(start, gtol=1e-5,
+                       method=method, callback=watch, max_trust_radius=5000.0)
+        assert res.converged, str(res)
+        dy = np.array(seen)
+        assert (dy[:, 0] > 0).all()  # stayed on its side of the aggregate
+        assert (dy[:, 1] > 2 * R).all()  # never overlapped
+        assert dy[-1, 1] - 2 * R == pytest.approx(1.9304, abs=0.05)  # in the well
+
+
+def test_overlapping_start_is_an_error_before_any_work():
+    pos = np.array([[0, 0, 0], [999.0, 0, 0]])
+    atoms = Atoms("C2", positions=pos, cell=[9000, 9000, 1000], pbc=(1, 1, 0), tags=[0, 1])
+    atoms.info["radius"] = R
+    atoms.calc = CompositeCalculator(cutoff=3000.0)
+    with pytest.raises(OverlapError, match="atoms 0 and 1"):
+        minimise(atoms)
+
+
+@pytest.mark.parametrize("case", ["near contact", "far apart", "straddling", "thin cell"])
+def test_hard_starts_converge(case):
+    if case == "near contact":
+        atoms = scene(2, gap=1e-3 * SIGMA, seed=4)
+    elif case == "far apart":
+        atoms = scene(2, gap=1000.0, seed=5, fraction=0.1, pull=1e-6)
+    elif case == "straddling":
+        atoms = scene(2, seed=6)
+        atoms.positions += atoms.cell[0] * 0.5
+        atoms.wrap()
+        RigidAggregates.attach(atoms)
+    else:
+        cut = 3000.0
+        atoms = random_composite([3, 1, 2], radius=R, lengths=[1.05 * cut, 1.05 * cut],
+                                 seed=2, min_gap=5.0)
+        RigidAggregates.attach(atoms)
+        atoms.calc = CompositeCalculator(cutoff=cut)
+    gtol = min(1e-3, 1e-3 * reduced_gradient_norm(atoms))  # far apart: only a weak tail
+    res = minimise(atoms, gtol=gtol, maxiter=3000)
+    assert res.converged, str(res)
+    assert reduced_gradient_norm(atoms) <= gtol * (1 + 1e-9)
+
+
+def test_stops_say_why_and_never_claim_convergence():
+    atoms = scene(2, seed=7)
+    res = minimise(atoms, gtol=1e-6, maxiter=2)
+    assert not res.converged and res.status == "step limit" and "2 iterations" in res.message
+    assert reduced_gradient_norm(atoms) > 1e-6
+    with pytest.raises(ValueError, match="method"):
+        minimise(atoms, method="bfgs")
+    with pytest.raises(ValueError, match="gtol"):
+        minimise(atoms, gtol=-1)
+
+
+def test_tags_without_constraint_and_rotation_unit():
+    atoms = scene(2, seed=8)
+    atoms.set_constraint()
+    res = minimise(atoms, gtol=1e-2)
+    assert res.converged
+    # the same state measured with another rotation length gives another norm
+    assert reduced_gradient_norm(atoms, length=50.0) != pytest.approx(res.gradient_norm)
+
+
+def test_ase_style_optimizer_with_trajectory_and_observers(tmp_path):
+    atoms = scene(2, seed=9)
+    calls = []
+    with RigidNewton(atoms, trajectory=str(tmp_path / "relax.traj"),
+                     logfile=str(tmp_path / "relax.log")) as opt:
+        opt.attach(lambda: calls.append(opt.gradient_norm))
+        assert opt.run(fmax=1e-2, steps=500)
+    assert opt.gradient_norm <= 1e-2
+    frames = read(tmp_path / "relax.traj", index=":")
+    assert len(frames) == opt.nsteps + 1 and len(calls) == opt.nsteps + 1
+    assert frames[-1].get_potential_energy() < frames[0].get_potential_energy()
+    assert "|g| (eV/Å)" in (tmp_path / "relax.log").read_text()
+    assert reduced_gradient_norm(atoms) <= 1e-2 * (1 + 1e-9)
