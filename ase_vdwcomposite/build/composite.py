@@ -9,7 +9,7 @@ import numpy as np
 from ase import Atoms
 
 from .. import __version__, units
-from .rsa import cell_for_fraction, particle_measure, place, spatial_order
+from .rsa import PlacementError, cell_for_fraction, particle_measure, place, spatial_order
 
 ORDERS = ("largest-first", "given", "shuffled")
 
@@ -20,8 +20,8 @@ def _dla(n, radius, dim, rng):
 
 
 def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=2, seed=None,
-              *, min_gap=None, max_attempts=10000, order="largest-first", lz=None, rigid=True,
-              aggregate=None):
+              *, min_gap=None, max_attempts=10000, restarts=5, order="largest-first", lz=None,
+              rigid=True, aggregate=None):
     """Rigid aggregates grown by DLA and placed by random sequential adsorption, as ``ase.Atoms``.
 
     Parameters
@@ -43,7 +43,10 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         Smallest surface gap between particles of different aggregates at placement, Å
         (default 0.01 R = 5 Å for the paper's particles).
     max_attempts : int
-        Placement tries per aggregate before :class:`~ase_vdwcomposite.build.PlacementError`.
+        Placement tries per aggregate before :class:`~ase_vdwcomposite.build.PlacementError`
+        (the aggregate is regrown every 200 tries).
+    restarts : int
+        Placements from scratch after a failed one before the error (default 5).
     order : {"largest-first", "given", "shuffled"}
         Placement order of the aggregates.  Largest first (default) places dense mixtures that
         other orders cannot; ``"given"`` follows ``mixture``.
@@ -78,7 +81,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
     elif order == "shuffled":
         sizes = [sizes[i] for i in rng.permutation(len(sizes))]
     atoms = build(sizes, radius, fraction, cell, dim, rng,
-                  min_gap=min_gap, max_attempts=max_attempts, lz=lz,
+                  min_gap=min_gap, max_attempts=max_attempts, lz=lz, restarts=restarts,
                   aggregate=_dla if aggregate is None else aggregate)
     atoms.info["seed"] = int(seed)
     atoms.info["builder"] = {
@@ -86,6 +89,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         "mixture": [[int(c), int(k)] for c, k in mixture], "order": order,
         "fraction": None if fraction is None else float(fraction),
         "min_gap": min_gap, "max_attempts": int(max_attempts),
+        "restarts": int(restarts),
         "aggregate": "dla" if aggregate is None else getattr(aggregate, "__name__", "custom"),
     }
     if rigid:
@@ -95,7 +99,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
 
 
 def build(sizes, radius, fraction, cell, dim, rng, *, min_gap=None, max_attempts=10000, lz=None,
-          aggregate, wrap=True):
+          aggregate, wrap=True, restarts=0):
     """Aggregates of ``sizes`` (placement order) shaped by ``aggregate`` and placed by RSA;
     ``ase.Atoms`` without constraint (see :func:`composite` for the parameters).  With
     ``wrap=False`` every aggregate stays in one piece (centre in the cell, particles may lie
@@ -105,12 +109,20 @@ def build(sizes, radius, fraction, cell, dim, rng, *, min_gap=None, max_attempts
         lz = 2 * radius
     lz = _positive("lz", lz)
     lattice = _cell(cell, fraction, sum(sizes), radius, dim)
-    shapes = [np.asarray(aggregate(k, radius, dim, rng), dtype=float) for k in sizes]
-    for k, s in zip(sizes, shapes):
-        if s.shape != (k, dim):
-            raise ValueError(f"aggregate shape for {k} particles has shape {s.shape}, "
-                             f"expected {(k, dim)}")
-    pos, index = place(shapes, lattice, min_gap, rng, max_attempts, radius=radius)
+    for trial in range(int(restarts) + 1):
+        shapes = [np.asarray(aggregate(k, radius, dim, rng), dtype=float) for k in sizes]
+        for k, s in zip(sizes, shapes):
+            if s.shape != (k, dim):
+                raise ValueError(f"aggregate shape for {k} particles has shape {s.shape}, "
+                                 f"expected {(k, dim)}")
+        try:
+            pos, index = place(shapes, lattice, min_gap, rng, max_attempts, radius=radius,
+                               regrow=lambda k: aggregate(k, radius, dim, rng))
+            break
+        except PlacementError as err:
+            if trial == int(restarts):
+                raise PlacementError(f"{err} (after {restarts} restarts from scratch)") \
+                    from None
     if wrap:
         frac = pos @ np.linalg.inv(lattice)
         pos = (frac - np.floor(frac)) @ lattice

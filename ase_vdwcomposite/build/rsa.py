@@ -141,7 +141,8 @@ def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2):
     return True
 
 
-def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None):
+def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None, regrow=None,
+          reshape_every=200):
     """Place rigid aggregates by random sequential adsorption in a fully periodic cell.
 
     Parameters
@@ -158,9 +159,15 @@ def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None):
         Tries per aggregate before :class:`PlacementError`.
     radius : float
         Particle radius R, Å (contact distance 2R).
+    regrow : callable, optional
+        ``regrow(k) -> (k, d)`` a fresh shape of k particles; then an aggregate that found no
+        place in ``reshape_every`` tries is regrown (the paper generates a new aggregate per
+        try; a new shape every 200 tries keeps most of that at a fraction of the cost and
+        lets dense mixtures place what one unlucky shape cannot).
 
     Returns ``(positions (N, d), index (N,))``: positions (not wrapped into the cell, every
     aggregate in one piece) and the placement index of each particle's aggregate.
+    Raises :class:`PlacementError` after ``max_attempts`` tries of one aggregate.
     """
     lattice = np.asarray(cell, dtype=float)
     d = lattice.shape[0]
@@ -184,7 +191,9 @@ def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None):
     reach2 = reach * reach
     for a, body in enumerate(shapes):
         body = np.asarray(body, dtype=float)
-        for _ in range(int(max_attempts)):
+        for attempt in range(int(max_attempts)):
+            if regrow is not None and attempt and attempt % reshape_every == 0:
+                body = np.asarray(regrow(len(body)), dtype=float)
             pos = body @ random_rotation(d, rng).T + rng.uniform(0, 1, d) @ lattice
             unwrapped = pos @ inv
             frac = unwrapped - np.floor(unwrapped)
