@@ -191,20 +191,22 @@ def test_fractal_fit_bad_input():
         fractal_fit(np.zeros((100, 2)), R, method="box")
     with pytest.raises(ValueError, match="n >= 40"):
         fractal_fit(np.zeros((10, 2)), R)
+    compact = 2 * R * np.array(np.meshgrid(np.arange(7), np.arange(7))).reshape(2, -1).T
+    with pytest.raises(ValueError, match="too small for method='seed'"):
+        fractal_fit(compact, R, method="seed")
 
 
 def test_fractal_dimension_2d_dla():
-    """2D DLA has D = 1.71.  Single 2000-particle clusters scatter by about ±0.09 about it
-    (measured over 40 clusters), so the test averages 8 clusters (standard error ≈ 0.03) and
-    allows ±0.1: more than 3 standard errors, and still far from a compact cluster (D = 2) or
-    a clearly wrong walk."""
+    """2D DLA has D = 1.71.  Single 2000-particle clusters scatter by ±0.08 about it (measured:
+    1.711 ± 0.078 over 100 clusters), so the test averages 8 clusters (standard error 0.03) and
+    allows ±0.1: more than 3 standard errors, and far from compact growth (D = 2)."""
     d = [fractal_dimension(dla_aggregate(2000, R, 2, rng=s), R) for s in range(8)]
     assert np.mean(d) == pytest.approx(1.71, abs=0.1), d
 
 
 def test_fractal_dimension_3d_dla():
-    """3D DLA has D ≈ 2.50.  At 3000 particles single clusters scatter by about ±0.10 and
-    their mean is 2.52 (the local slope still creeps up with size); 6 clusters give a standard
-    error ≈ 0.04, and ±0.15 is about 3.5 of them while excluding compact growth (D = 3)."""
-    d = [fractal_dimension(dla_aggregate(3000, R, 3, rng=s), R) for s in range(6)]
+    """3D DLA has D ≈ 2.50.  At 3000 particles single clusters scatter by ±0.12 (measured:
+    2.53 ± 0.12 over 60 clusters); 8 clusters give a standard error of 0.04, so ±0.15 is about
+    3.5 of them, and still excludes compact growth (D = 3) and 2D-like growth (D < 2.3)."""
+    d = [fractal_dimension(dla_aggregate(3000, R, 3, rng=s), R) for s in range(8)]
     assert np.mean(d) == pytest.approx(2.50, abs=0.15), d
