@@ -1,0 +1,161 @@
+"""Effective resistances and periodic conductance: known networks and 100-digit references."""
+import mpmath as mp
+import numpy as np
+import pytest
+
+from ase_vdwcomposite.analysis import effective_resistances, periodic_conductance
+
+
+def mp_resistances(n, a, b, g, dps=100):
+    """All-pairs effective resistances with mpmath: R_ij = G_ii + G_jj − 2 G_ij, G the inverse
+    of the Laplacian grounded at node 0 (one connected network)."""
+    with mp.workdps(dps):
+        L = mp.zeros(n, n)
+        for x, y, w in zip(a, b, g):
+            if x != y:
+                w = mp.mpf(float(w))
+                L[x, y] -= w
+                L[y, x] -= w
+                L[x, x] += w
+                L[y, y] += w
+        G = L[1:, 1:] ** -1
+
+        def green(i, j):
+            return mp.mpf(0) if i == 0 or j == 0 else G[i - 1, j - 1]
+
+        return [[green(i, i) + green(j, j) - 2 * green(i, j) for j in range(n)]
+                for i in range(n)]
+
+
+def mp_periodic_power(n, a, b, g, s, dps=100):
+    """min over v of Σ g (v_a − v_b + s)² with mpmath (node 0 grounded)."""
+    with mp.workdps(dps):
+        L = mp.zeros(n, n)
+        rhs = mp.zeros(n, 1)
+        const = mp.mpf(0)
+        for x, y, w, t in zip(a, b, g, s):
+            x, y, w, t = int(x), int(y), mp.mpf(float(w)), mp.mpf(int(t))
+            const += w * t * t
+            if x == y:
+                continue
+            L[x, y] -= w
+            L[y, x] -= w
+            L[x, x] += w
+            L[y, y] += w
+            rhs[x, 0] -= w * t  # minus the gradient of the linear term w t (v_x − v_y)
+            rhs[y, 0] += w * t
+        v = mp.lu_solve(L[1:, 1:], rhs[1:, 0])
+        return const - sum(rhs[k + 1, 0] * v[k] for k in range(n - 1))
+
+
+def random_network(rng, n, extra, decades):
+    """A connected network: a random tree plus ``extra`` edges, log-uniform conductances."""
+    a = [i for i in range(1, n)]
+    b = [int(rng.integers(i)) for i in range(1, n)]
+    for _ in range(extra):
+        x, y = rng.choice(n, 2, replace=False)
+        a.append(int(x))
+        b.append(int(y))
+    g = 10.0 ** rng.uniform(-decades / 2, decades / 2, len(a))
+    return np.array(a), np.array(b), g
+
+
+def test_series_parallel_triangle():
+    R = effective_resistances(4, [0, 1, 2], [1, 2, 3], [1.0, 2.0, 4.0])
+    assert R[0, 3] == pytest.approx(1 + 0.5 + 0.25, rel=1e-15)
+    R = effective_resistances(2, [0, 0, 1], [1, 1, 0], [1.0, 1.0, 1.0])  # parallel: g = 3
+    assert R[0, 1] == pytest.approx(1 / 3, rel=1e-15)
+    R = effective_resistances(3, [0, 1, 2], [1, 2, 0], [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(R[np.triu_indices(3, 1)], 2 / 3, rtol=1e-15)
+
+
+def test_disconnected_isolated_and_empty():
+    R = effective_resistances(5, [0, 2, 1], [1, 3, 1], [1.0, 2.0, 7.0])  # (1, 1): self-loop
+    assert R[0, 1] == 1.0 and R[2, 3] == 0.5
+    assert np.isinf(R[0, 2]) and np.isinf(R[4, 0]) and np.all(np.diag(R) == 0)
+    R = effective_resistances(3, [], [], [])
+    assert np.isinf(R[np.triu_indices(3, 1)]).all()
+
+
+def test_bad_edges_named():
+    with pytest.raises(ValueError, match=r"edge 1 \(1–2\) has conductance -1.0"):
+        effective_resistances(3, [0, 1], [1, 2], [1.0, -1.0])
+    with pytest.raises(ValueError, match="edge 0 joins nodes 0 and 3"):
+        effective_resistances(3, [0], [3], [1.0])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_matches_mpmath_for_conductance_ratios_1e30(seed):
+    """The hard case: conductances spanning 30 decades.  A float64 pseudo-inverse is off by
+    orders of magnitude here; the subtraction-free elimination stays at eps level."""
+    rng = np.random.default_rng(seed)
+    n = 14
+    a, b, g = random_network(rng, n, extra=10, decades=30)
+    ref = mp_resistances(n, a, b, g)
+    r = rng.uniform(500, 5000, (n, n))  # stand-in centre distances for σ̄
+    for blocks in (False, True):
+        R = effective_resistances(n, a, b, g, blocks=blocks)
+        iu = np.triu_indices(n, 1)
+        rel = max(abs(float((mp.mpf(R[i, j]) - ref[i][j]) / ref[i][j])) for i, j in zip(*iu))
+        assert rel < 1e-13
+        sigma = float(np.sum(r[iu] / R[iu]))
+        sigma_ref = mp.fsum(mp.mpf(r[i, j]) / ref[i][j] for i, j in zip(*iu))
+        assert abs(float((sigma - sigma_ref) / sigma_ref)) < 1e-13
+    # the naive route, for the record: lose digits by eps · g_max / g_min
+    L = np.zeros((n, n))
+    np.add.at(L, (a, b), -g)
+    np.add.at(L, (b, a), -g)
+    L[np.diag_indices(n)] = -L.sum(axis=1)
+    P = np.linalg.pinv(L)
+    naive = np.diag(P)[:, None] + np.diag(P)[None, :] - 2 * P
+    worst = max(abs(float((mp.mpf(naive[i, j]) - ref[i][j]) / ref[i][j])) for i, j in zip(*iu))
+    assert worst > 1e-3
+
+
+def test_block_split_matches_direct_on_a_larger_tree_like_network():
+    rng = np.random.default_rng(7)
+    n = 120
+    a, b, g = random_network(rng, n, extra=25, decades=20)
+    R1 = effective_resistances(n, a, b, g, blocks=True)
+    R2 = effective_resistances(n, a, b, g, blocks=False)
+    np.testing.assert_allclose(R1, R2, rtol=1e-12)
+
+
+def test_periodic_square_lattice():
+    """L_x × L_y periodic lattice of unit conductances: G_x = L_y / L_x, G_y = L_x / L_y."""
+    lx, ly = 5, 3
+
+    def node(x, y):
+        return (x % lx) + lx * (y % ly)
+
+    a, b, sx, sy = [], [], [], []
+    for x in range(lx):
+        for y in range(ly):
+            a += [node(x, y), node(x, y)]
+            b += [node(x + 1, y), node(x, y + 1)]
+            sx += [int(x == lx - 1), 0]
+            sy += [0, int(y == ly - 1)]
+    g = np.ones(len(a))
+    assert periodic_conductance(lx * ly, a, b, g, sx) == pytest.approx(ly / lx, rel=1e-14)
+    assert periodic_conductance(lx * ly, a, b, g, sy) == pytest.approx(lx / ly, rel=1e-14)
+
+
+def test_periodic_ring_self_image_and_tree():
+    # ring of 4 conductances g = 1, 2, 4, 8 crossing the boundary once: series
+    assert periodic_conductance(4, [0, 1, 2, 3], [1, 2, 3, 0], [1, 2, 4, 8], [0, 0, 0, 1]) \
+        == pytest.approx(1 / (1 + 1 / 2 + 1 / 4 + 1 / 8), rel=1e-15)
+    # a node touching its own image: the whole drop across one contact
+    assert periodic_conductance(1, [0], [0], [3.0], [1]) == 3.0
+    # a tree that crosses the boundary carries no current
+    assert periodic_conductance(3, [0, 1], [1, 2], [1.0, 1.0], [1, 0]) == 0.0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_periodic_matches_mpmath_with_wide_spread(seed):
+    rng = np.random.default_rng(10 + seed)
+    n = 12
+    a, b, g = random_network(rng, n, extra=12, decades=30)
+    s = rng.integers(-1, 2, a.size)
+    ref = mp_periodic_power(n, a, b, g, s)
+    got = periodic_conductance(n, a, b, g, s)
+    assert abs(float((got - ref) / ref)) < 1e-12
