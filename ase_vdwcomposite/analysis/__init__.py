@@ -1,14 +1,22 @@
-"""Network analysis of filler structures: tunnelling models and resistor networks.
+"""Network analysis of filler structures: tunnelling models, graphs, measures.
 
 * :mod:`.tunnelling` — conduction models g(d): :class:`Threshold`, :class:`Simmons`,
   :class:`Custom` (any callable).
+* :mod:`.network` — contacts of a frame, the electrical network of aggregates, networkx graphs.
 * :mod:`.resistance` — exact (subtraction-free) effective resistances and periodic conductance.
+* :mod:`.measures` — k̄, σ̄, ρ̄, components, percolation, two-terminal conductance:
+  :func:`network_measures`.
 
 Lengths in Å, barriers in eV, areas in Å²; conductances in the model's unit g (Threshold: 1,
-Simmons: S).
+Simmons: S), so σ̄ is in g·Å.
 """
+from .measures import compute_measures, measure_names, measure_units, network_measures
+from .network import (Contacts, ElectricalNetwork, electrical_graph, electrical_network,
+                      particle_graph)
 from .resistance import effective_resistances, periodic_conductance
 from .tunnelling import Custom, GapError, Simmons, Threshold
 
-__all__ = ["Threshold", "Simmons", "Custom", "GapError", "effective_resistances",
-           "periodic_conductance"]
+__all__ = ["network_measures", "compute_measures", "measure_names", "measure_units",
+           "Threshold", "Simmons", "Custom", "GapError",
+           "Contacts", "ElectricalNetwork", "electrical_network", "electrical_graph",
+           "particle_graph", "effective_resistances", "periodic_conductance"]

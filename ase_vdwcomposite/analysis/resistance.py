@@ -59,6 +59,8 @@ def _reduce(A, keep, nkeep):
                 d += w
                 nz[p] = j
                 p += 1
+        if d == 0.0:  # cut off by underflow (spreads beyond ~1e300): leave it out
+            continue
         inv = 1.0 / d
         if 4 * p > k:  # dense row: contiguous loops vectorise
             for i in range(k):
@@ -258,7 +260,8 @@ def _block_resistances(m, a, b, g):
     ra, rb = rank[a], rank[b]
     np.add.at(A, (np.maximum(ra, rb), np.minimum(ra, rb)), g / scale)
     _allpairs(A, order, R)
-    return R / scale
+    with np.errstate(over="ignore"):  # beyond the float64 range: inf, as its σ underflows
+        return R / scale
 
 
 def _component_resistances(m, a, b, g, blocks=None):
@@ -345,7 +348,8 @@ def effective_resistances(n, edge_a, edge_b, edge_g, blocks=None):
     R : ndarray, shape (n, n)
         Resistances in 1/g: 0 on the diagonal, ``inf`` between different components.  Every
         finite entry is accurate to a small multiple of n·eps relative, for any spread of
-        conductances within the float64 range (each block is rescaled by its largest g).
+        conductances within the float64 range (each block is rescaled by its largest g); a
+        resistance beyond that range comes out inf.
     """
     a, b, g = _merged(n, *_checked_edges(n, edge_a, edge_b, edge_g))
     n_comp, label = _components(n, a, b)
@@ -403,6 +407,8 @@ def _periodic_power(n, edge_a, edge_b, edge_g, edge_s):
                 nz[p] = j
                 p += 1
                 d += W[k, j]
+        if d == 0.0:
+            p = 0
         for u in range(p):
             i = nz[u]
             f = W[k, i] / d

@@ -1,0 +1,183 @@
+"""Connectivity and conductivity measures of the electrical network of one frame.
+
+With g_ij the paper's aggregate-pair conductance (Σ g_k over contacts, all images) and n the
+number of aggregates (isolated ones included):
+
+* ``kbar`` — weighted mean nodal degree k̄ = Σ_i Σ_{j≠i} g_ij / n = 2 Σ_{i<j} g_ij / n, unit g
+  (DESIGN-NOTES §1; contacts of an aggregate with its own image are not counted).
+* ``sigmabar`` — σ̄ = Σ_{i<j} σ_ij r_ij with σ_ij = 1 / R_eff(i, j) (0 between components) and
+  r_ij the minimum-image distance of the aggregates' centres of mass; unit g·Å.
+* ``rhobar`` — ρ̄ = 1/σ̄, unit 1/(g·Å); ``inf`` for a network without edges.
+* ``n_components``, ``largest_component`` — connected components of aggregates (isolated
+  aggregates count as components) and the size of the largest, in aggregates.
+* ``percolates_x`` (``_y``, ``_z``) — whether some cluster wraps the periodic cell along lattice
+  vector a₁ (a₂, a₃): it holds a cycle of contacts whose net lattice winding has a non-zero
+  component along that vector.  NaN for a non-periodic axis.
+* ``conductance_x`` (``_y``, ``_z``) — macroscopic two-terminal conductance along that lattice
+  vector: the periodic network with the potential dropping by 1 per cell period along it
+  (contacts crossing the boundary carry the jump), total current through a cross-section, unit
+  g (see :func:`~ase_vdwcomposite.analysis.resistance.periodic_conductance`).  For an
+  orthorhombic 2D cell it is the sheet conductance × L_y / L_x.  NaN for a non-periodic axis.
+* ``n_aggregates``, ``n_contacts`` (conducting particle pairs), ``n_edges`` (conducting
+  aggregate pairs i < j).
+
+g is the conduction model's unit (``Threshold``: 1, a contact count; ``Simmons``: S).
+"""
+import numpy as np
+
+from .._jit import jit
+from .network import electrical_network, minimum_image
+from .resistance import _components, _groups, effective_resistances, periodic_conductance
+
+AXES = "xyz"
+
+
+def measure_names(dim):
+    """Keys of :func:`compute_measures` for a ``dim``-dimensional scene, in order."""
+    return (["n_aggregates", "n_contacts", "n_edges", "kbar", "sigmabar", "rhobar",
+             "n_components", "largest_component"]
+            + [f"percolates_{AXES[k]}" for k in range(dim)]
+            + [f"conductance_{AXES[k]}" for k in range(dim)])
+
+
+def measure_units(unit="g"):
+    """Unit of each measure for conductances in ``unit``."""
+    return {"n_aggregates": "1", "n_contacts": "1", "n_edges": "1", "kbar": unit,
+            "sigmabar": f"{unit}·Å", "rhobar": f"1/({unit}·Å)", "n_components": "1",
+            "largest_component": "1", "percolates_x": "1", "percolates_y": "1",
+            "percolates_z": "1", "conductance_x": unit, "conductance_y": unit,
+            "conductance_z": unit}
+
+
+@jit
+def _cycle_windings(n, edge_a, edge_b, winding_ed):
+    """Net winding of the cycle each edge closes in a BFS spanning forest, (E, d) integer.
+
+    off[v]: lattice image of node v's copy reached from its component's root; an edge a → b
+    (copy of b at winding s) closes a cycle of winding off[a] + s − off[b] (zero for tree edges).
+    """
+    m = edge_a.shape[0]
+    d = winding_ed.shape[1]
+    deg = np.zeros(n + 1, dtype=np.int64)
+    for e in range(m):
+        deg[edge_a[e] + 1] += 1
+        deg[edge_b[e] + 1] += 1
+    for v in range(n):
+        deg[v + 1] += deg[v]
+    nbr = np.empty(2 * m, dtype=np.int64)
+    sgn = np.empty(2 * m, dtype=np.int64)
+    eid = np.empty(2 * m, dtype=np.int64)
+    fill = deg[:-1].copy()
+    for e in range(m):
+        for end in range(2):
+            v = edge_a[e] if end == 0 else edge_b[e]
+            u = edge_b[e] if end == 0 else edge_a[e]
+            t = fill[v]
+            fill[v] += 1
+            nbr[t] = u
+            sgn[t] = 1 if end == 0 else -1
+            eid[t] = e
+    off = np.zeros((n, d), dtype=np.int64)
+    seen = np.zeros(n, dtype=np.bool_)
+    queue = np.empty(n, dtype=np.int64)
+    for root in range(n):
+        if seen[root]:
+            continue
+        seen[root] = True
+        queue[0] = root
+        head, tail = 0, 1
+        while head < tail:
+            v = queue[head]
+            head += 1
+            for t in range(deg[v], deg[v + 1]):
+                u = nbr[t]
+                if not seen[u]:
+                    seen[u] = True
+                    for k in range(d):
+                        off[u, k] = off[v, k] + sgn[t] * winding_ed[eid[t], k]
+                    queue[tail] = u
+                    tail += 1
+    out = np.empty((m, d), dtype=np.int64)
+    for e in range(m):
+        for k in range(d):
+            out[e, k] = off[edge_a[e], k] + winding_ed[e, k] - off[edge_b[e], k]
+    return out
+
+
+def _sigma_bar(net, R, label, n_comp):
+    """Σ_{i<j} r_ij / R_ij over pairs in one component, g·Å."""
+    c = net.contacts
+    total = 0.0
+    for nodes in _groups(label, n_comp):
+        m = nodes.size
+        if m < 2:
+            continue
+        centre = c.centre_ad[nodes]
+        Rc = R[np.ix_(nodes, nodes)]
+        chunk = max(1, 2 ** 22 // m)
+        for start in range(0, m - 1, chunk):
+            rows = np.arange(start, min(m - 1, start + chunk))
+            vec = (centre[None, :, :] - centre[rows, None, :]).reshape(-1, c.dim)
+            r = np.linalg.norm(minimum_image(vec, c.cell, c.pbc), axis=1).reshape(rows.size, m)
+            upper = np.arange(m)[None, :] > rows[:, None]
+            total += float(np.sum(r[upper] / Rc[rows][upper]))
+    return total
+
+
+def compute_measures(net):
+    """All measures of an :class:`~ase_vdwcomposite.analysis.network.ElectricalNetwork` as a
+    dict (keys :func:`measure_names`; see the module docstring for their meaning and units)."""
+    n = net.n_aggregates
+    d = net.dim
+    a, b, g = net.aggregate_conductances()
+    out = {"n_aggregates": n, "n_contacts": int(net.pair_p.size), "n_edges": int(a.size),
+           "kbar": 2.0 * float(g.sum()) / n if n else np.nan}
+    if n:
+        n_comp, label = _components(n, a, b)
+        R = effective_resistances(n, a, b, g)
+        sigma = _sigma_bar(net, R, label, n_comp)
+        largest = int(np.bincount(label).max())
+    else:
+        n_comp, label, sigma, largest = 0, np.zeros(0, dtype=np.int64), 0.0, 0
+    out["sigmabar"] = sigma
+    out["rhobar"] = 1.0 / sigma if sigma > 0 else np.inf
+    out["n_components"] = int(n_comp)
+    out["largest_component"] = largest
+    pbc = net.contacts.pbc
+    if net.edge_a.size:
+        cyc = _cycle_windings(n, net.edge_a, net.edge_b, net.winding_ed.astype(np.int64))
+    else:
+        cyc = np.zeros((0, d), dtype=np.int64)
+    for k in range(d):
+        out[f"percolates_{AXES[k]}"] = bool(np.any(cyc[:, k] != 0)) if pbc[k] else np.nan
+    for k in range(d):
+        if not pbc[k]:
+            out[f"conductance_{AXES[k]}"] = np.nan
+        elif np.any(cyc[:, k] != 0):
+            out[f"conductance_{AXES[k]}"] = periodic_conductance(
+                n, net.edge_a, net.edge_b, net.g_e, net.winding_ed[:, k])
+        else:
+            out[f"conductance_{AXES[k]}"] = 0.0
+    return out
+
+
+def network_measures(atoms, conduction=None, radius=None):
+    """Connectivity and conductivity measures of one frame.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        Tags are aggregate ids.
+    conduction : conduction model or callable g(d), optional
+        ``Threshold(distance)``, ``Simmons(barrier, ...)``, or any g(d) with d in Å (default
+        ``Threshold(30 Å)``, the paper's 3 nm).
+    radius : float, optional
+        Particle radius R, Å (default ``atoms.info['radius']``).
+
+    Returns
+    -------
+    dict
+        ``kbar`` (g), ``sigmabar`` (g·Å), ``rhobar`` (1/(g·Å), inf without edges),
+        ``n_components`` and the other keys of :mod:`~ase_vdwcomposite.analysis.measures`.
+    """
+    return compute_measures(electrical_network(atoms, conduction, radius))
