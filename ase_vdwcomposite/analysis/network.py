@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..calculators.scene import Scene
-from ..neighbours import NeighbourList, aggregate_images
+from ..neighbours import NeighbourList
 from .tunnelling import DEFAULT_THRESHOLD, GapError, as_conduction
 
 
@@ -248,8 +248,9 @@ def electrical_network(atoms, conduction=None, radius=None, contacts=None):
     bad = np.flatnonzero(~(np.isfinite(g) & (g >= 0)))
     if bad.size:
         k = int(under[bad[0]])
-        raise ValueError(f"{model!r} gave conductance {g[bad[0]]!r} for atoms {c.i_p[k]} and "
-                         f"{c.j_p[k]} (gap {c.gap_p[k]:.6g} Å); it must be finite and >= 0")
+        raise ValueError(f"{model!r} gave conductance {float(g[bad[0]])!r} for atoms "
+                         f"{c.i_p[k]} and {c.j_p[k]} (gap {c.gap_p[k]:.6g} Å); it must be "
+                         "finite and >= 0")
     live = g > 0
     pair_p, g_p = under[live], g[live]
     a = c.aggregate_n[c.i_p[pair_p]]

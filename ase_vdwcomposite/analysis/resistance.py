@@ -183,8 +183,8 @@ def _checked_edges(n, edge_a, edge_b, edge_g):
     bad = np.flatnonzero(~(np.isfinite(edge_g) & (edge_g >= 0)))
     if bad.size:
         k = int(bad[0])
-        raise ValueError(f"edge {k} ({edge_a[k]}–{edge_b[k]}) has conductance {float(edge_g[k])!r}; "
-                         "conductances must be finite and >= 0")
+        raise ValueError(f"edge {k} ({edge_a[k]}–{edge_b[k]}) has conductance "
+                         f"{float(edge_g[k])!r}; conductances must be finite and >= 0")
     out = np.flatnonzero((edge_a < 0) | (edge_a >= n) | (edge_b < 0) | (edge_b >= n))
     if out.size:
         k = int(out[0])
