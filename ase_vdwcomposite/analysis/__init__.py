@@ -1,4 +1,4 @@
-"""Network analysis of filler structures: tunnelling models, graphs, measures.
+"""Network analysis of filler structures: tunnelling models, graphs, measures, trajectories.
 
 * :mod:`.tunnelling` — conduction models g(d): :class:`Threshold`, :class:`Simmons`,
   :class:`Custom` (any callable).
@@ -6,6 +6,7 @@
 * :mod:`.resistance` — exact (subtraction-free) effective resistances and periodic conductance.
 * :mod:`.measures` — k̄, σ̄, ρ̄, components, percolation, two-terminal conductance:
   :func:`network_measures`.
+* :mod:`.trajectory` — :func:`analyze_trajectory`, ensembles, CSV tables.
 
 Lengths in Å, barriers in eV, areas in Å²; conductances in the model's unit g (Threshold: 1,
 Simmons: S), so σ̄ is in g·Å.
@@ -14,9 +15,13 @@ from .measures import compute_measures, measure_names, measure_units, network_me
 from .network import (Contacts, ElectricalNetwork, electrical_graph, electrical_network,
                       particle_graph)
 from .resistance import effective_resistances, periodic_conductance
+from .trajectory import (Table, analyze_ensemble, analyze_frames, analyze_trajectory,
+                         column_name, ensemble_table)
 from .tunnelling import Custom, GapError, Simmons, Threshold
 
 __all__ = ["network_measures", "compute_measures", "measure_names", "measure_units",
            "Threshold", "Simmons", "Custom", "GapError",
            "Contacts", "ElectricalNetwork", "electrical_network", "electrical_graph",
-           "particle_graph", "effective_resistances", "periodic_conductance"]
+           "particle_graph", "effective_resistances", "periodic_conductance",
+           "analyze_trajectory", "analyze_frames", "analyze_ensemble", "ensemble_table",
+           "Table", "column_name"]

@@ -1,0 +1,310 @@
+"""Trajectories to tables: one row per frame, protocol, stress and every measure per model.
+
+Frame conventions (the strain runner writes them): ``atoms.info`` may hold ``time`` (s),
+``strain`` (engineering strain along x), ``stretch`` (λ) and any other scalar (e.g. ``gtol``);
+the calculator's results may hold ``energy`` (eV) and ``stress`` (ASE Voigt xx yy zz yz xz xy,
+eV/Å³).  A value a frame lacks is NaN in its row.
+
+Column names: protocol and frame values by their own names (``frame``, ``time``, ``strain``,
+``stretch``, …, ``energy``, ``stress_xx`` …); measures as ``"<model label>:<measure>"``, e.g.
+``"threshold_3nm:rhobar"`` (:func:`column_name`); ensemble statistics append ``":mean"`` and
+``":sem"``.  Booleans (percolation) are 1.0 / 0.0, NaN for non-periodic axes.
+"""
+import csv
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .measures import compute_measures, measure_names
+from .network import Contacts, electrical_network, particle_radius
+from .tunnelling import as_conduction
+
+#: info keys put first, in this order, when present.
+PROTOCOL = ("time", "strain", "stretch")
+#: Voigt stress columns, eV/Å³.
+STRESS = ("stress_xx", "stress_yy", "stress_zz", "stress_yz", "stress_xz", "stress_xy")
+#: info keys that describe the structure, not the frame (left out of tables).
+STRUCTURE_INFO = ("radius", "dimension")
+#: columns that an ensemble copies from its runs instead of averaging (they must agree).
+SHARED = ("frame", "time", "strain", "stretch")
+
+
+def column_name(measure, label=None, stat=None):
+    """``measure``, ``"label:measure"``, and ``":stat"`` appended for ensemble statistics."""
+    name = measure if label is None else f"{label}:{measure}"
+    return name if stat is None else f"{name}:{stat}"
+
+
+class Table:
+    """Named columns of equal length (1-D float arrays), in insertion order.
+
+    ``table[name]`` is a column; ``table.names`` the names; :meth:`write_csv` and
+    :meth:`read_csv` store it as CSV (full float precision; ``nan`` and ``inf`` as words).
+    """
+
+    def __init__(self, columns=None):
+        self._cols = {}
+        for name, values in (columns or {}).items():
+            self.add(name, values)
+
+    def add(self, name, values):
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if self._cols and values.size != len(self):
+            raise ValueError(f"column {name!r} has {values.size} rows, the table {len(self)}")
+        self._cols[str(name)] = values
+
+    @property
+    def names(self):
+        return list(self._cols)
+
+    def __getitem__(self, name):
+        try:
+            return self._cols[name]
+        except KeyError:
+            raise KeyError(f"no column {name!r}; columns: {', '.join(self._cols)}") from None
+
+    def __contains__(self, name):
+        return name in self._cols
+
+    def __len__(self):
+        return next(iter(self._cols.values())).size if self._cols else 0
+
+    def __repr__(self):
+        return f"Table({len(self)} rows: {', '.join(self._cols)})"
+
+    def labels(self):
+        """Model labels that have measure columns, in order."""
+        known = set(measure_names(3))
+        out = []
+        for name in self._cols:
+            parts = name.split(":")
+            if len(parts) >= 2 and parts[1] in known and parts[0] not in out:
+                out.append(parts[0])
+        return out
+
+    def write_csv(self, path):
+        path = Path(path)
+        with path.open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(self.names)
+            cols = [self._cols[n] for n in self.names]
+            for row in zip(*cols):
+                writer.writerow([_fmt(x) for x in row])
+        return path
+
+    @classmethod
+    def read_csv(cls, path):
+        with Path(path).open(newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows:
+            raise ValueError(f"{path}: empty file, expected a header row")
+        names, data = rows[0], rows[1:]
+        bad = [k for k, r in enumerate(data) if len(r) != len(names)]
+        if bad:
+            raise ValueError(f"{path}: row {bad[0] + 2} has {len(data[bad[0]])} fields, the "
+                             f"header {len(names)}")
+        values = np.array([[float(x) for x in r] for r in data]).reshape(len(data), len(names))
+        return cls({n: values[:, k] for k, n in enumerate(names)})
+
+
+def _fmt(x):
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if x == int(x) and abs(x) < 2**53:
+        return str(int(x))
+    return repr(float(x))
+
+
+def _note(err, text):
+    """Add context to an exception without changing its type (shown in tracebacks and by the
+    command line)."""
+    if hasattr(err, "add_note"):
+        err.add_note(text)
+    else:  # Python < 3.11
+        err.__notes__ = getattr(err, "__notes__", []) + [text]
+
+
+def conduction_models(conduction=None):
+    """Models keyed by label from None (``Threshold(30 Å)``), one model or callable, a
+    sequence of them, or a dict {label: model}.  Duplicate labels raise ``ValueError``."""
+    if isinstance(conduction, dict):
+        return {str(k): as_conduction(v) for k, v in conduction.items()}
+    if conduction is None or callable(conduction):
+        conduction = [conduction]
+    out = {}
+    for item in conduction:
+        model = as_conduction(item)
+        if model.label in out:
+            raise ValueError(f"two conduction models share the label {model.label!r} "
+                             f"({out[model.label]!r} and {model!r}); pass a dict "
+                             "{label: model} to name them")
+        out[model.label] = model
+    return out
+
+
+def frame_record(atoms):
+    """Scalar values of one frame: its info scalars, ``energy`` (eV) and stress (eV/Å³)."""
+    rec = {}
+    for key, value in atoms.info.items():
+        if key in STRUCTURE_INFO:
+            continue
+        if isinstance(value, (bool, int, float, np.number, np.bool_)):
+            rec[str(key)] = float(value)
+    results = getattr(atoms.calc, "results", None) or {}
+    if "energy" in results:
+        rec["energy"] = float(results["energy"])
+    stress = results.get("stress")
+    if stress is not None:
+        stress = np.asarray(stress, dtype=float)
+        if stress.shape == (3, 3):
+            stress = stress[[0, 1, 2, 1, 0, 0], [0, 1, 2, 2, 2, 1]]
+        for name, value in zip(STRESS, stress.reshape(-1)):
+            rec[name] = float(value)
+    return rec
+
+
+def analyze_frames(frames, conduction=None, radius=None):
+    """Table of an iterable of ``ase.Atoms`` (see :func:`analyze_trajectory`)."""
+    models = conduction_models(conduction)
+    reach = max(m.threshold for m in models.values())
+    records, rows = [], []
+    dim = None
+    for k, atoms in enumerate(frames):
+        r = particle_radius(atoms, radius)
+        try:
+            contacts = Contacts.from_atoms(atoms, radius=r, reach=reach)
+            row = {label: compute_measures(electrical_network(None, model, contacts=contacts))
+                   for label, model in models.items()}
+        except ValueError as err:
+            _note(err, f"in frame {k}")
+            raise
+        if dim is None:
+            dim = contacts.dim
+        elif contacts.dim != dim:
+            raise ValueError(f"frame {k} is {contacts.dim}D, the frames before it {dim}D")
+        rec = frame_record(atoms)
+        rec["frame"] = float(k)
+        records.append(rec)
+        rows.append(row)
+    keys = ["frame"] + [p for p in PROTOCOL if any(p in r for r in records)]
+    for rec in records:
+        keys += [x for x in rec if x not in keys and x not in STRESS]
+    keys += list(STRESS)
+    table = Table({key: [rec.get(key, np.nan) for rec in records] for key in keys})
+    for label in models:
+        for measure in measure_names(dim or 2):
+            table.add(column_name(measure, label), [float(row[label][measure]) for row in rows])
+    return table
+
+
+def analyze_trajectory(path, conduction=None, radius=None, index=":", csv=None):
+    """Analyse every frame of a trajectory.
+
+    Parameters
+    ----------
+    path : str or Path
+        Any file ``ase.io.iread`` reads (``.traj``, extxyz, …); tags are aggregate ids.
+    conduction : model, callable, sequence of them, or dict {label: model}, optional
+        Conduction models (default ``Threshold(30 Å)``); pairs are searched once per frame for
+        all of them.
+    radius : float, optional
+        Particle radius R, Å (default each frame's ``info['radius']``).
+    index : str or int or slice
+        Frames to read (``ase.io.iread`` syntax, default all).
+    csv : str or Path, optional
+        Also write the table there.
+
+    Returns
+    -------
+    Table
+        One row per frame: ``frame``, the protocol (``time`` s, ``strain``, ``stretch``, other
+        info scalars), ``energy`` (eV), ``stress_*`` (eV/Å³; NaN without calculator results),
+        and for every model the measures of
+        :mod:`~ase_vdwcomposite.analysis.measures` as ``"<label>:<measure>"``.
+    """
+    import ase.io
+
+    try:
+        table = analyze_frames(ase.io.iread(str(path), index=index), conduction, radius)
+    except ValueError as err:
+        _note(err, f"in {path}")
+        raise
+    if len(table) == 0:
+        raise ValueError(f"{path}: no frames read (index {index!r})")
+    if csv is not None:
+        table.write_csv(csv)
+    return table
+
+
+def ensemble_table(tables, names=None):
+    """Mean and standard error across runs (e.g. seeds), row by row.
+
+    Parameters
+    ----------
+    tables : sequence of Table
+        Runs with the same number of rows and the same ``time`` column (when present).
+    names : sequence of str, optional
+        Run names for error messages.
+
+    Returns
+    -------
+    Table
+        Shared columns (``frame``, ``time``, ``strain``, ``stretch``) as in the runs; every other
+        column common to all runs as ``name:mean`` and ``name:sem``; ``n_runs``.  NaN values
+        (missing) are skipped; a mean over values that include +inf (ρ̄ of a run without
+        edges) is inf.  The standard error is s/√n, s the sample standard deviation over the n
+        runs with a finite value (NaN for n < 2 or an infinite mean).
+    """
+    tables = list(tables)
+    if not tables:
+        raise ValueError("ensemble_table needs at least one table")
+    names = list(names) if names is not None else [f"run {k}" for k in range(len(tables))]
+    n_rows = len(tables[0])
+    for name, t in zip(names, tables):
+        if len(t) != n_rows:
+            raise ValueError(f"{name} has {len(t)} rows, {names[0]} {n_rows}; runs of an "
+                             "ensemble must follow one protocol")
+        if "time" in t and "time" in tables[0]:
+            t0, t1 = tables[0]["time"], t["time"]
+            same = (np.isnan(t0) & np.isnan(t1)) | np.isclose(t0, t1, rtol=1e-9, atol=1e-12)
+            if not same.all():
+                k = int(np.flatnonzero(~same)[0])
+                raise ValueError(f"{name} has time {float(t1[k])!r} at row {k}, {names[0]} "
+                                 f"{float(t0[k])!r}; runs of an ensemble must follow one protocol")
+    common = [n for n in tables[0].names if all(n in t for t in tables)]
+    out = Table()
+    for name in common:
+        if name in SHARED:
+            out.add(name, tables[0][name])
+    for name in common:
+        if name in SHARED:
+            continue
+        stack = np.stack([t[name] for t in tables])
+        n = np.isfinite(stack).sum(axis=0)
+        with warnings.catch_warnings():  # all-NaN rows give NaN, as documented
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = np.nanmean(stack, axis=0)
+            sd = np.nanstd(np.where(np.isfinite(stack), stack, np.nan), axis=0, ddof=1)
+        sem = np.where((n >= 2) & np.isfinite(mean), sd / np.sqrt(np.maximum(n, 1)), np.nan)
+        out.add(column_name(name, stat="mean"), mean)
+        out.add(column_name(name, stat="sem"), sem)
+    out.add("n_runs", np.full(n_rows, float(len(tables))))
+    return out
+
+
+def analyze_ensemble(paths, conduction=None, radius=None, index=":", csv=None):
+    """Analyse several runs of one protocol and average them.
+
+    Returns ``(ensemble, runs)``: the :func:`ensemble_table` and the per-run tables (in the
+    order of ``paths``); ``csv`` writes the ensemble table.
+    """
+    paths = [Path(p) for p in paths]
+    runs = [analyze_trajectory(p, conduction, radius, index) for p in paths]
+    ens = ensemble_table(runs, names=[str(p) for p in paths])
+    if csv is not None:
+        ens.write_csv(csv)
+    return ens, runs
