@@ -7,10 +7,12 @@
 * :mod:`.measures` — k̄, σ̄, ρ̄, components, percolation, two-terminal conductance:
   :func:`network_measures`.
 * :mod:`.trajectory` — :func:`analyze_trajectory`, ensembles, CSV tables.
+* :mod:`.fit` — Prony-series fits with uncertainties.
 
 Lengths in Å, barriers in eV, areas in Å²; conductances in the model's unit g (Threshold: 1,
 Simmons: S), so σ̄ is in g·Å.
 """
+from .fit import PronyFit, constant_segments, fit_prony, prony_series
 from .measures import compute_measures, measure_names, measure_units, network_measures
 from .network import (Contacts, ElectricalNetwork, electrical_graph, electrical_network,
                       particle_graph)
@@ -24,4 +26,5 @@ __all__ = ["network_measures", "compute_measures", "measure_names", "measure_uni
            "Contacts", "ElectricalNetwork", "electrical_network", "electrical_graph",
            "particle_graph", "effective_resistances", "periodic_conductance",
            "analyze_trajectory", "analyze_frames", "analyze_ensemble", "ensemble_table",
-           "Table", "column_name"]
+           "Table", "column_name", "fit_prony", "PronyFit", "prony_series",
+           "constant_segments"]
