@@ -27,7 +27,7 @@ import numpy as np
 
 from .._jit import jit
 from .network import electrical_network, minimum_image
-from .resistance import _components, _groups, effective_resistances, periodic_conductance
+from .resistance import _components, effective_resistances, periodic_conductance
 
 AXES = "xyz"
 
@@ -104,23 +104,19 @@ def _cycle_windings(n, edge_a, edge_b, winding_ed):
     return out
 
 
-def _sigma_bar(net, R, label, n_comp):
-    """Σ_{i<j} r_ij / R_ij over pairs in one component, g·Å."""
-    c = net.contacts
+def _sigma_bar(centre_ad, R, cell, pbc):
+    """Σ_{i<j} r_ij / R_ij over the pairs with finite R (same component), g·Å; r_ij is the
+    minimum-image distance of the centres (Å).  Rows are taken in chunks (bounded memory)."""
+    n = R.shape[0]
     total = 0.0
-    for nodes in _groups(label, n_comp):
-        m = nodes.size
-        if m < 2:
-            continue
-        centre = c.centre_ad[nodes]
-        Rc = R[np.ix_(nodes, nodes)]
-        chunk = max(1, 2 ** 22 // m)
-        for start in range(0, m - 1, chunk):
-            rows = np.arange(start, min(m - 1, start + chunk))
-            vec = (centre[None, :, :] - centre[rows, None, :]).reshape(-1, c.dim)
-            r = np.linalg.norm(minimum_image(vec, c.cell, c.pbc), axis=1).reshape(rows.size, m)
-            upper = np.arange(m)[None, :] > rows[:, None]
-            total += float(np.sum(r[upper] / Rc[rows][upper]))
+    chunk = max(1, 2**21 // max(n, 1))
+    for start in range(0, n - 1, chunk):
+        rows = np.arange(start, min(n - 1, start + chunk))
+        R_r = R[rows]
+        ii, jj = np.nonzero((np.arange(n)[None, :] > rows[:, None]) & np.isfinite(R_r))
+        if ii.size:
+            vec = minimum_image(centre_ad[jj] - centre_ad[rows[ii]], cell, pbc)
+            total += float(np.sum(np.sqrt(np.einsum("pk,pk->p", vec, vec)) / R_r[ii, jj]))
     return total
 
 
@@ -135,7 +131,7 @@ def compute_measures(net):
     if n:
         n_comp, label = _components(n, a, b)
         R = effective_resistances(n, a, b, g)
-        sigma = _sigma_bar(net, R, label, n_comp)
+        sigma = _sigma_bar(net.contacts.centre_ad, R, net.contacts.cell, net.contacts.pbc)
         largest = int(np.bincount(label).max())
     else:
         n_comp, label, sigma, largest = 0, np.zeros(0, dtype=np.int64), 0.0, 0

@@ -355,10 +355,13 @@ def effective_resistances(n, edge_a, edge_b, edge_g, blocks=None):
     n_comp, label = _components(n, a, b)
     R = np.full((n, n), np.inf)
     np.fill_diagonal(R, 0.0)
-    local = np.empty(n, dtype=np.int64)
+    size = np.bincount(label, minlength=n_comp)
     comp_e = label[a]
+    pair = size[comp_e] == 2  # components of one edge (merged edges: exactly one)
+    R[a[pair], b[pair]] = R[b[pair], a[pair]] = 1.0 / g[pair]
+    local = np.empty(n, dtype=np.int64)
     for c, nodes in enumerate(_groups(label, n_comp)):
-        if nodes.size < 2:
+        if nodes.size < 3:
             continue
         local[nodes] = np.arange(nodes.size)
         sel = comp_e == c
