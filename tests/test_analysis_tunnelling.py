@@ -81,7 +81,7 @@ def test_callables_vectorised_and_scalar():
 
 
 def test_callable_bad_values_name_the_gap():
-    with pytest.raises(GapError, match="returned -1.0 for gap 2"):
+    with pytest.raises(GapError, match=r"returned -1.0; .* \(gap 2 Å\)"):
         Custom(lambda d: np.where(d > 1, -1.0, 1.0))(np.array([0.5, 2.0]))
     with pytest.raises(TypeError, match="callable"):
         Custom(3.0)

@@ -243,8 +243,8 @@ def electrical_network(atoms, conduction=None, radius=None, contacts=None):
         img = f" (image {tuple(int(x) for x in s)})" if s.any() else ""
         raise GapError(f"{model!r}: atoms {i} and {j}{img} of aggregates with tags "
                        f"{c.tag_a[c.aggregate_n[i]]} and {c.tag_a[c.aggregate_n[j]]} have "
-                       f"surface gap {c.gap_p[k]:.6g} Å: {err}", c.gap_p[k], index=k, i=i, j=j,
-                       shift=tuple(int(x) for x in s)) from err
+                       f"surface gap {c.gap_p[k]:.6g} Å: {err.reason}", c.gap_p[k], index=k,
+                       i=i, j=j, shift=tuple(int(x) for x in s), reason=err.reason) from err
     bad = np.flatnonzero(~(np.isfinite(g) & (g >= 0)))
     if bad.size:
         k = int(under[bad[0]])

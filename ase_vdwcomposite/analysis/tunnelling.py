@@ -26,9 +26,10 @@ class GapError(OverlapError):
     when raised by the network builder, ``i``, ``j`` (atoms) and ``shift`` (periodic image of j).
     """
 
-    def __init__(self, message, gap, index=None, i=None, j=None, shift=None):
+    def __init__(self, message, gap, index=None, i=None, j=None, shift=None, reason=None):
         ValueError.__init__(self, message)
         self.gap, self.index, self.shift = float(gap), index, shift
+        self.reason = reason or message
         self.i = None if i is None else int(i)
         self.j = None if j is None else int(j)
 
@@ -121,7 +122,8 @@ class Simmons:
         if bad.size:
             k = int(bad[0])
             raise GapError(f"Simmons conductance needs a positive surface gap; gap {k} is "
-                           f"{gap_p[k]:.6g} Å", gap_p[k], index=k)
+                           f"{gap_p[k]:.6g} Å", gap_p[k], index=k,
+                           reason="Simmons conductance needs a positive surface gap")
         g = self._prefactor_sm / (gap_p * 1e-10) * np.exp(-self.decay * gap_p)
         return np.where(gap_p < self.threshold, g, 0.0)
 
@@ -168,9 +170,9 @@ class Custom:
         bad = np.flatnonzero(~(np.isfinite(g) & (g >= 0)))
         if bad.size:
             k = int(bad[0])
-            raise GapError(f"conduction function {self.label!r} returned {float(g[k])!r} for gap "
-                           f"{gap_p[k]:.6g} Å; conductances must be finite and >= 0",
-                           gap_p[k], index=k)
+            why = f"returned {float(g[k])!r}; conductances must be finite and >= 0"
+            raise GapError(f"conduction function {self.label!r} {why} (gap {gap_p[k]:.6g} Å)",
+                           gap_p[k], index=k, reason=f"the function {why}")
         return np.where(gap_p < self.threshold, g, 0.0)
 
     def __repr__(self):
