@@ -92,7 +92,8 @@ def plot_measure(ax, table, measure="rhobar", label=None, time="time", band=True
 
 
 def measure_figure(tables, measure="rhobar", labels=None, titles=None, logy=None,
-                   unit=None, ncols=None, time="time", strain="strain", panel_size=(4.2, 3.0)):
+                   unit=None, ncols=None, time="time", strain="strain", panel_size=(4.2, 3.0),
+                   title=None):
     """One panel per conduction model (one table) or per table (several), protocol shaded.
 
     Parameters
@@ -106,14 +107,16 @@ def measure_figure(tables, measure="rhobar", labels=None, titles=None, logy=None
         Logarithmic y axis (default for ρ̄, σ̄ and conductances).
     unit : str, optional
         Unit for the y label.
+    titles : sequence of str, optional
+        Panel titles (default the model labels or the dict keys); ``title`` the figure's.
     """
     if isinstance(tables, dict):
-        panels = [(title, t, (labels or [None])[0]) for title, t in tables.items()]
+        panels = [(name, t, (labels or [None])[0]) for name, t in tables.items()]
     else:
         chosen = labels or tables.labels()
         panels = [(lab, tables, lab) for lab in chosen]
     if titles is not None:
-        panels = [(title, t, lab) for title, (_, t, lab) in zip(titles, panels)]
+        panels = [(name, t, lab) for name, (_, t, lab) in zip(titles, panels)]
     n = len(panels)
     ncols = ncols or min(n, 3)
     nrows = -(-n // ncols)
@@ -122,18 +125,20 @@ def measure_figure(tables, measure="rhobar", labels=None, titles=None, logy=None
     if logy is None:
         logy = measure in ("rhobar", "sigmabar") or measure.startswith("conductance")
     ylab = SYMBOLS.get(measure, measure) + (f" ({unit})" if unit else "")
-    for ax, (title, table, lab) in zip(axes.flat, panels):
+    for ax, (name, table, lab) in zip(axes.flat, panels):
         tcol = time if time in table else "frame"
         if strain in table:
             shade_protocol(ax, table[tcol], table[strain])
         plot_measure(ax, table, measure, lab, time=tcol, color="k", lw=1.2)
         if logy:
             ax.set_yscale("log")
-        ax.set_title(title, fontsize=10)
+        ax.set_title(name, fontsize=10)
         ax.set_xlabel("time (s)" if tcol == "time" else "frame")
         ax.set_ylabel(ylab)
     for ax in axes.flat[n:]:
         ax.set_visible(False)
+    if title:
+        fig.suptitle(title, fontsize=10)
     return fig
 
 
