@@ -72,7 +72,9 @@ def test_missing_protocol_gives_nan_columns(tmp_path):
     table = analyze_trajectory(path)
     assert np.isnan(table["time"][[0, 2]]).all() and table["time"][1] == 5.0
     assert table["gtol"][1] == 0.01 and np.isnan(table["stress_yy"]).all()
+    assert np.isnan(table["strain"]).all() and np.isnan(table["energy"]).all()
     assert "radius" not in table.names
+    assert table.names[:5] == ["frame", "time", "strain", "stretch", "gtol"]
 
 
 def test_duplicate_labels_and_bad_frames(tmp_path):

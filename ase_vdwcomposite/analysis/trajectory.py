@@ -190,10 +190,10 @@ def analyze_frames(frames, conduction=None, radius=None):
         rec["frame"] = float(k)
         records.append(rec)
         rows.append(row)
-    keys = ["frame"] + [p for p in PROTOCOL if any(p in r for r in records)]
+    keys = ["frame", *PROTOCOL]  # always there (NaN when no frame has them)
     for rec in records:
-        keys += [x for x in rec if x not in keys and x not in STRESS]
-    keys += list(STRESS)
+        keys += [x for x in rec if x not in keys and x not in STRESS and x != "energy"]
+    keys += ["energy", *STRESS]
     table = Table({key: [rec.get(key, np.nan) for rec in records] for key in keys})
     for label in models:
         for measure in measure_names(dim or 2):
