@@ -6,7 +6,8 @@ import pytest
 from ase import Atoms
 
 from ase_vdwcomposite.analysis import (GapError, Simmons, Threshold, electrical_graph,
-                                       electrical_network, network_measures, particle_graph)
+                                       electrical_network, interaction_graph, network_measures,
+                                       particle_graph)
 from ase_vdwcomposite.build import random_composite
 
 R = 500.0          # particle radius, Å
@@ -282,3 +283,25 @@ def test_simmons_sigmabar_matches_mpmath_with_26_decades():
     got = network_measures(atoms, model)["sigmabar"]
     ref = mp_sigmabar(net)
     assert abs(float((got - ref) / ref)) < 1e-12
+
+
+def test_interaction_graph_matches_brute_force():
+    """Edges: particles of different aggregates within the centre-distance cutoff (the cell is
+    more than twice the cutoff, so minimum images are the only images)."""
+    atoms = random_composite([3] * 8 + [1] * 4, area_fraction=0.2, seed=5)
+    cutoff = 2500.0
+    graph = interaction_graph(atoms, cutoff=cutoff)
+    pos = atoms.positions[:, :2]
+    L = atoms.cell.lengths()[:2]
+    assert L.min() > 2 * cutoff
+    tags = atoms.get_tags()
+    d = pos[None, :, :] - pos[:, None, :]
+    d -= L * np.round(d / L)
+    r = np.linalg.norm(d, axis=2)
+    expect = {(i, j) for i in range(len(atoms)) for j in range(i + 1, len(atoms))
+              if tags[i] != tags[j] and r[i, j] < cutoff}
+    assert {tuple(sorted(e)) for e in graph.edges()} == expect
+    for i, j, data in graph.edges(data=True):
+        assert data["distance"] == pytest.approx(r[i, j], rel=1e-12)
+        assert data["gap"] == pytest.approx(r[i, j] - 2 * R, rel=1e-12) and data["images"] == 1
+    assert nx.get_node_attributes(graph, "aggregate")[5] == tags[5]

@@ -286,7 +286,8 @@ def electrical_graph(atoms, conduction=None, radius=None):
 
 
 def particle_graph(atoms, conduction=None, radius=None, bonds=True, contact_tolerance=1e-4):
-    """``networkx.Graph`` of particles.
+    """``networkx.Graph`` of particles and their conducting contacts (for the van der Waals
+    interaction graph see :func:`interaction_graph`).
 
     Nodes are atom indices (attributes ``aggregate`` = tag, ``position`` = unwrapped position,
     Å).  Edges of kind ``"contact"`` join particles of different aggregates (or of an
@@ -315,6 +316,55 @@ def particle_graph(atoms, conduction=None, radius=None, bonds=True, contact_tole
             r = np.linalg.norm(u[:, None] - u[None], axis=2)
             for x, y in zip(*np.nonzero(np.triu((r >= lo) & (r <= hi), 1))):
                 graph.add_edge(int(members[x]), int(members[y]), kind="aggregate")
+    return graph
+
+
+def interaction_graph(atoms, cutoff=None, radius=None, contact_tolerance=1e-4):
+    """The paper's particle interaction graph: ``networkx.Graph`` of particles with an edge
+    for every pair that interacts through the van der Waals term.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        Tags are aggregate ids.
+    cutoff : float, optional
+        Centre-distance cutoff, Å (default the paper's 800 nm, ``units.PAPER_CUTOFF``).
+    radius : float, optional
+        Particle radius R, Å (default ``atoms.info['radius']``); used to unwrap aggregates.
+
+    Nodes are atom indices (attribute ``aggregate`` = tag).  Pairs of particles of one copy of
+    an aggregate are not edges (they are rigidly bonded); particles of different aggregates,
+    and of different periodic copies of one aggregate, are.  Edge attributes: ``distance``
+    (centre distance of the nearest image, Å), ``gap`` (distance − 2R, Å), ``shift`` (ASE's S
+    of that image) and ``images`` (how many images lie within the cutoff; > 1 only for cutoffs
+    beyond half the cell).  A particle within the cutoff of its own image has a self-loop.
+    """
+    import networkx as nx
+
+    from ..units import PAPER_CUTOFF
+
+    cutoff = PAPER_CUTOFF if cutoff is None else float(cutoff)
+    radius = particle_radius(atoms, radius)
+    scene = Scene.from_atoms(atoms)
+    nl = NeighbourList(cutoff=cutoff, skin=0.0, contact=2 * radius,
+                       contact_tolerance=contact_tolerance)
+    nl.update(scene.positions, scene.cell, scene.pbc, scene.tags)
+    i_p, j_p, shift_pd = nl.i_p, nl.j_p, nl.S_p
+    vec_pd = scene.positions[j_p] - scene.positions[i_p] + shift_pd @ scene.cell
+    r_p = np.sqrt(np.einsum("pk,pk->p", vec_pd, vec_pd))
+    graph = nx.Graph()
+    tags = scene.tags
+    graph.add_nodes_from((n, {"aggregate": int(tags[n])}) for n in range(len(atoms)))
+    for i, j, s, r in zip(i_p.tolist(), j_p.tolist(), shift_pd.tolist(), r_p.tolist()):
+        if graph.has_edge(i, j):
+            data = graph[i][j]
+            data["images"] += 1
+            if r >= data["distance"]:
+                continue
+        else:
+            graph.add_edge(i, j, images=1)
+            data = graph[i][j]
+        data.update(distance=r, gap=r - 2 * radius, shift=tuple(s))
     return graph
 
 
