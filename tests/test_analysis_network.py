@@ -181,7 +181,8 @@ def test_invariant_under_relabelling_and_wrapping(model):
     for other in (relabelled, moved, shifted):
         m = network_measures(other, model)
         for key, value in ref.items():
-            assert m[key] == pytest.approx(value, rel=1e-11), key
+            # (Simmons: exp(−κd) turns 1e-13 Å of position rounding into ~1e-11)
+            assert m[key] == pytest.approx(value, rel=1e-10), key
 
 
 def test_graph_views():

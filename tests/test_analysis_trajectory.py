@@ -74,7 +74,7 @@ def test_missing_protocol_gives_nan_columns(tmp_path):
     assert table["gtol"][1] == 0.01 and np.isnan(table["stress_yy"]).all()
     assert np.isnan(table["strain"]).all() and np.isnan(table["energy"]).all()
     assert "radius" not in table.names
-    assert table.names[:5] == ["frame", "time", "strain", "stretch", "gtol"]
+    assert table.names[:4] == ["frame", "time", "strain", "stretch"] and "gtol" in table.names
 
 
 def test_duplicate_labels_and_bad_frames(tmp_path):

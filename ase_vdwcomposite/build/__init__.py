@@ -4,8 +4,9 @@
 ``simple.random_composite`` places random-walk clusters, for tests and benchmarks.
 """
 from .composite import composite
+from .dla import dla_aggregate, fractal_dimension, fractal_fit
 from .rsa import PlacementError, cell_for_fraction, place, random_rotation
 from .simple import random_composite, random_walk_aggregate
 
-__all__ = ["composite", "PlacementError", "cell_for_fraction", "place", "random_rotation",
+__all__ = ["composite", "dla_aggregate", "fractal_dimension", "fractal_fit", "PlacementError", "cell_for_fraction", "place", "random_rotation",
            "random_composite", "random_walk_aggregate"]
