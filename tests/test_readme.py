@@ -28,3 +28,16 @@ def test_main_command_names_existing_example():
     main = sh_blocks((ROOT / "README.md").read_text())[0]
     script = next(w for w in main.split() if w.startswith("examples/"))
     assert (ROOT / script).is_file()
+
+
+def test_main_job_runs_and_writes_its_figure(tmp_path):
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "system1.py"),
+                          "--out", str(tmp_path / "s.png"), "--traj", str(tmp_path / "s.traj")],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=900)
+    assert out.returncode == 0, out.stderr
+    assert "converged" in out.stdout
+    assert (tmp_path / "s.png").stat().st_size > 10000
+    from ase.io import read
+    assert len(read(tmp_path / "s.traj", index=":")) == 2

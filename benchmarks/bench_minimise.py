@@ -1,0 +1,225 @@
+"""Speed against error of the rigid-body minimisers on the paper's System 1.
+
+System 1: 25 aggregates of 15 + 25 of 5 particles (DLA, RSA start, min gap 5 Å), 2D, square
+periodic cell of side 3900 nm, Everaers vdW (R = 50 nm, σ = 0.34 nm, A = 1e-19 J).
+
+For every method × cutoff one run goes from the RSA start to the tightest gtol; the state where
+‖g‖ first falls below each gtol is kept (with its wall time and counts).  Errors of a state:
+
+* ΔE, Δk̄, Δρ̄: change of energy and network measures (3 nm threshold) when the same state is
+  continued with ``newton`` at the same cutoff to ‖g‖ ≤ 1e-5 (the error of stopping early);
+* E(800 nm) − E_ref: the state's energy under the paper's 800 nm cutoff minus that of its own
+  continuation under 800 nm (cutoff plus stopping error).
+
+Baselines in the same run, same seeds, gtol 0.01 (800 nm): a plain scipy ``trust-exact`` on
+(x, y, L·θ) with numpy energies over all pairs (``baselines.PlainRigid2D``), and ASE's FIRE with
+RigidAggregates on Cartesian coordinates (time-limited).  One strain step (the paper's ramp
+increment, Δλ = 0.025, isochoric) from an equilibrium is re-minimised to 0.01 and timed.
+
+    python benchmarks/bench_minimise.py                  # 3 seeds, all methods, ~30 min
+    python benchmarks/bench_minimise.py --quick          # 1 seed, newton only, 3 gtols
+"""
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise, units  # noqa: E402
+from ase_vdwcomposite.analysis import Threshold, network_measures  # noqa: E402
+from ase_vdwcomposite.build import composite  # noqa: E402
+from baselines import PlainRigid2D, fire_rigid  # noqa: E402
+
+R = units.PAPER_RADIUS
+SIDE = 39000.0  # Å
+
+
+def system1(seed):
+    return composite([(25, 15), (25, 5)], radius=R, cell=[SIDE, SIDE], seed=seed)
+
+
+def calc(cutoff_nm):
+    return CompositeCalculator(cutoff=cutoff_nm * units.nm)
+
+
+def measures(atoms):
+    m = network_measures(atoms, conduction=Threshold(30.0), radius=R)
+    return m["kbar"], m["rhobar"]
+
+
+def gnorm(atoms):
+    con = next(c for c in atoms.constraints if isinstance(c, RigidAggregates))
+    f = atoms.get_forces(apply_constraint=False)[:, :2]
+    force, torque = con.bodies.generalised_forces(f, con.arms(atoms))
+    return float(np.sqrt((force**2).sum() + (torque**2).sum() / R**2))
+
+
+def run_to_gtols(atoms, method, gtols, maxiter):
+    """One run to min(gtols); snapshots (positions, time, nit, nfev) at each first crossing."""
+    snaps = {}
+    t0 = time.perf_counter()
+    todo = sorted(gtols, reverse=True)
+
+    def keep(system, res):
+        g = res.history[-1][1]
+        while todo and g <= todo[0]:
+            system.write(atoms)
+            snaps[todo.pop(0)] = (atoms.positions.copy(), time.perf_counter() - t0, res.nit,
+                                  system.nevaluations)
+
+    g0 = gnorm(atoms)
+    for g in list(todo):
+        if g0 <= g:
+            snaps[todo.pop(0)] = (atoms.positions.copy(), 0.0, 0, 1)
+    res = minimise(atoms, gtol=min(gtols), method=method, maxiter=maxiter, callback=keep)
+    return snaps, res
+
+
+def continued(atoms, cutoff_nm, positions, gtol=1e-5):
+    a = atoms.copy()
+    a.positions[:] = positions
+    RigidAggregates.attach(a)
+    a.calc = calc(cutoff_nm)
+    res = minimise(a, gtol=gtol, method="newton", maxiter=20000)
+    return a, res
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--methods", default="newton,lbfgs,trust-exact,trust-krylov")
+    ap.add_argument("--gtols", default="1,0.1,0.01,0.001")
+    ap.add_argument("--cutoffs", default="800,400,200", help="nm")
+    ap.add_argument("--baseline-seeds", type=int, default=None,
+                    help="seeds for the two baselines (default: all)")
+    ap.add_argument("--baseline-time-limit", type=float, default=900.0, help="s per run")
+    ap.add_argument("--fire-time-limit", type=float, default=300.0, help="s per run")
+    ap.add_argument("--maxiter", type=int, default=20000)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    if args.quick:
+        args.seeds, args.methods, args.gtols, args.cutoffs = 1, "newton", "0.1,0.01", "800,400"
+        args.baseline_seeds, args.baseline_time_limit, args.fire_time_limit = 1, 300.0, 60.0
+    methods = args.methods.split(",")
+    gtols = [float(g) for g in args.gtols.split(",")]
+    cutoffs = [float(c) for c in args.cutoffs.split(",")]
+    nbase = args.seeds if args.baseline_seeds is None else args.baseline_seeds
+
+    # warm the numba caches outside the timings
+    w = system1(1000)
+    w.calc = calc(cutoffs[0])
+    for m in methods:
+        minimise(w, gtol=10.0, method=m, maxiter=2)
+
+    rows = []
+    for seed in range(args.seeds):
+        start = system1(seed)
+        refs = {}
+        for cut in cutoffs:
+            for method in methods:
+                atoms = start.copy()
+                RigidAggregates.attach(atoms)
+                atoms.calc = calc(cut)
+                snaps, res = run_to_gtols(atoms, method, gtols, args.maxiter)
+                for g in gtols:
+                    if g not in snaps:
+                        rows.append(dict(seed=seed, cut=cut, method=method, gtol=g,
+                                         status=res.status, time=np.nan))
+                        continue
+                    pos, t, nit, nfev = snaps[g]
+                    state = start.copy()
+                    state.positions[:] = pos
+                    RigidAggregates.attach(state)
+                    state.calc = calc(cut)
+                    e = state.get_potential_energy()
+                    k, rho = measures(state)
+                    tight, _ = continued(start, cut, pos)
+                    kt, rhot = measures(tight)
+                    e800 = state.copy()
+                    e800.calc = calc(800.0)
+                    key = ("800", pos.tobytes())
+                    if key not in refs:
+                        refs[key] = continued(start, 800.0, pos)[0].get_potential_energy()
+                    rows.append(dict(
+                        seed=seed, cut=cut, method=method, gtol=g, status="ok", time=t,
+                        nit=nit, nfev=nfev, energy=e, dE=tight.get_potential_energy() - e,
+                        dk=kt - k, drho=(rhot - rho) / rho if np.isfinite(rho) else np.nan,
+                        kbar=k, rhobar=rho,
+                        e800=e800.get_potential_energy() - refs[key]))
+                print(f"seed {seed} cutoff {cut:g} nm {method}: {res}", flush=True)
+
+    print("\n## Speed against error (System 1, means over seeds)\n")
+    print("| method | cutoff nm | gtol | wall s | iterations | evaluations | ΔE eV | Δk̄ | "
+          "Δρ̄/ρ̄ | E(800)−E_ref eV |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for method in methods:
+        for cut in cutoffs:
+            for g in gtols:
+                sel = [r for r in rows if r["method"] == method and r["cut"] == cut
+                       and r["gtol"] == g and r["status"] == "ok"]
+                if not sel:
+                    print(f"| {method} | {cut:g} | {g:g} | not reached | | | | | | |")
+                    continue
+
+                def mean(k):
+                    return np.mean([r[k] for r in sel])
+
+                def amax(k):
+                    return np.max([abs(r[k]) for r in sel])
+                print(f"| {method} | {cut:g} | {g:g} | {mean('time'):.3g} | {mean('nit'):.0f} | "
+                      f"{mean('nfev'):.0f} | {amax('dE'):.2g} | {amax('dk'):.2g} | "
+                      f"{amax('drho'):.2g} | {amax('e800'):.2g} |")
+
+    print("\n## Baselines (800 nm, gtol 0.01) against newton, same seeds\n")
+    print("| seed | newton s (it) | plain scipy trust-exact s (it) | ratio | FIRE s (steps) | "
+          "ratio | k̄ newton / plain | ρ̄ newton / plain |")
+    print("|---|---|---|---|---|---|---|---|")
+    for seed in range(nbase):
+        ours = [r for r in rows if r["seed"] == seed and r["method"] == "newton"
+                and r["cut"] == 800.0 and r["gtol"] == 0.01 and r["status"] == "ok"]
+        start = system1(seed)
+        plain = PlainRigid2D(start, R, units.PAPER_SIGMA, units.PAPER_HAMAKER, 8000.0)
+        x, out, tp = plain.minimise(0.01, time_limit=args.baseline_time_limit)
+        pa = start.copy()
+        pa.positions[:, :2] = plain.positions(x)
+        RigidAggregates.attach(pa)
+        kp, rp = measures(pa)
+        fa = start.copy()
+        RigidAggregates.attach(fa)
+        fa.calc = calc(800.0)
+        steps, tf, okf = fire_rigid(fa, 0.01, gnorm, time_limit=args.fire_time_limit)
+        if ours:
+            o = ours[0]
+            print(f"| {seed} | {o['time']:.3g} ({o['nit']}) | {tp:.3g} ({out.nit}"
+                  f"{'' if out.success else ', ' + str(out.message)[:30]}) | "
+                  f"{tp / o['time']:.0f}× | {tf:.3g} ({steps}{'' if okf else ', not converged'}) "
+                  f"| {tf / o['time']:.0f}× | {o['kbar']:.3g} / {kp:.3g} | "
+                  f"{o['rhobar']:.3g} / {rp:.3g} |", flush=True)
+
+    print("\n## One strain step re-minimised (newton, 800 nm, gtol 0.01)\n")
+    print("| seed | Δλ | wall ms | iterations |")
+    print("|---|---|---|---|")
+    for seed in range(min(args.seeds, 3)):
+        atoms = system1(seed)
+        atoms.calc = calc(800.0)
+        minimise(atoms, gtol=0.01)
+        con = atoms.constraints[0]
+        lam = 1.0
+        cell0 = atoms.cell.array.copy()
+        for _ in range(3):
+            lam += 0.025
+            cell = cell0.copy()
+            cell[0] *= lam
+            cell[1] /= lam
+            con.set_cell(atoms, cell)
+            res = minimise(atoms, gtol=0.01)
+            print(f"| {seed} | {lam - 1:.3f} | {1e3 * res.wall_time:.1f} | {res.nit} |",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()
