@@ -6,10 +6,13 @@ periodic cell of side 3900 nm, Everaers vdW (R = 50 nm, σ = 0.34 nm, A = 1e-19 
 For every method × cutoff one run goes from the RSA start to the tightest gtol; the state where
 ‖g‖ first falls below each gtol is kept (with its wall time and counts).  Errors of a state:
 
-* ΔE, Δk̄, Δρ̄: change of energy and network measures (3 nm threshold) when the same state is
-  continued with ``newton`` at the same cutoff to ‖g‖ ≤ 1e-5 (the error of stopping early);
-* E(800 nm) − E_ref: the state's energy under the paper's 800 nm cutoff minus that of its own
-  continuation under 800 nm (cutoff plus stopping error).
+* ΔE, Δk̄, Δρ̄/ρ̄: change of energy and network measures (3 nm threshold) when the same state
+  is continued with ``newton`` at the same cutoff to gtol/10 (at most ``--continue-iter``
+  iterations): the error of stopping early.  On this landscape it is large: below ~1 eV/Å the
+  aggregates still drift under the weak tail, so a tighter gtol keeps restructuring the
+  network (the paper's gtol study); the table says how much.
+* E(800) − E(cut): the state's energy under the paper's 800 nm cutoff minus under the cutoff
+  of the run (the truncation error of the potential itself).
 
 Baselines in the same run, same seeds, gtol 0.01 (800 nm): a plain scipy ``trust-exact`` on
 (x, y, L·θ) with numpy energies over all pairs (``baselines.PlainRigid2D``), and ASE's FIRE with
@@ -79,12 +82,12 @@ def run_to_gtols(atoms, method, gtols, maxiter):
     return snaps, res
 
 
-def continued(atoms, cutoff_nm, positions, gtol=1e-5):
+def continued(atoms, cutoff_nm, positions, gtol, maxiter):
     a = atoms.copy()
     a.positions[:] = positions
     RigidAggregates.attach(a)
     a.calc = calc(cutoff_nm)
-    res = minimise(a, gtol=gtol, method="newton", maxiter=20000)
+    res = minimise(a, gtol=gtol, method="newton", maxiter=maxiter)
     return a, res
 
 
@@ -93,16 +96,20 @@ def main():
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--methods", default="newton,lbfgs,trust-exact,trust-krylov")
     ap.add_argument("--gtols", default="1,0.1,0.01,0.001")
+    ap.add_argument("--seed0", type=int, default=0, help="first seed")
     ap.add_argument("--cutoffs", default="800,400,200", help="nm")
     ap.add_argument("--baseline-seeds", type=int, default=None,
                     help="seeds for the two baselines (default: all)")
     ap.add_argument("--baseline-time-limit", type=float, default=900.0, help="s per run")
     ap.add_argument("--fire-time-limit", type=float, default=300.0, help="s per run")
     ap.add_argument("--maxiter", type=int, default=20000)
+    ap.add_argument("--continue-iter", type=int, default=2000,
+                    help="iteration cap of the continuation to gtol/10")
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.methods, args.gtols, args.cutoffs = 1, "newton", "0.1,0.01", "800,400"
+        args.continue_iter = 200
         args.baseline_seeds, args.baseline_time_limit, args.fire_time_limit = 1, 300.0, 60.0
     methods = args.methods.split(",")
     gtols = [float(g) for g in args.gtols.split(",")]
@@ -116,9 +123,8 @@ def main():
         minimise(w, gtol=10.0, method=m, maxiter=2)
 
     rows = []
-    for seed in range(args.seeds):
+    for seed in range(args.seed0, args.seed0 + args.seeds):
         start = system1(seed)
-        refs = {}
         for cut in cutoffs:
             for method in methods:
                 atoms = start.copy()
@@ -137,32 +143,29 @@ def main():
                     state.calc = calc(cut)
                     e = state.get_potential_energy()
                     k, rho = measures(state)
-                    tight, _ = continued(start, cut, pos)
+                    tight, tres = continued(start, cut, pos, g / 10, args.continue_iter)
                     kt, rhot = measures(tight)
                     e800 = state.copy()
                     e800.calc = calc(800.0)
-                    key = ("800", pos.tobytes())
-                    if key not in refs:
-                        refs[key] = continued(start, 800.0, pos)[0].get_potential_energy()
                     rows.append(dict(
                         seed=seed, cut=cut, method=method, gtol=g, status="ok", time=t,
                         nit=nit, nfev=nfev, energy=e, dE=tight.get_potential_energy() - e,
                         dk=kt - k, drho=(rhot - rho) / rho if np.isfinite(rho) else np.nan,
-                        kbar=k, rhobar=rho,
-                        e800=e800.get_potential_energy() - refs[key]))
+                        kbar=k, rhobar=rho, reached=tres.converged,
+                        e800=e800.get_potential_energy() - e))
                 print(f"seed {seed} cutoff {cut:g} nm {method}: {res}", flush=True)
 
     print("\n## Speed against error (System 1, means over seeds)\n")
-    print("| method | cutoff nm | gtol | wall s | iterations | evaluations | ΔE eV | Δk̄ | "
-          "Δρ̄/ρ̄ | E(800)−E_ref eV |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| method | cutoff nm | gtol | wall s | iterations | evaluations | E eV | "
+          "ΔE to gtol/10 eV | Δk̄ | Δρ̄/ρ̄ | E(800)−E(cut) eV |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for method in methods:
         for cut in cutoffs:
             for g in gtols:
                 sel = [r for r in rows if r["method"] == method and r["cut"] == cut
                        and r["gtol"] == g and r["status"] == "ok"]
                 if not sel:
-                    print(f"| {method} | {cut:g} | {g:g} | not reached | | | | | | |")
+                    print(f"| {method} | {cut:g} | {g:g} | not reached | | | | | | | |")
                     continue
 
                 def mean(k):
@@ -170,15 +173,16 @@ def main():
 
                 def amax(k):
                     return np.max([abs(r[k]) for r in sel])
+                capped = "" if all(r["reached"] for r in sel) else " (cap)"
                 print(f"| {method} | {cut:g} | {g:g} | {mean('time'):.3g} | {mean('nit'):.0f} | "
-                      f"{mean('nfev'):.0f} | {amax('dE'):.2g} | {amax('dk'):.2g} | "
-                      f"{amax('drho'):.2g} | {amax('e800'):.2g} |")
+                      f"{mean('nfev'):.0f} | {mean('energy'):.1f} | {amax('dE'):.3g}{capped} | "
+                      f"{amax('dk'):.2g} | {amax('drho'):.2g} | {amax('e800'):.2g} |")
 
     print("\n## Baselines (800 nm, gtol 0.01) against newton, same seeds\n")
     print("| seed | newton s (it) | plain scipy trust-exact s (it) | ratio | FIRE s (steps) | "
           "ratio | k̄ newton / plain | ρ̄ newton / plain |")
     print("|---|---|---|---|---|---|---|---|")
-    for seed in range(nbase):
+    for seed in range(args.seed0, args.seed0 + nbase):
         ours = [r for r in rows if r["seed"] == seed and r["method"] == "newton"
                 and r["cut"] == 800.0 and r["gtol"] == 0.01 and r["status"] == "ok"]
         start = system1(seed)
@@ -203,7 +207,7 @@ def main():
     print("\n## One strain step re-minimised (newton, 800 nm, gtol 0.01)\n")
     print("| seed | Δλ | wall ms | iterations |")
     print("|---|---|---|---|")
-    for seed in range(min(args.seeds, 3)):
+    for seed in range(args.seed0, args.seed0 + min(args.seeds, 3)):
         atoms = system1(seed)
         atoms.calc = calc(800.0)
         minimise(atoms, gtol=0.01)
