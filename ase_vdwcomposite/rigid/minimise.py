@@ -7,7 +7,11 @@ whole system.
 
 Methods (``method=``):
 
-* ``"newton"`` (default): trust-region Newton on the analytic reduced Hessian; the trust-region
+* ``"auto"`` (default): ``"lbfgs"`` while it makes progress, then ``"newton"`` from where it
+  stopped.  On System 1 at gtol 0.01 L-BFGS was the fastest method (5–10× faster than Newton,
+  with the same continuation error; ``benchmarks/bench_minimise.py``) but it can stall at tight
+  tolerances, where Newton converges.
+* ``"newton"``: trust-region Newton on the analytic reduced Hessian; the trust-region
   subproblem is solved exactly in the eigenbasis (Moré–Sorensen, hard case included), a dense
   method for up to a few thousand coordinates.  Every step is shortened so that no pair of
   particles can close more than half its gap along the step's whole path (translation plus the
@@ -31,7 +35,7 @@ from ..errors import OverlapError
 from .bodies import left_jacobian, rotation_matrices
 from .system import RigidSystem
 
-METHODS = ("newton", "lbfgs", "trust-exact", "trust-krylov", "trust-ncg")
+METHODS = ("auto", "newton", "lbfgs", "trust-exact", "trust-krylov", "trust-ncg")
 
 
 @dataclass
@@ -61,7 +65,7 @@ class MinimiseResult:
                 f"{self.gradient_norm:.3g} eV/Å (gtol {self.gtol:g}), E = {self.energy:.10g} eV")
 
 
-def minimise(atoms, gtol=0.01, method="newton", maxiter=10000, *, length=None, fraction=0.5,
+def minimise(atoms, gtol=0.01, method="auto", maxiter=10000, *, length=None, fraction=0.5,
              callback=None, trust_radius=10.0, max_trust_radius=1000.0):
     """Minimise the energy of ``atoms`` over the rigid-body coordinates of its aggregates.
 
@@ -73,7 +77,7 @@ def minimise(atoms, gtol=0.01, method="newton", maxiter=10000, *, length=None, f
     gtol : float
         Convergence: ‖g‖₂ ≤ gtol, eV/Å (torques divided by ``length``).
     method : str
-        One of :data:`METHODS` (default ``"newton"``).
+        One of :data:`METHODS` (default ``"auto"``: L-BFGS, then Newton if it stalls).
     maxiter : int
         Iteration limit (then ``status == "step limit"``).
     length : float, optional
@@ -108,6 +112,16 @@ def minimise(atoms, gtol=0.01, method="newton", maxiter=10000, *, length=None, f
                           max_trust_radius)
         elif method == "lbfgs":
             res = _lbfgs(system, gtol, int(maxiter), fraction, callback)
+        elif method == "auto":
+            res = _lbfgs(system, gtol, int(maxiter), fraction, callback, patience=500)
+            if not res.converged and res.nit < int(maxiter):
+                first = res
+                res = _newton(system, gtol, int(maxiter) - first.nit, fraction, callback,
+                              trust_radius, max_trust_radius)
+                res.nit += first.nit
+                res.history = first.history + res.history
+                res.message += f" (lbfgs: {first.nit} iterations, {first.status}; then newton)"
+            res.method = "auto"
         else:
             res = _scipy(system, gtol, int(maxiter), method, fraction, callback)
     system.write()
@@ -253,19 +267,28 @@ def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius):
 
 
 # --- L-BFGS ------------------------------------------------------------------------------------
-def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0):
+def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, patience=None):
     """L-BFGS over rigid-body coordinates (re-based at every accepted point; s and y are in the
     world frame, so pairs stay consistent to first order).  ``curvature`` (eV/Å²) sets the
-    first step −g / curvature."""
+    first step −g / curvature.  With ``patience``, stops (no progress) when ‖g‖ has not reached
+    a new low for that many iterations."""
     energy, forces, _ = system.evaluate()
     g = system.gradient(forces, system.arms())
     res = MinimiseResult(False, "step limit", "", float(np.linalg.norm(g)), energy, 0, 0, 0,
                          "lbfgs", gtol, 0.0)
     pairs = []
     fails = 0
+    best, best_at = np.inf, 0
     while True:
         gnorm = float(np.linalg.norm(g))
         res.gradient_norm, res.energy = gnorm, energy
+        if gnorm < best:
+            best, best_at = gnorm, res.nit
+        if patience is not None and res.nit - best_at > patience and gnorm > gtol:
+            res.status = "no progress"
+            res.message = (f"no progress: ‖g‖ ({gnorm:.3g} eV/Å) has not fallen below "
+                           f"{best:.3g} for {patience} iterations")
+            break
         if gnorm <= gtol:
             res.converged, res.status = True, "converged"
             res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
