@@ -1,9 +1,10 @@
 """ASE Calculator for carbon-black/elastomer composites: a sum of terms.
 
-Today the sum has one term, the van der Waals (Everaers) energy between particles of different
-aggregates (:class:`~ase_vdwcomposite.calculators.vdw.VdWTerm`).  The viscoelastic bond term is
-added to :meth:`CompositeCalculator._make_terms` by a later issue; each term computes only what
-is asked, and an absent term costs nothing.
+The terms are the van der Waals (Everaers) energy between particles of different aggregates
+(:class:`~ase_vdwcomposite.calculators.vdw.VdWTerm`) and, once a bond state is set
+(:meth:`CompositeCalculator.set_bonds`), the viscoelastic bonds
+(:class:`~ase_vdwcomposite.calculators.bonds.BondTerm`).  Each term computes only what is asked,
+and an absent term costs nothing.
 """
 import difflib
 
@@ -13,6 +14,7 @@ from ase.calculators.calculator import Calculator, all_changes
 from .. import units
 from ..potentials.cutoff import DEFAULT_MODE, Cutoff
 from ..potentials.everaers import Everaers
+from .bonds import BondState, BondTerm
 from .scene import Scene
 from .vdw import VdWTerm
 
@@ -48,11 +50,15 @@ class CompositeCalculator(Calculator):
         numerical stress, cell filters) stretch aggregates; beyond this strain their contacts
         break and :class:`~ase_vdwcomposite.errors.AggregateError` is raised — move aggregates
         rigidly with the cell instead.
+    bonds : BondState, optional
+        Viscoelastic bonds (not a parameter: a state, see :meth:`set_bonds`).
 
     Properties: ``energy`` and ``free_energy`` (eV), ``forces`` (eV/Å), ``stress`` (eV/Å³, Voigt
     xx yy zz yz xz xy, (1/V) ∂E/∂ε, tension positive; for 2D V = area × |a₃| and the z components
     are 0), ``hessian`` (``get_property('hessian')``: scipy BSR (3N, 3N), eV/Å², atom order; zero
-    z rows and columns in 2D).  Per-term energies: :meth:`get_energy_terms`.
+    z rows and columns in 2D).  Per-term energies: :meth:`get_energy_terms` (``"vdw"``, and
+``"bonds"`` — the bonds' incremental potential — when bonds are set); the bonds' elastic
+energy, strains and stresses: :meth:`get_bond_results`.
 
     Raises :class:`~ase_vdwcomposite.errors.OverlapError` when particles of different aggregates
     overlap, naming the two atoms and their gap.
@@ -70,9 +76,11 @@ class CompositeCalculator(Calculator):
         contact_tolerance=1e-4,
     )
 
-    def __init__(self, **kwargs):
+    def __init__(self, bonds=None, **kwargs):
         self._terms = None
         self._used = None
+        self._bonds = self._checked_bonds(bonds)
+        self._bond_term = None
         super().__init__(**kwargs)
         if self._terms is None:
             self._terms = self._make_terms(self.parameters)
@@ -99,8 +107,8 @@ class CompositeCalculator(Calculator):
         """The terms of the energy for parameters ``p`` (validated here, before use).
 
         Every term has ``name`` and ``compute(scene, forces, virial, hessian)`` returning a dict
-        with ``energy`` and what was asked.  The viscoelastic bond term joins this list when the
-        scene has bonds; a term that is absent costs nothing.
+        with ``energy`` and what was asked.  The viscoelastic bond term joins this list when a
+        bond state with bonds is set; a term that is absent costs nothing.
         """
         if not (np.isfinite(p["contact_tolerance"]) and p["contact_tolerance"] >= 0):
             raise ValueError("contact_tolerance must be a non-negative number, got "
@@ -113,11 +121,41 @@ class CompositeCalculator(Calculator):
             raise ValueError(f"cutoff {cut.cutoff!r} Å must exceed the contact distance 2R = "
                              f"{pot.contact!r} Å")
         skin = 0.05 * cut.cutoff if p["skin"] is None else p["skin"]
-        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])]
+        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms()
+
+    def _bond_terms(self):
+        """[BondTerm] of the current bond state, or [] without bonds (no cost at all)."""
+        if self._bonds is None or not self._bonds.nbonds:
+            return []
+        if self._bond_term is None or self._bond_term.state is not self._bonds:
+            self._bond_term = BondTerm(self._bonds)
+        return [self._bond_term]
 
     @property
     def terms(self):
         return list(self._terms)
+
+    # --- viscoelastic bonds ----------------------------------------------------------------------
+    @staticmethod
+    def _checked_bonds(bonds):
+        if bonds is not None and not isinstance(bonds, BondState):
+            raise TypeError(f"bonds must be a BondState or None, got {type(bonds).__name__}")
+        return bonds
+
+    @property
+    def bonds(self):
+        """The :class:`~ase_vdwcomposite.calculators.bonds.BondState` evaluated (or None)."""
+        return self._bonds
+
+    def set_bonds(self, state):
+        """Evaluate the bonds of ``state`` (a BondState, or None for none) from now on; the
+        cached results are dropped.  The calculator never advances the state."""
+        state = self._checked_bonds(state)
+        if state is self._bonds:
+            return
+        self._bonds = state
+        self._terms = [t for t in self._terms if t.name != BondTerm.name] + self._bond_terms()
+        self.reset()
 
     _ARRAYS = ("positions", "numbers", "initial_charges", "initial_magmoms", "tags")
 
@@ -166,6 +204,10 @@ class CompositeCalculator(Calculator):
         for term in self._terms:
             out = term.compute(scene, forces=want_f, virial=want_s, hessian=want_h)
             by_term[term.name] = out["energy"]
+            if term.name == "bonds":
+                self.results["bond_elastic_energy"] = out["elastic"]
+                self.results["bond_strain"] = out["strain_b"]
+                self.results["bond_stress"] = out["stress_b"]
             energy += out["energy"]
             if want_f:
                 forces += out["forces"]
@@ -186,9 +228,23 @@ class CompositeCalculator(Calculator):
             self.results["hessian"] = hessian
 
     def get_energy_terms(self, atoms=None):
-        """Energy of each term, eV, as a dict (e.g. ``{"vdw": -12.3}``)."""
+        """Energy of each term, eV, as a dict (e.g. ``{"vdw": -12.3, "bonds": 0.4}``)."""
         self.get_potential_energy(atoms)
         return dict(self.results["energy_terms"])
+
+    def get_bond_results(self, atoms=None):
+        """The bonds at the current configuration: ``elastic_energy`` (the paper's
+        Σ ½ σ ε r₀ a_b, eV), ``strain`` (B,), ``stress`` (B,) eV/Å³ (the stress at the end of
+        the open step) and ``stress_sum`` Σ|σ_b| (eV/Å³, the paper's total viscoelastic
+        stress).  Empty arrays and zeros without bonds."""
+        self.get_potential_energy(atoms)
+        if "bond_stress" not in self.results:
+            return dict(elastic_energy=0.0, strain=np.zeros(0), stress=np.zeros(0),
+                        stress_sum=0.0)
+        sig = self.results["bond_stress"]
+        return dict(elastic_energy=float(self.results["bond_elastic_energy"]),
+                    strain=self.results["bond_strain"].copy(), stress=sig.copy(),
+                    stress_sum=float(np.abs(sig).sum()))
 
 
 def _same(a, b):
