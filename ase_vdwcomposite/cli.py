@@ -122,17 +122,19 @@ def parser():
         pass
     else:
         register(sub)
+    from .protocols.cli import register as register_strain
+    register_strain(sub)
     return p
 
 
 def main(argv=None):
     args = parser().parse_args(argv)
     try:
-        args.func(args)
+        status = args.func(args)
     except (ValueError, RuntimeError, OSError) as err:
         print(f"vdwcomposite {args.command}: error: {err}", file=sys.stderr)
         return 2
-    return 0
+    return status if isinstance(status, int) else 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,570 @@
+"""Strain protocols as data, and the runner that writes one trajectory frame per time step.
+
+A :class:`Protocol` is a list of segments — :func:`ramp` to a strain over n steps,
+:func:`hold` for n steps — a time step Δt (s) and a :class:`~.deformation.Deformation` (how the
+protocol's scalar strain s becomes a deformation gradient F(s); default the paper's isochoric
+uniaxial stretch λ = 1 + s).  :meth:`Protocol.paper` is the paper's: 50 % (λ = 1.5) in 20 steps,
+hold 120, back to 0 in 20, hold 120, Δt = 1 s.
+
+**The runner** (:func:`run_strain`).  Frame 0 is the start: the structure (van der Waals
+equilibrated first unless told otherwise) with fresh bonds at t = 0.  Step k = 1 … n then
+
+1. opens the step [t_{k−1}, t_k] on the bond state of frame k − 1 (history frozen);
+2. deforms the cell to ``reference_cell @ F(s_k).T`` with rigid aggregates
+   (:func:`~.deformation.deform`: centres follow the cell, orientations kept, pairs pushed into
+   each other separated);
+3. minimises the energy (vdW + the bonds' incremental potential) over the rigid-body
+   coordinates (:func:`~ase_vdwcomposite.minimise`);
+4. closes the step — :func:`~ase_vdwcomposite.calculators.bonds.advance` updates the internal
+   variables exactly at the minimised strains — and appends frame k.
+
+**A step is a function of the previous frame alone**: the runner reads frame k − 1 back from
+the trajectory, rebuilds the atoms, the rigid-aggregate constraint and a fresh calculator from
+it, and runs the step.  An interrupted run (``kill -9`` at any moment) therefore resumes from its
+file (:func:`resume_strain`, ``vdwcomposite strain --resume``) and produces bit-for-bit the
+frames an uninterrupted run writes — only ``minimise_time`` (wall clock) differs.  A last frame
+that cannot be read (a truncated file) is dropped with a warning before resuming.
+
+**Frame contents** (``atoms.info``; units Å, eV, s; stresses in eV/Å³):
+
+==================== ====================================================================
+``step``             k (0 = start)
+``time``             t_k = k Δt, s
+``strain``           protocol strain s_k (engineering strain along x for the uniaxial,
+                     isochoric and biaxial modes; γ for shear)
+``stretch``          1 + s_k (λ)
+``deformation_gradient``  F(s_k), 3 × 3
+``energy_vdw``       van der Waals energy, eV
+``energy_bonds``     the bonds' incremental potential of the step (minimised), eV
+``elastic_energy``   the paper's Σ ½ σ ε r₀ a_b, eV
+``stress``           total viscoelastic stress Σ_b |σ_b| (the paper's measure), eV/Å³
+``nbonds``           number of bonds
+``gtol`` ``nit`` ``nfev`` ``gradient_norm`` ``converged`` ``minimise_status``
+                     minimiser settings and statistics (gradient norm in eV/Å)
+``minimise_time``    wall time of the step's minimisation, s
+``separation_pairs`` pairs pushed apart by the deformation (``separation_shift``: the
+                     largest translation, Å)
+``bonds``            the full bond state after the step (``BondState.todict()``)
+``strain_run``       the run's settings: protocol, calculator parameters, gtol, method,
+                     maxiter, reference cell, total steps
+==================== ====================================================================
+
+The calculator results of a frame (``SinglePointCalculator``): ``energy`` (vdW + incremental
+potential, eV), ``forces`` (eV/Å, particle forces before the rigid projection) and ``stress``
+(the virial stress, Voigt, eV/Å³; 2D: V = area × |a₃|).
+"""
+import json
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from ase import Atoms
+from ase.calculators.singlepoint import SinglePointCalculator
+from ase.io import Trajectory
+from threadpoolctl import threadpool_limits
+
+from .. import units
+from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, advance,
+                                 create_bonds)
+from ..calculators.composite import CompositeCalculator
+from ..potentials.everaers import Everaers
+from ..potentials.prony import Prony
+from ..rigid.constraint import RigidAggregates
+from ..rigid.minimise import minimise
+from .deformation import Deformation, deform, deformed_cell
+
+FORMAT = "ase_vdwcomposite.strain/1"
+
+
+# --- protocols ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Segment:
+    """``steps`` time steps; a ramp to strain ``to`` (linear in the step index) or, with
+    ``to=None``, a hold at the current strain."""
+    steps: int
+    to: float = None
+
+    def __post_init__(self):
+        if int(self.steps) != self.steps or self.steps < 1:
+            raise ValueError(f"a segment needs a whole number of steps >= 1, got {self.steps!r}")
+        object.__setattr__(self, "steps", int(self.steps))
+        if self.to is not None:
+            object.__setattr__(self, "to", float(self.to))
+
+    @property
+    def kind(self):
+        return "hold" if self.to is None else "ramp"
+
+
+def ramp(to, steps):
+    """Ramp from the current strain to ``to`` in ``steps`` equal increments."""
+    return Segment(steps, to)
+
+
+def hold(steps):
+    """Hold the current strain for ``steps`` steps."""
+    return Segment(steps, None)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Segments, time step ``dt`` (s) and the deformation mode.
+
+    Step k (1 … :attr:`nsteps`) ends at time k·dt with strain :meth:`strain` (k); the strain
+    starts at 0.
+    """
+    segments: tuple
+    dt: float = 1.0
+    deformation: Deformation = field(default_factory=Deformation)
+
+    def __post_init__(self):
+        segs = tuple(self.segments)
+        if not segs or not all(isinstance(s, Segment) for s in segs):
+            raise ValueError("a protocol needs at least one Segment (ramp(...) or hold(...))")
+        object.__setattr__(self, "segments", segs)
+        dt = float(self.dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive time step in s, got {self.dt!r}")
+        object.__setattr__(self, "dt", dt)
+
+    @classmethod
+    def paper(cls, strain=0.5, dt=1.0, steps=(20, 120, 20, 120), deformation=None):
+        """The paper's protocol: ramp to ``strain`` (50 %: λ = 1.5), hold, ramp back to 0,
+        hold, with ``steps`` = (20, 120, 20, 120) and Δt = 1 s; isochoric uniaxial."""
+        a, b, c, d = steps
+        return cls((ramp(strain, a), hold(b), ramp(0.0, c), hold(d)), dt,
+                   deformation or Deformation())
+
+    @classmethod
+    def parse(cls, text, dt=1.0, deformation=None):
+        """From ``"paper"`` or a spec like ``"ramp:0.5:20,hold:120,ramp:0:20,hold:120"``."""
+        if text == "paper":
+            return cls.paper(dt=dt, deformation=deformation)
+        segs = []
+        for part in text.split(","):
+            bits = part.strip().split(":")
+            try:
+                if bits[0] == "ramp" and len(bits) == 3:
+                    segs.append(ramp(float(bits[1]), int(bits[2])))
+                elif bits[0] == "hold" and len(bits) == 2:
+                    segs.append(hold(int(bits[1])))
+                else:
+                    raise ValueError
+            except ValueError:
+                raise ValueError(f"protocol segment {part!r}: expected ramp:STRAIN:STEPS or "
+                                 "hold:STEPS") from None
+        return cls(tuple(segs), dt, deformation or Deformation())
+
+    @property
+    def nsteps(self):
+        return sum(s.steps for s in self.segments)
+
+    def strains(self):
+        """Strain after every step, (nsteps + 1,) with 0 at step 0."""
+        out = [0.0]
+        for seg in self.segments:
+            start = out[-1]
+            for k in range(1, seg.steps + 1):
+                out.append(start if seg.to is None else start + (seg.to - start) * k / seg.steps)
+        return np.array(out)
+
+    def strain(self, step):
+        return float(self.strains()[step])
+
+    def time(self, step):
+        """t_k = k Δt, s."""
+        return step * self.dt
+
+    def gradient(self, step, dim):
+        """F (dim × dim) at the end of ``step``."""
+        return self.deformation.gradient(self.strain(step), dim)
+
+    def todict(self):
+        return dict(segments=[[s.steps, s.to] for s in self.segments], dt=self.dt,
+                    deformation=self.deformation.todict())
+
+    @classmethod
+    def fromdict(cls, d):
+        return cls(tuple(Segment(int(n), to) for n, to in d["segments"]), d["dt"],
+                   Deformation.fromdict(d["deformation"]))
+
+    def __str__(self):
+        segs = ", ".join(f"ramp to {s.to:g} in {s.steps}" if s.to is not None
+                         else f"hold {s.steps}" for s in self.segments)
+        return f"{segs} (Δt = {self.dt:g} s, {self.deformation.mode})"
+
+
+# --- settings of a run ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunSettings:
+    """What a run needs besides the previous frame (stored in every frame as ``strain_run``)."""
+    protocol: Protocol
+    reference_cell: tuple          #: the cell at step 0, Å (3 × 3)
+    calculator: dict = field(default_factory=dict)  #: CompositeCalculator parameters
+    gtol: float = 0.01             #: eV/Å
+    method: str = "newton"
+    maxiter: int = 10000
+
+    def todict(self):
+        return dict(format=FORMAT, protocol=self.protocol.todict(),
+                    reference_cell=np.array(self.reference_cell, dtype=float),
+                    calculator=json.dumps(self.calculator, sort_keys=True), gtol=self.gtol,
+                    method=self.method, maxiter=self.maxiter, nsteps=self.protocol.nsteps)
+
+    @classmethod
+    def fromdict(cls, d):
+        if d.get("format") != FORMAT:
+            raise ValueError(f"not a strain-run frame (format {d.get('format')!r}, expected "
+                             f"{FORMAT!r})")
+        return cls(Protocol.fromdict(d["protocol"]),
+                   tuple(map(tuple, np.asarray(d["reference_cell"], dtype=float))),
+                   json.loads(d["calculator"]), float(d["gtol"]), d["method"],
+                   int(d["maxiter"]))
+
+    def same_as(self, other):
+        return json.dumps(_plain(self.todict()), sort_keys=True) == \
+            json.dumps(_plain(other.todict()), sort_keys=True)
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
+def _calculator_parameters(calculator):
+    """Plain JSON-able parameters of a CompositeCalculator (or a dict of them)."""
+    if calculator is None:
+        return {}
+    p = dict(calculator.parameters) if isinstance(calculator, CompositeCalculator) \
+        else dict(calculator)
+    unknown = [k for k in p if k not in CompositeCalculator.default_parameters]
+    if unknown:
+        raise TypeError(f"unknown CompositeCalculator parameter {unknown[0]!r}")
+    return {k: (None if v is None else (float(v) if not isinstance(v, str) else v))
+            for k, v in p.items()}
+
+
+# --- frames ------------------------------------------------------------------------------------
+def _settings(atoms, protocol, calculator, gtol, method, maxiter):
+    """The settings of a run on ``atoms`` (its cell is the reference cell; the calculator's
+    radius defaults to ``atoms.info['radius']``)."""
+    params = _calculator_parameters(calculator)
+    if "radius" not in params and "radius" in atoms.info:
+        params["radius"] = float(atoms.info["radius"])
+    return RunSettings(protocol, tuple(map(tuple, atoms.cell.array)), params, float(gtol),
+                       method, int(maxiter))
+
+
+def _frame(atoms, info, results):
+    """A constraint-free copy of ``atoms`` with ``info`` added and calculator ``results``."""
+    out = Atoms(numbers=atoms.numbers, positions=atoms.positions.copy(),
+                cell=atoms.cell.array.copy(), pbc=atoms.pbc.copy(), tags=atoms.get_tags())
+    if atoms.has("masses"):
+        out.set_masses(atoms.get_masses())
+    out.info.update({k: v for k, v in atoms.info.items() if k not in info})
+    out.info.update(info)
+    out.calc = SinglePointCalculator(out, **results)
+    return out
+
+
+def _rebuild(frame):
+    """Atoms for the next step from a frame: positions, cell, pbc, tags, structure info and a
+    fresh RigidAggregates constraint — the same whether the frame is in memory or read back."""
+    atoms = Atoms(numbers=frame.numbers, positions=frame.positions.copy(),
+                  cell=frame.cell.array.copy(), pbc=frame.pbc.copy(), tags=frame.get_tags())
+    if frame.has("masses"):
+        atoms.set_masses(frame.get_masses())
+    atoms.info.update({k: v for k, v in frame.info.items() if k not in _STEP_KEYS})
+    RigidAggregates.attach(atoms)
+    return atoms
+
+
+_STEP_KEYS = ("step", "time", "strain", "stretch", "deformation_gradient", "energy_vdw",
+              "energy_bonds", "elastic_energy", "stress", "nbonds", "gtol", "nit", "nfev",
+              "gradient_norm", "converged", "minimise_status", "minimise_time",
+              "separation_pairs", "separation_shift", "bonds", "strain_run")
+
+
+def _record(atoms, calc, state_after, step, settings, res, sep):
+    """The frame of a finished step (or of the start, step 0)."""
+    terms = calc.get_energy_terms(atoms)
+    bonds = calc.get_bond_results(atoms)
+    dim = state_after.dim
+    prot = settings.protocol
+    f3 = np.eye(3)
+    f3[:dim, :dim] = prot.gradient(step, dim)
+    info = dict(step=int(step), time=float(prot.time(step)), strain=prot.strain(step),
+                stretch=1.0 + prot.strain(step), deformation_gradient=f3,
+                energy_vdw=float(terms.get("vdw", 0.0)),
+                energy_bonds=float(terms.get("bonds", 0.0)),
+                elastic_energy=float(bonds["elastic_energy"]),
+                stress=float(bonds["stress_sum"]), nbonds=int(state_after.nbonds),
+                gtol=float(settings.gtol),
+                nit=int(res.nit) if res is not None else 0,
+                nfev=int(res.nfev) if res is not None else 0,
+                gradient_norm=float(res.gradient_norm) if res is not None else float("nan"),
+                converged=bool(res.converged) if res is not None else False,
+                minimise_status=res.status if res is not None else "not run",
+                minimise_time=float(res.wall_time) if res is not None else 0.0,
+                separation_pairs=int(sep.pairs) if sep is not None else 0,
+                separation_shift=float(sep.max_shift) if sep is not None else 0.0,
+                bonds=state_after.todict(), strain_run=settings.todict())
+    results = dict(energy=float(calc.get_potential_energy(atoms)),
+                   free_energy=float(calc.get_potential_energy(atoms)),
+                   forces=calc.get_forces(atoms).copy(), stress=calc.get_stress(atoms).copy())
+    return _frame(atoms, info, results)
+
+
+def _well_gap(params):
+    p = dict(CompositeCalculator.default_parameters) | dict(params)
+    pot = Everaers(p["radius"], p["sigma"], p["hamaker"])
+    return pot.minimum()[0] - pot.contact
+
+
+def step_frame(frame, step=None):
+    """The frame after one step from ``frame`` (a frame of a strain run, step k − 1): the pure
+    step function of the runner.  Returns the new frame (step k)."""
+    settings = RunSettings.fromdict(frame.info["strain_run"])
+    step = int(frame.info["step"]) + 1 if step is None else int(step)
+    prot = settings.protocol
+    with threadpool_limits(limits=1):
+        atoms = _rebuild(frame)
+        state = BondState.fromdict(frame.info["bonds"]).with_step(prot.dt)
+        cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
+        sep = deform(atoms, cell, floor=_well_gap(settings.calculator))
+        calc = CompositeCalculator(bonds=state, **settings.calculator)
+        atoms.calc = calc
+        res = minimise(atoms, gtol=settings.gtol, method=settings.method,
+                       maxiter=settings.maxiter)
+        after = advance(state, atoms)
+        return _record(atoms, calc, after, step, settings, res, sep)
+
+
+def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
+                area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
+                maxiter=10000, equilibrate=True):
+    """Frame 0 of a run: ``atoms`` (van der Waals equilibrated first if ``equilibrate``) with
+    bonds created at t = 0.  Returns (frame, MinimiseResult or None)."""
+    settings = _settings(atoms, protocol, calculator, gtol, method, maxiter)
+    params = settings.calculator
+    with threadpool_limits(limits=1):
+        work = atoms.copy()
+        work.info = dict(atoms.info)
+        if "radius" not in work.info:
+            work.info["radius"] = float(params.get("radius", units.PAPER_RADIUS))
+        RigidAggregates.attach(work)
+        calc = CompositeCalculator(**params)
+        work.calc = calc
+        res = minimise(work, gtol=gtol, method=method, maxiter=maxiter) if equilibrate else None
+        state = create_bonds(work, horizon=horizon, prony=prony, area=area, time=0.0,
+                             dt=protocol.dt)
+        calc.set_bonds(state)
+        frame = _record(work, calc, state, 0, settings, res, None)
+    return frame, res
+
+
+# --- trajectory files --------------------------------------------------------------------------
+def readable_frames(path, repair=True):
+    """Number of frames of ``path`` that read completely.  With ``repair``, trailing frames
+    that do not (a truncated file) are dropped from the file with a warning (the file is
+    rewritten through a temporary copy).  0 for a missing or empty file."""
+    path = Path(path)
+    if not path.is_file() or path.stat().st_size == 0:
+        return 0
+    if path.stat().st_size < 48:  # killed while the header was written: no frame yet
+        warnings.warn(f"{path}: {path.stat().st_size} bytes, an incomplete header; no frames",
+                      RuntimeWarning, stacklevel=2)
+        return 0
+    try:
+        traj = Trajectory(str(path))
+    except Exception as err:  # the header itself is gone: nothing to resume from
+        raise ValueError(f"{path}: not a readable ASE trajectory ({err})") from err
+    with traj:
+        n = len(traj)
+        good = n
+        while good > 0:
+            try:
+                a = traj[good - 1]
+                a.info["bonds"], a.info["strain_run"]  # noqa: B018 — read the info fully
+                a.get_potential_energy()
+                break
+            except Exception:
+                good -= 1
+    if good < n:
+        warnings.warn(f"{path}: dropped {n - good} unreadable (truncated) frame(s) at the end; "
+                      f"{good} frames kept", RuntimeWarning, stacklevel=2)
+        if repair:
+            _rewrite(path, good)
+    return good
+
+
+def _rewrite(path, n):
+    tmp = path.with_name(path.name + ".repair")
+    with Trajectory(str(path)) as src, Trajectory(str(tmp), "w") as dst:
+        for k in range(n):
+            dst.write(src[k])
+    tmp.replace(path)
+
+
+def read_frame(path, index=-1):
+    """One frame of a strain-run trajectory (no constraint attached; see
+    :func:`ase_vdwcomposite.trajectory.read_frame` for that)."""
+    with Trajectory(str(path)) as traj:
+        return traj[index]
+
+
+# --- the runner --------------------------------------------------------------------------------
+@dataclass
+class StrainResult:
+    """What :func:`run_strain` did: the file, frames in it, steps run now and their wall
+    times (s), and whether the protocol is complete."""
+    path: Path
+    frames: int
+    steps_run: int
+    wall_time: float
+    step_times: list
+    complete: bool
+    unconverged: list = field(default_factory=list)
+
+    def __str__(self):
+        mean = np.mean(self.step_times) if self.step_times else float("nan")
+        return (f"{self.path}: {self.frames} frames ({'complete' if self.complete else 'partial'}"
+                f"), {self.steps_run} steps run in {self.wall_time:.1f} s ({mean:.3g} s/step)"
+                + (f", {len(self.unconverged)} steps not converged" if self.unconverged else ""))
+
+
+def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=None,
+               area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
+               maxiter=10000, equilibrate=True, resume=False, stop_after=None, progress=True):
+    """Run a strain protocol on ``atoms`` and write every step to the trajectory ``path``.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        The structure (tags = aggregates, ``info['radius']``); not modified.  Ignored when
+        resuming a file that already has frames.
+    path : str or Path
+        ASE trajectory to write (``.traj``).
+    protocol : Protocol or str
+        ``"paper"`` (default), a spec for :meth:`Protocol.parse`, or a :class:`Protocol`.
+    horizon : float
+        Bond horizon, Å (default 3000 Å).
+    prony : Prony, optional
+        Relaxation modulus of the bonds (default the paper's).
+    area : float
+        Bond cross-section a_b, Å² (default 5.23e5 Å²; see
+        :data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`).
+    calculator : dict or CompositeCalculator, optional
+        Parameters of the van der Waals term (default the paper's).
+    gtol : float
+        Minimiser tolerance on ‖g‖₂, eV/Å (default 0.01, the paper's).
+    method : str
+        Minimiser method (default ``"newton"``).
+    maxiter : int
+        Iteration limit of one minimisation.
+    equilibrate : bool
+        Minimise ``atoms`` without bonds before creating them (default True).
+    resume : bool
+        If ``path`` has frames, continue it (its settings must equal the ones given) instead
+        of refusing to overwrite.
+    stop_after : int, optional
+        Stop once this step is written (for runs in chunks); default the whole protocol.
+    progress : bool or file
+        One line per step on stderr (or the given file); False for none.
+
+    Returns
+    -------
+    StrainResult
+    """
+    path = Path(path)
+    if isinstance(protocol, str):
+        protocol = Protocol.parse(protocol)
+    out = _stream(progress)
+    have = readable_frames(path) if path.exists() else 0
+    if have and not resume:
+        raise FileExistsError(f"{path} exists with {have} frames; pass resume=True (--resume) "
+                              "to continue it, or remove it")
+    if have:
+        mine = _settings(read_frame(path, 0), protocol, calculator, gtol, method, maxiter)
+        theirs = RunSettings.fromdict(read_frame(path, -1).info["strain_run"])
+        if not mine.same_as(theirs):
+            raise ValueError(f"{path} was written with other settings ({theirs.protocol}, gtol "
+                             f"{theirs.gtol:g}, {theirs.method}); resume it with "
+                             "resume_strain(path) or vdwcomposite strain --resume without "
+                             "changing the protocol or minimiser options")
+        return resume_strain(path, stop_after=stop_after, progress=progress)
+    t0 = time.perf_counter()
+    if out:
+        print(f"strain: {len(atoms)} particles, protocol {protocol}, {protocol.nsteps} steps "
+              f"→ {path}", file=out, flush=True)
+    frame, res = start_frame(atoms, protocol, horizon=horizon, prony=prony, area=area,
+                             calculator=calculator, gtol=gtol, method=method, maxiter=maxiter,
+                             equilibrate=equilibrate)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with Trajectory(str(path), "w") as traj:
+        traj.write(frame)
+    if out:
+        eq = f"equilibrated: {res}" if res is not None else "not equilibrated"
+        print(f"strain: step 0: {frame.info['nbonds']} bonds (horizon {horizon:g} Å), {eq}",
+              file=out, flush=True)
+    result = resume_strain(path, stop_after=stop_after, progress=progress)
+    result.wall_time = time.perf_counter() - t0
+    return result
+
+
+def resume_strain(path, *, stop_after=None, progress=True):
+    """Continue the strain run in ``path`` from its last readable frame (dropping a truncated
+    one with a warning) to the end of its protocol, or to step ``stop_after``.  The frames are
+    those an uninterrupted run writes, to the last bit (except ``minimise_time``)."""
+    path = Path(path)
+    n = readable_frames(path)
+    if n == 0:
+        raise ValueError(f"{path}: no frames to resume from (start the run with run_strain)")
+    out = _stream(progress)
+    frame = read_frame(path, n - 1)
+    settings = RunSettings.fromdict(frame.info["strain_run"])
+    total = settings.protocol.nsteps
+    last = total if stop_after is None else min(int(stop_after), total)
+    k = int(frame.info["step"])
+    if k != n - 1:
+        raise ValueError(f"{path}: frame {n - 1} holds step {k}; a strain trajectory has one "
+                         "frame per step")
+    t0 = time.perf_counter()
+    times, bad = [], []
+    if out and k < last:
+        print(f"strain: {'resuming' if k else 'running'} {path} at step {k + 1}/{total}",
+              file=out, flush=True)
+    with Trajectory(str(path), "a") as traj:
+        while k < last:
+            ts = time.perf_counter()
+            frame = step_frame(read_frame(path, -1), k + 1)  # the file is the only input
+            traj.write(frame)
+            k += 1
+            times.append(time.perf_counter() - ts)
+            if not frame.info["converged"]:
+                bad.append(k)
+            if out:
+                print(_progress_line(frame, total, times[-1]), file=out, flush=True)
+    return StrainResult(path, k + 1, len(times), time.perf_counter() - t0, times, k == total,
+                        bad)
+
+
+def _stream(progress):
+    if progress is True:
+        return sys.stderr
+    return progress or None
+
+
+def _progress_line(frame, total, seconds):
+    i = frame.info
+    flag = "" if i["converged"] else f"  NOT CONVERGED ({i['minimise_status']})"
+    return (f"step {i['step']:4d}/{total}  t = {i['time']:7.4g} s  strain = {i['strain']:6.4f}  "
+            f"Σ|σ| = {i['stress'] / units.MPa:9.4g} MPa  E = {frame.get_potential_energy():11.6g}"
+            f" eV  nit = {i['nit']:4d}  ‖g‖ = {i['gradient_norm']:.2e}  "
+            f"pushed {i['separation_pairs']:3d}  {seconds:6.2f} s{flag}")

@@ -1,0 +1,318 @@
+"""Strain protocols: deformation gradients, rigid cell deformation, protocols as data, the
+runner (frames, a bond chain against the closed form), bit-identical resume after kill -9 and
+after a truncated frame, the CLI."""
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ase import Atoms
+from ase.io import Trajectory, write
+
+from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise, units
+from ase_vdwcomposite.analysis import analyze_trajectory
+from ase_vdwcomposite.build import random_composite
+from ase_vdwcomposite.calculators.bonds import DEFAULT_BOND_AREA, BondState
+from ase_vdwcomposite.calculators.scene import Scene
+from ase_vdwcomposite.cli import main
+from ase_vdwcomposite.neighbours import NeighbourList
+from ase_vdwcomposite.potentials.prony import Prony
+from ase_vdwcomposite.protocols.deformation import (Deformation, biaxial, deform, deformed_cell,
+                                                    isochoric_uniaxial, simple_shear, uniaxial)
+from ase_vdwcomposite.protocols.strain import (Protocol, hold, ramp, readable_frames,
+                                               resume_strain, run_strain)
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = Protocol((ramp(0.2, 3), hold(3), ramp(0.0, 3), hold(3)), dt=1.0)
+CALC = dict(cutoff=4000.0)
+
+
+# --- deformation gradients ----------------------------------------------------------------------
+def test_deformation_gradient_presets():
+    for dim in (2, 3):
+        f = isochoric_uniaxial(1.5, dim)
+        assert f[0, 0] == 1.5 and np.linalg.det(f) == pytest.approx(1.0, rel=1e-15)
+        assert np.count_nonzero(f - np.diag(np.diag(f))) == 0
+    assert np.allclose(isochoric_uniaxial(1.5, 3), np.diag([1.5, 1.5**-0.5, 1.5**-0.5]))
+    assert np.allclose(uniaxial(1.1, 0.5, 3), np.diag([1.1, 0.95, 0.95]))
+    assert np.allclose(uniaxial(1.1, 0.0, 2), np.diag([1.1, 1.0]))
+    assert np.allclose(biaxial(1.2, dim=3), np.diag([1.2, 1.2, 1.0]))
+    assert np.allclose(biaxial(1.2, 0.9), np.diag([1.2, 0.9]))
+    sh = simple_shear(0.3, 2)
+    assert np.allclose(sh @ [0.0, 1.0], [0.3, 1.0])
+    lin = Deformation("linear", matrix=((0.0, 0.3), (0.0, 0.0)))
+    assert np.allclose(lin.gradient(1.0, 2), sh)
+    assert Deformation.fromdict(lin.todict()) == lin
+    assert np.allclose(Deformation("biaxial", ratio=-0.5).gradient(0.2, 2), np.diag([1.2, 0.9]))
+    cell = np.diag([100.0, 200.0, 10.0])
+    assert np.allclose(deformed_cell(cell, sh), [[100, 0, 0], [60, 200, 0], [0, 0, 10]])
+    with pytest.raises(ValueError, match="stretch"):
+        isochoric_uniaxial(-1.0)
+    with pytest.raises(ValueError, match="lateral"):
+        uniaxial(3.0, 0.6)
+    with pytest.raises(ValueError, match="mode"):
+        Deformation("twist")
+    with pytest.raises(ValueError, match="matrix"):
+        Deformation("linear")
+
+
+def equilibrated(seed=1, sizes=(5, 4, 4, 3, 3, 2, 2, 1), fraction=0.3):
+    atoms = random_composite(list(sizes), area_fraction=fraction, seed=seed, min_gap=5.0)
+    RigidAggregates.attach(atoms)
+    atoms.calc = CompositeCalculator(**CALC)
+    minimise(atoms, gtol=1e-3)
+    return atoms
+
+
+def close_gaps(atoms, reach=50.0):
+    s = Scene.from_atoms(atoms)
+    nl = NeighbourList(1000.0 + reach, 0.0, 1000.0)
+    nl.update(s.positions, s.cell, s.pbc, s.tags)
+    D = s.positions[nl.j_p] - s.positions[nl.i_p] + nl.S_p @ s.cell
+    keys = [(int(i), int(j), tuple(S)) for i, j, S in zip(nl.i_p, nl.j_p, nl.S_p.tolist())]
+    return dict(zip(keys, np.linalg.norm(D, axis=1) - 1000.0))
+
+
+def test_deform_moves_centres_with_the_cell_keeps_orientations_and_never_overlaps():
+    base = equilibrated()
+    atoms = base.copy()
+    RigidAggregates.attach(atoms)
+    g0 = close_gaps(atoms)
+    assert min(g0.values()) < 3.0  # aggregates in vdW contact
+    con = atoms.constraints[0]
+    c0, r0, _ = con.bodies.fit(con._unwrapped(atoms))
+    f = isochoric_uniaxial(1.05, 2)
+    cell = deformed_cell(atoms.cell.array, f)
+    plain = atoms.copy()
+    RigidAggregates.attach(plain).set_cell(plain, cell)
+    assert min(close_gaps(plain).values()) < 0  # the affine move alone overlaps contacts
+    sep = deform(atoms, cell, floor=1.93)
+    assert sep.pairs > 0 and sep.min_gap > 0
+    assert np.array_equal(atoms.cell.array, cell)
+    g1 = close_gaps(atoms)
+    for key, g in g1.items():
+        assert g >= min(g0.get(key, np.inf), 1.93) - 1e-8, key
+    c1, r1, res = con.bodies.fit(con._unwrapped(atoms))
+    assert res.max() < 1e-8 and np.allclose(r1, r0, atol=1e-12)  # rigid, orientations kept
+    # centres: affine (fractional coordinates kept) up to the separation translations
+    frac0 = c0 @ np.linalg.inv(np.array(plain.cell)[:2, :2] @ np.linalg.inv(f.T))
+    frac1 = c1 @ np.linalg.inv(cell[:2, :2])
+    moved = np.linalg.norm((frac1 - frac0) @ cell[:2, :2], axis=1)
+    assert moved.max() <= sep.max_shift + 1e-8 and (moved < 1e-8).sum() >= 1
+    # deterministic
+    again = base.copy()
+    RigidAggregates.attach(again)
+    deform(again, cell, floor=1.93)
+    assert np.array_equal(again.positions, atoms.positions)
+
+
+# --- protocols ---------------------------------------------------------------------------------
+def test_paper_protocol_and_specs():
+    p = Protocol.paper()
+    assert p.nsteps == 280 and p.dt == 1.0 and p.deformation.mode == "isochoric"
+    s = p.strains()
+    assert s[0] == 0 and s[1] == 0.025 and s[20] == 0.5 and s[140] == 0.5 and s[160] == 0.0
+    assert s[280] == 0.0 and np.all(np.diff(s[:21]) > 0)
+    assert np.allclose(p.gradient(20, 2), np.diag([1.5, 1 / 1.5]))
+    assert p.time(280) == 280.0
+    q = Protocol.parse("ramp:0.5:20,hold:120,ramp:0:20,hold:120")
+    assert q.todict() == p.todict() and Protocol.fromdict(p.todict()) == p
+    assert Protocol.parse("paper", dt=2.0).dt == 2.0
+    with pytest.raises(ValueError, match="segment"):
+        Protocol.parse("ramp:0.5")
+    with pytest.raises(ValueError, match="dt"):
+        Protocol((hold(2),), dt=0.0)
+    with pytest.raises(ValueError, match="steps"):
+        hold(0)
+
+
+# --- the runner --------------------------------------------------------------------------------
+def chain():
+    """Two particles along x, bonded directly and through the periodic image: a bond chain
+    stretched by exactly the applied strain (vdW out of range)."""
+    atoms = Atoms("C2", positions=[[0, 0, 0], [3000, 0, 0]], cell=[6000, 40000, 1000],
+                  pbc=(True, True, False), tags=[0, 1])
+    atoms.info["radius"] = 500.0
+    return atoms
+
+
+def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
+    prony = Prony.from_mpa(1.0, (10.0, 3.0), (1.0, 30.0))
+    prot = Protocol.paper(steps=(4, 6, 4, 6))
+    out = io.StringIO()
+    res = run_strain(chain(), tmp_path / "chain.traj", prot, horizon=3000.5, prony=prony,
+                     calculator=dict(cutoff=2500.0), progress=out)
+    assert res.complete and res.frames == 21 and not res.unconverged
+    assert out.getvalue().count("\n") >= 21 and "step   20/20" in out.getvalue()
+    with Trajectory(tmp_path / "chain.traj") as traj:
+        frames = list(traj)
+    t = np.array([f.info["time"] for f in frames])
+    assert np.array_equal(t, np.arange(21.0))
+    exact = prony.piecewise_linear_stress(t, [0, 4, 10, 14, 20], [0, 0.5, 0.5, 0, 0])
+    total = np.array([f.info["stress"] for f in frames])
+    assert frames[0].info["nbonds"] == 2
+    assert np.max(np.abs(total - 2 * np.abs(exact))) < 1e-12 * np.abs(exact).max()
+    for f, sig in zip(frames, exact):
+        st = BondState.fromdict(f.info["bonds"])
+        assert np.allclose(st.stress(), sig, rtol=1e-12, atol=1e-12 * np.abs(exact).max())
+        lam = f.info["stretch"]
+        assert np.allclose(st.eps_b, lam - 1, rtol=0, atol=1e-13)
+        # virial stress: two bonds of length 3000 λ along x carrying a_b σ each
+        vol = f.get_volume()
+        xx = 2 * DEFAULT_BOND_AREA * sig * 3000 * lam / vol
+        assert f.get_stress()[0] == pytest.approx(xx, rel=1e-11, abs=1e-12 * abs(
+            2 * DEFAULT_BOND_AREA * exact).max() * 3000 * 1.5 / vol)
+        assert f.info["elastic_energy"] == pytest.approx(
+            2 * 0.5 * sig * (lam - 1) * 3000 * DEFAULT_BOND_AREA, rel=1e-11, abs=1e-20)
+
+
+def frames_equal(path_a, path_b, skip=("minimise_time",)):
+    """Every frame bit for bit: positions, cell, calculator results and info (but ``skip``)."""
+    def eq(x, y, key):
+        if isinstance(x, dict):
+            assert set(x) == set(y), key
+            for k in x:
+                eq(x[k], y[k], f"{key}/{k}")
+        elif isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), key
+        else:
+            assert type(x) is type(y) and (x == y or (x != x and y != y)), (key, x, y)
+
+    with Trajectory(path_a) as A, Trajectory(path_b) as B:
+        assert len(A) == len(B)
+        for k, (a, b) in enumerate(zip(A, B)):
+            assert a.positions.tobytes() == b.positions.tobytes(), k
+            assert a.cell.array.tobytes() == b.cell.array.tobytes(), k
+            assert set(a.info) == set(b.info), k
+            for key in a.info:
+                if key not in skip:
+                    eq(a.info[key], b.info[key], f"frame {k}: {key}")
+            assert set(a.calc.results) == set(b.calc.results)
+            for key, v in a.calc.results.items():
+                assert np.asarray(v).tobytes() == np.asarray(b.calc.results[key]).tobytes(), key
+    return True
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted run of SMALL on a small composite (and its structure file)."""
+    d = tmp_path_factory.mktemp("strain")
+    atoms = random_composite([5, 4, 3, 3, 2, 2, 1, 1], area_fraction=0.3, seed=2, min_gap=5.0)
+    write(d / "structure.traj", atoms)
+    run_strain(atoms, d / "ref.traj", SMALL, calculator=CALC, progress=False)
+    return d, atoms
+
+
+def test_frames_hold_the_protocol_measures_and_state(reference):
+    d, atoms = reference
+    with Trajectory(d / "ref.traj") as traj:
+        frames = list(traj)
+    assert len(frames) == SMALL.nsteps + 1
+    assert [f.info["step"] for f in frames] == list(range(SMALL.nsteps + 1))
+    assert np.allclose([f.info["strain"] for f in frames], SMALL.strains())
+    first, peak = frames[0], frames[3]
+    assert first.info["stress"] == 0.0 and first.info["converged"]
+    assert peak.info["stretch"] == pytest.approx(1.2)
+    assert np.allclose(peak.cell.array[:2, :2], np.diag([1.2, 1 / 1.2]) @ first.cell.array[:2, :2])
+    for f in frames[1:]:
+        i = f.info
+        assert i["converged"] and i["gradient_norm"] <= 0.01 and i["gtol"] == 0.01
+        assert f.get_potential_energy() == pytest.approx(i["energy_vdw"] + i["energy_bonds"])
+        st = BondState.fromdict(i["bonds"])
+        assert st.time == i["time"] and st.nbonds == i["nbonds"] > 0
+        assert i["stress"] == pytest.approx(np.abs(st.stress()).sum(), rel=1e-12)
+        assert i["elastic_energy"] == pytest.approx(st.elastic_energy(), rel=1e-10)
+        assert f.get_stress().shape == (6,) and f.get_forces().shape == (len(atoms), 3)
+    # stress relaxes during the holds
+    s = [f.info["stress"] for f in frames]
+    assert s[3] > s[4] > s[5] > s[6]
+    # the network analysis reads the run
+    table = analyze_trajectory(d / "ref.traj")
+    assert np.allclose(table["time"], np.arange(SMALL.nsteps + 1))
+    assert np.allclose(table["stress"], s) and np.allclose(table["strain"], SMALL.strains())
+
+
+def test_resume_in_chunks_is_bit_identical(reference, tmp_path):
+    d, atoms = reference
+    path = tmp_path / "chunks.traj"
+    r = run_strain(atoms, path, SMALL, calculator=CALC, progress=False, stop_after=4)
+    assert not r.complete and r.frames == 5
+    with pytest.raises(FileExistsError, match="resume"):
+        run_strain(atoms, path, SMALL, calculator=CALC, progress=False)
+    with pytest.raises(ValueError, match="other settings"):
+        run_strain(atoms, path, SMALL, calculator=CALC, progress=False, resume=True, gtol=0.02)
+    run_strain(atoms, path, SMALL, calculator=CALC, progress=False, resume=True, stop_after=7)
+    r = resume_strain(path, progress=False)
+    assert r.complete and r.frames == SMALL.nsteps + 1 and r.steps_run == SMALL.nsteps - 7
+    assert frames_equal(d / "ref.traj", path)
+    assert resume_strain(path, progress=False).steps_run == 0
+
+
+def test_truncated_last_frame_is_dropped_with_a_warning(reference, tmp_path):
+    d, _ = reference
+    path = tmp_path / "cut.traj"
+    path.write_bytes((d / "ref.traj").read_bytes())
+    size = path.stat().st_size
+    os.truncate(path, size - 2000)  # part of the last frame's data is gone
+    with pytest.warns(RuntimeWarning, match="dropped 1 unreadable"):
+        assert readable_frames(path) == SMALL.nsteps
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert readable_frames(path) == SMALL.nsteps  # repaired: no warning any more
+    assert resume_strain(path, progress=False).steps_run == 1
+    assert frames_equal(d / "ref.traj", path)
+
+
+def _frames_in(path):
+    try:
+        with Trajectory(str(path)) as t:
+            return len(t)
+    except Exception:
+        return 0
+
+
+@pytest.mark.parametrize("after", [3, 7])
+def test_kill_9_then_resume_gives_the_uninterrupted_frames(reference, tmp_path, after):
+    d, _ = reference
+    path = tmp_path / "killed.traj"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "ase_vdwcomposite.cli", "strain", str(d / "structure.traj"),
+           "-o", str(path), "--protocol", "ramp:0.2:3,hold:3,ramp:0:3,hold:3",
+           "--cutoff", "4000", "-q"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while _frames_in(path) < after and proc.poll() is None and time.time() - t0 < 60:
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    n = _frames_in(path)
+    assert proc.returncode == -signal.SIGKILL and 0 < n <= SMALL.nsteps, (proc.returncode, n)
+    out = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert frames_equal(d / "ref.traj", path)
+
+
+def test_cli_builds_runs_and_resumes(tmp_path, capsys):
+    path = tmp_path / "cli.traj"
+    args = ["strain", "--build", "0.3", "--mixture", "4x4,4x2", "--seed", "3", "--steps",
+            "1,1,1,1", "-o", str(path), "--cutoff", "4000", "--horizon", "2500"]
+    assert main(args + ["--stop-after", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "step    2/4" in err and "partial" in err
+    assert main(["strain", "-o", str(path), "--resume"]) == 0
+    assert "complete" in capsys.readouterr().err
+    with Trajectory(path) as t:
+        assert len(t) == 5 and t[0].info["seed"] == 3
+        assert BondState.fromdict(t[0].info["bonds"]).horizon == 2500.0
+    assert main(args) == 2  # exists, no --resume
+    assert "resume" in capsys.readouterr().err
+    assert main(["strain", "-o", str(tmp_path / "x.traj")]) == 2
+    assert "STRUCTURE" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["strain", "--build", "0.3", "--steps", "1,2"])
