@@ -16,14 +16,18 @@ paper's first 2.5 % step up to 125 Å against a 1.9 Å gap), which the Everaers 
 take (infinite energy).  So :func:`deform` then separates the pairs the move pushed into each
 other: each such pair of aggregates is translated apart along the line of the two particles'
 centres, in proportion to the other aggregate's number of particles, until every pair is at
-least at min(its gap before the move, the gap of the vdW well); Gauss–Seidel sweeps in a fixed
-order (deterministic).  This is a starting point only — the minimiser then finds the
+least at half of min(its gap before the move, the gap of the vdW well) — the minimiser's own
+rule for a step (no gap closes by more than half); Gauss–Seidel sweeps in a fixed
+order (deterministic).  Where the contacts jam (a chain that only rotations or sliding can
+shorten; seen at 30 % density near 45 % strain) the step is split in halves with a
+minimisation between them.  This is a starting point only — the minimiser then finds the
 equilibrium in the new cell.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import jit
 from ..calculators.scene import Scene
 from ..neighbours import NeighbourList
 from ..rigid.constraint import RigidAggregates
@@ -151,20 +155,39 @@ def deformed_cell(reference_cell, gradient):
     return cell @ f.T
 
 
+#: A pair may end an affine increment at this fraction of min(its gap before, the floor), as
+#: the minimiser lets a step close at most half of a gap: the slack lets small increments
+#: through without any push, so splitting always ends.
+SLACK = 0.5
+
+
+class JammedError(RuntimeError):
+    """The separation sweeps did not resolve the overlaps of an affine move."""
+
+
 @dataclass
 class Separation:
-    """What :func:`deform` did to keep aggregates apart: pairs pushed, sweeps, the largest
-    total translation of an aggregate (Å) and the smallest gap after it (Å)."""
+    """What :func:`deform` did: affine increments (1 unless the step had to be split),
+    relaxations between them, pairs pushed apart, Gauss–Seidel sweeps, the largest total
+    translation of an aggregate by the pushes (Å) and the smallest gap after the last
+    increment (Å)."""
+    increments: int = 0
+    relaxations: int = 0
     pairs: int = 0
     sweeps: int = 0
     max_shift: float = 0.0
     min_gap: float = np.inf
 
 
-def deform(atoms, cell, floor=None, *, radius=None, max_sweeps=2000):
+def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, max_splits=10):
     """Change the cell of ``atoms`` with rigid aggregates: centres follow the cell affinely,
     orientations are kept, then pairs the move pushed too close are separated (see the module
     docstring).
+
+    When the pushes cannot resolve the overlaps within ``max_sweeps`` sweeps (a jammed chain
+    of contacts that only rotations or sliding can shorten), the deformation is split in two
+    halves with ``relax(atoms)`` (a minimisation at the intermediate cell) between them,
+    recursively up to ``max_splits`` times.
 
     Parameters
     ----------
@@ -173,12 +196,18 @@ def deform(atoms, cell, floor=None, *, radius=None, max_sweeps=2000):
     cell : array (3, 3)
         The new cell, Å.
     floor : float, optional
-        Smallest surface gap a pair may end with unless it was closer before, Å (default
-        σ/1.76 ≈ 1.93 Å, the gap of the Everaers well for the paper's particles).
+        A pair ends at least at half of min(its gap before, ``floor``), Å (default 1.9304 Å,
+        the gap of the Everaers well for the paper's particles).
+    relax : callable, optional
+        ``relax(atoms)`` minimises at an intermediate cell; without it a jam raises
+        :class:`JammedError`.
     radius : float, optional
         Particle radius R, Å (default the constraint's).
     max_sweeps : int
-        Gauss–Seidel sweeps before giving up (RuntimeError).
+        Gauss–Seidel sweeps of one increment before it is split.
+    max_splits : int
+        Deepest recursion of the splitting (the smallest increment is 2^-max_splits of the
+        step).
 
     Returns
     -------
@@ -189,84 +218,167 @@ def deform(atoms, cell, floor=None, *, radius=None, max_sweeps=2000):
         con = RigidAggregates.attach(atoms)
     R = float(con.radius if radius is None else radius)
     floor = 1.9304 if floor is None else float(floor)
-    contact = 2.0 * R
+    out = Separation()
+    _reach(atoms, con, np.array(cell, dtype=float), 2.0 * R, floor, relax, max_sweeps,
+           max_splits, 0, out)
+    return out
+
+
+def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth, out):
+    """Deform to ``cell`` in one affine increment, or split it (see :func:`deform`)."""
+    pos0, cell0 = atoms.positions.copy(), atoms.cell.array.copy()
+    try:
+        _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out)
+        out.increments += 1
+        return
+    except JammedError:
+        atoms.set_cell(cell0, scale_atoms=False)
+        atoms.positions[:] = pos0
+        con._last = None
+        if relax is None or depth >= max_splits:
+            raise
+    mid = cell0 + 0.5 * (cell - cell0)
+    _reach(atoms, con, mid, contact, floor, relax, max_sweeps, max_splits, depth + 1, out)
+    relax(atoms)
+    out.relaxations += 1
+    _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth + 1, out)
+
+
+def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out):
+    """Affine move of the centres to ``cell``, then Gauss–Seidel separation sweeps; raises
+    :class:`JammedError` (atoms then half-way: the caller restores them)."""
     before = Scene.from_atoms(atoms)
     close = NeighbourList(contact + floor, 0.0, contact, con.tolerance)
     close.update(before.positions, before.cell, before.pbc, before.tags)
     gaps0 = _pair_gaps(before, close, contact)
     con.set_cell(atoms, cell)
     scene = Scene.from_atoms(atoms)
-    agg_n = con.bodies.agg_n
+    agg_n = np.ascontiguousarray(con.bodies.agg_n, dtype=np.int64)
     size_a = np.bincount(agg_n).astype(float)
-    out = Separation()
+    order = np.argsort(agg_n, kind="stable")
+    start_a = np.concatenate([[0], np.cumsum(np.bincount(agg_n))]).astype(np.int64)
     shift_a = np.zeros((size_a.size, scene.dim))
     skin = 2.0 * contact
-    pos = scene.positions.copy()
-    nl = None
-    moved_since = np.inf
-    for sweep in range(max_sweeps):
-        if nl is None or moved_since > 0.5 * skin:
-            nl = NeighbourList(contact + floor, skin, contact, con.tolerance)
-            nl.update(pos, scene.cell, scene.pbc, scene.tags)
-            pair_target = _targets(nl, gaps0, floor)
-            moved_since = 0.0
-        D = pos[nl.j_p] - pos[nl.i_p] + nl.S_p @ scene.cell
-        r = np.sqrt(np.einsum("pc,pc->p", D, D))
-        bad = np.flatnonzero(r - contact < pair_target - 1e-9)
-        if sweep == 0:
-            out.min_gap = float((r - contact).min(initial=np.inf))
-        if not bad.size:
+    pos = np.ascontiguousarray(scene.positions.copy())
+    done = pairs = sweeps = 0
+    while True:
+        nl = NeighbourList(contact + floor, skin, contact, con.tolerance)
+        nl.update(pos, scene.cell, scene.pbc, scene.tags)
+        target_p = _targets(nl, gaps0, floor, scene.natoms)
+        off_pc = np.ascontiguousarray(nl.S_p @ scene.cell)
+        status, n_sw, n_push, gmin = _separate(
+            pos, nl.i_p.astype(np.int64), nl.j_p.astype(np.int64), off_pc, agg_n, order,
+            start_a, size_a, target_p, contact, max_sweeps - done, 0.5 * skin, shift_a)
+        done += n_sw
+        pairs += n_push
+        sweeps += n_sw
+        if status == 0:
             break
-        out.sweeps = sweep + 1
-        out.pairs += bad.size
-        step_max = 0.0
-        for p in bad:  # Gauss–Seidel: each push sees the ones before it
-            i, j = nl.i_p[p], nl.j_p[p]
-            ai, aj = agg_n[i], agg_n[j]
-            if ai == aj:
-                raise RuntimeError(f"atoms {i} and {j} of one aggregate meet across the "
-                                   "periodic boundary: the cell is too small for it")
-            d = pos[j] - pos[i] + nl.S_p[p] @ scene.cell
-            rr = np.sqrt(d @ d)
-            delta = pair_target[p] - (rr - contact)
-            if delta <= 1e-9:
-                continue
-            n = d / rr
-            delta = delta * (1 + 1e-6) + 1e-9
-            wi = size_a[aj] / (size_a[ai] + size_a[aj])
-            si, sj = -wi * delta * n, (1 - wi) * delta * n
-            pos[agg_n == ai] += si
-            pos[agg_n == aj] += sj
-            shift_a[ai] += si
-            shift_a[aj] += sj
-            step_max = max(step_max, delta)
-        moved_since += step_max
-    else:
-        raise RuntimeError(f"deform: pairs still overlap after {max_sweeps} separation sweeps")
-    out.max_shift = float(np.sqrt((shift_a**2).sum(axis=1)).max(initial=0.0))
-    if out.pairs:
-        D = pos[nl.j_p] - pos[nl.i_p] + nl.S_p @ scene.cell
-        out.min_gap = float((np.sqrt(np.einsum("pc,pc->p", D, D)) - contact).min(initial=np.inf))
+        if status == 2:
+            raise RuntimeError("deform: two particles of one aggregate meet across the "
+                               "periodic boundary: the cell is too small for it")
+        if status == 3 or done >= max_sweeps:
+            raise JammedError(f"deform: pairs still too close after {max_sweeps} separation "
+                              "sweeps")
+        # status 1: moved beyond half the skin — rebuild the list and go on
+    out.pairs += pairs
+    out.sweeps += sweeps
+    out.max_shift = max(out.max_shift,
+                        float(np.sqrt((shift_a**2).sum(axis=1)).max(initial=0.0)))
+    out.min_gap = float(gmin)
+    if pairs:
         atoms.positions[:, :scene.dim] = pos
         con._last = None  # rigid translations: the constraint re-fits exactly
-    return out
+
+
+@jit
+def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, contact,
+              max_sweeps, max_move, shift_a):
+    """Gauss–Seidel sweeps over the pairs: a pair closer than its target gap pushes its two
+    aggregates apart along the pair's line (in inverse proportion to their sizes).  Returns
+    (status, sweeps, pushes, smallest gap); status 0 done, 1 moved more than ``max_move``
+    (rebuild the list), 2 a pair inside one aggregate, 3 ``max_sweeps`` reached."""
+    npair = i_p.shape[0]
+    d = pos.shape[1]
+    dv = np.empty(d)
+    shift0_a = shift_a.copy()
+    pushes = 0
+    for sweep in range(max_sweeps + 1):
+        bad = 0
+        gmin = np.inf
+        for p in range(npair):
+            i = i_p[p]
+            j = j_p[p]
+            r2 = 0.0
+            for k in range(d):
+                dv[k] = pos[j, k] + off_pc[p, k] - pos[i, k]
+                r2 += dv[k] * dv[k]
+            r = np.sqrt(r2)
+            gap = r - contact
+            if gap >= target_p[p] - 1e-9:
+                if gap < gmin:
+                    gmin = gap
+                continue
+            if sweep == max_sweeps:
+                return 3, sweep, pushes, gmin
+            ai = agg_n[i]
+            aj = agg_n[j]
+            if ai == aj:
+                return 2, sweep, pushes, gmin
+            delta = (target_p[p] - gap) * (1 + 1e-6) + 1e-9
+            wi = size_a[aj] / (size_a[ai] + size_a[aj])
+            for k in range(d):
+                n = dv[k] / r
+                si = -wi * delta * n
+                sj = (1.0 - wi) * delta * n
+                for m in range(start_a[ai], start_a[ai + 1]):
+                    pos[order[m], k] += si
+                for m in range(start_a[aj], start_a[aj + 1]):
+                    pos[order[m], k] += sj
+                shift_a[ai, k] += si
+                shift_a[aj, k] += sj
+            bad += 1
+            pushes += 1
+        if bad == 0:
+            return 0, sweep, pushes, gmin
+        moved = 0.0  # largest move of an aggregate since the list was built
+        for a in range(shift_a.shape[0]):
+            m2 = 0.0
+            for k in range(d):
+                x = shift_a[a, k] - shift0_a[a, k]
+                m2 += x * x
+            moved = max(moved, m2)
+        if np.sqrt(moved) > max_move:
+            return 1, sweep + 1, pushes, gmin
+    return 3, max_sweeps, pushes, gmin
+
+
+def _pair_keys(nl, natoms):
+    """One int64 per pair (i, j, S): S relative to the positions, so a pair keeps its key when
+    the cell changes with the atoms' images kept."""
+    S = np.asarray(nl.S_p, dtype=np.int64) + 512
+    key = nl.i_p.astype(np.int64) * natoms + nl.j_p.astype(np.int64)
+    for k in range(S.shape[1]):
+        key = key * 1024 + S[:, k]
+    return key
 
 
 def _pair_gaps(scene, nl, contact):
-    """{(i, j, S): surface gap, Å} of the pairs of a neighbour list (S relative to the
-    positions, so a pair keeps its key when the cell changes rigidly)."""
+    """(sorted pair keys, their surface gaps, Å) of a neighbour list."""
     D = scene.positions[nl.j_p] - scene.positions[nl.i_p] + nl.S_p @ scene.cell
     gap = np.sqrt(np.einsum("pc,pc->p", D, D)) - contact
-    keys = [(int(i), int(j), tuple(int(s) for s in S)) for i, j, S in zip(nl.i_p, nl.j_p, nl.S_p)]
-    return dict(zip(keys, gap))
+    key = _pair_keys(nl, scene.natoms)
+    order = np.argsort(key)
+    return key[order], gap[order]
 
 
-def _targets(nl, gaps0, floor):
-    """Target gap of every listed pair: min(gap before the move, floor)."""
-    out = np.full(nl.npairs, floor)
-    if gaps0:
-        for p, (i, j, S) in enumerate(zip(nl.i_p, nl.j_p, nl.S_p)):
-            g = gaps0.get((int(i), int(j), tuple(int(s) for s in S)))
-            if g is not None and g < floor:
-                out[p] = g
-    return out
+def _targets(nl, gaps0, floor, natoms):
+    """Target gap of every listed pair: SLACK × min(gap before the move, floor)."""
+    keys0, g0 = gaps0
+    out = np.full(nl.npairs, float(floor))
+    if keys0.size:
+        key = _pair_keys(nl, natoms)
+        at = np.minimum(np.searchsorted(keys0, key), keys0.size - 1)
+        hit = keys0[at] == key
+        out[hit] = np.minimum(out[hit], g0[at[hit]])
+    return SLACK * out

@@ -40,10 +40,12 @@ that cannot be read (a truncated file) is dropped with a warning before resuming
 ``stress``           total viscoelastic stress Σ_b |σ_b| (the paper's measure), eV/Å³
 ``nbonds``           number of bonds
 ``gtol`` ``nit`` ``nfev`` ``gradient_norm`` ``converged`` ``minimise_status``
-                     minimiser settings and statistics (gradient norm in eV/Å)
+                     minimiser settings and statistics (gradient norm in eV/Å; nit and nfev
+                     include the relaxations of a split deformation)
 ``minimise_time``    wall time of the step's minimisation, s
 ``separation_pairs`` pairs pushed apart by the deformation (``separation_shift``: the
-                     largest translation, Å)
+                     largest translation, Å; ``deform_increments``: 1, or more when jammed
+                     contacts made :func:`~.deformation.deform` split the step)
 ``bonds``            the full bond state after the step (``BondState.todict()``)
 ``strain_run``       the run's settings: protocol, calculator parameters, gtol, method,
                      maxiter, reference cell, total steps
@@ -77,6 +79,8 @@ from ..rigid.minimise import minimise
 from .deformation import Deformation, deform, deformed_cell
 
 FORMAT = "ase_vdwcomposite.strain/1"
+#: Tolerance of the minimisations between the halves of a split deformation, × gtol.
+RELAX_GTOL = 10.0
 
 
 # --- protocols ---------------------------------------------------------------------------------
@@ -288,7 +292,8 @@ def _rebuild(frame):
 _STEP_KEYS = ("step", "time", "strain", "stretch", "deformation_gradient", "energy_vdw",
               "energy_bonds", "elastic_energy", "stress", "nbonds", "gtol", "nit", "nfev",
               "gradient_norm", "converged", "minimise_status", "minimise_time",
-              "separation_pairs", "separation_shift", "bonds", "strain_run")
+              "separation_pairs", "separation_shift", "deform_increments", "bonds",
+              "strain_run")
 
 
 def _record(atoms, calc, state_after, step, settings, res, sep):
@@ -314,6 +319,7 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
                 minimise_time=float(res.wall_time) if res is not None else 0.0,
                 separation_pairs=int(sep.pairs) if sep is not None else 0,
                 separation_shift=float(sep.max_shift) if sep is not None else 0.0,
+                deform_increments=int(sep.increments) if sep is not None else 0,
                 bonds=state_after.todict(), strain_run=settings.todict())
     results = dict(energy=float(calc.get_potential_energy(atoms)),
                    free_energy=float(calc.get_potential_energy(atoms)),
@@ -337,11 +343,20 @@ def step_frame(frame, step=None):
         atoms = _rebuild(frame)
         state = BondState.fromdict(frame.info["bonds"]).with_step(prot.dt)
         cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
-        sep = deform(atoms, cell, floor=_well_gap(settings.calculator))
         calc = CompositeCalculator(bonds=state, **settings.calculator)
         atoms.calc = calc
+        relaxations = []
+
+        def relax(a):  # between the halves of a step split by deform (jammed contacts)
+            relaxations.append(minimise(a, gtol=RELAX_GTOL * settings.gtol,
+                                        method=settings.method, maxiter=settings.maxiter))
+
+        sep = deform(atoms, cell, floor=_well_gap(settings.calculator), relax=relax)
         res = minimise(atoms, gtol=settings.gtol, method=settings.method,
                        maxiter=settings.maxiter)
+        res.nit += sum(r.nit for r in relaxations)
+        res.nfev += sum(r.nfev for r in relaxations)
+        res.wall_time += sum(r.wall_time for r in relaxations)
         after = advance(state, atoms)
         return _record(atoms, calc, after, step, settings, res, sep)
 
@@ -567,4 +582,6 @@ def _progress_line(frame, total, seconds):
     return (f"step {i['step']:4d}/{total}  t = {i['time']:7.4g} s  strain = {i['strain']:6.4f}  "
             f"Σ|σ| = {i['stress'] / units.MPa:9.4g} MPa  E = {frame.get_potential_energy():11.6g}"
             f" eV  nit = {i['nit']:4d}  ‖g‖ = {i['gradient_norm']:.2e}  "
-            f"pushed {i['separation_pairs']:3d}  {seconds:6.2f} s{flag}")
+            f"pushed {i['separation_pairs']:3d}"
+            + (f" ({i['deform_increments']} increments)" if i["deform_increments"] > 1 else "")
+            + f"  {seconds:6.2f} s{flag}")
