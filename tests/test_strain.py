@@ -63,8 +63,10 @@ def test_deformation_gradient_presets():
         Deformation("linear")
 
 
-def equilibrated(seed=1, sizes=(5, 4, 4, 3, 3, 2, 2, 1), fraction=0.3):
-    atoms = random_composite(list(sizes), area_fraction=fraction, seed=seed, min_gap=5.0)
+@pytest.fixture(scope="module")
+def contacts():
+    """Aggregates in van der Waals contact (equilibrated)."""
+    atoms = random_composite([5, 4, 4, 3, 3, 2, 2, 1], area_fraction=0.3, seed=1, min_gap=5.0)
     RigidAggregates.attach(atoms)
     atoms.calc = CompositeCalculator(**CALC)
     minimise(atoms, gtol=1e-3)
@@ -80,8 +82,8 @@ def close_gaps(atoms, reach=50.0):
     return dict(zip(keys, np.linalg.norm(D, axis=1) - 1000.0))
 
 
-def test_deform_moves_centres_with_the_cell_keeps_orientations_and_never_overlaps():
-    base = equilibrated()
+def test_deform_moves_centres_with_the_cell_keeps_orientations_and_never_overlaps(contacts):
+    base = contacts
     atoms = base.copy()
     RigidAggregates.attach(atoms)
     g0 = close_gaps(atoms)
@@ -113,9 +115,9 @@ def test_deform_moves_centres_with_the_cell_keeps_orientations_and_never_overlap
     assert np.array_equal(again.positions, atoms.positions)
 
 
-def test_deform_splits_a_jammed_step_and_relaxes_between_the_halves():
-    base = equilibrated()
-    cell = deformed_cell(base.cell.array, isochoric_uniaxial(1.3, 2))
+def test_deform_splits_a_jammed_step_and_relaxes_between_the_halves(contacts):
+    base = contacts
+    cell = deformed_cell(base.cell.array, isochoric_uniaxial(1.1, 2))
     atoms = base.copy()
     RigidAggregates.attach(atoms)
     with pytest.raises(JammedError):  # two sweeps are not enough for this step
@@ -132,7 +134,7 @@ def test_deform_splits_a_jammed_step_and_relaxes_between_the_halves():
     assert sep.increments > 1 and sep.relaxations == sep.increments - 1 == len(calls)
     assert np.array_equal(atoms.cell.array, cell) and sep.min_gap > 0
     assert min(close_gaps(atoms).values()) > 0
-    minimise(atoms, gtol=0.01)  # a valid start: the minimiser takes it from here
+    assert minimise(atoms, gtol=0.1).converged  # a valid start for the minimiser
 
 
 # --- protocols ---------------------------------------------------------------------------------

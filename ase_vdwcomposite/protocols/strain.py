@@ -12,7 +12,8 @@ equilibrated first unless told otherwise) with fresh bonds at t = 0.  Step k = 1
 1. opens the step [t_{k−1}, t_k] on the bond state of frame k − 1 (history frozen);
 2. deforms the cell to ``reference_cell @ F(s_k).T`` with rigid aggregates
    (:func:`~.deformation.deform`: centres follow the cell, orientations kept, pairs pushed into
-   each other separated);
+   each other separated; a jammed step is split in halves with a minimisation at
+   ``RELAX_GTOL`` × gtol between them);
 3. minimises the energy (vdW + the bonds' incremental potential) over the rigid-body
    coordinates (:func:`~ase_vdwcomposite.minimise`);
 4. closes the step — :func:`~ase_vdwcomposite.calculators.bonds.advance` updates the internal
