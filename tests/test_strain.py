@@ -302,6 +302,16 @@ def _frames_in(path):
         return 0
 
 
+def test_resume_refuses_files_that_are_not_strain_runs(reference, tmp_path):
+    d, _ = reference
+    before = (d / "structure.traj").read_bytes()
+    with pytest.raises(ValueError, match="not a strain-run"):
+        resume_strain(d / "structure.traj", progress=False)
+    assert (d / "structure.traj").read_bytes() == before  # nothing "repaired"
+    with pytest.raises(ValueError, match="no frames"):
+        resume_strain(tmp_path / "missing.traj", progress=False)
+
+
 @pytest.mark.parametrize("after", [3, 7])
 def test_kill_9_then_resume_gives_the_uninterrupted_frames(reference, tmp_path, after):
     d, _ = reference

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .. import units
 from .._jit import jit
 from ..neighbours import NeighbourList
 from ..potentials.prony import Prony, incremental
@@ -444,8 +443,3 @@ class BondTerm:
             hdata[self.pattern.slot_d] += hdiag
             out["hessian"] = self.pattern.matrix(hdata)
         return out
-
-
-def stress_mpa(stress):
-    """eV/Å³ → MPa."""
-    return np.asarray(stress) / units.MPa

@@ -353,32 +353,29 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
     return 3, max_sweeps, pushes, gmin
 
 
-def _pair_keys(nl, natoms):
-    """One int64 per pair (i, j, S): S relative to the positions, so a pair keeps its key when
-    the cell changes with the atoms' images kept."""
-    S = np.asarray(nl.S_p, dtype=np.int64) + 512
-    key = nl.i_p.astype(np.int64) * natoms + nl.j_p.astype(np.int64)
-    for k in range(S.shape[1]):
-        key = key * 1024 + S[:, k]
-    return key
+def _pair_rows(nl):
+    """(P, 2 + d) int64 rows (i, j, S) of a neighbour list's pairs; S is relative to the
+    positions, so a pair keeps its row when the cell changes with the atoms' images kept."""
+    return np.column_stack([nl.i_p.astype(np.int64), nl.j_p.astype(np.int64),
+                            np.asarray(nl.S_p, dtype=np.int64)])
 
 
 def _pair_gaps(scene, nl, contact):
-    """(sorted pair keys, their surface gaps, Å) of a neighbour list."""
+    """(pair rows, their surface gaps, Å) of a neighbour list."""
     D = scene.positions[nl.j_p] - scene.positions[nl.i_p] + nl.S_p @ scene.cell
-    gap = np.sqrt(np.einsum("pc,pc->p", D, D)) - contact
-    key = _pair_keys(nl, scene.natoms)
-    order = np.argsort(key)
-    return key[order], gap[order]
+    return _pair_rows(nl), np.sqrt(np.einsum("pc,pc->p", D, D)) - contact
 
 
 def _targets(nl, gaps0, floor, natoms):
     """Target gap of every listed pair: SLACK × min(gap before the move, floor)."""
-    keys0, g0 = gaps0
+    rows0, g0 = gaps0
     out = np.full(nl.npairs, float(floor))
-    if keys0.size:
-        key = _pair_keys(nl, natoms)
-        at = np.minimum(np.searchsorted(keys0, key), keys0.size - 1)
-        hit = keys0[at] == key
-        out[hit] = np.minimum(out[hit], g0[at[hit]])
+    if rows0.shape[0] and nl.npairs:
+        rows = _pair_rows(nl)
+        # exact matching of the rows of both lists through one sort
+        _, ids = np.unique(np.vstack([rows0, rows]), axis=0, return_inverse=True)
+        ids = ids.reshape(-1)
+        gap_of = np.full(ids.max() + 1, np.inf)
+        gap_of[ids[:rows0.shape[0]]] = g0
+        out = np.minimum(out, gap_of[ids[rows0.shape[0]:]])
     return SLACK * out

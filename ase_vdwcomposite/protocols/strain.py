@@ -56,6 +56,7 @@ The calculator results of a frame (``SinglePointCalculator``): ``energy`` (vdW +
 potential, eV), ``forces`` (eV/Å, particle forces before the rigid projection) and ``stress``
 (the virial stress, Voigt, eV/Å³; 2D: V = area × |a₃|).
 """
+import functools
 import json
 import sys
 import time
@@ -329,8 +330,14 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
 
 
 def _well_gap(params):
+    """Surface gap of the Everaers well for calculator parameters ``params``, Å."""
     p = dict(CompositeCalculator.default_parameters) | dict(params)
-    pot = Everaers(p["radius"], p["sigma"], p["hamaker"])
+    return _well_gap_of(float(p["radius"]), float(p["sigma"]), float(p["hamaker"]))
+
+
+@functools.lru_cache(maxsize=16)
+def _well_gap_of(radius, sigma, hamaker):
+    pot = Everaers(radius, sigma, hamaker)
     return pot.minimum()[0] - pot.contact
 
 
@@ -407,17 +414,30 @@ def readable_frames(path, repair=True):
         while good > 0:
             try:
                 a = traj[good - 1]
-                a.info["bonds"], a.info["strain_run"]  # noqa: B018 — read the info fully
-                a.get_potential_energy()
+                _touch(a.info)  # every array of the frame read from the file
+                if a.calc is not None:
+                    _touch(a.calc.results)
                 break
             except Exception:
                 good -= 1
+        if good and "strain_run" not in a.info:
+            raise ValueError(f"{path} is not a strain-run trajectory (its frames have no "
+                             "'strain_run' info)")
     if good < n:
         warnings.warn(f"{path}: dropped {n - good} unreadable (truncated) frame(s) at the end; "
                       f"{good} frames kept", RuntimeWarning, stacklevel=2)
         if repair:
             _rewrite(path, good)
     return good
+
+
+def _touch(d):
+    """Read every value of a (nested) dict of frame data from the file."""
+    for v in d.values():
+        if isinstance(v, dict):
+            _touch(v)
+        else:
+            np.asarray(v).tobytes()
 
 
 def _rewrite(path, n):
