@@ -15,7 +15,7 @@ import pytest
 from ase import Atoms
 from ase.io import Trajectory, write
 
-from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise, units
+from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise
 from ase_vdwcomposite.analysis import analyze_trajectory
 from ase_vdwcomposite.build import random_composite
 from ase_vdwcomposite.calculators.bonds import DEFAULT_BOND_AREA, BondState
@@ -195,6 +195,20 @@ def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
             2 * DEFAULT_BOND_AREA * exact).max() * 3000 * 1.5 / vol)
         assert f.info["elastic_energy"] == pytest.approx(
             2 * 0.5 * sig * (lam - 1) * 3000 * DEFAULT_BOND_AREA, rel=1e-11, abs=1e-20)
+
+
+def test_a_3d_run_with_biaxial_strain(tmp_path):
+    atoms = random_composite([4, 3, 3, 2, 1], area_fraction=0.15, dim=3, seed=4, min_gap=5.0)
+    prot = Protocol((ramp(0.05, 2), hold(1)), dt=0.5, deformation=Deformation("biaxial",
+                                                                              ratio=0.5))
+    res = run_strain(atoms, tmp_path / "3d.traj", prot, calculator=CALC, progress=False)
+    assert res.complete and not res.unconverged
+    with Trajectory(tmp_path / "3d.traj") as traj:
+        last = traj[-1]
+        first = traj[0]
+    assert last.info["time"] == 1.5 and BondState.fromdict(last.info["bonds"]).dim == 3
+    assert np.allclose(last.cell.array, first.cell.array @ np.diag([1.05, 1.025, 1.0]))
+    assert last.info["stress"] > 0 and np.all(np.isfinite(last.get_stress()))
 
 
 def frames_equal(path_a, path_b, skip=("minimise_time",)):

@@ -75,7 +75,6 @@ from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, 
                                  create_bonds)
 from ..calculators.composite import CompositeCalculator
 from ..potentials.everaers import Everaers
-from ..potentials.prony import Prony
 from ..rigid.constraint import RigidAggregates
 from ..rigid.minimise import minimise
 from .deformation import Deformation, deform, deformed_cell
