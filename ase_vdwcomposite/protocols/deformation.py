@@ -1,0 +1,381 @@
+"""Deformation gradients and the rigid deformation of a cell of aggregates.
+
+A deformation gradient F (d × d) maps positions x → F x; the cell's rows (lattice vectors)
+become ``cell @ F.T``.  Presets (``stretch`` λ = 1 + engineering strain along x):
+
+* :func:`isochoric_uniaxial` — the paper's: diag(λ, 1/λ) in 2D, diag(λ, λ^-½, λ^-½) in 3D;
+* :func:`uniaxial` — lateral engineering strain −ν (λ − 1) (ν the Poisson ratio);
+* :func:`biaxial` — diag(λx, λy[, λz]);
+* :func:`simple_shear` — I + γ e_x ⊗ e_y (x += γ y);
+* any F through :class:`Deformation` with ``mode="linear"``: F(s) = I + s A.
+
+:func:`deform` changes the cell with the aggregates moving rigidly: centres follow the cell
+(fractional coordinates kept), orientations unchanged.  Moving touching aggregates' centres
+affinely closes their contact by the strain times the distance of their *centres* (for the
+paper's first 2.5 % step up to 125 Å against a 1.9 Å gap), which the Everaers wall cannot
+take (infinite energy).  So :func:`deform` then separates the pairs the move pushed into each
+other: each such pair of aggregates is translated apart along the line of the two particles'
+centres, in proportion to the other aggregate's number of particles, until every pair is at
+least at half of min(its gap before the move, the gap of the vdW well) — the minimiser's own
+rule for a step (no gap closes by more than half); Gauss–Seidel sweeps in a fixed
+order (deterministic).  Where the contacts jam (a chain that only rotations or sliding can
+shorten; seen at 30 % density near 45 % strain) the step is split in halves with a
+minimisation between them.  This is a starting point only — the minimiser then finds the
+equilibrium in the new cell.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import jit
+from ..calculators.scene import Scene
+from ..neighbours import NeighbourList
+from ..rigid.constraint import RigidAggregates
+
+MODES = ("isochoric", "uniaxial", "biaxial", "shear", "linear")
+
+
+def _check_stretch(stretch):
+    stretch = float(stretch)
+    if not (np.isfinite(stretch) and stretch > 0):
+        raise ValueError(f"stretch must be a positive number (1 = undeformed), got {stretch!r}")
+    return stretch
+
+
+def _check_dim(dim):
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    return int(dim)
+
+
+def isochoric_uniaxial(stretch, dim=2):
+    """The paper's isochoric uniaxial stretch λ along x: diag(λ, 1/λ) (2D) or
+    diag(λ, λ^-½, λ^-½) (3D); det F = 1."""
+    lam = _check_stretch(stretch)
+    if _check_dim(dim) == 2:
+        return np.diag([lam, 1.0 / lam])
+    return np.diag([lam, lam**-0.5, lam**-0.5])
+
+
+def uniaxial(stretch, poisson=0.0, dim=2):
+    """Uniaxial stretch λ along x with lateral engineering strain −ν (λ − 1) (ν = ``poisson``;
+    ν = 0: no lateral contraction)."""
+    lam = _check_stretch(stretch)
+    lat = 1.0 - float(poisson) * (lam - 1.0)
+    if not lat > 0:
+        raise ValueError(f"Poisson ratio {poisson!r} at stretch {lam!r} gives a lateral stretch "
+                         f"{lat!r} <= 0")
+    return np.diag([lam] + [lat] * (_check_dim(dim) - 1))
+
+
+def biaxial(stretch_x, stretch_y=None, dim=2, stretch_z=1.0):
+    """diag(λx, λy) (2D) or diag(λx, λy, λz) (3D); λy defaults to λx (equibiaxial)."""
+    lx = _check_stretch(stretch_x)
+    ly = lx if stretch_y is None else _check_stretch(stretch_y)
+    if _check_dim(dim) == 2:
+        return np.diag([lx, ly])
+    return np.diag([lx, ly, _check_stretch(stretch_z)])
+
+
+def simple_shear(gamma, dim=2):
+    """Simple shear x += γ y: F = I + γ e_x ⊗ e_y."""
+    f = np.eye(_check_dim(dim))
+    f[0, 1] = float(gamma)
+    return f
+
+
+@dataclass(frozen=True)
+class Deformation:
+    """A one-parameter family of deformation gradients F(s), s the protocol's strain.
+
+    Parameters
+    ----------
+    mode : {"isochoric", "uniaxial", "biaxial", "shear", "linear"}
+        ``"isochoric"`` (default, the paper's): :func:`isochoric_uniaxial` at λ = 1 + s;
+        ``"uniaxial"``: :func:`uniaxial` at λ = 1 + s with ``poisson``; ``"biaxial"``:
+        λx = 1 + s, λy = 1 + ``ratio`` s (3D: λz = 1); ``"shear"``: :func:`simple_shear`, γ = s;
+        ``"linear"``: F = I + s A with A = ``matrix`` (any F at s = 1).
+    poisson : float
+        Poisson ratio ν of ``"uniaxial"``.
+    ratio : float
+        ε_y / ε_x of ``"biaxial"``.
+    matrix : tuple of tuples, optional
+        A (d × d) of ``"linear"``.
+    """
+
+    mode: str = "isochoric"
+    poisson: float = 0.0
+    ratio: float = 1.0
+    matrix: tuple = None
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"deformation mode must be one of {MODES}, got {self.mode!r}")
+        if self.matrix is not None:
+            m = np.asarray(self.matrix, dtype=float)
+            if m.ndim != 2 or m.shape[0] != m.shape[1] or m.shape[0] not in (2, 3):
+                raise ValueError(f"matrix must be 2 × 2 or 3 × 3, got shape {m.shape}")
+            object.__setattr__(self, "matrix", tuple(tuple(float(x) for x in row) for row in m))
+        elif self.mode == "linear":
+            raise ValueError("mode 'linear' needs matrix= (A of F = I + s A)")
+
+    def gradient(self, strain, dim):
+        """F (dim × dim) at protocol strain ``strain``."""
+        s = float(strain)
+        if self.mode == "isochoric":
+            return isochoric_uniaxial(1.0 + s, dim)
+        if self.mode == "uniaxial":
+            return uniaxial(1.0 + s, self.poisson, dim)
+        if self.mode == "biaxial":
+            return biaxial(1.0 + s, 1.0 + self.ratio * s, dim)
+        if self.mode == "shear":
+            return simple_shear(s, dim)
+        a = np.asarray(self.matrix)
+        if a.shape[0] != _check_dim(dim):
+            raise ValueError(f"matrix is {a.shape[0]} × {a.shape[0]}, the scene is {dim}D")
+        return np.eye(dim) + s * a
+
+    def todict(self):
+        return dict(mode=self.mode, poisson=self.poisson, ratio=self.ratio,
+                    matrix=None if self.matrix is None else [list(r) for r in self.matrix])
+
+    @classmethod
+    def fromdict(cls, d):
+        m = d.get("matrix")
+        return cls(d["mode"], d.get("poisson", 0.0), d.get("ratio", 1.0),
+                   None if m is None else tuple(tuple(r) for r in m))
+
+
+def deformed_cell(reference_cell, gradient):
+    """The (3, 3) cell ``reference_cell @ F.T`` for a (d × d) F (2D: the third row is kept)."""
+    cell = np.array(reference_cell, dtype=float).reshape(3, 3)
+    f = np.eye(3)
+    d = np.shape(gradient)[0]
+    f[:d, :d] = gradient
+    return cell @ f.T
+
+
+#: A pair may end an affine increment at this fraction of min(its gap before, the floor), as
+#: the minimiser lets a step close at most half of a gap: the slack lets small increments
+#: through without any push, so splitting always ends.
+SLACK = 0.5
+
+
+class JammedError(RuntimeError):
+    """The separation sweeps did not resolve the overlaps of an affine move."""
+
+
+@dataclass
+class Separation:
+    """What :func:`deform` did: affine increments (1 unless the step had to be split),
+    relaxations between them, pairs pushed apart, Gauss–Seidel sweeps, the largest total
+    translation of an aggregate by the pushes (Å) and the smallest gap after the last
+    increment (Å)."""
+    increments: int = 0
+    relaxations: int = 0
+    pairs: int = 0
+    sweeps: int = 0
+    max_shift: float = 0.0
+    min_gap: float = np.inf
+
+
+def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, max_splits=10):
+    """Change the cell of ``atoms`` with rigid aggregates: centres follow the cell affinely,
+    orientations are kept, then pairs the move pushed too close are separated (see the module
+    docstring).
+
+    When the pushes cannot resolve the overlaps within ``max_sweeps`` sweeps (a jammed chain
+    of contacts that only rotations or sliding can shorten), the deformation is split in two
+    halves with ``relax(atoms)`` (a minimisation at the intermediate cell) between them,
+    recursively up to ``max_splits`` times.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        With a :class:`~ase_vdwcomposite.RigidAggregates` constraint (attached if missing).
+    cell : array (3, 3)
+        The new cell, Å.
+    floor : float, optional
+        A pair ends at least at half of min(its gap before, ``floor``), Å (default 1.9304 Å,
+        the gap of the Everaers well for the paper's particles).
+    relax : callable, optional
+        ``relax(atoms)`` minimises at an intermediate cell; without it a jam raises
+        :class:`JammedError`.
+    radius : float, optional
+        Particle radius R, Å (default the constraint's).
+    max_sweeps : int
+        Gauss–Seidel sweeps of one increment before it is split.
+    max_splits : int
+        Deepest recursion of the splitting (the smallest increment is 2^-max_splits of the
+        step).
+
+    Returns
+    -------
+    Separation
+    """
+    con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
+    if con is None:
+        con = RigidAggregates.attach(atoms)
+    R = float(con.radius if radius is None else radius)
+    floor = 1.9304 if floor is None else float(floor)
+    out = Separation()
+    _reach(atoms, con, np.array(cell, dtype=float), 2.0 * R, floor, relax, max_sweeps,
+           max_splits, 0, out)
+    return out
+
+
+def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth, out):
+    """Deform to ``cell`` in one affine increment, or split it (see :func:`deform`)."""
+    pos0, cell0 = atoms.positions.copy(), atoms.cell.array.copy()
+    try:
+        _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out)
+        out.increments += 1
+        return
+    except JammedError:
+        atoms.set_cell(cell0, scale_atoms=False)
+        atoms.positions[:] = pos0
+        con._last = None
+        if relax is None or depth >= max_splits:
+            raise
+    mid = cell0 + 0.5 * (cell - cell0)
+    _reach(atoms, con, mid, contact, floor, relax, max_sweeps, max_splits, depth + 1, out)
+    relax(atoms)
+    out.relaxations += 1
+    _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth + 1, out)
+
+
+def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out):
+    """Affine move of the centres to ``cell``, then Gauss–Seidel separation sweeps; raises
+    :class:`JammedError` (atoms then half-way: the caller restores them)."""
+    before = Scene.from_atoms(atoms)
+    close = NeighbourList(contact + floor, 0.0, contact, con.tolerance)
+    close.update(before.positions, before.cell, before.pbc, before.tags)
+    gaps0 = _pair_gaps(before, close, contact)
+    con.set_cell(atoms, cell)
+    scene = Scene.from_atoms(atoms)
+    agg_n = np.ascontiguousarray(con.bodies.agg_n, dtype=np.int64)
+    size_a = np.bincount(agg_n).astype(float)
+    order = np.argsort(agg_n, kind="stable")
+    start_a = np.concatenate([[0], np.cumsum(np.bincount(agg_n))]).astype(np.int64)
+    shift_a = np.zeros((size_a.size, scene.dim))
+    skin = 2.0 * contact
+    pos = np.ascontiguousarray(scene.positions.copy())
+    done = pairs = sweeps = 0
+    while True:
+        nl = NeighbourList(contact + floor, skin, contact, con.tolerance)
+        nl.update(pos, scene.cell, scene.pbc, scene.tags)
+        target_p = _targets(nl, gaps0, floor, scene.natoms)
+        off_pc = np.ascontiguousarray(nl.S_p @ scene.cell)
+        status, n_sw, n_push, gmin = _separate(
+            pos, nl.i_p.astype(np.int64), nl.j_p.astype(np.int64), off_pc, agg_n, order,
+            start_a, size_a, target_p, contact, max_sweeps - done, 0.5 * skin, shift_a)
+        done += n_sw
+        pairs += n_push
+        sweeps += n_sw
+        if status == 0:
+            break
+        if status == 2:
+            raise RuntimeError("deform: two particles of one aggregate meet across the "
+                               "periodic boundary: the cell is too small for it")
+        if status == 3 or done >= max_sweeps:
+            raise JammedError(f"deform: pairs still too close after {max_sweeps} separation "
+                              "sweeps")
+        # status 1: moved beyond half the skin — rebuild the list and go on
+    out.pairs += pairs
+    out.sweeps += sweeps
+    out.max_shift = max(out.max_shift,
+                        float(np.sqrt((shift_a**2).sum(axis=1)).max(initial=0.0)))
+    out.min_gap = float(gmin)
+    if pairs:
+        atoms.positions[:, :scene.dim] = pos
+        con._last = None  # rigid translations: the constraint re-fits exactly
+
+
+@jit
+def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, contact,
+              max_sweeps, max_move, shift_a):
+    """Gauss–Seidel sweeps over the pairs: a pair closer than its target gap pushes its two
+    aggregates apart along the pair's line (in inverse proportion to their sizes).  Returns
+    (status, sweeps, pushes, smallest gap); status 0 done, 1 moved more than ``max_move``
+    (rebuild the list), 2 a pair inside one aggregate, 3 ``max_sweeps`` reached."""
+    npair = i_p.shape[0]
+    d = pos.shape[1]
+    dv = np.empty(d)
+    shift0_a = shift_a.copy()
+    pushes = 0
+    for sweep in range(max_sweeps + 1):
+        bad = 0
+        gmin = np.inf
+        for p in range(npair):
+            i = i_p[p]
+            j = j_p[p]
+            r2 = 0.0
+            for k in range(d):
+                dv[k] = pos[j, k] + off_pc[p, k] - pos[i, k]
+                r2 += dv[k] * dv[k]
+            r = np.sqrt(r2)
+            gap = r - contact
+            if gap >= target_p[p] - 1e-9:
+                if gap < gmin:
+                    gmin = gap
+                continue
+            if sweep == max_sweeps:
+                return 3, sweep, pushes, gmin
+            ai = agg_n[i]
+            aj = agg_n[j]
+            if ai == aj:
+                return 2, sweep, pushes, gmin
+            delta = (target_p[p] - gap) * (1 + 1e-6) + 1e-9
+            wi = size_a[aj] / (size_a[ai] + size_a[aj])
+            for k in range(d):
+                n = dv[k] / r
+                si = -wi * delta * n
+                sj = (1.0 - wi) * delta * n
+                for m in range(start_a[ai], start_a[ai + 1]):
+                    pos[order[m], k] += si
+                for m in range(start_a[aj], start_a[aj + 1]):
+                    pos[order[m], k] += sj
+                shift_a[ai, k] += si
+                shift_a[aj, k] += sj
+            bad += 1
+            pushes += 1
+        if bad == 0:
+            return 0, sweep, pushes, gmin
+        moved = 0.0  # largest move of an aggregate since the list was built
+        for a in range(shift_a.shape[0]):
+            m2 = 0.0
+            for k in range(d):
+                x = shift_a[a, k] - shift0_a[a, k]
+                m2 += x * x
+            moved = max(moved, m2)
+        if np.sqrt(moved) > max_move:
+            return 1, sweep + 1, pushes, gmin
+    return 3, max_sweeps, pushes, gmin
+
+
+def _pair_rows(nl):
+    """(P, 2 + d) int64 rows (i, j, S) of a neighbour list's pairs; S is relative to the
+    positions, so a pair keeps its row when the cell changes with the atoms' images kept."""
+    return np.column_stack([nl.i_p.astype(np.int64), nl.j_p.astype(np.int64),
+                            np.asarray(nl.S_p, dtype=np.int64)])
+
+
+def _pair_gaps(scene, nl, contact):
+    """(pair rows, their surface gaps, Å) of a neighbour list."""
+    D = scene.positions[nl.j_p] - scene.positions[nl.i_p] + nl.S_p @ scene.cell
+    return _pair_rows(nl), np.sqrt(np.einsum("pc,pc->p", D, D)) - contact
+
+
+def _targets(nl, gaps0, floor, natoms):
+    """Target gap of every listed pair: SLACK × min(gap before the move, floor)."""
+    rows0, g0 = gaps0
+    out = np.full(nl.npairs, float(floor))
+    if rows0.shape[0] and nl.npairs:
+        rows = _pair_rows(nl)
+        # exact matching of the rows of both lists through one sort
+        _, ids = np.unique(np.vstack([rows0, rows]), axis=0, return_inverse=True)
+        ids = ids.reshape(-1)
+        gap_of = np.full(ids.max() + 1, np.inf)
+        gap_of[ids[:rows0.shape[0]]] = g0
+        out = np.minimum(out, gap_of[ids[rows0.shape[0]:]])
+    return SLACK * out
