@@ -106,6 +106,8 @@ def main():
     ap.add_argument("--continue-iter", type=int, default=2000,
                     help="iteration cap of the continuation to gtol/10")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--baselines-only", action="store_true",
+                    help="skip the method × cutoff × gtol table")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.methods, args.gtols, args.cutoffs = 1, "newton", "0.1,0.01", "800,400"
@@ -123,7 +125,7 @@ def main():
         minimise(w, gtol=10.0, method=m, maxiter=2)
 
     rows = []
-    for seed in range(args.seed0, args.seed0 + args.seeds):
+    for seed in range(args.seed0, args.seed0 + (0 if args.baselines_only else args.seeds)):
         start = system1(seed)
         for cut in cutoffs:
             for method in methods:
@@ -155,6 +157,8 @@ def main():
                         e800=e800.get_potential_energy() - e))
                 print(f"seed {seed} cutoff {cut:g} nm {method}: {res}", flush=True)
 
+    if not rows:
+        print("(method table skipped)")
     print("\n## Speed against error (System 1, means over seeds)\n")
     print("| method | cutoff nm | gtol | wall s | iterations | evaluations | E eV | "
           "ΔE to gtol/10 eV | Δk̄ | Δρ̄/ρ̄ | E(800)−E(cut) eV |")
@@ -178,16 +182,23 @@ def main():
                       f"{mean('nfev'):.0f} | {mean('energy'):.1f} | {amax('dE'):.3g}{capped} | "
                       f"{amax('dk'):.2g} | {amax('drho'):.2g} | {amax('e800'):.2g} |")
 
-    print("\n## Baselines (800 nm, gtol 0.01) against newton, same seeds\n")
-    print("| seed | newton s (it) | plain scipy trust-exact s (it) | ratio | FIRE s (steps) | "
-          "ratio | k̄ newton / plain | ρ̄ newton / plain |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n## Baselines (800 nm, gtol 0.01), same seeds, measured back to back\n")
+    print("| seed | auto s (it) | newton s (it) | plain scipy trust-exact s (it) | plain / auto | "
+          "FIRE s (steps) | FIRE / auto | k̄ auto / newton / plain | "
+          "ρ̄ auto / newton / plain (Å⁻¹) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for seed in range(args.seed0, args.seed0 + nbase):
-        ours = [r for r in rows if r["seed"] == seed and r["method"] == "newton"
-                and r["cut"] == 800.0 and r["gtol"] == 0.01 and r["status"] == "ok"]
         start = system1(seed)
+        ours = {}
+        for m in ("auto", "newton"):
+            a = start.copy()
+            RigidAggregates.attach(a)
+            a.calc = calc(800.0)
+            res = minimise(a, gtol=0.01, method=m, maxiter=args.maxiter)
+            ours[m] = (res, measures(a))
         plain = PlainRigid2D(start, R, units.PAPER_SIGMA, units.PAPER_HAMAKER, 8000.0)
-        x, out, tp = plain.minimise(0.01, time_limit=args.baseline_time_limit)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x, out, tp = plain.minimise(0.01, time_limit=args.baseline_time_limit)
         pa = start.copy()
         pa.positions[:, :2] = plain.positions(x)
         RigidAggregates.attach(pa)
@@ -196,33 +207,39 @@ def main():
         RigidAggregates.attach(fa)
         fa.calc = calc(800.0)
         steps, tf, okf = fire_rigid(fa, 0.01, gnorm, time_limit=args.fire_time_limit)
-        if ours:
-            o = ours[0]
-            print(f"| {seed} | {o['time']:.3g} ({o['nit']}) | {tp:.3g} ({out.nit}"
-                  f"{'' if out.success else ', ' + str(out.message)[:30]}) | "
-                  f"{tp / o['time']:.0f}× | {tf:.3g} ({steps}{'' if okf else ', not converged'}) "
-                  f"| {tf / o['time']:.0f}× | {o['kbar']:.3g} / {kp:.3g} | "
-                  f"{o['rhobar']:.3g} / {rp:.3g} |", flush=True)
+        (ra, (ka, rha)), (rn, (kn, rhn)) = ours["auto"], ours["newton"]
+        done = "" if out.success else ", not converged"
+        print(f"| {seed} | {ra.wall_time:.3g} ({ra.nit}) | {rn.wall_time:.3g} ({rn.nit}) | "
+              f"{tp:.3g} ({out.nit}{done}) | {tp / ra.wall_time:.0f}× | {tf:.3g} ({steps}"
+              f"{'' if okf else ', not converged'}) | {tf / ra.wall_time:.0f}× | "
+              f"{ka:.3g} / {kn:.3g} / {kp:.3g} | {rha:.3g} / {rhn:.3g} / {rp:.3g} |", flush=True)
 
-    print("\n## One strain step re-minimised (newton, 800 nm, gtol 0.01)\n")
-    print("| seed | Δλ | wall ms | iterations |")
-    print("|---|---|---|---|")
+    strain_steps(args)
+
+
+def strain_steps(args):
+    """One ramp step of the paper's protocol (Δλ = 0.025, isochoric) from an equilibrium,
+    re-minimised to 0.01 and timed; ``deform`` moves the centres with the cell and separates
+    the contacts the affine move would overlap (see protocols/deformation.py)."""
+    from ase_vdwcomposite.protocols.deformation import deform, deformed_cell, isochoric_uniaxial
+    print("\n## One strain step re-minimised (800 nm, gtol 0.01)\n")
+    print("| seed | λ | method | minimise ms | iterations |")
+    print("|---|---|---|---|---|")
     for seed in range(args.seed0, args.seed0 + min(args.seeds, 3)):
         atoms = system1(seed)
         atoms.calc = calc(800.0)
-        minimise(atoms, gtol=0.01)
-        con = atoms.constraints[0]
-        lam = 1.0
-        cell0 = atoms.cell.array.copy()
-        for _ in range(3):
-            lam += 0.025
-            cell = cell0.copy()
-            cell[0] *= lam
-            cell[1] /= lam
-            con.set_cell(atoms, cell)
-            res = minimise(atoms, gtol=0.01)
-            print(f"| {seed} | {lam - 1:.3f} | {1e3 * res.wall_time:.1f} | {res.nit} |",
-                  flush=True)
+        minimise(atoms, gtol=0.01, method="newton")
+        ref = atoms.cell.array.copy()
+        for method in ("auto", "newton"):
+            a = atoms.copy()
+            RigidAggregates.attach(a)
+            a.calc = calc(800.0)
+            for lam in (1.025, 1.05, 1.075):
+                deform(a, deformed_cell(ref, isochoric_uniaxial(lam, 2)), floor=1.9304,
+                       relax=lambda b: minimise(b, gtol=0.1, method=method))
+                res = minimise(a, gtol=0.01, method=method)
+                print(f"| {seed} | {lam} | {method} | {1e3 * res.wall_time:.1f} | {res.nit} |",
+                      flush=True)
 
 
 if __name__ == "__main__":
