@@ -19,7 +19,7 @@ from ase_vdwcomposite.build import composite  # noqa: E402
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--method", default="newton")
+    ap.add_argument("--method", default="auto")
     ap.add_argument("--gtol", type=float, default=0.01)
     ap.add_argument("--cutoff", type=float, default=800.0, help="nm")
     a = ap.parse_args()
