@@ -4,8 +4,13 @@ import pytest
 from ase import Atoms
 from ase.io import read
 
-from ase_vdwcomposite import (CompositeCalculator, OverlapError, RigidAggregates, RigidNewton,
-                              minimise)
+from ase_vdwcomposite import (
+    CompositeCalculator,
+    OverlapError,
+    RigidAggregates,
+    RigidNewton,
+    minimise,
+)
 from ase_vdwcomposite.build.simple import random_composite
 from ase_vdwcomposite.rigid.minimise import METHODS, trust_region_step
 from ase_vdwcomposite.rigid.system import RigidSystem
@@ -45,7 +50,7 @@ def reduced_gradient_norm(atoms, length=R):
 def test_reduced_gradient_and_hessian_by_finite_differences(dim):
     atoms = scene(dim)
     system = RigidSystem(atoms)
-    e0, f, hess = system.evaluate(hessian=True)
+    _, f, hess = system.evaluate(hessian=True)
     arms = system.arms()
     g = system.gradient(f, arms)
     h = system.hessian(hess, f, arms)
@@ -93,8 +98,6 @@ def test_trust_region_subproblem_is_exact_including_the_hard_case():
 @pytest.mark.parametrize("dim", [2, 3])
 def test_methods_converge_and_report_true_gradient_norm(method, dim):
     atoms = scene(dim)
-    ref = [np.linalg.norm(np.diff(atoms.positions[atoms.get_tags() == t], axis=0), axis=1)
-           for t in np.unique(atoms.get_tags())]
     res = minimise(atoms, gtol=1e-3, method=method, maxiter=3000)
     assert res.converged and res.status == "converged", str(res)
     assert res.gradient_norm <= 1e-3
@@ -104,7 +107,6 @@ def test_methods_converge_and_report_true_gradient_norm(method, dim):
     # the atoms stay rigid aggregates: the constraint still fits exactly
     con = atoms.constraints[0]
     assert con.bodies.fit(con._unwrapped(atoms))[2].max() < 1e-8
-    del ref
 
 
 def test_no_accepted_step_overlaps_or_passes_through():
