@@ -68,7 +68,7 @@ import numpy as np
 from ase import Atoms
 from ase.calculators.singlepoint import SinglePointCalculator
 from ase.io import Trajectory
-from threadpoolctl import threadpool_limits
+from ..rigid.minimise import blas_single_thread
 
 from .. import units
 from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, advance,
@@ -346,7 +346,7 @@ def step_frame(frame, step=None):
     settings = RunSettings.fromdict(frame.info["strain_run"])
     step = int(frame.info["step"]) + 1 if step is None else int(step)
     prot = settings.protocol
-    with threadpool_limits(limits=1):
+    with blas_single_thread():
         atoms = _rebuild(frame)
         state = BondState.fromdict(frame.info["bonds"]).with_step(prot.dt)
         cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
@@ -375,7 +375,7 @@ def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
     bonds created at t = 0.  Returns (frame, MinimiseResult or None)."""
     settings = _settings(atoms, protocol, calculator, gtol, method, maxiter)
     params = settings.calculator
-    with threadpool_limits(limits=1):
+    with blas_single_thread():
         work = atoms.copy()
         work.info = dict(atoms.info)
         if "radius" not in work.info:

@@ -27,13 +27,25 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 import scipy.sparse
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from ..errors import OverlapError
 from .bodies import left_jacobian, rotation_matrices
 from .system import RigidSystem
+
+_CONTROLLER = []
+
+
+def blas_single_thread():
+    """Context limiting BLAS to one thread (the controller, whose library scan costs ~2 ms, is
+    made once)."""
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
+
 
 METHODS = ("auto", "newton", "lbfgs", "trust-exact", "trust-krylov", "trust-ncg")
 
@@ -106,7 +118,7 @@ def minimise(atoms, gtol=0.01, method="auto", maxiter=10000, *, length=None, fra
     system = RigidSystem(atoms, length)
     t0 = time.perf_counter()
     # the dense algebra is small: BLAS threads only contend (7× slower eigh on 2 busy cores)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_single_thread():
         if method == "newton":
             res = _newton(system, gtol, int(maxiter), fraction, callback, trust_radius,
                           max_trust_radius)
@@ -205,8 +217,11 @@ class NewtonTrustRegion:
 
     def step(self):
         system, g, h = self.system, self.g, self.h
-        lam, vecs = np.linalg.eigh(h)
-        p, _, boundary = trust_region_step(lam, vecs, g, self.radius)
+        p = _interior_newton_step(h, g, self.radius)
+        boundary = False
+        if p is None:  # H not positive definite, or the Newton step leaves the region
+            lam, vecs = np.linalg.eigh(h)
+            p, _, boundary = trust_region_step(lam, vecs, g, self.radius)
         alpha, _ = system.step_bound(p, self.fraction)
         self.alpha = alpha
         if alpha < 1.0:
@@ -236,6 +251,20 @@ class NewtonTrustRegion:
             return True
         self.rejections += 1
         return False
+
+
+def _interior_newton_step(h, g, radius):
+    """−H⁻¹g by Cholesky when H is positive definite and the step lies inside the trust region
+    (the exact subproblem solution then; ~10× cheaper than the eigendecomposition), else None."""
+    # a periodic system's total translation is a zero mode (g has no component along it): a
+    # relative shift of 1e-10 makes H definite without changing the step measurably
+    shift = 1e-10 * max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
+    try:
+        factor = scipy.linalg.cho_factor(h + shift * np.eye(len(h)), check_finite=False)
+    except np.linalg.LinAlgError:
+        return None
+    p = -scipy.linalg.cho_solve(factor, g, check_finite=False)
+    return p if np.isfinite(p).all() and np.linalg.norm(p) <= radius else None
 
 
 def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius):

@@ -11,9 +11,8 @@ divided by the rotation length, see ``minimise.py``) — not ASE's largest atomi
 import time
 
 from ase.optimize.optimize import Optimizer
-from threadpoolctl import threadpool_limits
 
-from .minimise import NewtonTrustRegion
+from .minimise import NewtonTrustRegion, blas_single_thread
 from .system import RigidSystem
 
 
@@ -42,7 +41,7 @@ class RigidNewton(Optimizer):
         super().__init__(atoms, logfile=logfile, trajectory=trajectory,
                          append_trajectory=append_trajectory, **kwargs)
         self.system = RigidSystem(atoms, length)
-        with threadpool_limits(limits=1, user_api="blas"):
+        with blas_single_thread():
             self.newton = NewtonTrustRegion(self.system, fraction, trust_radius,
                                             max_trust_radius)
         self.max_rejections = int(max_rejections)
@@ -54,7 +53,7 @@ class RigidNewton(Optimizer):
         return self.newton.gradient_norm
 
     def step(self):
-        with threadpool_limits(limits=1, user_api="blas"):
+        with blas_single_thread():
             for _ in range(self.max_rejections):
                 if self.newton.step():
                     break
