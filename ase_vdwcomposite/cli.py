@@ -116,13 +116,9 @@ def parser():
                         "and exit")
     v.set_defaults(func=cmd_view)
 
-    try:
-        from .analysis.cli import register
-    except ImportError:
-        pass
-    else:
-        register(sub)
+    from .analysis.cli import register as register_analyze
     from .protocols.cli import register as register_strain
+    register_analyze(sub)
     register_strain(sub)
     return p
 

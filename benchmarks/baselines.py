@@ -83,7 +83,7 @@ class PlainRigid2D:
             return np.inf
         return float(everaers_textbook(dist[inside], self.R, self.sigma, self.A)[0].sum())
 
-    def _pair_terms(self, x, order):
+    def _pair_terms(self, x):
         arm, d, dist = self._geometry(x)
         inside = dist < self.rc
         d, dist = d[inside], dist[inside]
@@ -97,7 +97,7 @@ class PlainRigid2D:
                          for k in range(2)], 1)
 
     def jac(self, x):
-        arm, d, dist, du, _, i, j = self._pair_terms(x, 1)
+        arm, d, dist, du, _, i, j = self._pair_terms(x)
         f = self._forces(d, dist, du, i, j)
         tq = arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0]
         g = np.empty((self.na, 3))
@@ -108,7 +108,7 @@ class PlainRigid2D:
 
     def hess(self, x):
         self.nhev += 1
-        arm, d, dist, du, d2u, i, j = self._pair_terms(x, 2)
+        arm, d, dist, du, d2u, i, j = self._pair_terms(x)
         n = d / dist[:, None]
         a, b = (d2u - du / dist), du / dist
         k = a[:, None, None] * (n[:, :, None] * n[:, None, :]) + b[:, None, None] * np.eye(2)

@@ -152,11 +152,9 @@ def _structure(args):
 
 
 def main(argv=None):
-    """Standalone entry point with the one sub-command."""
-    parser = argparse.ArgumentParser(prog="vdwcomposite")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.func(args)
+    """Standalone entry point: the package's ``vdwcomposite`` command (one parser for all)."""
+    from ..cli import main as package_main
+    return package_main(argv)
 
 
 if __name__ == "__main__":

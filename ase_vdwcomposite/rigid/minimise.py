@@ -267,19 +267,28 @@ def _interior_newton_step(h, g, radius):
     return p if np.isfinite(p).all() and np.linalg.norm(p) <= radius else None
 
 
+def _finished(res, gnorm, gtol, maxiter):
+    """Record ‖g‖ and stop (True) on convergence or at the iteration limit."""
+    res.gradient_norm = gnorm
+    if gnorm <= gtol:
+        res.converged, res.status = True, "converged"
+        res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
+        return True
+    if res.nit >= maxiter:
+        res.status = "step limit"
+        res.message = f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å"
+        return True
+    return False
+
+
 def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius):
     opt = NewtonTrustRegion(system, fraction, radius, max_radius)
     res = MinimiseResult(False, "step limit", "", opt.gradient_norm, opt.energy, 0, 0, 0,
                          "newton", gtol, 0.0)
     while True:
         gnorm = opt.gradient_norm
-        res.gradient_norm, res.energy = gnorm, opt.energy
-        if gnorm <= gtol:
-            res.converged, res.status = True, "converged"
-            res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
-            break
-        if res.nit >= maxiter:
-            res.message = f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å"
+        res.energy = opt.energy
+        if _finished(res, gnorm, gtol, maxiter):
             break
         if opt.stuck:
             res.status = "no progress"
@@ -291,7 +300,7 @@ def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius):
             res.history.append((opt.energy, opt.gradient_norm, opt.alpha, opt.radius))
             if callback is not None:
                 callback(system, res)
-    _, res.min_gap = system.step_bound(np.zeros(system.ndof), fraction)
+    res.min_gap = system.smallest_gap()
     return res
 
 
@@ -318,12 +327,7 @@ def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, 
             res.message = (f"no progress: ‖g‖ ({gnorm:.3g} eV/Å) has not fallen below "
                            f"{best:.3g} for {patience} iterations")
             break
-        if gnorm <= gtol:
-            res.converged, res.status = True, "converged"
-            res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
-            break
-        if res.nit >= maxiter:
-            res.message = f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å"
+        if _finished(res, gnorm, gtol, maxiter):
             break
         if fails > 3:
             res.status = "no progress"
@@ -374,7 +378,7 @@ def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, 
         res.history.append((energy, float(np.linalg.norm(g)), t, np.nan))
         if callback is not None:
             callback(system, res)
-    _, res.min_gap = system.step_bound(np.zeros(system.ndof), fraction)
+    res.min_gap = system.smallest_gap()
     return res
 
 
@@ -502,14 +506,9 @@ def _scipy(system, gtol, maxiter, method, fraction, callback):
     system.centres, system.rotations = centres, rotations
     e, f, _ = system.evaluate(centres, rotations)
     gnorm = float(np.linalg.norm(system.gradient(f, system.arms())))
-    res.energy, res.gradient_norm = e, gnorm
-    if gnorm <= gtol:
-        res.converged, res.status = True, "converged"
-        res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
-    elif res.nit >= maxiter:
-        res.message = f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å"
-    else:
+    res.energy = e
+    if not _finished(res, gnorm, gtol, maxiter):
         res.status = "no progress"
         res.message = f"no progress: scipy stopped ({out.message}), ‖g‖ = {gnorm:.3g} eV/Å"
-    _, res.min_gap = system.step_bound(np.zeros(system.ndof), fraction)
+    res.min_gap = system.smallest_gap()
     return res

@@ -220,6 +220,10 @@ class RigidSystem:
                 alpha = reach / move
         return alpha, gmin
 
+    def smallest_gap(self):
+        """Smallest surface gap between listed pairs at the current pose, Å."""
+        return self.step_bound(np.zeros(self.ndof))[1]
+
     def write(self, atoms=None):
         """Write the current pose into the atoms (exact rigid motion: bypasses projection)."""
         atoms = self.atoms if atoms is None else atoms
