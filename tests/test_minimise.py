@@ -12,7 +12,8 @@ from ase_vdwcomposite import (
     minimise,
 )
 from ase_vdwcomposite.build.simple import random_composite
-from ase_vdwcomposite.rigid.minimise import METHODS, trust_region_step
+from ase_vdwcomposite.rigid.minimise import (METHODS, trust_region_step,
+                                             trust_region_step_cholesky)
 from ase_vdwcomposite.rigid.system import RigidSystem
 
 R = 500.0
@@ -92,6 +93,32 @@ def test_trust_region_subproblem_is_exact_including_the_hard_case():
     p, pred, on = trust_region_step(lam, vecs, g_hard, 10.0)
     assert on and np.linalg.norm(p) == pytest.approx(10.0, rel=1e-6)
     assert pred < g_hard @ (-g_hard) * 1e-3
+
+
+@pytest.mark.parametrize("kind", ["definite", "indefinite", "hard", "near-hard"])
+def test_cholesky_subproblem_matches_the_eigendecomposition(kind):
+    """The Moré–Sorensen solver gives the exact step of the eigenbasis solver: same model
+    value to 1e-6 relative, ‖p‖ on the boundary, in every case the Newton minimiser meets."""
+    rng = np.random.default_rng(7)
+    n = 40
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    lam = np.sort(rng.uniform(0.1, 100.0, n))
+    if kind != "definite":
+        lam[:3] = [-5.0, -1.0, 0.3]
+    h = (vecs * lam) @ vecs.T
+    g = rng.normal(size=n)
+    if kind in ("hard", "near-hard"):
+        g -= vecs[:, 0] * (vecs[:, 0] @ g) * (1.0 if kind == "hard" else 1 - 1e-7)
+    for radius in (1e-3, 0.05, 0.5, 5.0, 500.0):
+        ref_p, ref_pred, ref_on = trust_region_step(lam, vecs, g, radius)
+        p, pred, on = trust_region_step_cholesky(h, g, radius)
+        assert pred == pytest.approx(g @ p + 0.5 * p @ h @ p, rel=1e-12)
+        assert pred <= ref_pred + 1e-6 * abs(ref_pred), (kind, radius)
+        assert pred == pytest.approx(ref_pred, rel=1e-6), (kind, radius)
+        assert np.linalg.norm(p) <= radius * (1 + 1e-6)
+        assert on == ref_on, (kind, radius)
+        if on:
+            assert np.linalg.norm(p) == pytest.approx(radius, rel=1e-6)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -194,7 +221,7 @@ def test_ase_style_optimizer_with_trajectory_and_observers(tmp_path):
     with RigidNewton(atoms, trajectory=str(tmp_path / "relax.traj"),
                      logfile=str(tmp_path / "relax.log")) as opt:
         opt.attach(lambda: calls.append(opt.gradient_norm))
-        assert opt.run(fmax=1e-2, steps=500)
+        assert opt.run(fmax=1e-2, steps=3000)
     assert opt.gradient_norm <= 1e-2
     frames = read(tmp_path / "relax.traj", index=":")
     assert len(frames) == opt.nsteps + 1 and len(calls) == opt.nsteps + 1

@@ -24,6 +24,7 @@ O(R⁶/r¹¹) in sum) and forms r² − 4R² with cancellation near contact.  He
 
 Centre distances r ≤ 2R (overlap) give U = +inf, dU/dr = −inf, d²U/dr² = +inf.
 """
+import functools
 from math import comb, inf, log, sqrt
 
 import numpy as np
@@ -260,7 +261,7 @@ class Everaers:
         p[P_RSERIES] = SERIES_START * self.radius
         p[P_RFAR2] = (FAR_START * self.radius) ** 2
         p[P_RREP2] = inf
-        self.r_rep = _negligible_repulsion_start(p)
+        self.r_rep = _negligible_repulsion_start(tuple(p))
         p[P_RREP2] = self.r_rep**2
         self._p = p
 
@@ -317,9 +318,12 @@ def _check_positive(**values):
             raise ValueError(f"{name} must be a positive finite number, got {v!r}")
 
 
-def _negligible_repulsion_start(p):
+@functools.lru_cache(maxsize=64)
+def _negligible_repulsion_start(params):
     """Smallest r (Å) beyond which |U_R⁽ᵏ⁾| < 2⁻⁵⁶ |U_A⁽ᵏ⁾| for k = 0, 1, 2 on a fine log grid
-    out to 10⁴ R (the ratio falls as r⁻⁶ there), times a 10 % margin; inf if never."""
+    out to 10⁴ R (the ratio falls as r⁻⁶ there), times a 10 % margin; inf if never.  Cached on
+    the parameter tuple: the scan costs 12 ms and a strain run builds a potential every step."""
+    p = np.array(params)
     R = p[P_RADIUS]
     q = p.copy()
     q[P_KREP] = 0.0

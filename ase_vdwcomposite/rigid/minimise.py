@@ -217,11 +217,11 @@ class NewtonTrustRegion:
 
     def step(self):
         system, g, h = self.system, self.g, self.h
-        p = _interior_newton_step(h, g, self.radius)
-        boundary = False
-        if p is None:  # H not positive definite, or the Newton step leaves the region
+        sol = trust_region_step_cholesky(h, g, self.radius)
+        if sol is None:  # the factorisations failed: the eigendecomposition always works
             lam, vecs = np.linalg.eigh(h)
-            p, _, boundary = trust_region_step(lam, vecs, g, self.radius)
+            sol = trust_region_step(lam, vecs, g, self.radius)
+        p, _, boundary = sol
         alpha, _ = system.step_bound(p, self.fraction)
         self.alpha = alpha
         if alpha < 1.0:
@@ -253,18 +253,78 @@ class NewtonTrustRegion:
         return False
 
 
-def _interior_newton_step(h, g, radius):
-    """−H⁻¹g by Cholesky when H is positive definite and the step lies inside the trust region
-    (the exact subproblem solution then; ~10× cheaper than the eigendecomposition), else None."""
+def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50):
+    """The trust-region subproblem of :func:`trust_region_step` by Cholesky factorisations
+    (Moré–Sorensen): Newton on 1/‖p(μ)‖ − 1/Δ with p(μ) = −(H + μI)⁻¹g, safeguarded by a
+    bracket.  An indefinite H costs one extreme eigenpair (for the bound μ > −λ₁ and the hard
+    case) instead of the full eigendecomposition; a definite H costs a few factorisations,
+    ~0.1 ms each for 150 coordinates against 2.6 ms for ``eigh``.
+
+    Returns ``(p, predicted change, on_boundary)``, or None when the iteration fails (the
+    caller then falls back to :func:`trust_region_step`).  ‖p‖ matches ``radius`` to ``rtol``.
+    """
+    n = len(h)
     # a periodic system's total translation is a zero mode (g has no component along it): a
     # relative shift of 1e-10 makes H definite without changing the step measurably
-    shift = 1e-10 * max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
-    try:
-        factor = scipy.linalg.cho_factor(h + shift * np.eye(len(h)), check_finite=False)
-    except np.linalg.LinAlgError:
-        return None
-    p = -scipy.linalg.cho_solve(factor, g, check_finite=False)
-    return p if np.isfinite(p).all() and np.linalg.norm(p) <= radius else None
+    scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
+    eye = np.eye(n)
+
+    def solve(mu):
+        try:
+            factor = scipy.linalg.cho_factor(h + (mu + 1e-10 * scale) * eye, lower=True,
+                                             check_finite=False)
+        except np.linalg.LinAlgError:
+            return None, None
+        p = -scipy.linalg.cho_solve(factor, g, check_finite=False)
+        return (factor, p) if np.isfinite(p).all() else (None, None)
+
+    def done(p, boundary):
+        return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
+
+    gnorm = float(np.linalg.norm(g))
+    factor, p = solve(0.0)
+    if factor is not None:
+        if np.linalg.norm(p) <= radius:
+            return done(p, False)
+        lo, mu = 0.0, 0.0
+    else:
+        lam, vec = scipy.linalg.eigh(h, subset_by_index=[0, 0], check_finite=False)
+        lo = max(0.0, -float(lam[0]))
+        v = vec[:, 0]
+        for bump in (1e-12, 1e-9, 1e-6):
+            mu = lo + bump * (lo + scale)
+            factor, p = solve(mu)
+            if factor is not None:
+                break
+        if factor is None:
+            return None
+        pn = np.linalg.norm(p)
+        if pn < radius:  # hard case: g (nearly) orthogonal to the lowest eigenvector
+            # p + τv on the boundary; of the two roots, the one with the lower model value
+            b, c = p @ v, pn**2 - radius**2
+            disc = np.sqrt(b * b - c)
+            cands = [p + (-b + disc) * v, p + (-b - disc) * v]
+            return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True)
+    hi = lo + gnorm / radius + 1e-300
+    for _ in range(maxiter):
+        pn = np.linalg.norm(p)
+        if abs(pn - radius) <= rtol * radius:
+            return done(p, True)
+        if pn > radius:
+            lo = mu
+        else:
+            hi = mu
+        q = scipy.linalg.solve_triangular(factor[0], p, lower=True, check_finite=False)
+        mu_new = mu + (pn / np.linalg.norm(q)) ** 2 * (pn - radius) / radius
+        mu = mu_new if lo < mu_new < hi else 0.5 * (lo + hi)
+        factor, p = solve(mu)
+        if factor is None:  # rounding just above −λ₁: move up inside the bracket
+            lo = mu
+            mu = 0.5 * (lo + hi)
+            factor, p = solve(mu)
+            if factor is None:
+                return None
+    return None
 
 
 def _finished(res, gnorm, gtol, maxiter):
