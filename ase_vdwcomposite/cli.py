@@ -117,14 +117,18 @@ def parser():
     v.set_defaults(func=cmd_view)
 
     from .analysis.cli import register as register_analyze
+    from .experiments.cli import register as register_paper
     from .protocols.cli import register as register_strain
     register_analyze(sub)
     register_strain(sub)
+    register_paper(sub)
     return p
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser().parse_args(argv)
+    args.argv = argv  # for reports that quote the command that made them
     try:
         status = args.func(args)
     except (ValueError, RuntimeError, OSError) as err:

@@ -1,0 +1,115 @@
+"""The ``paper`` sub-command: ``vdwcomposite paper <experiment> [--quick]``."""
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+EPILOG = """\
+experiments:
+  system1                 System 1 before/after the vdW minimisation; k̄ and ρ̄ against gtol
+                          (the paper's Figures 2 and 3)
+  strain                  the 50 % isochoric protocol at 22, 26, 30 and 38 %, 20 seeds each:
+                          1/k̄ and ρ̄ against time and the phenomena table (Figure 4)
+  stress-vs-resistivity   total bond stress and ρ̄ at 30 % with Prony fits (Figure 6)
+  conduction-models       30 % under thresholds 0.6/3/10/100 nm and Simmons 1/4 eV (Figure 7)
+  all                     the four, in this order
+
+Results go to OUT/<experiment>/ (report.md, PNG figures, CSV tables); the strain runs to
+OUT/runs/, shared by the experiments that need them.  A rerun skips finished runs and continues
+interrupted ones.  Members run in parallel on the local cores, or on a Dask cluster with
+--scheduler tcp://host:port (its workers must see OUT).
+
+examples:
+  vdwcomposite paper strain --quick                 # 4 densities × 2 seeds, short protocol
+  vdwcomposite paper strain                         # the full experiment (80 runs)
+  vdwcomposite paper conduction-models --out results --scheduler tcp://10.0.0.5:8786
+"""
+
+
+def _ints(text):
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated integers") from None
+
+
+def _floats(text):
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated numbers") from None
+
+
+def register(subparsers):
+    """Add the ``paper`` command to ``subparsers``; returns its parser."""
+    from .paper import EXPERIMENTS
+
+    p = subparsers.add_parser(
+        "paper", help="reproduce the paper's experiments (ensembles, figures, report)",
+        description="Run one of the paper's experiments end to end: ensembles of strain runs "
+                    "in parallel, their network analysis, figures and a Markdown report.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("experiment", choices=EXPERIMENTS + ("all",))
+    p.add_argument("--quick", action="store_true",
+                   help="the small variant: 2 seeds (system1: 1), steps 4,12,4,12, system1 to "
+                        "gtol 0.01")
+    p.add_argument("-o", "--out", type=Path, default=Path("paper-results"),
+                   help="output folder (paper-results)")
+    p.add_argument("--seeds", type=int, metavar="N", help="seeds 1..N (default 20; quick 2)")
+    p.add_argument("--seed-list", type=_ints, metavar="S,S,...", help="explicit seeds")
+    p.add_argument("--fractions", type=_floats, metavar="F,F,...",
+                   help="area fractions of strain (default 0.22,0.26,0.30,0.38)")
+    p.add_argument("--steps", type=_ints, metavar="A,B,C,D",
+                   help="ramp, hold, release, hold steps (default 20,120,20,120)")
+    p.add_argument("--gtols", type=_floats, metavar="G,G,...",
+                   help="system1 stages, eV/Å (default 10,1,0.1,0.01,0.001)")
+    g = p.add_argument_group("model and minimiser (strain runs)")
+    g.add_argument("--cutoff", type=float, help="vdW cutoff, Å (strain: 4000; system1: 8000)")
+    g.add_argument("--area", type=float, help="bond cross-section, Å² (5.23e5)")
+    g.add_argument("--horizon", type=float, help="bond horizon, Å (3000)")
+    g.add_argument("--gtol", type=float, help="‖g‖ tolerance, eV/Å (0.01)")
+    g.add_argument("--method", help="minimiser method (newton)")
+    g = p.add_argument_group("execution")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler (tcp://host:port); default local processes")
+    g.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    g.add_argument("--retries", type=int, default=1, help="retries of a failed member (1)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p
+
+
+def experiment_from_args(args, name, argv=None):
+    """The :class:`~.paper.Experiment` the command line asks for."""
+    from .paper import quick_or_full
+
+    seeds = args.seed_list or (tuple(range(1, args.seeds + 1)) if args.seeds else None)
+    case = {k: getattr(args, k) for k in ("cutoff", "area", "horizon", "gtol", "method")
+            if getattr(args, k) is not None}
+    command = "vdwcomposite " + shlex.join(argv) if argv is not None else None
+    if command and args.experiment == "all":
+        command = command.replace(" all", f" {name}", 1)
+    return quick_or_full(name, args.quick, out=args.out, seeds=seeds, fractions=args.fractions,
+                         steps=args.steps, gtols=args.gtols, scheduler=args.scheduler,
+                         workers=args.workers, retries=args.retries,
+                         progress=not args.quiet, case=case, command=command)
+
+
+def run(args):
+    """Handler of ``paper``: 0 when every member finished, 1 when some failed (the report
+    lists them), 2 on bad input."""
+    from .paper import EXPERIMENTS, run_experiment
+
+    names = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
+    status = 0
+    for name in names:
+        try:
+            exp = experiment_from_args(args, name, getattr(args, "argv", None))
+        except (ValueError, TypeError) as err:
+            print(f"paper: {err}", file=sys.stderr)
+            return 2
+        path, failed = run_experiment(exp)
+        print(f"paper {name}: wrote {path}" + (f" ({len(failed)} member(s) FAILED, listed "
+                                               "there)" if failed else ""))
+        status = max(status, 1 if failed else 0)
+    return status

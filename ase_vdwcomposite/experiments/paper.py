@@ -1,0 +1,300 @@
+"""The paper's experiments as presets: ``system1``, ``strain``, ``stress-vs-resistivity`` and
+``conduction-models`` (``vdwcomposite paper <experiment>``).
+
+Each writes into ``<out>/<experiment>/``: ``report.md``, figures (PNG), CSV tables; the strain
+runs themselves go to ``<out>/runs/`` where the experiments share them (all three strain-based
+experiments use the 30 % runs; analyses are cached beside the runs per conduction model).
+Members run in parallel (:func:`~.ensemble.run_members`: local processes, or a Dask cluster),
+finished ones are skipped on a rerun, and an interrupted strain run continues from its last
+frame.
+
+An :class:`Experiment` holds the settings of one invocation; :meth:`Experiment.quick` gives the
+small variant (fewer seeds and steps) for demos and tests.
+"""
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import units
+from ..analysis import Simmons, Table, Threshold, ensemble_table
+from .ensemble import Member, run_members
+from .phenomena import Phases, growth_with_density, phenomena
+from .runs import (
+    FRACTIONS,
+    PAPER_STEPS,
+    StrainCase,
+    analysis_member,
+    run_path,
+    strain_member,
+)
+
+EXPERIMENTS = ("system1", "strain", "stress-vs-resistivity", "conduction-models")
+#: Conduction model of the strain experiments (the paper's 3 nm threshold).
+DEFAULT_MODEL = Threshold(3 * units.nm)
+
+
+def paper_models():
+    """The conduction models of the paper's Figure 7: thresholds 0.6, 3, 10 and 100 nm and
+    Simmons tunnelling with barriers 1 and 4 eV."""
+    models = [Threshold(d * units.nm) for d in (0.6, 3, 10, 100)]
+    models += [Simmons(1.0), Simmons(4.0)]
+    return {m.label: m for m in models}
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Settings of one experiment invocation.
+
+    name : one of :data:`EXPERIMENTS`
+    out : output folder (runs in ``out/runs``, results in ``out/<name>``)
+    fractions : area fractions (strain; the others use 0.30)
+    seeds : seeds of every ensemble (the paper: 20)
+    steps : ramp, hold, release, hold step counts
+    gtols : gtol checkpoints of ``system1``, eV/Å, decreasing
+    system1_maxiter : iteration budget of each ``system1`` stage
+    scheduler : Dask scheduler address (``tcp://host:port``); None for local processes
+    workers : local worker processes (default: the machine's cores)
+    retries : retries of a failed member
+    case : further :class:`~.runs.StrainCase` settings (cutoff, area, horizon, gtol, method)
+    command : the command line that made it (for the report)
+    """
+    name: str
+    out: Path = Path("paper-results")
+    fractions: tuple = FRACTIONS
+    seeds: tuple = tuple(range(1, 21))
+    steps: tuple = PAPER_STEPS
+    gtols: tuple = (10.0, 1.0, 0.1, 0.01, 0.001)
+    system1_maxiter: int = 10000
+    scheduler: object = None
+    workers: int = None
+    retries: int = 1
+    progress: object = True
+    case: dict = field(default_factory=dict)
+    command: str = None
+
+    def __post_init__(self):
+        if self.name not in EXPERIMENTS:
+            raise ValueError(f"unknown experiment {self.name!r}; choose one of "
+                             f"{', '.join(EXPERIMENTS)}")
+        object.__setattr__(self, "out", Path(self.out))
+        if not self.seeds:
+            raise ValueError("an experiment needs at least one seed")
+        if self.name != "strain" and self.fractions == FRACTIONS:
+            object.__setattr__(self, "fractions", (0.30,))
+
+    @classmethod
+    def quick(cls, name, **kw):
+        """The small variant: 2 seeds (1 for system1), steps 4/12/4/12, system1 down to
+        gtol 0.01."""
+        base = dict(seeds=(1,) if name == "system1" else (1, 2), steps=(4, 12, 4, 12),
+                    gtols=(10.0, 1.0, 0.1, 0.01))
+        return cls(name, **(base | kw))
+
+    @property
+    def folder(self):
+        return self.out / self.name
+
+    def cases(self):
+        return [StrainCase(f, steps=self.steps, **self.case) for f in self.fractions]
+
+
+# --- running members -------------------------------------------------------------------------
+def _members_done(members, exp, what):
+    if not members:
+        return {}
+    report = run_members(members, scheduler=exp.scheduler, workers=exp.workers,
+                         retries=exp.retries, progress=exp.progress)
+    if exp.progress:
+        print(f"{what}: {report}", file=_stream(exp.progress), flush=True)
+    return report
+
+
+def _result(report, key):
+    """What a member's function returned (also for a member skipped on a rerun)."""
+    r = report.results[key]
+    return r["result"] if isinstance(r, dict) and "result" in r and "key" in r else r
+
+
+def _stream(progress):
+    import sys
+    return sys.stderr if progress is True else progress
+
+
+def ensure_runs(exp):
+    """Run (or skip, or continue) every strain member of ``exp``; returns
+    ({(case, seed): trajectory}, failures {key: message})."""
+    members, paths = [], {}
+    for case in exp.cases():
+        for seed in exp.seeds:
+            traj = run_path(exp.out, case, seed)
+            paths[case, seed] = traj
+            members.append(Member(f"{case.key}/seed{seed:02d}", strain_member,
+                                  dict(traj=str(traj), case=case.todict(), seed=int(seed)),
+                                  traj.with_suffix(".done.json")))
+    report = _members_done(members, exp, "strain runs")
+    failed = dict(report.failed) if report else {}
+    ok = {k: p for k, p in paths.items() if f"{k[0].key}/seed{k[1]:02d}" not in failed}
+    return ok, failed
+
+
+def ensure_tables(exp, runs, models, tag):
+    """Analysis tables of every run under ``models`` (cached as ``seedNN.<tag>.csv``);
+    returns ({(case, seed): Table}, failures)."""
+    members, csvs = [], {}
+    for (case, seed), traj in runs.items():
+        csv = traj.with_name(f"{traj.stem}.{tag}.csv")
+        csvs[case, seed] = csv
+        members.append(Member(f"{case.key}/seed{seed:02d}/{tag}", analysis_member,
+                              dict(traj=str(traj), csv=str(csv), models=models),
+                              csv.with_suffix(".done.json")))
+    report = _members_done(members, exp, f"analysis ({tag})")
+    failed = dict(report.failed) if report else {}
+    tables = {k: Table.read_csv(c) for k, c in csvs.items()
+              if f"{k[0].key}/seed{k[1]:02d}/{tag}" not in failed}
+    return tables, failed
+
+
+# --- ensemble tables ------------------------------------------------------------------------
+def summary_table(tables, label):
+    """The ensemble mean and standard error over runs of the columns the report uses:
+    ``time`` (s), ``strain``, ``kbar``, ``inverse_kbar``, ``rhobar`` ((g·Å)⁻¹; inf when a run
+    has no conducting network), ``log10_rhobar``, ``sigmabar`` (g·Å) and ``stress`` (total
+    bond stress Σ|σ_b|, MPa), each with ``<name>_sem``; ``n_runs``."""
+    derived = []
+    for t in tables:
+        kbar = t[f"{label}:kbar"]
+        rho = t[f"{label}:rhobar"]
+        with np.errstate(divide="ignore"):
+            derived.append(Table(dict(time=t["time"], strain=t["strain"], kbar=kbar,
+                                      inverse_kbar=1.0 / kbar, rhobar=rho,
+                                      log10_rhobar=np.log10(rho),
+                                      sigmabar=t[f"{label}:sigmabar"],
+                                      stress=t["stress"] / units.MPa)))
+    ens = ensemble_table(derived)
+    out = Table(dict(time=ens["time"], strain=ens["strain"]))
+    for name in ("kbar", "inverse_kbar", "rhobar", "log10_rhobar", "sigmabar", "stress"):
+        out.add(name, ens[f"{name}:mean"])
+        out.add(f"{name}_sem", ens[f"{name}:sem"])
+    out.add("n_runs", ens["n_runs"])
+    return out
+
+
+# --- the experiments --------------------------------------------------------------------------
+def run_experiment(exp):
+    """Run ``exp`` (an :class:`Experiment`) end to end; returns the report's path and the
+    failures {member key: message} (empty when every member finished)."""
+    from . import report
+    t0 = time.perf_counter()
+    exp.folder.mkdir(parents=True, exist_ok=True)
+    if exp.name == "system1":
+        result, failed = _system1(exp)
+    else:
+        runs, failed = ensure_runs(exp)
+        models = paper_models() if exp.name == "conduction-models" else \
+            {DEFAULT_MODEL.label: DEFAULT_MODEL}
+        tag = "models" if exp.name == "conduction-models" else DEFAULT_MODEL.label
+        tables, failed_analysis = ensure_tables(exp, runs, models, tag)
+        failed |= failed_analysis
+        result = _strain_results(exp, tables, models)
+    result["wall_time"] = time.perf_counter() - t0
+    result["failed"] = failed
+    path = report.write(exp, result)
+    return path, failed
+
+
+def _strain_results(exp, tables, models):
+    """Per case: run tables, summary tables (CSV), phenomena per model."""
+    phases = Phases.from_steps(exp.steps)
+    cases = []
+    for case in exp.cases():
+        runs = [tables[case, s] for s in exp.seeds if (case, s) in tables]
+        if not runs:
+            continue
+        entry = dict(case=case, runs=runs, seeds=[s for s in exp.seeds if (case, s) in tables],
+                     summaries={}, phenomena={})
+        for label in models:
+            summ = summary_table(runs, label)
+            name = f"ensemble_f{case.fraction:.2f}" + ("" if len(models) == 1 else f"_{label}")
+            summ.write_csv(exp.folder / f"{name}.csv")
+            (exp.folder / "full").mkdir(exist_ok=True)  # every column, mean and sem
+            ensemble_table(runs).write_csv(exp.folder / "full" / f"{name}.csv")
+            entry["summaries"][label] = summ
+            entry["phenomena"][label] = [
+                phenomena(runs, f"{label}:rhobar", phases),
+                phenomena(runs, f"{label}:kbar", phases, inverse=True)]
+        cases.append(entry)
+    growth = {}
+    if len(cases) > 1:
+        for label in models:
+            growth[label] = growth_with_density([c["case"].fraction for c in cases],
+                                                [c["phenomena"][label][0].peak for c in cases])
+    return dict(cases=cases, phases=phases, models=models, growth=growth)
+
+
+def system1_member(traj, seed, gtols, maxiter, cutoff=None):
+    """System 1 (the paper's mixture in a 3900 nm square) from the RSA start of ``seed``,
+    minimised in stages down to each of ``gtols`` (eV/Å, decreasing; ``maxiter`` iterations per
+    stage); the start and the state after each stage are the frames of ``traj``.  Returns
+    the stages' statistics."""
+    from ase.io import Trajectory
+
+    from ..build import composite
+    from ..calculators.composite import CompositeCalculator
+    from ..rigid.minimise import minimise
+    from .runs import PAPER_MIXTURE
+
+    atoms = composite([list(m) for m in PAPER_MIXTURE], radius=units.PAPER_RADIUS,
+                      cell=[3900 * units.nm] * 2, seed=int(seed))
+    params = {} if cutoff is None else {"cutoff": float(cutoff)}
+    atoms.calc = CompositeCalculator(**params)
+    stages = []
+    tmp = Path(str(traj) + ".tmp")
+    Path(traj).parent.mkdir(parents=True, exist_ok=True)
+    with Trajectory(str(tmp), "w") as out:
+        atoms.info.update(gtol=float("inf"), nit=0, converged=False, gradient_norm=float("nan"))
+        atoms.get_potential_energy()  # the start's energy is part of its frame
+        out.write(atoms)
+        for g in gtols:
+            res = minimise(atoms, gtol=float(g), maxiter=int(maxiter))
+            atoms.info.update(gtol=float(g), nit=int(res.nit), converged=bool(res.converged),
+                              gradient_norm=float(res.gradient_norm))
+            atoms.get_potential_energy()
+            out.write(atoms)
+            stages.append(dict(gtol=float(g), nit=int(res.nit), converged=bool(res.converged),
+                               gradient_norm=float(res.gradient_norm), energy=float(res.energy),
+                               wall_time=float(res.wall_time), status=res.status))
+    tmp.replace(traj)
+    return dict(traj=str(traj), stages=stages)
+
+
+def _system1(exp):
+    members, paths = [], {}
+    for seed in exp.seeds:
+        traj = exp.folder / "runs" / f"seed{seed:02d}.traj"
+        paths[seed] = traj
+        members.append(Member(f"system1/seed{seed:02d}", system1_member,
+                              dict(traj=str(traj), seed=int(seed), gtols=list(exp.gtols),
+                                   maxiter=exp.system1_maxiter,
+                                   cutoff=exp.case.get("cutoff")),
+                              traj.with_suffix(".done.json")))
+    report = _members_done(members, exp, "system1")
+    from ..analysis import analyze_trajectory
+    tables, stages = {}, {}
+    for seed, traj in paths.items():
+        if f"system1/seed{seed:02d}" in report.failed:
+            continue
+        tables[seed] = analyze_trajectory(traj, conduction=DEFAULT_MODEL)
+        stages[seed] = _result(report, f"system1/seed{seed:02d}")["stages"]
+    return dict(tables=tables, stages=stages, paths=paths), dict(report.failed)
+
+
+def quick_or_full(name, quick=False, **kw):
+    """The :class:`Experiment` ``name`` (its quick variant with ``quick``), with overrides."""
+    kw = {k: v for k, v in kw.items() if v is not None}
+    return Experiment.quick(name, **kw) if quick else Experiment(name, **kw)
+
+
+__all__ = ["EXPERIMENTS", "Experiment", "run_experiment", "paper_models", "summary_table",
+           "ensure_runs", "ensure_tables", "system1_member", "quick_or_full"]

@@ -1,0 +1,196 @@
+"""The piezoresistive phenomena of the paper, measured on runs of the strain protocol.
+
+A run of the paper's protocol has four phases: ramp (steps 1 … a), hold (… a + b), release
+(… a + b + c) and hold (… n).  For a measure y (ρ̄ of one conduction model, or 1/k̄) of one run:
+
+* **rise** — ``y[a] / y[0]``: the change under strain (end of the ramp against the start).
+* **decay** — ``1 − y[a+b] / y[a]``: the fraction of the rise given back during the first hold.
+* **peak** — ``max(y[a+b+1:]) / y[a+b] − 1``: the secondary peak on release, the largest value
+  during the release and the second hold above the value the release starts from (≤ 0 when
+  y only falls: no peak).
+* **time constants** — a Prony series fitted over both holds (shared τ,
+  :func:`~ase_vdwcomposite.analysis.fit_prony`) to the ensemble mean of y and, beside it, of
+  the total bond stress Σ|σ_b|.
+
+Ratios are summarised over seeds as the geometric mean with the standard error of log10 (the
+spread of ρ̄ spans decades); decays and peaks as mean ± standard error; the fits' τ as the fit
+to the ensemble mean with a bootstrap over seeds for its uncertainty.  A run whose y is not
+finite where a ratio needs it (ρ̄ = inf: no conducting network) is left out of that ratio and
+counted.  How the peak grows with density is the weighted least-squares slope of the mean peak
+against the area fraction.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..analysis.fit import fit_prony
+
+
+@dataclass(frozen=True)
+class Phases:
+    """Frame indices where the phases of the paper's protocol end."""
+    ramp: int
+    hold: int
+    release: int
+    end: int
+
+    @classmethod
+    def from_steps(cls, steps):
+        a, b, c, d = (int(s) for s in steps)
+        return cls(a, a + b, a + b + c, a + b + c + d)
+
+    def holds(self, time):
+        """(t_start, t_end) of the two holds, s."""
+        t = np.asarray(time, dtype=float)
+        return [(t[self.ramp], t[self.hold]), (t[self.release], t[self.end])]
+
+
+@dataclass
+class Estimate:
+    """A value with its standard error and the number of runs that entered it."""
+    value: float
+    error: float
+    n: int
+    excluded: int = 0
+
+    def __str__(self):
+        if not np.isfinite(self.value):
+            return "n/a"
+        extra = f", {self.excluded} run(s) without a finite value" if self.excluded else ""
+        return f"{self.value:.3g} ± {self.error:.2g} (n = {self.n}{extra})"
+
+
+def _mean(values):
+    v = np.asarray(values, dtype=float)
+    ok = np.isfinite(v)
+    n = int(ok.sum())
+    if n == 0:
+        return Estimate(float("nan"), float("nan"), 0, int(v.size))
+    err = float(np.std(v[ok], ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+    return Estimate(float(v[ok].mean()), err, n, int(v.size - n))
+
+
+def _geometric(ratios):
+    """Geometric mean of positive ratios; ``error`` is the standard error of log10."""
+    r = np.asarray(ratios, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logs = np.where(np.isfinite(r) & (r > 0), np.log10(r), np.nan)
+    est = _mean(logs)
+    return Estimate(10.0 ** est.value if np.isfinite(est.value) else float("nan"), est.error,
+                    est.n, est.excluded)
+
+
+def run_phenomena(y, phases):
+    """(rise, decay, peak) of one run's series ``y`` (one value per frame)."""
+    y = np.asarray(y, dtype=float)
+    if y.size != phases.end + 1:
+        raise ValueError(f"a run of this protocol has {phases.end + 1} frames, the series "
+                         f"{y.size}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rise = y[phases.ramp] / y[0]
+        decay = 1.0 - y[phases.hold] / y[phases.ramp]
+        peak = np.max(y[phases.hold + 1:]) / y[phases.hold] - 1.0
+    good = [np.isfinite(v) for v in (rise, decay, peak)]
+    return tuple(float(v) if ok else float("nan") for v, ok in zip((rise, decay, peak), good))
+
+
+@dataclass
+class TimeConstant:
+    """A one-term Prony fit over the holds: τ (s) and α = G₁/G₀ of the two holds."""
+    tau: float
+    tau_error: float
+    alpha: tuple
+    rms: float
+    success: bool
+
+    def __str__(self):
+        if not np.isfinite(self.tau):
+            return "n/a"
+        return f"{self.tau:.3g} ± {self.tau_error:.2g} s"
+
+
+def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
+    """Prony fit (shared τ) over the holds of the mean of ``series`` (runs × frames), with the
+    standard deviation of τ over ``bootstrap`` resamplings of the runs as its error."""
+    series = np.atleast_2d(np.asarray(series, dtype=float))
+    keep = np.isfinite(series).all(axis=1)
+    series = series[keep]
+    if len(series) == 0:
+        return TimeConstant(float("nan"), float("nan"), (), float("nan"), False)
+    holds = phases.holds(time)
+
+    def fit(rows):
+        try:
+            f = fit_prony(time, rows.mean(axis=0), n_terms=n_terms, segments=holds)
+        except (ValueError, RuntimeError, np.linalg.LinAlgError):
+            return None
+        return f
+
+    best = fit(series)
+    if best is None:
+        return TimeConstant(float("nan"), float("nan"), (), float("nan"), False)
+    rng = np.random.default_rng(0) if rng is None else rng
+    taus = []
+    if len(series) > 1:
+        for _ in range(bootstrap):
+            f = fit(series[rng.integers(0, len(series), len(series))])
+            if f is not None and f.success:
+                taus.append(f.tau[0, -1])
+    err = float(np.std(taus, ddof=1)) if len(taus) > 1 else float(best.tau_err[0, -1])
+    return TimeConstant(float(best.tau[0, -1]), err,
+                        tuple(float(a) for a in best.alpha[:, -1]), float(best.rms),
+                        bool(best.success))
+
+
+@dataclass
+class Phenomena:
+    """Phenomena of one parameter set (e.g. one density) for one measure."""
+    measure: str
+    rise: Estimate
+    decay: Estimate
+    peak: Estimate
+    tau: TimeConstant
+    tau_stress: TimeConstant
+    runs: int
+    per_run: dict = field(default_factory=dict)
+
+    def row(self):
+        return dict(measure=self.measure, runs=self.runs, rise=self.rise.value,
+                    rise_log10_sem=self.rise.error, decay=self.decay.value,
+                    decay_sem=self.decay.error, peak=self.peak.value, peak_sem=self.peak.error,
+                    tau=self.tau.tau, tau_err=self.tau.tau_error, tau_stress=self.tau_stress.tau,
+                    tau_stress_err=self.tau_stress.tau_error)
+
+
+def phenomena(tables, column, phases, stress="stress", inverse=False, rng=None):
+    """:class:`Phenomena` of ``column`` over the runs ``tables`` (analysis tables, one per
+    seed); ``inverse`` measures 1/column (1/k̄)."""
+    ys = np.array([np.asarray(t[column], dtype=float) for t in tables])
+    if inverse:
+        with np.errstate(divide="ignore"):
+            ys = 1.0 / ys
+    per = np.array([run_phenomena(y, phases) for y in ys]).reshape(-1, 3)
+    time = np.asarray(tables[0]["time"], dtype=float)
+    stresses = np.array([np.asarray(t[stress], dtype=float) for t in tables])
+    name = f"1/{column}" if inverse else column
+    return Phenomena(name, _geometric(per[:, 0]), _mean(per[:, 1]), _mean(per[:, 2]),
+                     time_constant(time, ys, phases, rng), time_constant(time, stresses, phases,
+                                                                         rng),
+                     len(tables), dict(rise=per[:, 0], decay=per[:, 1], peak=per[:, 2]))
+
+
+def growth_with_density(fractions, peaks):
+    """Weighted least-squares slope d(peak)/d(fraction) with its standard error, from
+    :class:`Estimate` peaks at the area ``fractions``; (nan, nan) with fewer than 2 points."""
+    x = np.asarray(fractions, dtype=float)
+    y = np.array([p.value for p in peaks])
+    e = np.array([p.error for p in peaks])
+    ok = np.isfinite(y)
+    if ok.sum() < 2:
+        return float("nan"), float("nan")
+    x, y, e = x[ok], y[ok], e[ok]
+    w = 1.0 / np.where(np.isfinite(e) & (e > 0), e, np.nanmax(e[np.isfinite(e)], initial=1.0))**2
+    a = np.vstack([x, np.ones_like(x)]).T
+    cov = np.linalg.inv(a.T @ (a * w[:, None]))
+    slope, _ = cov @ (a.T @ (w * y))
+    return float(slope), float(np.sqrt(cov[0, 0]))

@@ -1,0 +1,335 @@
+"""Figures and the Markdown report of an experiment (``<out>/<experiment>/report.md``).
+
+Figures are ``matplotlib.figure.Figure`` objects (no pyplot state), written as small PNGs.
+"""
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..analysis.fit import fit_prony
+from ..analysis.plots import shade_protocol
+from .phenomena import Phases
+
+DPI = 90
+
+
+def _save(fig, path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def _band(ax, t, y, e, **kw):
+    line, = ax.plot(t, y, **kw)
+    if e is not None and np.isfinite(e).any():
+        ax.fill_between(t, y - e, y + e, color=line.get_color(), alpha=0.2, lw=0)
+    return line
+
+
+def _geo(summary):
+    """Geometric mean of ρ̄ over runs and its ±1 SEM band (from the mean of log10 ρ̄)."""
+    m, e = summary["log10_rhobar"], summary["log10_rhobar_sem"]
+    e = np.where(np.isfinite(e), e, 0.0)
+    return 10.0 ** m, 10.0 ** (m - e), 10.0 ** (m + e)
+
+
+def _geo_band(ax, t, summary, **kw):
+    y, lo, hi = _geo(summary)
+    line, = ax.plot(t, y, **kw)
+    ax.fill_between(t, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+    return line
+
+
+# --- strain ------------------------------------------------------------------------------------
+def strain_figure(cases, label):
+    """The paper's Figure 4: 1/k̄ and ρ̄ against time per density (mean ± SEM over seeds;
+    ρ̄ as the geometric mean)."""
+    fig = Figure(figsize=(10, 3.8), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    for c in cases:
+        s = c["summaries"][label]
+        name = f"{c['case'].fraction:.0%} ({len(c['runs'])} seeds)"
+        _band(ax1, s["time"], s["inverse_kbar"], s["inverse_kbar_sem"], label=name)
+        _geo_band(ax2, s["time"], s, label=name)
+    s = cases[0]["summaries"][label]
+    for ax in (ax1, ax2):
+        shade_protocol(ax, s["time"], s["strain"])
+        ax.set_xlabel("time (s)")
+    ax1.set_ylabel("1 / k̄")
+    ax2.set_ylabel("ρ̄ ((g·Å)⁻¹), geometric mean")
+    ax2.set_yscale("log")
+    ax1.legend(fontsize=8)
+    ax1.set_title(f"connectivity ({label})", fontsize=10)
+    ax2.set_title("resistivity measure", fontsize=10)
+    return fig
+
+
+def prony_fits(t, y, phases, terms=(1, 2)):
+    """{n: PronyFit or None} over the holds of the ensemble mean ``y``."""
+    out = {}
+    for n in terms:
+        try:
+            out[n] = fit_prony(t, y, n_terms=n, segments=phases.holds(t))
+        except (ValueError, RuntimeError, np.linalg.LinAlgError):
+            out[n] = None
+    return out
+
+
+def stress_figure(case, label, phases, fits):
+    """The paper's Figure 6: total bond stress and ρ̄ against time with their Prony fits."""
+    s = case["summaries"][label]
+    t = s["time"]
+    fig = Figure(figsize=(10, 3.8), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    _band(ax1, t, s["stress"], s["stress_sem"], label="Σ|σ_b| (mean ± SEM)", color="C0")
+    _band(ax2, t, s["rhobar"], s["rhobar_sem"], label="ρ̄ (mean ± SEM)", color="C3")
+    for ax, key in ((ax1, "stress"), (ax2, "rhobar")):
+        f = fits[key].get(1)
+        if f is not None:
+            for k, (a, b) in enumerate(f.segments):
+                tt = np.linspace(a, b, 200)
+                ax.plot(tt, f.predict(tt, k), "k--", lw=1,
+                        label="Prony fit, 1 term" if k == 0 else None)
+        shade_protocol(ax, t, s["strain"])
+        ax.set_xlabel("time (s)")
+        ax.legend(fontsize=8)
+    ax1.set_ylabel("total bond stress (MPa)")
+    ax2.set_ylabel("ρ̄ ((g·Å)⁻¹)")
+    fig.suptitle(f"{case['case'].fraction:.0%}, {len(case['runs'])} seeds", fontsize=10)
+    return fig
+
+
+def models_figure(case, models):
+    """The paper's Figure 7: ρ̄/ρ̄(0) and (1/k̄)/(1/k̄)(0) against time for each model."""
+    fig = Figure(figsize=(10, 3.8), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    for label in models:
+        s = case["summaries"][label]
+        y, lo, hi = _geo(s)
+        line, = ax1.plot(s["time"], y / y[0], label=label)
+        ax1.fill_between(s["time"], lo / y[0], hi / y[0], color=line.get_color(), alpha=0.15,
+                         lw=0)
+        ik = s["inverse_kbar"]
+        ax2.plot(s["time"], ik / ik[0], label=label)
+    s = case["summaries"][next(iter(models))]
+    for ax in (ax1, ax2):
+        shade_protocol(ax, s["time"], s["strain"])
+        ax.set_xlabel("time (s)")
+        ax.set_yscale("log")
+    ax1.set_ylabel("ρ̄ / ρ̄(0), geometric mean")
+    ax2.set_ylabel("(1/k̄) / (1/k̄)(0)")
+    ax1.legend(fontsize=7)
+    return fig
+
+
+def system1_figures(result):
+    """Figure 2 (structure before and after minimisation, first seed) and Figure 3 (k̄ and ρ̄
+    against gtol, mean ± SEM over seeds)."""
+    from ase.io import read
+
+    from ..plot import plot_structure
+    seed = min(result["tables"])
+    frames = read(result["paths"][seed], ":")
+    f2 = Figure(figsize=(10, 5), layout="constrained")
+    a, b = f2.subplots(1, 2)
+    plot_structure(frames[0], ax=a, title="random sequential adsorption")
+    g = frames[-1].info["gtol"]
+    plot_structure(frames[-1], ax=b, title=f"after minimisation (gtol {g:g} eV/Å)")
+    f3 = Figure(figsize=(10, 3.6), layout="constrained")
+    axes = f3.subplots(1, 2)
+    gt, k, r = _system1_columns(result)
+    for ax, vals, name in ((axes[0], k, "k̄"), (axes[1], r, "ρ̄ ((g·Å)⁻¹)")):
+        ax.plot(gt, vals.T, color="0.7", lw=0.8)
+        if name.startswith("ρ"):
+            with np.errstate(divide="ignore"):
+                m = 10 ** np.nanmean(np.log10(vals), axis=0)
+        else:
+            m = np.nanmean(vals, axis=0)
+        ax.plot(gt, m, "o-", color="C3", label="mean" + (" (geometric)" if name[0] == "ρ" else ""))
+        ax.set_xscale("log")
+        ax.invert_xaxis()
+        ax.set_xlabel("gtol (eV/Å); start at left")
+        ax.set_ylabel(name)
+        ax.legend(fontsize=8)
+    axes[1].set_yscale("log")
+    return f2, f3
+
+
+def _system1_columns(result):
+    label = "threshold_3nm"
+    seeds = sorted(result["tables"])
+    gt = np.array([np.nan] + [s["gtol"] for s in result["stages"][seeds[0]]])
+    gt[0] = gt[1] * 10  # the start, drawn one decade before the first stage
+    k = np.array([result["tables"][s][f"{label}:kbar"] for s in seeds])
+    r = np.array([result["tables"][s][f"{label}:rhobar"] for s in seeds])
+    return gt, k, r
+
+
+# --- Markdown ----------------------------------------------------------------------------------
+def _fmt(x, digits=3):
+    return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
+
+
+def _pm(v, e, digits=3):
+    if not np.isfinite(v):
+        return "n/a"
+    return f"{v:.{digits}g} ± {e:.2g}" if np.isfinite(e) else f"{v:.{digits}g}"
+
+
+def _phenomena_table(cases, label):
+    rows = ["| area fraction | seeds | rise ρ̄(ramp end)/ρ̄(0) | decay in hold 1 | τ ρ̄ (s) | "
+            "τ stress (s) | secondary peak | rise of 1/k̄ | peak of 1/k̄ |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for c in cases:
+        p, q = c["phenomena"][label]
+        rise = (f"{p.rise.value:.3g} (×10^±{p.rise.error:.2g})" if np.isfinite(p.rise.value)
+                else "n/a") + (f", {p.rise.excluded} inf" if p.rise.excluded else "")
+        rows.append(f"| {c['case'].fraction:.2f} | {p.runs} | {rise} | "
+                    f"{_pm(p.decay.value, p.decay.error)} | {p.tau} | {p.tau_stress} | "
+                    f"{_pm(p.peak.value, p.peak.error)} | {q.rise.value:.3g} | "
+                    f"{_pm(q.peak.value, q.peak.error)} |")
+    return "\n".join(rows)
+
+
+DEFINITIONS = """Definitions (computed by `ase_vdwcomposite.experiments.phenomena`, per seed, then
+summarised over seeds): **rise** = ρ̄ at the end of the ramp / ρ̄ at the start (geometric mean over
+seeds, uncertainty as ×10^±SEM(log10)); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ±
+SEM); **τ** = relaxation time of a one-term Prony series fitted over both holds (shared τ) to the
+ensemble mean, ± the standard deviation over 50 bootstrap resamplings of the seeds; **secondary
+peak** = max ρ̄ over the release and the second hold / ρ̄ when the release starts − 1 (≤ 0: no
+peak); the same for 1/k̄.  ρ̄ in (g·Å)⁻¹ with g the number of contacts (threshold models)."""
+
+
+def write(exp, result):
+    """Write ``report.md`` (and the figures) for ``exp``; returns its path."""
+    folder = exp.folder
+    lines = [f"# `{exp.name}`", "", f"Command: `{command_line(exp)}`", "",
+             f"Wall time: {result['wall_time']:.1f} s (including runs reused from "
+             f"`{exp.out / 'runs'}`)", ""]
+    if result["failed"]:
+        lines += ["**Failed members** (retried, then left out of every table below):", ""]
+        lines += [f"- `{k}`: {v.splitlines()[0] if v else ''}" for k, v in result["failed"].items()]
+        lines.append("")
+    if exp.name == "system1":
+        lines += _system1_report(exp, result)
+    elif exp.name == "strain":
+        lines += _strain_report(exp, result)
+    elif exp.name == "stress-vs-resistivity":
+        lines += _stress_report(exp, result)
+    else:
+        lines += _models_report(exp, result)
+    path = folder / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def command_line(exp):
+    return exp.command or f"run_experiment({exp!r})"
+
+
+def _settings(exp, result):
+    case = result["cases"][0]["case"] if result["cases"] else None
+    return ["Settings: " + (case.describe() if case else "no finished runs") +
+            f"; seeds {', '.join(map(str, exp.seeds))}.", ""]
+
+
+def _strain_report(exp, result):
+    label = next(iter(result["models"]))
+    cases = result["cases"]
+    if not cases:
+        return ["No finished runs."]
+    _save(strain_figure(cases, label), exp.folder / "strain.png")
+    out = _settings(exp, result) + ["![1/k̄ and ρ̄ against time](strain.png)", "",
+                                    "Tables: " + ", ".join(f"`ensemble_f{c['case'].fraction:.2f}"
+                                                           ".csv`" for c in cases) +
+                                    " (time s, strain, kbar, inverse_kbar, rhobar (g·Å)⁻¹, "
+                                    "log10_rhobar, sigmabar g·Å, stress MPa, each with _sem); "
+                                    "every analysed column in `full/`.", "",
+                                    "## Phenomena", "", _phenomena_table(cases, label), ""]
+    slope = result["growth"].get(label)
+    if slope is not None:
+        out += [f"Growth of the secondary peak with density: d(peak)/d(fraction) = "
+                f"{_pm(*slope)} per unit area fraction (weighted least squares over the "
+                "densities).", ""]
+    return out + [DEFINITIONS, ""]
+
+
+def _stress_report(exp, result):
+    label = next(iter(result["models"]))
+    if not result["cases"]:
+        return ["No finished runs."]
+    case = result["cases"][0]
+    s = case["summaries"][label]
+    phases = Phases.from_steps(exp.steps)
+    fits = {"stress": prony_fits(s["time"], s["stress"], phases),
+            "rhobar": prony_fits(s["time"], s["rhobar"], phases)}
+    _save(stress_figure(case, label, phases, fits), exp.folder / "stress_vs_resistivity.png")
+    rows = ["| quantity | terms | hold | αᵢ | τᵢ (s) | rms |", "|---|---|---|---|---|---|"]
+    for key, name in (("stress", "Σ|σ_b| (MPa)"), ("rhobar", "ρ̄")):
+        for n, f in fits[key].items():
+            if f is None:
+                rows.append(f"| {name} | {n} | – | fit failed | | |")
+                continue
+            for seg in range(len(f.segments)):
+                al = ", ".join(_pm(a, e) for a, e in zip(f.alpha[seg], f.alpha_err[seg]))
+                ta = ", ".join(_pm(a, e) for a, e in zip(f.tau[seg], f.tau_err[seg]))
+                rows.append(f"| {name} | {n} | {seg + 1} | {al} | {ta} | {_fmt(f.rms)} |")
+    p = case["phenomena"][label][0]
+    return _settings(exp, result) + [
+        "![stress and ρ̄ against time](stress_vs_resistivity.png)", "",
+        "## Prony fits over the holds (ensemble mean; αᵢ = Gᵢ/G₀, shared τᵢ)", "",
+        "\n".join(rows), "",
+        f"One-term relaxation times: ρ̄ {p.tau}, stress {p.tau_stress} (bootstrap over seeds).",
+        "", f"Table: `ensemble_f{case['case'].fraction:.2f}.csv`.", ""]
+
+
+def _models_report(exp, result):
+    if not result["cases"]:
+        return ["No finished runs."]
+    case = result["cases"][0]
+    _save(models_figure(case, result["models"]), exp.folder / "conduction_models.png")
+    rows = ["| model | rise of ρ̄ | decay in hold 1 | τ ρ̄ (s) | secondary peak |",
+            "|---|---|---|---|---|"]
+    for label in result["models"]:
+        p = case["phenomena"][label][0]
+        rows.append(f"| {label} | {_fmt(p.rise.value)} (×10^±{_fmt(p.rise.error, 2)}) | "
+                    f"{_pm(p.decay.value, p.decay.error)} | {p.tau} | "
+                    f"{_pm(p.peak.value, p.peak.error)} |")
+    return _settings(exp, result) + [
+        "![ρ̄ and 1/k̄ relative to the start, per model](conduction_models.png)", "",
+        "## Phenomena per conduction model", "", "\n".join(rows), "", DEFINITIONS, ""]
+
+
+def _system1_report(exp, result):
+    if not result["tables"]:
+        return ["No finished runs."]
+    f2, f3 = system1_figures(result)
+    _save(f2, exp.folder / "system1_structure.png")
+    _save(f3, exp.folder / "system1_gtol.png")
+    gt, k, r = _system1_columns(result)
+    seeds = sorted(result["tables"])
+    rows = ["| stage | gtol (eV/Å) | k̄ (mean ± SEM) | ρ̄ geometric mean | ρ̄/ρ̄(start) | "
+            "converged | ‖g‖ reached (max) | iterations (mean) |",
+            "|---|---|---|---|---|---|---|---|"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lr = np.log10(r)
+        for j in range(len(gt)):
+            st = [result["stages"][s][j - 1] for s in seeds] if j else None
+            gm = 10 ** np.nanmean(lr[:, j])
+            ratio = 10 ** np.nanmean(lr[:, j] - lr[:, 0])
+            sem = np.std(k[:, j], ddof=1) / np.sqrt(len(seeds)) if len(seeds) > 1 else np.nan
+            rows.append(
+                f"| {'start' if j == 0 else j} | {'–' if j == 0 else _fmt(gt[j])} | "
+                f"{_pm(np.mean(k[:, j]), sem)} | {_fmt(gm)} | {_fmt(ratio)} | "
+                + ("–" if j == 0 else f"{sum(x['converged'] for x in st)}/{len(st)}") + " | "
+                + ("–" if j == 0 else _fmt(max(x['gradient_norm'] for x in st))) + " | "
+                + ("–" if j == 0 else f"{np.mean([x['nit'] for x in st]):.0f}") + " |")
+    fall = 10 ** np.nanmean(lr[:, 0] - lr[:, -1])
+    return [f"System 1: 25 aggregates of 15 and 25 of 5 particles (R = 50 nm) in a 3900 nm "
+            f"periodic square, seeds {', '.join(map(str, seeds))}; minimised (method auto) in "
+            f"stages to each gtol, ≤ {exp.system1_maxiter} iterations per stage; threshold "
+            "3 nm.", "",
+            "![structure before and after](system1_structure.png)", "",
+            "![k̄ and ρ̄ against gtol](system1_gtol.png)", "",
+            "\n".join(rows), "",
+            f"ρ̄ falls by a factor {fall:.3g} (geometric mean over seeds) from the random start "
+            "to the last stage.", ""]

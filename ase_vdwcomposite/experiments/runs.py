@@ -1,0 +1,131 @@
+"""The members of the paper's ensembles: one strain run of one seed, one analysis of one run.
+
+A :class:`StrainCase` is a parameter set (area fraction, protocol, bonds, minimiser); its runs
+live in ``<out>/runs/<case.key>/seedNN.traj`` with a log beside each, so experiments that need
+the same case (``strain``, ``stress-vs-resistivity`` and ``conduction-models`` all use the 30 %
+runs) share them, and a rerun continues or skips them.  The member functions are module-level
+so that worker processes and Dask workers can import them.
+"""
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .. import units
+from ..calculators.bonds import DEFAULT_BOND_AREA, DEFAULT_HORIZON
+
+#: The paper's mixture: 25 aggregates of 15 particles and 25 of 5.
+PAPER_MIXTURE = ((25, 15), (25, 5))
+#: The paper's area fractions of the strain experiment.
+FRACTIONS = (0.22, 0.26, 0.30, 0.38)
+#: van der Waals cutoff of the strain experiments, Å (400 nm = 8R; the paper's is 800 nm).
+#: Beyond it a pair pulls with < 7.3e-9 eV/Å; summed (without cancellation) over a
+#: 15-particle aggregate's surroundings at 38 % the force left out is ~1e-6 eV/Å, 10⁴ below
+#: gtol, and a minimised System-1 state's energy moves by 0.009 eV against 800 nm
+#: (benchmarks/bench_minimise.py), at half the cost per step.
+STRAIN_CUTOFF = 400.0 * units.nm
+#: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
+PAPER_STEPS = (20, 120, 20, 120)
+
+
+@dataclass(frozen=True)
+class StrainCase:
+    """One parameter set of the strain ensembles (every length in Å, times in s).
+
+    fraction : area fraction of the structure (cell side from it, the paper's mixture)
+    steps : ramp, hold, release, hold step counts of the paper's protocol (Δt = 1 s)
+    strain : peak engineering strain (0.5: λ = 1.5, isochoric uniaxial)
+    cutoff : van der Waals cutoff (:data:`STRAIN_CUTOFF`)
+    area : bond cross-section a_b, Å² (:data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`)
+    horizon : bond horizon (centre distance), Å
+    gtol : minimiser tolerance, eV/Å (the paper's 0.01)
+    method : minimiser method
+    dim : 2 (the paper) or 3
+    """
+    fraction: float
+    steps: tuple = PAPER_STEPS
+    strain: float = 0.5
+    cutoff: float = STRAIN_CUTOFF
+    area: float = DEFAULT_BOND_AREA
+    horizon: float = DEFAULT_HORIZON
+    gtol: float = 0.01
+    method: str = "newton"
+    dim: int = 2
+    mixture: tuple = field(default=PAPER_MIXTURE)
+
+    def __post_init__(self):
+        if not 0 < self.fraction < 1:
+            raise ValueError(f"fraction must lie in (0, 1), got {self.fraction!r}")
+        if len(self.steps) != 4 or any(int(s) != s or s < 1 for s in self.steps):
+            raise ValueError(f"steps must be four step counts >= 1, got {self.steps!r}")
+        for name in ("cutoff", "area", "horizon", "gtol"):
+            v = getattr(self, name)
+            if not v > 0:
+                raise ValueError(f"{name} must be positive, got {v!r}")
+        object.__setattr__(self, "steps", tuple(int(s) for s in self.steps))
+        object.__setattr__(self, "mixture", tuple(tuple(m) for m in self.mixture))
+
+    @property
+    def key(self):
+        """Folder name: the fraction, plus a hash of every other setting (so that a changed
+        setting never reuses runs made with another)."""
+        d = asdict(self)
+        digest = hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:8]
+        return f"f{self.fraction:.2f}-{digest}"
+
+    def todict(self):
+        return asdict(self)
+
+    def describe(self):
+        return (f"area fraction {self.fraction:.2f}, steps {'/'.join(map(str, self.steps))}, "
+                f"peak strain {self.strain:g}, cutoff {self.cutoff / units.nm:g} nm, bond area "
+                f"{self.area:.3g} Å², horizon {self.horizon:g} Å, gtol {self.gtol:g} eV/Å, "
+                f"{self.method}")
+
+
+def run_path(out, case, seed):
+    """Trajectory of ``seed`` of ``case`` under the output folder ``out``."""
+    return Path(out) / "runs" / case.key / f"seed{int(seed):02d}.traj"
+
+
+def strain_member(traj, case, seed):
+    """Build the structure of ``seed`` and run (or continue) the strain protocol of ``case``
+    (a dict of :class:`StrainCase` fields) into ``traj``; progress goes to ``traj``'s
+    ``.log``.  Returns a JSON summary of the run."""
+    from ..build import composite
+    from ..protocols.strain import Protocol, readable_frames, resume_strain, run_strain
+
+    case = StrainCase(**case)
+    traj = Path(traj)
+    traj.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with open(traj.with_suffix(".log"), "a") as log:
+        if traj.exists() and readable_frames(traj):
+            res = resume_strain(traj, progress=log)
+        else:
+            atoms = composite([list(m) for m in case.mixture], radius=units.PAPER_RADIUS,
+                              fraction=case.fraction, dim=case.dim, seed=int(seed))
+            protocol = Protocol.paper(case.strain, 1.0, case.steps)
+            res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
+                             calculator={"cutoff": case.cutoff}, gtol=case.gtol,
+                             method=case.method, progress=log)
+        print(res, file=log)
+    if not res.complete:
+        raise RuntimeError(f"{traj}: the run stopped at frame {res.frames}")
+    return dict(traj=str(traj), frames=res.frames, steps_run=res.steps_run,
+                wall_time=time.perf_counter() - t0, unconverged=list(res.unconverged))
+
+
+def analysis_member(traj, csv, models):
+    """Analyse every frame of ``traj`` under the conduction ``models`` (dict label → model)
+    and write the table to ``csv``.  Returns a JSON summary."""
+    from ..analysis import analyze_trajectory
+
+    t0 = time.perf_counter()
+    table = analyze_trajectory(traj, conduction=models)
+    Path(csv).parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(str(csv) + ".tmp")
+    table.write_csv(tmp)
+    tmp.replace(csv)
+    return dict(csv=str(csv), rows=len(table), wall_time=time.perf_counter() - t0)

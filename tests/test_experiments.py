@@ -1,0 +1,185 @@
+"""The paper's experiments: phenomena measures on known series, and the presets end to end on
+tiny ensembles (local processes, a Dask LocalCluster, reruns, failures)."""
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from ase_vdwcomposite.analysis import Table
+from ase_vdwcomposite.cli import main
+from ase_vdwcomposite.experiments.phenomena import (
+    Phases,
+    growth_with_density,
+    phenomena,
+    run_phenomena,
+    time_constant,
+)
+from ase_vdwcomposite.experiments.runs import StrainCase
+
+STEPS = (10, 60, 10, 60)
+
+
+def synthetic(rise=4.0, tau=8.0, peak=0.5, noise=0.0, rng=None):
+    """A ρ̄-like series of the protocol STEPS: linear rise, exponential decay with τ, a bump
+    of relative height ``peak`` on release, decay again."""
+    ph = Phases.from_steps(STEPS)
+    t = np.arange(ph.end + 1, dtype=float)
+    y = np.ones_like(t)
+    y[:ph.ramp + 1] = 1 + (rise - 1) * t[:ph.ramp + 1] / ph.ramp
+    th = t[ph.ramp:ph.hold + 1] - t[ph.ramp]
+    y[ph.ramp:ph.hold + 1] = 1.5 + (rise - 1.5) * np.exp(-th / tau)
+    top = y[ph.hold] * (1 + peak)
+    y[ph.hold:ph.release + 1] = np.linspace(y[ph.hold], top, ph.release - ph.hold + 1)
+    th = t[ph.release:] - t[ph.release]
+    y[ph.release:] = 1.0 + (top - 1.0) * np.exp(-th / tau)
+    if noise:
+        y = y * (1 + noise * rng.normal(size=y.size))
+    return t, y, ph
+
+
+def test_run_phenomena_reads_rise_decay_and_peak_of_a_known_series():
+    t, y, ph = synthetic(rise=4.0, peak=0.5)
+    rise, decay, peak = run_phenomena(y, ph)
+    assert rise == pytest.approx(4.0)
+    assert decay == pytest.approx(1 - y[ph.hold] / 4.0)
+    assert peak == pytest.approx(0.5)
+    _, y_down, _ = synthetic(peak=-0.3)  # falls on release: no peak, a negative height
+    assert run_phenomena(y_down, ph)[2] < 0
+    with pytest.raises(ValueError, match="frames"):
+        run_phenomena(y[:-1], ph)
+
+
+def test_time_constant_recovers_tau_and_bootstrap_gives_its_spread():
+    rng = np.random.default_rng(1)
+    runs = [synthetic(tau=8.0, noise=0.01, rng=rng) for _ in range(8)]
+    t, ph = runs[0][0], runs[0][2]
+    tc = time_constant(t, np.array([r[1] for r in runs]), ph)
+    assert tc.success
+    assert tc.tau == pytest.approx(8.0, rel=0.05)
+    assert 0 < tc.tau_error < 1.0
+
+
+def test_phenomena_over_seeds_and_a_run_without_network():
+    rng = np.random.default_rng(2)
+    tables = []
+    for k in range(5):
+        t, y, ph = synthetic(rise=3.0 + 0.2 * k, noise=0.005, rng=rng)
+        _, s, _ = synthetic(rise=10.0, tau=1.0)
+        tables.append(Table({"time": t, "strain": np.zeros_like(t), "m:rhobar": y,
+                             "stress": s}))
+    tables[0]["m:rhobar"][0] = np.inf  # a start without any contact: rise undefined
+    p = phenomena(tables, "m:rhobar", ph)
+    assert p.rise.n == 4 and p.rise.excluded == 1
+    assert p.rise.value == pytest.approx(np.exp(np.mean(np.log([3.2, 3.4, 3.6, 3.8]))), rel=0.02)
+    assert p.peak.value == pytest.approx(0.5, abs=0.03)
+    assert p.tau_stress.tau == pytest.approx(1.0, rel=0.05)
+    assert p.tau.tau > 3 * p.tau_stress.tau
+
+
+def test_growth_with_density_is_the_weighted_slope():
+    from ase_vdwcomposite.experiments.phenomena import Estimate
+    peaks = [Estimate(0.1 + 2.0 * f, 0.01, 5) for f in (0.22, 0.26, 0.30, 0.38)]
+    slope, err = growth_with_density([0.22, 0.26, 0.30, 0.38], peaks)
+    assert slope == pytest.approx(2.0)
+    assert 0 < err < 0.5
+    assert np.isnan(growth_with_density([0.3], peaks[:1])[0])
+
+
+def test_strain_case_validates_and_keys_by_every_setting():
+    a, b = StrainCase(0.30), StrainCase(0.30, area=1e5)
+    assert a.key != b.key and a.key.startswith("f0.30-")
+    with pytest.raises(ValueError, match="fraction"):
+        StrainCase(1.2)
+    with pytest.raises(ValueError, match="steps"):
+        StrainCase(0.3, steps=(1, 2, 3))
+
+
+def read_csv(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+TINY = ["--fractions", "0.30", "--seeds", "2", "--steps", "1,3,1,3", "-q"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny strain experiment, run once for the module (2 seeds, 8 steps)."""
+    out = tmp_path_factory.mktemp("paper")
+    assert main(["paper", "strain", "--out", str(out), *TINY]) == 0
+    return out
+
+
+def test_strain_preset_writes_report_tables_figure_and_runs(tiny):
+    folder = tiny / "strain"
+    rows = read_csv(folder / "ensemble_f0.30.csv")
+    assert len(rows) == 9  # frames 0..8
+    for col in ("time", "strain", "kbar", "rhobar", "stress", "kbar_sem", "rhobar_sem",
+                "stress_sem"):
+        assert col in rows[0]
+    assert float(rows[1]["strain"]) == pytest.approx(0.5)
+    assert float(rows[1]["stress"]) > 0  # bonds stretched on the ramp (MPa)
+    assert float(rows[-1]["n_runs"]) == 2
+    report = (folder / "report.md").read_text()
+    assert "| 0.30 | 2 |" in report and "strain.png" in report
+    assert "vdwcomposite paper strain" in report
+    assert (folder / "strain.png").stat().st_size > 10_000
+    runs = sorted((tiny / "runs").glob("*/seed*.traj"))
+    assert len(runs) == 2
+    marker = json.loads(runs[0].with_suffix(".done.json").read_text())
+    assert marker["result"]["frames"] == 9
+
+
+def test_rerun_skips_finished_members_and_other_presets_reuse_the_runs(tiny, capsys):
+    runs = sorted((tiny / "runs").glob("*/seed*.traj"))
+    stamp = [p.stat().st_mtime_ns for p in runs]
+    argv = ["paper", "stress-vs-resistivity", "--out", str(tiny), *TINY[:-1]]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "strain runs: 2 members" in err and "0 ran, 2 skipped" in err
+    assert [p.stat().st_mtime_ns for p in runs] == stamp
+    report = (tiny / "stress-vs-resistivity" / "report.md").read_text()
+    assert "Prony fits" in report and "| Σ|σ_b| (MPa) | 1 | 1 |" in report
+    assert main(["paper", "conduction-models", "--out", str(tiny), *TINY]) == 0
+    report = (tiny / "conduction-models" / "report.md").read_text()
+    for label in ("threshold_0.6nm", "threshold_100nm", "simmons_1eV", "simmons_4eV"):
+        assert f"| {label} |" in report
+
+
+def test_dask_cluster_gives_the_same_tables_as_local_processes(tiny, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        assert main(["paper", "strain", "--out", str(tmp_path), "--scheduler",
+                     cluster.scheduler_address, *TINY]) == 0
+    local = (tiny / "strain" / "ensemble_f0.30.csv").read_text()
+    assert (tmp_path / "strain" / "ensemble_f0.30.csv").read_text() == local
+
+
+def test_failed_members_are_retried_reported_and_set_the_exit_status(tmp_path, capsys):
+    status = main(["paper", "strain", "--out", str(tmp_path), "--method", "bogus",
+                   "--retries", "1", *TINY[:-1]])
+    assert status == 1
+    report = (tmp_path / "strain" / "report.md").read_text()
+    assert "Failed members" in report and "method must be one of" in report
+    assert "2 failed" in capsys.readouterr().err
+
+
+def test_system1_quick_minimisation_lowers_rhobar(tmp_path):
+    assert main(["paper", "system1", "--quick", "--out", str(tmp_path), "--gtols", "0.5,0.1",
+                 "-q"]) == 0
+    folder = tmp_path / "system1"
+    report = (folder / "report.md").read_text()
+    assert "| start |" in report and "| 2 | 0.1 |" in report
+    assert (folder / "system1_structure.png").exists() and (folder / "system1_gtol.png").exists()
+    from ase.io import read
+    frames = read(folder / "runs" / "seed01.traj", ":")
+    assert [f.info["gtol"] for f in frames] == [np.inf, 0.5, 0.1]
+    assert frames[-1].get_potential_energy() < frames[0].get_potential_energy()
+
+
+def test_bad_experiment_name_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        main(["paper", "nonsense"])
+    assert "invalid choice" in capsys.readouterr().err
