@@ -19,18 +19,31 @@ def sh_blocks(text):
 
 def test_ci_runs_the_readme_test_command():
     main, tests = sh_blocks((ROOT / "README.md").read_text())[:2]
-    assert "pytest" in tests and "examples/" in main
+    assert "pytest" in tests and "vdwcomposite paper" in main
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert tests in ci
 
 
-def test_main_command_names_existing_example():
+def test_main_command_runs_and_writes_the_figure_and_report_it_names(tmp_path):
+    """The README's first command, after the install: its vdwcomposite arguments, run as is."""
+    import subprocess
+    import sys
     main = sh_blocks((ROOT / "README.md").read_text())[0]
-    script = next(w for w in main.split() if w.startswith("examples/"))
-    assert (ROOT / script).is_file()
+    words = main.split()
+    args = words[next(k for k, w in enumerate(words) if w.endswith("vdwcomposite")) + 1:]
+    out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", *args],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=1200)
+    assert out.returncode == 0, out.stderr[-3000:]
+    readme = (ROOT / "README.md").read_text()
+    for name in ("paper-results/strain/strain.png", "paper-results/strain/report.md"):
+        assert name in readme
+        assert (tmp_path / name).stat().st_size > 1000
+    report = (tmp_path / "paper-results/strain/report.md").read_text()
+    for fraction in ("0.22", "0.26", "0.30", "0.38"):
+        assert f"| {fraction} | 2 |" in report  # every density, 2 seeds each
 
 
-def test_main_job_runs_and_writes_its_figure(tmp_path):
+def test_system1_example_runs_and_writes_its_figure(tmp_path):
     import subprocess
     import sys
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "system1.py"),
