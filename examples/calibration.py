@@ -15,8 +15,7 @@ from pathlib import Path
 
 from ase_vdwcomposite import units
 from ase_vdwcomposite.calculators.bonds import DEFAULT_BOND_AREA, DEFAULT_HORIZON
-from ase_vdwcomposite.experiments.paper import (DEFAULT_MODEL, Experiment, ensure_runs,
-                                                ensure_tables)
+from ase_vdwcomposite.experiments.paper import DEFAULT_MODEL, Experiment, ensure_runs, ensure_tables
 from ase_vdwcomposite.experiments.phenomena import Phases, phenomena
 from ase_vdwcomposite.potentials.everaers import Everaers
 from ase_vdwcomposite.potentials.prony import Prony
@@ -33,6 +32,8 @@ def main(argv=None):
     ap.add_argument("--factors", type=_floats, default=(0.1, 1.0, 10.0),
                     help="multiples of the default bond cross-section")
     ap.add_argument("--horizons", type=_floats, default=(DEFAULT_HORIZON,), help="Å")
+    ap.add_argument("--start-gtols", type=_floats, default=(),
+                    help="also run the default bonds from starts equilibrated to these ‖g‖, eV/Å")
     ap.add_argument("--fraction", type=float, default=0.30)
     ap.add_argument("--steps", type=lambda s: tuple(int(x) for x in s.split(",")),
                     default=(20, 120, 20, 120))
@@ -46,24 +47,28 @@ def main(argv=None):
     g_inf, g0 = prony.g_inf, prony.g_inf + sum(prony.g_k)
     phases = Phases.from_steps(a.steps)
     label = DEFAULT_MODEL.label
-    rows = ["| a_b (Å²) | × default | horizon (Å) | relaxed bond force at 50 % / max vdW | "
-            "instantaneous / max vdW | seeds | rise of ρ̄ | decay in hold 1 | τ ρ̄ (s) | "
-            "τ stress (s) | secondary peak |", "|---" * 11 + "|"]
-    for horizon in a.horizons:
-        for factor in a.factors:
-            area = factor * DEFAULT_BOND_AREA
-            exp = Experiment("strain", out=a.out, fractions=(a.fraction,),
-                             seeds=tuple(range(1, a.seeds + 1)), steps=a.steps,
-                             workers=a.workers, case=dict(area=area, horizon=horizon))
-            runs, failed = ensure_runs(exp)
-            tables, failed_analysis = ensure_tables(exp, runs, {label: DEFAULT_MODEL}, label)
-            for key, msg in (failed | failed_analysis).items():
-                print(f"FAILED {key}: {msg.splitlines()[0]}", file=sys.stderr)
-            p = phenomena(list(tables.values()), f"{label}:rhobar", phases)
-            rows.append(
-                f"| {area:.3g} | {factor:g} | {horizon:g} | {0.5 * g_inf * area / f_vdw:.3g} | "
-                f"{0.5 * g0 * area / f_vdw:.3g} | {p.runs} | {p.rise.value:.3g} "
-                f"(×10^±{p.rise.error:.2g}) | {p.decay} | {p.tau} | {p.tau_stress} | {p.peak} |")
+    rows = ["| a_b (Å²) | × default | horizon (Å) | start gtol (eV/Å) | relaxed bond force at "
+            "50 % / max vdW | instantaneous / max vdW | seeds | k̄ at start | rise of ρ̄ | "
+            "decay in hold 1 | τ ρ̄ (s) | τ stress (s) | secondary peak |", "|---" * 13 + "|"]
+    cases = [(f, h, None) for h in a.horizons for f in a.factors]
+    cases += [(1.0, DEFAULT_HORIZON, g) for g in a.start_gtols]
+    for factor, horizon, start in cases:
+        area = factor * DEFAULT_BOND_AREA
+        extra = {} if start is None else {"start_gtol": start}
+        exp = Experiment("strain", out=a.out, fractions=(a.fraction,),
+                         seeds=tuple(range(1, a.seeds + 1)), steps=a.steps,
+                         workers=a.workers, case=dict(area=area, horizon=horizon, **extra))
+        runs, failed = ensure_runs(exp)
+        tables, failed_analysis = ensure_tables(exp, runs, {label: DEFAULT_MODEL}, label)
+        for key, msg in (failed | failed_analysis).items():
+            print(f"FAILED {key}: {msg.splitlines()[0]}", file=sys.stderr)
+        p = phenomena(list(tables.values()), f"{label}:rhobar", phases)
+        k0 = [t[f"{label}:kbar"][0] for t in tables.values()]
+        rows.append(
+            f"| {area:.3g} | {factor:g} | {horizon:g} | {start or '–'} | "
+            f"{0.5 * g_inf * area / f_vdw:.3g} | {0.5 * g0 * area / f_vdw:.3g} | {p.runs} | "
+            f"{sum(k0) / len(k0):.2f} | {p.rise.value:.3g} (×10^±{p.rise.error:.2g}) | "
+            f"{p.decay} | {p.tau} | {p.tau_stress} | {p.peak} |")
     text = "\n".join(rows)
     print(text)
     (a.out / "calibration.md").write_text(

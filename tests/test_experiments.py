@@ -39,13 +39,15 @@ def synthetic(rise=4.0, tau=8.0, peak=0.5, noise=0.0, rng=None):
 
 
 def test_run_phenomena_reads_rise_decay_and_peak_of_a_known_series():
-    t, y, ph = synthetic(rise=4.0, peak=0.5)
+    _, y, ph = synthetic(rise=4.0, peak=0.5)
     rise, decay, peak = run_phenomena(y, ph)
     assert rise == pytest.approx(4.0)
     assert decay == pytest.approx(1 - y[ph.hold] / 4.0)
-    assert peak == pytest.approx(0.5)
-    _, y_down, _ = synthetic(peak=-0.3)  # falls on release: no peak, a negative height
-    assert run_phenomena(y_down, ph)[2] < 0
+    top = y[ph.hold] * 1.5  # the bump at the end of the release, relaxing towards 1
+    assert peak == pytest.approx(top / y[-1] - 1) and peak > 0.5
+    y_up = y.copy()
+    y_up[ph.release:] = np.linspace(1.0, 2.0, ph.end - ph.release + 1)  # rises to the end
+    assert run_phenomena(y_up, ph)[2] == 0.0
     with pytest.raises(ValueError, match="frames"):
         run_phenomena(y[:-1], ph)
 
@@ -72,7 +74,8 @@ def test_phenomena_over_seeds_and_a_run_without_network():
     p = phenomena(tables, "m:rhobar", ph)
     assert p.rise.n == 4 and p.rise.excluded == 1
     assert p.rise.value == pytest.approx(np.exp(np.mean(np.log([3.2, 3.4, 3.6, 3.8]))), rel=0.02)
-    assert p.peak.value == pytest.approx(0.5, abs=0.03)
+    expected = [run_phenomena(t["m:rhobar"], ph)[2] for t in tables]
+    assert p.peak.value == pytest.approx(np.mean(expected)) and p.peak.value > 0.5
     assert p.tau_stress.tau == pytest.approx(1.0, rel=0.05)
     assert p.tau.tau > 3 * p.tau_stress.tau
 
@@ -89,6 +92,11 @@ def test_growth_with_density_is_the_weighted_slope():
 def test_strain_case_validates_and_keys_by_every_setting():
     a, b = StrainCase(0.30), StrainCase(0.30, area=1e5)
     assert a.key != b.key and a.key.startswith("f0.30-")
+    # the keys of runs already on disk never change: fields added later count only when set
+    assert a.key == "f0.30-bed8d50c"
+    assert StrainCase(0.30, start_gtol=1e-3).key != a.key
+    with pytest.raises(ValueError, match="start_gtol"):
+        StrainCase(0.3, start_gtol=0.0)
     with pytest.raises(ValueError, match="fraction"):
         StrainCase(1.2)
     with pytest.raises(ValueError, match="steps"):

@@ -55,7 +55,8 @@ def register(subparsers):
                         "gtol 0.01")
     p.add_argument("-o", "--out", type=Path, default=Path("paper-results"),
                    help="output folder (paper-results)")
-    p.add_argument("--seeds", type=int, metavar="N", help="seeds 1..N (default 20; quick 2)")
+    p.add_argument("--seeds", type=int, metavar="N",
+                   help="seeds 1..N (default 20, system1 5; quick 2, system1 1)")
     p.add_argument("--seed-list", type=_ints, metavar="S,S,...", help="explicit seeds")
     p.add_argument("--fractions", type=_floats, metavar="F,F,...",
                    help="area fractions of strain (default 0.22,0.26,0.30,0.38)")
@@ -69,6 +70,9 @@ def register(subparsers):
     g.add_argument("--horizon", type=float, help="bond horizon, Å (3000)")
     g.add_argument("--gtol", type=float, help="‖g‖ tolerance, eV/Å (0.01)")
     g.add_argument("--method", help="minimiser method (newton)")
+    g.add_argument("--start-gtol", type=float,
+                   help="equilibrate each structure to this tighter ‖g‖ before the bonds are "
+                        "made, eV/Å (default: to --gtol)")
     g = p.add_argument_group("execution")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port); default local processes")
@@ -84,8 +88,8 @@ def experiment_from_args(args, name, argv=None):
     from .paper import quick_or_full
 
     seeds = args.seed_list or (tuple(range(1, args.seeds + 1)) if args.seeds else None)
-    case = {k: getattr(args, k) for k in ("cutoff", "area", "horizon", "gtol", "method")
-            if getattr(args, k) is not None}
+    case = {k: getattr(args, k) for k in ("cutoff", "area", "horizon", "gtol", "method",
+                                          "start_gtol") if getattr(args, k) is not None}
     command = "vdwcomposite " + shlex.join(argv) if argv is not None else None
     if command and args.experiment == "all":
         command = command.replace(" all", f" {name}", 1)

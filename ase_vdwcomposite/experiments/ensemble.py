@@ -47,7 +47,8 @@ class Member:
         if not callable(self.func):
             raise TypeError(f"member {self.key!r}: func must be callable, got {self.func!r}")
         if not isinstance(self.kwargs, dict):
-            raise TypeError(f"member {self.key!r}: kwargs must be a dict, got {type(self.kwargs).__name__}")
+            raise TypeError(f"member {self.key!r}: kwargs must be a dict, got "
+                            f"{type(self.kwargs).__name__}")
         object.__setattr__(self, "done", Path(self.done).absolute())
 
 
@@ -140,7 +141,8 @@ class _Book:
             return True
         else:
             self.failed[member.key] = (f"{record['error']} (attempt {record['attempt']}, host "
-                                       f"{record['host']}, pid {record['pid']})\n{record['traceback']}")
+                                       f"{record['host']}, pid {record['pid']})\n"
+                                       f"{record['traceback']}")
         self.bar.update(ran=1, failed=not record["ok"])
         return False
 
@@ -284,7 +286,8 @@ def run_members(members, *, scheduler=None, workers=None, retries=1, progress=Tr
             raise ValueError(f"duplicate member key {m.key!r}")
         path = m.done.resolve()
         if path in paths:
-            raise ValueError(f"members {paths[path]!r} and {m.key!r} share the done marker {m.done}")
+            raise ValueError(f"members {paths[path]!r} and {m.key!r} share the done marker "
+                             f"{m.done}")
         keys[m.key], paths[path] = m, m.key
     if not isinstance(retries, int) or retries < 0 or (workers is not None and workers < 1):
         raise ValueError(f"need retries >= 0 and workers >= 1, got {retries!r} and {workers!r}")
@@ -339,7 +342,8 @@ class _Bar:
         fill = self.width * n // max(self.total, 1)
         eta = _clock(elapsed / self.ran * (self.total - n)) if self.ran else "?"
         return (f"[{'#' * fill}{'.' * (self.width - fill)}] {n}/{self.total} members  "
-                f"{self.skipped} skipped  {self.failed} failed  elapsed {_clock(elapsed)}  eta {eta}")
+                f"{self.skipped} skipped  {self.failed} failed  elapsed {_clock(elapsed)}  "
+                f"eta {eta}")
 
     def draw(self, text=None, end=""):
         if self.stream is not None:

@@ -50,7 +50,7 @@ class Experiment:
     name : one of :data:`EXPERIMENTS`
     out : output folder (runs in ``out/runs``, results in ``out/<name>``)
     fractions : area fractions (strain; the others use 0.30)
-    seeds : seeds of every ensemble (the paper: 20)
+    seeds : seeds of every ensemble (default 1–20, the paper's count; system1: 1–5)
     steps : ramp, hold, release, hold step counts
     gtols : gtol checkpoints of ``system1``, eV/Å, decreasing
     system1_maxiter : iteration budget of each ``system1`` stage
@@ -63,7 +63,7 @@ class Experiment:
     name: str
     out: Path = Path("paper-results")
     fractions: tuple = FRACTIONS
-    seeds: tuple = tuple(range(1, 21))
+    seeds: tuple = None
     steps: tuple = PAPER_STEPS
     gtols: tuple = (10.0, 1.0, 0.1, 0.01, 0.001)
     system1_maxiter: int = 10000
@@ -79,6 +79,9 @@ class Experiment:
             raise ValueError(f"unknown experiment {self.name!r}; choose one of "
                              f"{', '.join(EXPERIMENTS)}")
         object.__setattr__(self, "out", Path(self.out))
+        if self.seeds is None:
+            object.__setattr__(self, "seeds", tuple(range(1, 6 if self.name == "system1" else 21)))
+        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
         if not self.seeds:
             raise ValueError("an experiment needs at least one seed")
         if self.name != "strain" and self.fractions == FRACTIONS:

@@ -4,10 +4,11 @@ A run of the paper's protocol has four phases: ramp (steps 1 … a), hold (… a
 (… a + b + c) and hold (… n).  For a measure y (ρ̄ of one conduction model, or 1/k̄) of one run:
 
 * **rise** — ``y[a] / y[0]``: the change under strain (end of the ramp against the start).
-* **decay** — ``1 − y[a+b] / y[a]``: the fraction of the rise given back during the first hold.
-* **peak** — ``max(y[a+b+1:]) / y[a+b] − 1``: the secondary peak on release, the largest value
-  during the release and the second hold above the value the release starts from (≤ 0 when
-  y only falls: no peak).
+* **decay** — ``1 − y[a+b] / y[a]``: the relative fall of y during the first hold.
+* **peak** — ``max(y[a+b+c:]) / y[n] − 1``: the secondary peak on release, the height of the
+  largest value from the end of the release (strain back at 0) on above the level y relaxes to
+  at the end of the second hold; 0 when y only rises during that hold (no transient peak).
+  It does not depend on the sign of the response to the stretch.
 * **time constants** — a Prony series fitted over both holds (shared τ,
   :func:`~ase_vdwcomposite.analysis.fit_prony`) to the ensemble mean of y and, beside it, of
   the total bond stress Σ|σ_b|.
@@ -89,7 +90,7 @@ def run_phenomena(y, phases):
     with np.errstate(divide="ignore", invalid="ignore"):
         rise = y[phases.ramp] / y[0]
         decay = 1.0 - y[phases.hold] / y[phases.ramp]
-        peak = np.max(y[phases.hold + 1:]) / y[phases.hold] - 1.0
+        peak = np.max(y[phases.release:]) / y[phases.end] - 1.0
     good = [np.isfinite(v) for v in (rise, decay, peak)]
     return tuple(float(v) if ok else float("nan") for v, ok in zip((rise, decay, peak), good))
 

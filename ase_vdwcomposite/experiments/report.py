@@ -195,8 +195,9 @@ summarised over seeds): **rise** = ρ̄ at the end of the ramp / ρ̄ at the sta
 seeds, uncertainty as ×10^±SEM(log10)); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ±
 SEM); **τ** = relaxation time of a one-term Prony series fitted over both holds (shared τ) to the
 ensemble mean, ± the standard deviation over 50 bootstrap resamplings of the seeds; **secondary
-peak** = max ρ̄ over the release and the second hold / ρ̄ when the release starts − 1 (≤ 0: no
-peak); the same for 1/k̄.  ρ̄ in (g·Å)⁻¹ with g the number of contacts (threshold models)."""
+peak** = the largest ρ̄ from the end of the release (strain back at 0) on / ρ̄ at the end of the
+second hold − 1 (0: no transient peak; mean ± SEM); the same for 1/k̄.  ρ̄ in (g·Å)⁻¹ with g the
+number of contacts (threshold models)."""
 
 
 def write(exp, result):

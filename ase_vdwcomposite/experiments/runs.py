@@ -27,6 +27,10 @@ FRACTIONS = (0.22, 0.26, 0.30, 0.38)
 STRAIN_CUTOFF = 400.0 * units.nm
 #: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
 PAPER_STEPS = (20, 120, 20, 120)
+#: Iteration limit of the tighter start equilibration (``StrainCase.start_gtol``).
+START_MAXITER = 10000
+#: StrainCase fields added after runs were first made: left out of the key while None.
+_LATER_FIELDS = ("start_gtol",)
 
 
 @dataclass(frozen=True)
@@ -37,11 +41,14 @@ class StrainCase:
     steps : ramp, hold, release, hold step counts of the paper's protocol (Δt = 1 s)
     strain : peak engineering strain (0.5: λ = 1.5, isochoric uniaxial)
     cutoff : van der Waals cutoff (:data:`STRAIN_CUTOFF`)
-    area : bond cross-section a_b, Å² (:data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`)
+    area : bond cross-section a_b, Å²
+        (:data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`)
     horizon : bond horizon (centre distance), Å
     gtol : minimiser tolerance, eV/Å (the paper's 0.01)
     method : minimiser method
     dim : 2 (the paper) or 3
+    start_gtol : equilibrate the structure to this tighter ‖g‖ (eV/Å, at most
+        :data:`START_MAXITER` iterations) before the bonds are made; default None: to ``gtol``
     """
     fraction: float
     steps: tuple = PAPER_STEPS
@@ -53,8 +60,11 @@ class StrainCase:
     method: str = "newton"
     dim: int = 2
     mixture: tuple = field(default=PAPER_MIXTURE)
+    start_gtol: float = None
 
     def __post_init__(self):
+        if self.start_gtol is not None and not self.start_gtol > 0:
+            raise ValueError(f"start_gtol must be positive (eV/Å), got {self.start_gtol!r}")
         if not 0 < self.fraction < 1:
             raise ValueError(f"fraction must lie in (0, 1), got {self.fraction!r}")
         if len(self.steps) != 4 or any(int(s) != s or s < 1 for s in self.steps):
@@ -71,6 +81,9 @@ class StrainCase:
         """Folder name: the fraction, plus a hash of every other setting (so that a changed
         setting never reuses runs made with another)."""
         d = asdict(self)
+        for name in _LATER_FIELDS:  # at their default they leave the keys of older runs alone
+            if d[name] is None:
+                del d[name]
         digest = hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:8]
         return f"f{self.fraction:.2f}-{digest}"
 
@@ -78,10 +91,12 @@ class StrainCase:
         return asdict(self)
 
     def describe(self):
+        start = "" if self.start_gtol is None else \
+            f", start equilibrated to {self.start_gtol:g} eV/Å"
         return (f"area fraction {self.fraction:.2f}, steps {'/'.join(map(str, self.steps))}, "
                 f"peak strain {self.strain:g}, cutoff {self.cutoff / units.nm:g} nm, bond area "
                 f"{self.area:.3g} Å², horizon {self.horizon:g} Å, gtol {self.gtol:g} eV/Å, "
-                f"{self.method}")
+                f"{self.method}{start}")
 
 
 def run_path(out, case, seed):
@@ -94,7 +109,9 @@ def strain_member(traj, case, seed):
     (a dict of :class:`StrainCase` fields) into ``traj``; progress goes to ``traj``'s
     ``.log``.  Returns a JSON summary of the run."""
     from ..build import composite
+    from ..calculators.composite import CompositeCalculator
     from ..protocols.strain import Protocol, readable_frames, resume_strain, run_strain
+    from ..rigid.minimise import minimise
 
     case = StrainCase(**case)
     traj = Path(traj)
@@ -106,6 +123,11 @@ def strain_member(traj, case, seed):
         else:
             atoms = composite([list(m) for m in case.mixture], radius=units.PAPER_RADIUS,
                               fraction=case.fraction, dim=case.dim, seed=int(seed))
+            if case.start_gtol is not None:
+                atoms.calc = CompositeCalculator(cutoff=case.cutoff)
+                res = minimise(atoms, gtol=case.start_gtol, maxiter=START_MAXITER)
+                print(f"start equilibration: {res}", file=log, flush=True)
+                atoms.calc = None
             protocol = Protocol.paper(case.strain, 1.0, case.steps)
             res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
                              calculator={"cutoff": case.cutoff}, gtol=case.gtol,
