@@ -48,8 +48,9 @@ def main(argv=None):
     phases = Phases.from_steps(a.steps)
     label = DEFAULT_MODEL.label
     rows = ["| a_b (Å²) | × default | horizon (Å) | start gtol (eV/Å) | relaxed bond force at "
-            "50 % / max vdW | instantaneous / max vdW | seeds | k̄ at start | rise of ρ̄ | "
-            "decay in hold 1 | τ ρ̄ (s) | τ stress (s) | secondary peak |", "|---" * 13 + "|"]
+            "50 % / max vdW | instantaneous / max vdW | seeds | k̄ at start | rise of ρ̄ (peak "
+            "in the ramp) | ρ̄(ramp end)/ρ̄(0) | decay in hold 1 | τ ρ̄ (s) | τ stress (s) | "
+            "secondary peak |", "|---" * 14 + "|"]
     cases = [(f, h, None) for h in a.horizons for f in a.factors]
     cases += [(1.0, DEFAULT_HORIZON, g) for g in a.start_gtols]
     for factor, horizon, start in cases:
@@ -68,7 +69,8 @@ def main(argv=None):
             f"| {area:.3g} | {factor:g} | {horizon:g} | {start or '–'} | "
             f"{0.5 * g_inf * area / f_vdw:.3g} | {0.5 * g0 * area / f_vdw:.3g} | {p.runs} | "
             f"{sum(k0) / len(k0):.2f} | {p.rise.value:.3g} (×10^±{p.rise.error:.2g}) | "
-            f"{p.decay} | {p.tau} | {p.tau_stress} | {p.peak} |")
+            f"{p.ramp_end.value:.3g} (×10^±{p.ramp_end.error:.2g}) | {p.decay} | {p.tau} | "
+            f"{p.tau_stress} | {p.peak} |")
     text = "\n".join(rows)
     print(text)
     (a.out / "calibration.md").write_text(

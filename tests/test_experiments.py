@@ -40,14 +40,17 @@ def synthetic(rise=4.0, tau=8.0, peak=0.5, noise=0.0, rng=None):
 
 def test_run_phenomena_reads_rise_decay_and_peak_of_a_known_series():
     _, y, ph = synthetic(rise=4.0, peak=0.5)
-    rise, decay, peak = run_phenomena(y, ph)
-    assert rise == pytest.approx(4.0)
+    rise, end, decay, peak = run_phenomena(y, ph)
+    assert rise == pytest.approx(4.0) and end == pytest.approx(4.0)
     assert decay == pytest.approx(1 - y[ph.hold] / 4.0)
     top = y[ph.hold] * 1.5  # the bump at the end of the release, relaxing towards 1
     assert peak == pytest.approx(top / y[-1] - 1) and peak > 0.5
     y_up = y.copy()
     y_up[ph.release:] = np.linspace(1.0, 2.0, ph.end - ph.release + 1)  # rises to the end
-    assert run_phenomena(y_up, ph)[2] == 0.0
+    assert run_phenomena(y_up, ph)[3] == 0.0
+    y_mid = y.copy()
+    y_mid[3] = 9.0  # the response peaks inside the ramp: rise sees it, the ramp end does not
+    assert run_phenomena(y_mid, ph)[:2] == (pytest.approx(9.0), pytest.approx(4.0))
     with pytest.raises(ValueError, match="frames"):
         run_phenomena(y[:-1], ph)
 
@@ -74,7 +77,7 @@ def test_phenomena_over_seeds_and_a_run_without_network():
     p = phenomena(tables, "m:rhobar", ph)
     assert p.rise.n == 4 and p.rise.excluded == 1
     assert p.rise.value == pytest.approx(np.exp(np.mean(np.log([3.2, 3.4, 3.6, 3.8]))), rel=0.02)
-    expected = [run_phenomena(t["m:rhobar"], ph)[2] for t in tables]
+    expected = [run_phenomena(t["m:rhobar"], ph)[3] for t in tables]
     assert p.peak.value == pytest.approx(np.mean(expected)) and p.peak.value > 0.5
     assert p.tau_stress.tau == pytest.approx(1.0, rel=0.05)
     assert p.tau.tau > 3 * p.tau_stress.tau

@@ -3,7 +3,8 @@
 A run of the paper's protocol has four phases: ramp (steps 1 … a), hold (… a + b), release
 (… a + b + c) and hold (… n).  For a measure y (ρ̄ of one conduction model, or 1/k̄) of one run:
 
-* **rise** — ``y[a] / y[0]``: the change under strain (end of the ramp against the start).
+* **rise** — ``max(y[1:a+1]) / y[0]``: the largest response to the stretch (the peak during the
+  ramp against the start); **ramp end** — ``y[a] / y[0]``, the change at full strain.
 * **decay** — ``1 − y[a+b] / y[a]``: the relative fall of y during the first hold.
 * **peak** — ``max(y[a+b+c:]) / y[n] − 1``: the secondary peak on release, the height of the
   largest value from the end of the release (strain back at 0) on above the level y relaxes to
@@ -82,17 +83,18 @@ def _geometric(ratios):
 
 
 def run_phenomena(y, phases):
-    """(rise, decay, peak) of one run's series ``y`` (one value per frame)."""
+    """(rise, ramp end, decay, peak) of one run's series ``y`` (one value per frame)."""
     y = np.asarray(y, dtype=float)
     if y.size != phases.end + 1:
         raise ValueError(f"a run of this protocol has {phases.end + 1} frames, the series "
                          f"{y.size}")
     with np.errstate(divide="ignore", invalid="ignore"):
-        rise = y[phases.ramp] / y[0]
+        rise = np.max(y[1:phases.ramp + 1]) / y[0]
+        end = y[phases.ramp] / y[0]
         decay = 1.0 - y[phases.hold] / y[phases.ramp]
         peak = np.max(y[phases.release:]) / y[phases.end] - 1.0
-    good = [np.isfinite(v) for v in (rise, decay, peak)]
-    return tuple(float(v) if ok else float("nan") for v, ok in zip((rise, decay, peak), good))
+    values = (rise, end, decay, peak)
+    return tuple(float(v) if np.isfinite(v) else float("nan") for v in values)
 
 
 @dataclass
@@ -148,6 +150,7 @@ class Phenomena:
     """Phenomena of one parameter set (e.g. one density) for one measure."""
     measure: str
     rise: Estimate
+    ramp_end: Estimate
     decay: Estimate
     peak: Estimate
     tau: TimeConstant
@@ -157,7 +160,8 @@ class Phenomena:
 
     def row(self):
         return dict(measure=self.measure, runs=self.runs, rise=self.rise.value,
-                    rise_log10_sem=self.rise.error, decay=self.decay.value,
+                    rise_log10_sem=self.rise.error, ramp_end=self.ramp_end.value,
+                    ramp_end_log10_sem=self.ramp_end.error, decay=self.decay.value,
                     decay_sem=self.decay.error, peak=self.peak.value, peak_sem=self.peak.error,
                     tau=self.tau.tau, tau_err=self.tau.tau_error, tau_stress=self.tau_stress.tau,
                     tau_stress_err=self.tau_stress.tau_error)
@@ -170,14 +174,14 @@ def phenomena(tables, column, phases, stress="stress", inverse=False, rng=None):
     if inverse:
         with np.errstate(divide="ignore"):
             ys = 1.0 / ys
-    per = np.array([run_phenomena(y, phases) for y in ys]).reshape(-1, 3)
+    per = np.array([run_phenomena(y, phases) for y in ys]).reshape(-1, 4)
     time = np.asarray(tables[0]["time"], dtype=float)
     stresses = np.array([np.asarray(t[stress], dtype=float) for t in tables])
     name = f"1/{column}" if inverse else column
-    return Phenomena(name, _geometric(per[:, 0]), _mean(per[:, 1]), _mean(per[:, 2]),
-                     time_constant(time, ys, phases, rng), time_constant(time, stresses, phases,
-                                                                         rng),
-                     len(tables), dict(rise=per[:, 0], decay=per[:, 1], peak=per[:, 2]))
+    return Phenomena(name, _geometric(per[:, 0]), _geometric(per[:, 1]), _mean(per[:, 2]),
+                     _mean(per[:, 3]), time_constant(time, ys, phases, rng),
+                     time_constant(time, stresses, phases, rng), len(tables),
+                     dict(rise=per[:, 0], ramp_end=per[:, 1], decay=per[:, 2], peak=per[:, 3]))
 
 
 def growth_with_density(fractions, peaks):

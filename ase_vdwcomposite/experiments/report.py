@@ -175,24 +175,29 @@ def _pm(v, e, digits=3):
     return f"{v:.{digits}g} ± {e:.2g}" if np.isfinite(e) else f"{v:.{digits}g}"
 
 
+def _ratio(e):
+    if not np.isfinite(e.value):
+        return "n/a"
+    return f"{e.value:.3g} (×10^±{e.error:.2g})" + (f", {e.excluded} inf" if e.excluded else "")
+
+
 def _phenomena_table(cases, label):
-    rows = ["| area fraction | seeds | rise ρ̄(ramp end)/ρ̄(0) | decay in hold 1 | τ ρ̄ (s) | "
-            "τ stress (s) | secondary peak | rise of 1/k̄ | peak of 1/k̄ |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| area fraction | seeds | rise: peak ρ̄ in the ramp / ρ̄(0) | ρ̄(ramp end) / ρ̄(0) | "
+            "decay in hold 1 | τ ρ̄ (s) | τ stress (s) | secondary peak | rise of 1/k̄ | "
+            "peak of 1/k̄ |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         p, q = c["phenomena"][label]
-        rise = (f"{p.rise.value:.3g} (×10^±{p.rise.error:.2g})" if np.isfinite(p.rise.value)
-                else "n/a") + (f", {p.rise.excluded} inf" if p.rise.excluded else "")
-        rows.append(f"| {c['case'].fraction:.2f} | {p.runs} | {rise} | "
-                    f"{_pm(p.decay.value, p.decay.error)} | {p.tau} | {p.tau_stress} | "
-                    f"{_pm(p.peak.value, p.peak.error)} | {q.rise.value:.3g} | "
+        rows.append(f"| {c['case'].fraction:.2f} | {p.runs} | {_ratio(p.rise)} | "
+                    f"{_ratio(p.ramp_end)} | {_pm(p.decay.value, p.decay.error)} | {p.tau} | "
+                    f"{p.tau_stress} | {_pm(p.peak.value, p.peak.error)} | {_ratio(q.rise)} | "
                     f"{_pm(q.peak.value, q.peak.error)} |")
     return "\n".join(rows)
 
 
 DEFINITIONS = """Definitions (computed by `ase_vdwcomposite.experiments.phenomena`, per seed, then
-summarised over seeds): **rise** = ρ̄ at the end of the ramp / ρ̄ at the start (geometric mean over
-seeds, uncertainty as ×10^±SEM(log10)); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ±
+summarised over seeds): **rise** = the largest ρ̄ during the ramp / ρ̄ at the start, and the same
+at the end of the ramp (geometric means over seeds, uncertainty as ×10^±SEM(log10)); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ±
 SEM); **τ** = relaxation time of a one-term Prony series fitted over both holds (shared τ) to the
 ensemble mean, ± the standard deviation over 50 bootstrap resamplings of the seeds; **secondary
 peak** = the largest ρ̄ from the end of the release (strain back at 0) on / ρ̄ at the end of the
@@ -228,9 +233,12 @@ def command_line(exp):
 
 
 def _settings(exp, result):
-    case = result["cases"][0]["case"] if result["cases"] else None
-    return ["Settings: " + (case.describe() if case else "no finished runs") +
-            f"; seeds {', '.join(map(str, exp.seeds))}.", ""]
+    if not result["cases"]:
+        return ["Settings: no finished runs.", ""]
+    fractions = ", ".join(f"{c['case'].fraction:.2f}" for c in result["cases"])
+    text = result["cases"][0]["case"].describe().split(", ", 1)[1]
+    return [f"Settings: area fraction {fractions}; {text}; seeds "
+            f"{', '.join(map(str, exp.seeds))}.", ""]
 
 
 def _strain_report(exp, result):
@@ -288,11 +296,11 @@ def _models_report(exp, result):
         return ["No finished runs."]
     case = result["cases"][0]
     _save(models_figure(case, result["models"]), exp.folder / "conduction_models.png")
-    rows = ["| model | rise of ρ̄ | decay in hold 1 | τ ρ̄ (s) | secondary peak |",
-            "|---|---|---|---|---|"]
+    rows = ["| model | rise of ρ̄ (peak in the ramp) | ρ̄(ramp end)/ρ̄(0) | decay in hold 1 | "
+            "τ ρ̄ (s) | secondary peak |", "|---|---|---|---|---|---|"]
     for label in result["models"]:
         p = case["phenomena"][label][0]
-        rows.append(f"| {label} | {_fmt(p.rise.value)} (×10^±{_fmt(p.rise.error, 2)}) | "
+        rows.append(f"| {label} | {_ratio(p.rise)} | {_ratio(p.ramp_end)} | "
                     f"{_pm(p.decay.value, p.decay.error)} | {p.tau} | "
                     f"{_pm(p.peak.value, p.peak.error)} |")
     return _settings(exp, result) + [
