@@ -2,8 +2,10 @@
 
 For every case folder under OUT/runs: runs, wall time per run (from the members' done markers),
 and its split into the equilibration, the minimisations of the ramp steps and of the hold steps
-(from the frames' ``minimise_time``) and the rest of the step (reading and writing frames,
-rebuilding the calculator, deforming, advancing the bonds), with Newton iterations per step.
+(from the frames' ``minimise_time``; "ramp" counts every step that changes the strain, the
+release too) and the rest (reading and writing frames, rebuilding the calculator, deforming,
+advancing the bonds — and a ``start_gtol`` pre-equilibration, which no frame times), with
+Newton iterations per step.  A resumed run's marker times only its last session.
 
     python benchmarks/profile_strain_experiment.py [OUT]     (default paper-results)
 """
@@ -31,7 +33,7 @@ def profile_run(traj):
 def main(argv=None):
     out = Path((argv or sys.argv[1:] or ["paper-results"])[0])
     print("| case | runs | wall s/run (mean, max) | equilibration | ramp minimisation | "
-          "hold minimisation | rest of the steps | Newton it./ramp step | it./hold step | "
+          "hold minimisation | rest | Newton it./ramp step | it./hold step | "
           "ms/iteration |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     total = 0.0

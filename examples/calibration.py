@@ -63,6 +63,10 @@ def main(argv=None):
         tables, failed_analysis = ensure_tables(exp, runs, {label: DEFAULT_MODEL}, label)
         for key, msg in (failed | failed_analysis).items():
             print(f"FAILED {key}: {msg.splitlines()[0]}", file=sys.stderr)
+        if not tables:
+            rows.append(f"| {area:.3g} | {factor:g} | {horizon:g} | {start or '–'} | every run "
+                        "failed |" + " |" * 10)
+            continue
         p = phenomena(list(tables.values()), f"{label}:rhobar", phases)
         k0 = [t[f"{label}:kbar"][0] for t in tables.values()]
         rows.append(

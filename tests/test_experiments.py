@@ -48,6 +48,9 @@ def test_run_phenomena_reads_rise_decay_and_peak_of_a_known_series():
     y_up = y.copy()
     y_up[ph.release:] = np.linspace(1.0, 2.0, ph.end - ph.release + 1)  # rises to the end
     assert run_phenomena(y_up, ph)[3] == 0.0
+    y_inf = y.copy()
+    y_inf[ph.ramp] = np.inf  # no network at full strain: ramp end and decay undefined, not 1
+    assert np.isnan(run_phenomena(y_inf, ph)[1]) and np.isnan(run_phenomena(y_inf, ph)[2])
     y_mid = y.copy()
     y_mid[3] = 9.0  # the response peaks inside the ramp: rise sees it, the ramp end does not
     assert run_phenomena(y_mid, ph)[:2] == (pytest.approx(9.0), pytest.approx(4.0))
@@ -90,6 +93,15 @@ def test_growth_with_density_is_the_weighted_slope():
     assert slope == pytest.approx(2.0)
     assert 0 < err < 0.5
     assert np.isnan(growth_with_density([0.3], peaks[:1])[0])
+    # a density without a seed-to-seed error keeps its weight (the largest of the others)
+    mixed = peaks[:3] + [Estimate(0.1 + 2.0 * 0.38 + 0.05, float("nan"), 1)]
+    xs = [0.22, 0.26, 0.30, 0.38]
+    equal = np.polyfit(xs, [p.value for p in mixed], 1)[0]  # all errors 0.01: equal weights
+    got = growth_with_density(xs, mixed)[0]
+    assert got == pytest.approx(equal) and abs(got - 2.0) > 0.1  # the point is not ignored
+    single = [Estimate(p.value, float("nan"), 1) for p in peaks]  # one seed each: no weights
+    slope, err = growth_with_density([0.22, 0.26, 0.30, 0.38], single)
+    assert slope == pytest.approx(2.0) and err == pytest.approx(0.0, abs=1e-9)
 
 
 def test_strain_case_validates_and_keys_by_every_setting():
@@ -100,6 +112,12 @@ def test_strain_case_validates_and_keys_by_every_setting():
     assert StrainCase(0.30, start_gtol=1e-3).key != a.key
     with pytest.raises(ValueError, match="start_gtol"):
         StrainCase(0.3, start_gtol=0.0)
+    assert StrainCase(0.30, cutoff=4000).key == a.key  # an int is the same setting
+    from ase_vdwcomposite.experiments import Experiment
+    with pytest.raises(ValueError, match="seed is given twice"):
+        Experiment("strain", seeds=(1, 1))
+    with pytest.raises(ValueError, match="one density"):
+        Experiment("conduction-models", fractions=(0.22, 0.30))
     with pytest.raises(ValueError, match="fraction"):
         StrainCase(1.2)
     with pytest.raises(ValueError, match="steps"):
@@ -129,8 +147,12 @@ def test_strain_preset_writes_report_tables_figure_and_runs(tiny):
     for col in ("time", "strain", "kbar", "rhobar", "stress", "kbar_sem", "rhobar_sem",
                 "stress_sem"):
         assert col in rows[0]
-    assert float(rows[1]["strain"]) == pytest.approx(0.5)
-    assert float(rows[1]["stress"]) > 0  # bonds stretched on the ramp (MPa)
+    ph = Phases.from_steps((1, 3, 1, 3))  # the phases are the frames the runner wrote
+    strain = [float(r["strain"]) for r in rows]
+    assert strain[ph.ramp] == pytest.approx(0.5) and strain[ph.hold] == pytest.approx(0.5)
+    assert strain[ph.release] == 0.0 and strain[ph.end] == 0.0
+    stress = [float(r["stress"]) for r in rows]  # MPa: stretched, relaxing during the hold
+    assert stress[0] == 0.0 and stress[ph.ramp] > stress[ph.hold] > 0
     assert float(rows[-1]["n_runs"]) == 2
     report = (folder / "report.md").read_text()
     assert "| 0.30 | 2 |" in report and "strain.png" in report

@@ -87,12 +87,17 @@ def experiment_from_args(args, name, argv=None):
     """The :class:`~.paper.Experiment` the command line asks for."""
     from .paper import quick_or_full
 
+    if args.seeds is not None and args.seeds < 1:
+        raise ValueError(f"--seeds {args.seeds}: give at least 1")
     seeds = args.seed_list or (tuple(range(1, args.seeds + 1)) if args.seeds else None)
     case = {k: getattr(args, k) for k in ("cutoff", "area", "horizon", "gtol", "method",
                                           "start_gtol") if getattr(args, k) is not None}
-    command = "vdwcomposite " + shlex.join(argv) if argv is not None else None
-    if command and args.experiment == "all":
-        command = command.replace(" all", f" {name}", 1)
+    command = None
+    if argv is not None:
+        words = list(argv)
+        if args.experiment == "all" and "all" in words:
+            words[words.index("all")] = name
+        command = "vdwcomposite " + shlex.join(words)
     return quick_or_full(name, args.quick, out=args.out, seeds=seeds, fractions=args.fractions,
                          steps=args.steps, gtols=args.gtols, scheduler=args.scheduler,
                          workers=args.workers, retries=args.retries,

@@ -11,6 +11,8 @@ frame.
 An :class:`Experiment` holds the settings of one invocation; :meth:`Experiment.quick` gives the
 small variant (fewer seeds and steps) for demos and tests.
 """
+import hashlib
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,8 +86,15 @@ class Experiment:
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
         if not self.seeds:
             raise ValueError("an experiment needs at least one seed")
+        for what, values in (("seed", self.seeds), ("fraction", self.fractions)):
+            if len(set(values)) != len(values):
+                raise ValueError(f"a {what} is given twice: {values!r}")
         if self.name != "strain" and self.fractions == FRACTIONS:
             object.__setattr__(self, "fractions", (0.30,))
+        if self.name in ("stress-vs-resistivity", "conduction-models") and \
+                len(self.fractions) != 1:
+            raise ValueError(f"{self.name} analyses one density; got fractions "
+                             f"{self.fractions!r}")
 
     @classmethod
     def quick(cls, name, **kw):
@@ -104,13 +113,18 @@ class Experiment:
 
 
 # --- running members -------------------------------------------------------------------------
-def _members_done(members, exp, what):
+def _members_done(members, exp, what, log=None):
+    """Run ``members``; ``log`` (a list) gets (what, members run now, reused, failed, their
+    summed wall time in s) for the report."""
     if not members:
         return {}
     report = run_members(members, scheduler=exp.scheduler, workers=exp.workers,
                          retries=exp.retries, progress=exp.progress)
     if exp.progress:
         print(f"{what}: {report}", file=_stream(exp.progress), flush=True)
+    if log is not None:
+        seconds = sum(float(r.get("wall_time", 0.0)) for r in report.results.values())
+        log.append((what, len(report.ran), len(report.skipped), len(report.failed), seconds))
     return report
 
 
@@ -125,7 +139,7 @@ def _stream(progress):
     return sys.stderr if progress is True else progress
 
 
-def ensure_runs(exp):
+def ensure_runs(exp, log=None):
     """Run (or skip, or continue) every strain member of ``exp``; returns
     ({(case, seed): trajectory}, failures {key: message})."""
     members, paths = [], {}
@@ -136,13 +150,13 @@ def ensure_runs(exp):
             members.append(Member(f"{case.key}/seed{seed:02d}", strain_member,
                                   dict(traj=str(traj), case=case.todict(), seed=int(seed)),
                                   traj.with_suffix(".done.json")))
-    report = _members_done(members, exp, "strain runs")
+    report = _members_done(members, exp, "strain runs", log)
     failed = dict(report.failed) if report else {}
     ok = {k: p for k, p in paths.items() if f"{k[0].key}/seed{k[1]:02d}" not in failed}
     return ok, failed
 
 
-def ensure_tables(exp, runs, models, tag):
+def ensure_tables(exp, runs, models, tag, log=None):
     """Analysis tables of every run under ``models`` (cached as ``seedNN.<tag>.csv``);
     returns ({(case, seed): Table}, failures)."""
     members, csvs = [], {}
@@ -152,7 +166,7 @@ def ensure_tables(exp, runs, models, tag):
         members.append(Member(f"{case.key}/seed{seed:02d}/{tag}", analysis_member,
                               dict(traj=str(traj), csv=str(csv), models=models),
                               csv.with_suffix(".done.json")))
-    report = _members_done(members, exp, f"analysis ({tag})")
+    report = _members_done(members, exp, f"analysis ({tag})", log)
     failed = dict(report.failed) if report else {}
     tables = {k: Table.read_csv(c) for k, c in csvs.items()
               if f"{k[0].key}/seed{k[1]:02d}/{tag}" not in failed}
@@ -190,18 +204,20 @@ def run_experiment(exp):
     failures {member key: message} (empty when every member finished)."""
     from . import report
     t0 = time.perf_counter()
+    log = []
     exp.folder.mkdir(parents=True, exist_ok=True)
     if exp.name == "system1":
-        result, failed = _system1(exp)
+        result, failed = _system1(exp, log)
     else:
-        runs, failed = ensure_runs(exp)
+        runs, failed = ensure_runs(exp, log)
         models = paper_models() if exp.name == "conduction-models" else \
             {DEFAULT_MODEL.label: DEFAULT_MODEL}
         tag = "models" if exp.name == "conduction-models" else DEFAULT_MODEL.label
-        tables, failed_analysis = ensure_tables(exp, runs, models, tag)
+        tables, failed_analysis = ensure_tables(exp, runs, models, tag, log)
         failed |= failed_analysis
         result = _strain_results(exp, tables, models)
     result["wall_time"] = time.perf_counter() - t0
+    result["members"] = log
     result["failed"] = failed
     path = report.write(exp, result)
     return path, failed
@@ -253,6 +269,7 @@ def system1_member(traj, seed, gtols, maxiter, cutoff=None):
     params = {} if cutoff is None else {"cutoff": float(cutoff)}
     atoms.calc = CompositeCalculator(**params)
     stages = []
+    t0 = time.perf_counter()
     tmp = Path(str(traj) + ".tmp")
     Path(traj).parent.mkdir(parents=True, exist_ok=True)
     with Trajectory(str(tmp), "w") as out:
@@ -269,20 +286,23 @@ def system1_member(traj, seed, gtols, maxiter, cutoff=None):
                                gradient_norm=float(res.gradient_norm), energy=float(res.energy),
                                wall_time=float(res.wall_time), status=res.status))
     tmp.replace(traj)
-    return dict(traj=str(traj), stages=stages)
+    return dict(traj=str(traj), stages=stages, wall_time=time.perf_counter() - t0)
 
 
-def _system1(exp):
+def _system1(exp, log):
     members, paths = [], {}
-    for seed in exp.seeds:
-        traj = exp.folder / "runs" / f"seed{seed:02d}.traj"
+    settings = dict(gtols=[float(g) for g in exp.gtols], maxiter=int(exp.system1_maxiter),
+                    cutoff=exp.case.get("cutoff"))
+    digest = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
+    for seed in exp.seeds:  # runs keyed by the settings, like StrainCase.key
+        traj = exp.folder / "runs" / digest / f"seed{seed:02d}.traj"
         paths[seed] = traj
         members.append(Member(f"system1/seed{seed:02d}", system1_member,
                               dict(traj=str(traj), seed=int(seed), gtols=list(exp.gtols),
                                    maxiter=exp.system1_maxiter,
                                    cutoff=exp.case.get("cutoff")),
                               traj.with_suffix(".done.json")))
-    report = _members_done(members, exp, "system1")
+    report = _members_done(members, exp, "system1", log)
     from ..analysis import analyze_trajectory
     tables, stages = {}, {}
     for seed, traj in paths.items():

@@ -88,38 +88,53 @@ def run_phenomena(y, phases):
     if y.size != phases.end + 1:
         raise ValueError(f"a run of this protocol has {phases.end + 1} frames, the series "
                          f"{y.size}")
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rise = np.max(y[1:phases.ramp + 1]) / y[0]
-        end = y[phases.ramp] / y[0]
-        decay = 1.0 - y[phases.hold] / y[phases.ramp]
-        peak = np.max(y[phases.release:]) / y[phases.end] - 1.0
-    values = (rise, end, decay, peak)
-    return tuple(float(v) if np.isfinite(v) else float("nan") for v in values)
+    def ratio(a, b):  # nan unless both are finite and positive (ρ̄ = inf: no network)
+        return float(a / b) if np.isfinite(a) and np.isfinite(b) and a > 0 and b > 0 \
+            else float("nan")
+
+    rise = ratio(np.max(y[1:phases.ramp + 1]), y[0])
+    end = ratio(y[phases.ramp], y[0])
+    decay = 1.0 - ratio(y[phases.hold], y[phases.ramp])
+    peak = ratio(np.max(y[phases.release:]), y[phases.end]) - 1.0
+    return rise, end, decay, peak
 
 
 @dataclass
 class TimeConstant:
-    """A one-term Prony fit over the holds: τ (s) and α = G₁/G₀ of the two holds."""
+    """A one-term Prony fit over the holds: τ (s) and α = G₁/G₀ of the two holds; ``error``
+    says where ``tau_error`` comes from ("bootstrap" over runs, or "fit" covariance when
+    fewer than two resamplings could be fitted); ``runs`` used and ``excluded`` (a non-finite
+    value in a hold)."""
     tau: float
     tau_error: float
     alpha: tuple
     rms: float
     success: bool
+    error: str = "bootstrap"
+    runs: int = 0
+    excluded: int = 0
 
     def __str__(self):
         if not np.isfinite(self.tau):
             return "n/a"
-        return f"{self.tau:.3g} ± {self.tau_error:.2g} s"
+        if not self.success:
+            return f"{self.tau:.3g} s (fit did not converge)"
+        extra = "" if self.error == "bootstrap" else f" ({self.error} error)"
+        extra += f", {self.excluded} run(s) left out" if self.excluded else ""
+        return f"{self.tau:.3g} ± {self.tau_error:.2g} s{extra}"
 
 
 def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
     """Prony fit (shared τ) over the holds of the mean of ``series`` (runs × frames), with the
     standard deviation of τ over ``bootstrap`` resamplings of the runs as its error."""
     series = np.atleast_2d(np.asarray(series, dtype=float))
-    keep = np.isfinite(series).all(axis=1)
+    in_holds = np.r_[phases.ramp:phases.hold + 1, phases.release:phases.end + 1]
+    keep = np.isfinite(series[:, in_holds]).all(axis=1)
+    excluded = int((~keep).sum())
     series = series[keep]
     if len(series) == 0:
-        return TimeConstant(float("nan"), float("nan"), (), float("nan"), False)
+        return TimeConstant(float("nan"), float("nan"), (), float("nan"), False,
+                            excluded=excluded)
     holds = phases.holds(time)
 
     def fit(rows):
@@ -131,7 +146,8 @@ def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
 
     best = fit(series)
     if best is None:
-        return TimeConstant(float("nan"), float("nan"), (), float("nan"), False)
+        return TimeConstant(float("nan"), float("nan"), (), float("nan"), False,
+                            runs=len(series), excluded=excluded)
     rng = np.random.default_rng(0) if rng is None else rng
     taus = []
     if len(series) > 1:
@@ -139,10 +155,11 @@ def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
             f = fit(series[rng.integers(0, len(series), len(series))])
             if f is not None and f.success:
                 taus.append(f.tau[0, -1])
+    source = "bootstrap" if len(taus) > 1 else "fit"
     err = float(np.std(taus, ddof=1)) if len(taus) > 1 else float(best.tau_err[0, -1])
     return TimeConstant(float(best.tau[0, -1]), err,
                         tuple(float(a) for a in best.alpha[:, -1]), float(best.rms),
-                        bool(best.success))
+                        bool(best.success), source, len(series), excluded)
 
 
 @dataclass
@@ -170,6 +187,8 @@ class Phenomena:
 def phenomena(tables, column, phases, stress="stress", inverse=False, rng=None):
     """:class:`Phenomena` of ``column`` over the runs ``tables`` (analysis tables, one per
     seed); ``inverse`` measures 1/column (1/k̄)."""
+    if not tables:
+        raise ValueError(f"phenomena of {column!r}: no runs")
     ys = np.array([np.asarray(t[column], dtype=float) for t in tables])
     if inverse:
         with np.errstate(divide="ignore"):
@@ -194,7 +213,14 @@ def growth_with_density(fractions, peaks):
     if ok.sum() < 2:
         return float("nan"), float("nan")
     x, y, e = x[ok], y[ok], e[ok]
-    w = 1.0 / np.where(np.isfinite(e) & (e > 0), e, np.nanmax(e[np.isfinite(e)], initial=1.0))**2
+    known = np.isfinite(e) & (e > 0)
+    if not known.any():  # no seed-to-seed errors (one seed each): unweighted, error from scatter
+        if x.size < 3:
+            return float(np.polyfit(x, y, 1)[0]), float("nan")
+        (slope, _), cov = np.polyfit(x, y, 1, cov=True)
+        return float(slope), float(np.sqrt(cov[0, 0]))
+    # a point without an error of its own gets the largest error of the others
+    w = 1.0 / np.where(known, e, e[known].max())**2
     a = np.vstack([x, np.ones_like(x)]).T
     cov = np.linalg.inv(a.T @ (a * w[:, None]))
     slope, _ = cov @ (a.T @ (w * y))

@@ -178,7 +178,8 @@ def _pm(v, e, digits=3):
 def _ratio(e):
     if not np.isfinite(e.value):
         return "n/a"
-    return f"{e.value:.3g} (×10^±{e.error:.2g})" + (f", {e.excluded} inf" if e.excluded else "")
+    err = f" (×10^±{e.error:.2g})" if np.isfinite(e.error) else ""
+    return f"{e.value:.3g}{err}" + (f", {e.excluded} without a network" if e.excluded else "")
 
 
 def _phenomena_table(cases, label):
@@ -197,9 +198,10 @@ def _phenomena_table(cases, label):
 
 DEFINITIONS = """Definitions (computed by `ase_vdwcomposite.experiments.phenomena`, per seed, then
 summarised over seeds): **rise** = the largest ρ̄ during the ramp / ρ̄ at the start, and the same
-at the end of the ramp (geometric means over seeds, uncertainty as ×10^±SEM(log10)); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ±
-SEM); **τ** = relaxation time of a one-term Prony series fitted over both holds (shared τ) to the
-ensemble mean, ± the standard deviation over 50 bootstrap resamplings of the seeds; **secondary
+at the end of the ramp (geometric means over seeds, uncertainty as ×10^±SEM(log10));
+**decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ± SEM); **τ** = relaxation time of a one-term Prony series fitted over both holds (shared τ) to the
+ensemble mean, ± the standard deviation over 50 bootstrap resamplings of the seeds (the fit's own
+error where marked: fewer than two resamplings could be fitted); **secondary
 peak** = the largest ρ̄ from the end of the release (strain back at 0) on / ρ̄ at the end of the
 second hold − 1 (0: no transient peak; mean ± SEM); the same for 1/k̄.  ρ̄ in (g·Å)⁻¹ with g the
 number of contacts (threshold models)."""
@@ -209,8 +211,12 @@ def write(exp, result):
     """Write ``report.md`` (and the figures) for ``exp``; returns its path."""
     folder = exp.folder
     lines = [f"# `{exp.name}`", "", f"Command: `{command_line(exp)}`", "",
-             f"Wall time: {result['wall_time']:.1f} s (including runs reused from "
-             f"`{exp.out / 'runs'}`)", ""]
+             f"Wall time of this invocation: {result['wall_time']:.1f} s.", ""]
+    for what, ran, reused, failed, seconds in result.get("members", []):
+        lines.append(f"- {what}: {ran} run now, {reused} reused from an earlier invocation"
+                     + (f", {failed} failed" if failed else "")
+                     + f"; {seconds:.0f} s of member wall time in all")
+    lines.append("")
     if result["failed"]:
         lines += ["**Failed members** (retried, then left out of every table below):", ""]
         lines += [f"- `{k}`: {v.splitlines()[0] if v else ''}" for k, v in result["failed"].items()]
@@ -287,7 +293,8 @@ def _stress_report(exp, result):
         "![stress and ρ̄ against time](stress_vs_resistivity.png)", "",
         "## Prony fits over the holds (ensemble mean; αᵢ = Gᵢ/G₀, shared τᵢ)", "",
         "\n".join(rows), "",
-        f"One-term relaxation times: ρ̄ {p.tau}, stress {p.tau_stress} (bootstrap over seeds).",
+        f"One-term relaxation times: ρ̄ {p.tau}, stress {p.tau_stress} (errors: bootstrap over "
+        "seeds unless marked).",
         "", f"Table: `ensemble_f{case['case'].fraction:.2f}.csv`.", ""]
 
 

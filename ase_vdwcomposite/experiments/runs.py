@@ -74,6 +74,11 @@ class StrainCase:
             if not v > 0:
                 raise ValueError(f"{name} must be positive, got {v!r}")
         object.__setattr__(self, "steps", tuple(int(s) for s in self.steps))
+        for name in ("fraction", "strain", "cutoff", "area", "horizon", "gtol"):
+            object.__setattr__(self, name, float(getattr(self, name)))  # 4000 and 4000.0: one key
+        object.__setattr__(self, "dim", int(self.dim))
+        if self.start_gtol is not None:
+            object.__setattr__(self, "start_gtol", float(self.start_gtol))
         object.__setattr__(self, "mixture", tuple(tuple(m) for m in self.mixture))
 
     @property
