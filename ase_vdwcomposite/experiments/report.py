@@ -196,14 +196,15 @@ def _phenomena_table(cases, label):
     return "\n".join(rows)
 
 
-DEFINITIONS = """Definitions (computed by `ase_vdwcomposite.experiments.phenomena`, per seed, then
-summarised over seeds): **rise** = the largest ρ̄ during the ramp / ρ̄ at the start, and the same
-at the end of the ramp (geometric means over seeds, uncertainty as ×10^±SEM(log10));
-**decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ± SEM); **τ** = relaxation time of a
-one-term Prony series fitted over both holds (shared τ) to the ensemble mean, ± the standard deviation over 50 bootstrap resamplings of the seeds (the fit's own
-error where marked: fewer than two resamplings could be fitted); **secondary
-peak** = the largest ρ̄ from the end of the release (strain back at 0) on / ρ̄ at the end of the
-second hold − 1 (0: no transient peak; mean ± SEM); the same for 1/k̄.  ρ̄ in (g·Å)⁻¹ with g the
+DEFINITIONS = """Definitions (computed by `ase_vdwcomposite.experiments.phenomena`, per seed,
+then summarised over seeds): **rise** = the largest ρ̄ during the ramp / ρ̄ at the start, and
+the same at the end of the ramp (geometric means over seeds, uncertainty as
+×10^±SEM(log10)); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ± SEM); **τ** =
+relaxation time of a one-term Prony series fitted over both holds (shared τ) to the ensemble
+mean, ± the standard deviation over 50 bootstrap resamplings of the seeds (the fit's own
+error where marked: fewer than two resamplings could be fitted); **secondary peak** = the
+largest ρ̄ from the end of the release (strain back at 0) on / ρ̄ at the end of the second
+hold − 1 (0: no transient peak; mean ± SEM); the same for 1/k̄.  ρ̄ in (g·Å)⁻¹ with g the
 number of contacts (threshold models)."""
 
 
