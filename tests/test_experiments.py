@@ -207,9 +207,14 @@ def test_system1_quick_minimisation_lowers_rhobar(tmp_path):
     assert "| start |" in report and "| 2 | 0.1 |" in report
     assert (folder / "system1_structure.png").exists() and (folder / "system1_gtol.png").exists()
     from ase.io import read
-    frames = read(folder / "runs" / "seed01.traj", ":")
+    frames = read(next((folder / "runs").glob("*/seed01.traj")), ":")  # runs/<settings>/
     assert [f.info["gtol"] for f in frames] == [np.inf, 0.5, 0.1]
     assert frames[-1].get_potential_energy() < frames[0].get_potential_energy()
+    # other stages are another run, not the cached one
+    assert main(["paper", "system1", "--quick", "--out", str(tmp_path), "--gtols", "0.5",
+                 "-q"]) == 0
+    assert len(list((folder / "runs").glob("*/seed01.traj"))) == 2
+    assert "| 2 |" not in (folder / "report.md").read_text()
 
 
 def test_bad_experiment_name_is_refused(capsys):
