@@ -122,6 +122,7 @@ def strain_member(traj, case, seed):
     traj = Path(traj)
     traj.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    start = None  # the tighter start equilibration, when asked for
     with open(traj.with_suffix(".log"), "a") as log:
         if traj.exists() and readable_frames(traj):
             res = resume_strain(traj, progress=log)
@@ -132,6 +133,9 @@ def strain_member(traj, case, seed):
                 atoms.calc = CompositeCalculator(cutoff=case.cutoff)
                 res = minimise(atoms, gtol=case.start_gtol, maxiter=START_MAXITER)
                 print(f"start equilibration: {res}", file=log, flush=True)
+                start = dict(converged=bool(res.converged),
+                             gradient_norm=float(res.gradient_norm), nit=int(res.nit),
+                             wall_time=float(res.wall_time))
                 atoms.calc = None
             protocol = Protocol.paper(case.strain, 1.0, case.steps)
             res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
@@ -141,7 +145,8 @@ def strain_member(traj, case, seed):
     if not res.complete:
         raise RuntimeError(f"{traj}: the run stopped at frame {res.frames}")
     return dict(traj=str(traj), frames=res.frames, steps_run=res.steps_run,
-                wall_time=time.perf_counter() - t0, unconverged=list(res.unconverged))
+                wall_time=time.perf_counter() - t0, unconverged=list(res.unconverged),
+                start_equilibration=start)
 
 
 def analysis_member(traj, csv, models):
