@@ -22,7 +22,7 @@ import numpy as np
 from .. import units
 from ..analysis import Simmons, Table, Threshold, ensemble_table
 from .ensemble import Member, run_members
-from .phenomena import Phases, growth_with_density, phenomena
+from .phenomena import Phases, growth_with_density, phenomena, stress_time_constant
 from .runs import (
     FRACTIONS,
     PAPER_STEPS,
@@ -146,14 +146,14 @@ def ensure_runs(exp, log=None):
     for case in exp.cases():
         for seed in exp.seeds:
             traj = run_path(exp.out, case, seed)
-            paths[case, seed] = traj
-            members.append(Member(f"{case.key}/seed{seed:02d}", strain_member,
+            key = f"{case.key}/seed{seed:02d}"
+            paths[key] = (case, seed), traj
+            members.append(Member(key, strain_member,
                                   dict(traj=str(traj), case=case.todict(), seed=int(seed)),
                                   traj.with_suffix(".done.json")))
     report = _members_done(members, exp, "strain runs", log)
     failed = dict(report.failed) if report else {}
-    ok = {k: p for k, p in paths.items() if f"{k[0].key}/seed{k[1]:02d}" not in failed}
-    return ok, failed
+    return {run: traj for key, (run, traj) in paths.items() if key not in failed}, failed
 
 
 def ensure_tables(exp, runs, models, tag, log=None):
@@ -162,14 +162,14 @@ def ensure_tables(exp, runs, models, tag, log=None):
     members, csvs = [], {}
     for (case, seed), traj in runs.items():
         csv = traj.with_name(f"{traj.stem}.{tag}.csv")
-        csvs[case, seed] = csv
-        members.append(Member(f"{case.key}/seed{seed:02d}/{tag}", analysis_member,
+        key = f"{case.key}/seed{seed:02d}/{tag}"
+        csvs[key] = (case, seed), csv
+        members.append(Member(key, analysis_member,
                               dict(traj=str(traj), csv=str(csv), models=models),
                               csv.with_suffix(".done.json")))
     report = _members_done(members, exp, f"analysis ({tag})", log)
     failed = dict(report.failed) if report else {}
-    tables = {k: Table.read_csv(c) for k, c in csvs.items()
-              if f"{k[0].key}/seed{k[1]:02d}/{tag}" not in failed}
+    tables = {run: Table.read_csv(csv) for key, (run, csv) in csvs.items() if key not in failed}
     return tables, failed
 
 
@@ -233,16 +233,17 @@ def _strain_results(exp, tables, models):
             continue
         entry = dict(case=case, runs=runs, seeds=[s for s in exp.seeds if (case, s) in tables],
                      summaries={}, phenomena={})
+        (exp.folder / "full").mkdir(exist_ok=True)  # every column of every model, mean and sem
+        ensemble_table(runs).write_csv(exp.folder / "full" / f"ensemble_f{case.fraction:.2f}.csv")
+        tau_stress = stress_time_constant(runs, phases)  # one stress for every model
         for label in models:
             summ = summary_table(runs, label)
             name = f"ensemble_f{case.fraction:.2f}" + ("" if len(models) == 1 else f"_{label}")
             summ.write_csv(exp.folder / f"{name}.csv")
-            (exp.folder / "full").mkdir(exist_ok=True)  # every column, mean and sem
-            ensemble_table(runs).write_csv(exp.folder / "full" / f"{name}.csv")
             entry["summaries"][label] = summ
             entry["phenomena"][label] = [
-                phenomena(runs, f"{label}:rhobar", phases),
-                phenomena(runs, f"{label}:kbar", phases, inverse=True)]
+                phenomena(runs, f"{label}:rhobar", phases, tau_stress=tau_stress),
+                phenomena(runs, f"{label}:kbar", phases, inverse=True, tau_stress=tau_stress)]
         cases.append(entry)
     growth = {}
     if len(cases) > 1:
@@ -296,7 +297,7 @@ def _system1(exp, log):
     digest = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
     for seed in exp.seeds:  # runs keyed by the settings, like StrainCase.key
         traj = exp.folder / "runs" / digest / f"seed{seed:02d}.traj"
-        paths[seed] = traj
+        paths[f"system1/seed{seed:02d}"] = seed, traj
         members.append(Member(f"system1/seed{seed:02d}", system1_member,
                               dict(traj=str(traj), seed=int(seed), gtols=list(exp.gtols),
                                    maxiter=exp.system1_maxiter,
@@ -305,12 +306,14 @@ def _system1(exp, log):
     report = _members_done(members, exp, "system1", log)
     from ..analysis import analyze_trajectory
     tables, stages = {}, {}
-    for seed, traj in paths.items():
-        if f"system1/seed{seed:02d}" in report.failed:
+    for key, (seed, traj) in paths.items():
+        if key in report.failed:
             continue
         tables[seed] = analyze_trajectory(traj, conduction=DEFAULT_MODEL)
-        stages[seed] = _result(report, f"system1/seed{seed:02d}")["stages"]
-    return dict(tables=tables, stages=stages, paths=paths), dict(report.failed)
+        stages[seed] = _result(report, key)["stages"]
+    paths = {seed: traj for seed, traj in paths.values()}
+    return (dict(tables=tables, stages=stages, paths=paths, label=DEFAULT_MODEL.label),
+            dict(report.failed))
 
 
 def quick_or_full(name, quick=False, **kw):

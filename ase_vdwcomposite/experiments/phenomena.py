@@ -124,6 +124,15 @@ class TimeConstant:
         return f"{self.tau:.3g} ± {self.tau_error:.2g} s{extra}"
 
 
+def fit_holds(time, y, phases, n_terms=1):
+    """Prony series (shared τ) fitted over the two holds of ``y`` against ``time``; None
+    when the fit cannot be made (too few finite points, singular, not converging)."""
+    try:
+        return fit_prony(time, y, n_terms=n_terms, segments=phases.holds(time))
+    except (ValueError, RuntimeError, np.linalg.LinAlgError):
+        return None
+
+
 def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
     """Prony fit (shared τ) over the holds of the mean of ``series`` (runs × frames), with the
     standard deviation of τ over ``bootstrap`` resamplings of the runs as its error."""
@@ -135,14 +144,9 @@ def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
     if len(series) == 0:
         return TimeConstant(float("nan"), float("nan"), (), float("nan"), False,
                             excluded=excluded)
-    holds = phases.holds(time)
 
     def fit(rows):
-        try:
-            f = fit_prony(time, rows.mean(axis=0), n_terms=n_terms, segments=holds)
-        except (ValueError, RuntimeError, np.linalg.LinAlgError):
-            return None
-        return f
+        return fit_holds(time, rows.mean(axis=0), phases, n_terms)
 
     best = fit(series)
     if best is None:
@@ -184,9 +188,18 @@ class Phenomena:
                     tau_stress_err=self.tau_stress.tau_error)
 
 
-def phenomena(tables, column, phases, stress="stress", inverse=False, rng=None):
+def stress_time_constant(tables, phases, stress="stress", rng=None):
+    """:func:`time_constant` of the total bond stress column ``stress`` over the runs."""
+    time = np.asarray(tables[0]["time"], dtype=float)
+    stresses = np.array([np.asarray(t[stress], dtype=float) for t in tables])
+    return time_constant(time, stresses, phases, rng)
+
+
+def phenomena(tables, column, phases, stress="stress", inverse=False, rng=None,
+              tau_stress=None):
     """:class:`Phenomena` of ``column`` over the runs ``tables`` (analysis tables, one per
-    seed); ``inverse`` measures 1/column (1/k̄)."""
+    seed); ``inverse`` measures 1/column (1/k̄).  ``tau_stress``: the runs'
+    :func:`stress_time_constant`, when already computed for another column."""
     if not tables:
         raise ValueError(f"phenomena of {column!r}: no runs")
     ys = np.array([np.asarray(t[column], dtype=float) for t in tables])
@@ -195,11 +208,12 @@ def phenomena(tables, column, phases, stress="stress", inverse=False, rng=None):
             ys = 1.0 / ys
     per = np.array([run_phenomena(y, phases) for y in ys]).reshape(-1, 4)
     time = np.asarray(tables[0]["time"], dtype=float)
-    stresses = np.array([np.asarray(t[stress], dtype=float) for t in tables])
+    if tau_stress is None:
+        tau_stress = stress_time_constant(tables, phases, stress, rng)
     name = f"1/{column}" if inverse else column
     return Phenomena(name, _geometric(per[:, 0]), _geometric(per[:, 1]), _mean(per[:, 2]),
-                     _mean(per[:, 3]), time_constant(time, ys, phases, rng),
-                     time_constant(time, stresses, phases, rng), len(tables),
+                     _mean(per[:, 3]), time_constant(time, ys, phases, rng), tau_stress,
+                     len(tables),
                      dict(rise=per[:, 0], ramp_end=per[:, 1], decay=per[:, 2], peak=per[:, 3]))
 
 

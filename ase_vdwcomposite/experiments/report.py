@@ -5,9 +5,8 @@ Figures are ``matplotlib.figure.Figure`` objects (no pyplot state), written as s
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..analysis.fit import fit_prony
 from ..analysis.plots import shade_protocol
-from .phenomena import Phases
+from .phenomena import Phases, fit_holds
 
 DPI = 90
 
@@ -32,10 +31,12 @@ def _geo(summary):
     return 10.0 ** m, 10.0 ** (m - e), 10.0 ** (m + e)
 
 
-def _geo_band(ax, t, summary, **kw):
+def _geo_band(ax, t, summary, relative=False, alpha=0.2, **kw):
+    """The geometric-mean ρ̄ and its band; ``relative`` divides both by the first value."""
     y, lo, hi = _geo(summary)
-    line, = ax.plot(t, y, **kw)
-    ax.fill_between(t, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+    scale = y[0] if relative else 1.0
+    line, = ax.plot(t, y / scale, **kw)
+    ax.fill_between(t, lo / scale, hi / scale, color=line.get_color(), alpha=alpha, lw=0)
     return line
 
 
@@ -65,13 +66,7 @@ def strain_figure(cases, label):
 
 def prony_fits(t, y, phases, terms=(1, 2)):
     """{n: PronyFit or None} over the holds of the ensemble mean ``y``."""
-    out = {}
-    for n in terms:
-        try:
-            out[n] = fit_prony(t, y, n_terms=n, segments=phases.holds(t))
-        except (ValueError, RuntimeError, np.linalg.LinAlgError):
-            out[n] = None
-    return out
+    return {n: fit_holds(t, y, phases, n) for n in terms}
 
 
 def stress_figure(case, label, phases, fits):
@@ -104,10 +99,7 @@ def models_figure(case, models):
     ax1, ax2 = fig.subplots(1, 2)
     for label in models:
         s = case["summaries"][label]
-        y, lo, hi = _geo(s)
-        line, = ax1.plot(s["time"], y / y[0], label=label)
-        ax1.fill_between(s["time"], lo / y[0], hi / y[0], color=line.get_color(), alpha=0.15,
-                         lw=0)
+        _geo_band(ax1, s["time"], s, relative=True, alpha=0.15, label=label)
         ik = s["inverse_kbar"]
         ax2.plot(s["time"], ik / ik[0], label=label)
     s = case["summaries"][next(iter(models))]
@@ -155,7 +147,7 @@ def system1_figures(result):
 
 
 def _system1_columns(result):
-    label = "threshold_3nm"
+    label = result["label"]
     seeds = sorted(result["tables"])
     gt = np.array([np.nan] + [s["gtol"] for s in result["stages"][seeds[0]]])
     gt[0] = gt[1] * 10  # the start, drawn one decade before the first stage
