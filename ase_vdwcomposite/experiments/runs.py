@@ -23,7 +23,8 @@ FRACTIONS = (0.22, 0.26, 0.30, 0.38)
 #: Beyond it a pair pulls with < 7.3e-9 eV/Å; summed (without cancellation) over a
 #: 15-particle aggregate's surroundings at 38 % the force left out is ~1e-6 eV/Å, 10⁴ below
 #: gtol, and a minimised System-1 state's energy moves by 0.009 eV against 800 nm
-#: (benchmarks/bench_minimise.py), at half the cost per step.
+#: (benchmarks/bench_minimise.py); the first 30 strain steps at 30 % run 1.74× faster
+#: (benchmarks/bench_strain_step.py).
 STRAIN_CUTOFF = 400.0 * units.nm
 #: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
 PAPER_STEPS = (20, 120, 20, 120)
