@@ -127,7 +127,7 @@ def _block(ji, blk, jm, kj, out):
 
 @jit
 def rigid_hessian_coo(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, forces_n,
-                      with_curvature):
+                      with_curvature, levers_n):
     """Jᵀ H J (and the rotation curvature) as COO triplets (duplicates to be summed)."""
     n, d = arms_n.shape
     k = dof_ak.shape[1]
@@ -162,17 +162,68 @@ def rigid_hessian_coo(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, fo
                         vals[pos] = hk[p, c]
                         pos += 1
     if with_curvature:
-        pos = _curvature(forces_n, arms_n, agg_n, dof_ak, length, rows, cols, vals, pos)
+        pos = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, pos)
     return rows[:pos], cols[:pos], vals[:pos]
 
 
 @jit
+def _rigid_hessian_dense_2d(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, out):
+    """2D Jᵀ H J into ``out``: with J = [I | u], u = (−a_y, a_x)/L, a block is
+    [[K, K u_m], [u_iᵀ K, u_iᵀ K u_m]] — written out, 3× fewer operations than the general
+    product."""
+    n = arms_n.shape[0]
+    inv_l = 1.0 / length
+    blk = np.empty((3, 3))
+    for i in range(n):
+        ai = agg_n[i]
+        ui0 = -arms_n[i, 1] * inv_l
+        ui1 = arms_n[i, 0] * inv_l
+        for b in range(indptr[i], indptr[i + 1]):
+            m = indices[b]
+            if m < i:
+                continue
+            am = agg_n[m]
+            um0 = -arms_n[m, 1] * inv_l
+            um1 = arms_n[m, 0] * inv_l
+            k00 = blocks[b, 0, 0]
+            k01 = blocks[b, 0, 1]
+            k10 = blocks[b, 1, 0]
+            k11 = blocks[b, 1, 1]
+            ku0 = k00 * um0 + k01 * um1
+            ku1 = k10 * um0 + k11 * um1
+            uk0 = ui0 * k00 + ui1 * k10
+            uk1 = ui0 * k01 + ui1 * k11
+            blk[0, 0] = k00
+            blk[0, 1] = k01
+            blk[0, 2] = ku0
+            blk[1, 0] = k10
+            blk[1, 1] = k11
+            blk[1, 2] = ku1
+            blk[2, 0] = uk0
+            blk[2, 1] = uk1
+            blk[2, 2] = ui0 * ku0 + ui1 * ku1
+            for p in range(3):
+                qp = dof_ak[ai, p]
+                if qp < 0:
+                    continue
+                for c in range(3):
+                    qc = dof_ak[am, c]
+                    if qc >= 0:
+                        out[qp, qc] += blk[p, c]
+                        if m != i:
+                            out[qc, qp] += blk[p, c]
+
+
+@jit
 def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, forces_n,
-                        with_curvature, out):
+                        with_curvature, out, levers_n):
     """Jᵀ H J (plus the rotation curvature) added into the dense (ndof, ndof) array ``out``.
     Uses the symmetry of H: each pair block once, its transpose added alongside."""
     n, d = arms_n.shape
     k = dof_ak.shape[1]
+    if d == 2:
+        _rigid_hessian_dense_2d(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, out)
+        n = 0  # the general loop below is skipped
     jac = np.empty((n, d, k))
     inv_l = 1.0 / length
     for i in range(n):
@@ -198,9 +249,11 @@ def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, 
                         if m != i:
                             out[qc, qp] += hk[p, c]
     if with_curvature:
+        n = arms_n.shape[0]
         rows = np.empty(n * 9, dtype=np.int64)
         cols = np.empty(n * 9, dtype=np.int64)
         vals = np.empty(n * 9)
-        end = _curvature(forces_n, arms_n, agg_n, dof_ak, length, rows, cols, vals, 0)
+        end = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, 0)
         for t in range(end):
             out[rows[t], cols[t]] += vals[t]
+

@@ -1,27 +1,36 @@
-"""Quasi-static equilibrium of rigid aggregates: energy minimisation over rigid-body coordinates.
+"""Quasi-static equilibrium of rigid aggregates: energy minimisation over rigid-body coordinates,
+stopped only at a verified local minimum.
 
-Convergence is the paper's test, ‖g‖₂ ≤ gtol, over all rigid-body coordinates, with rotations
-scaled by a length L (default the particle radius R): g = (−F_a, −τ_a / L) per aggregate, in
-eV/Å.  So gtol = 0.01 means forces of 0.01 eV/Å and torques of 0.01 eV/Å · L, in 2-norm over the
-whole system.
+Coordinates and gradient: per aggregate the centre (Å) and the rotation scaled by a length L
+(default the particle radius R), so g = (−F_a, −τ_a / L) is in eV/Å and ‖g‖₂ is taken over the
+whole system.  ``converged`` means a verified minimum (:mod:`.equilibrium`): ‖g‖₂ ≤ gtol *and*
+no negative curvature beyond −``curvature_tol`` apart from the exact zero modes.  A state with a
+small gradient at a saddle or on a plateau is left along its negative curvature.
+
+The paper's gtol (0.01, no unit) read as eV/nm is our 1e-3 eV/Å.  The default gtol,
+:data:`DEFAULT_GTOL`, is the tolerance at which k̄ and log10 ρ̄ agree with the verified minimum
+of the same start on every start of ``benchmarks/bench_equilibrium.py`` (see
+``docs/minimiser.md``); a looser gtol stops early on the flat tail of the potential.
 
 Methods (``method=``):
 
-* ``"auto"`` (default): ``"lbfgs"`` while it makes progress, then ``"newton"`` from where it
-  stopped.  On System 1 at gtol 0.01 L-BFGS was the fastest method (5–10× faster than Newton,
-  with the same continuation error; ``benchmarks/bench_minimise.py``) but it can stall at tight
-  tolerances, where Newton converges.
-* ``"newton"``: trust-region Newton on the analytic reduced Hessian; the trust-region
-  subproblem is solved exactly in the eigenbasis (Moré–Sorensen, hard case included), a dense
-  method for up to a few thousand coordinates.  Every step is shortened so that no pair of
-  particles can close more than half its gap along the step's whole path (translation plus the
-  arc of the rotation): no overlap and no passing through, by construction.
+* ``"newton"`` (``"auto"`` picks it up to :data:`~.equilibrium.DENSE_LIMIT` coordinates):
+  trust-region Newton on the analytic reduced Hessian, with curved steps
+  (:mod:`.contacts`): each aggregate turns about its contacts, the end point is projected so
+  that every contact keeps its linearly predicted length, and the model carries the matching
+  curvature term — so steps along rolling and sliding modes are hundreds of Å long instead of
+  a few.  The step bound (:meth:`RigidSystem.step_bound`) lets an approaching pair close onto
+  the well in one step and guarantees that no pair overlaps or passes through another along
+  the whole path.  The subproblem is solved by Cholesky factorisations (Moré–Sorensen).
 * ``"lbfgs"``: limited-memory BFGS with a backtracking (Armijo) line search whose first trial
-  is capped by the same step bound; no Hessian, for large systems.
+  is capped by the step bound; no Hessian while it runs (the minimum test at the end uses one).
 * ``"trust-exact"``, ``"trust-krylov"``, ``"trust-ncg"``: scipy's trust-region methods on the
   same coordinates (the Krylov and Newton-CG ones on the sparse Hessian), with the step bound
   applied as a barrier: an unsafe trial point has infinite energy, so it is rejected.
-  (scipy's L-BFGS-B is not offered: its line search cannot cross such a barrier.)
+
+The gradient methods (lbfgs, scipy) end with the same test: when they reach gtol, Newton takes
+over to verify (and to leave a saddle), or, beyond the dense limit, the sparse test decides
+and a negative-curvature step restarts the method.
 """
 import time
 from dataclasses import dataclass, field
@@ -34,9 +43,19 @@ from threadpoolctl import ThreadpoolController
 
 from ..errors import OverlapError
 from .bodies import left_jacobian, rotation_matrices
+from .contacts import Contacts
+from .equilibrium import CURVATURE_TOL, DENSE_LIMIT, hessian_uncertainty, lifted, lowest_mode
 from .system import RigidSystem
 
 _CONTROLLER = []
+
+#: Default gtol of :func:`minimise`, eV/Å (see the module docstring).
+DEFAULT_GTOL = 1e-5
+#: Default fraction of its gap a pair below the well may close in one step (see
+#: :meth:`RigidSystem.step_bound`; pairs farther out may close onto the well).
+DEFAULT_FRACTION = 0.1
+#: Negative-curvature steps (saddle escapes) of one minimisation at most.
+MAX_ESCAPES = 200
 
 
 def blas_single_thread():
@@ -54,8 +73,11 @@ METHODS = ("auto", "newton", "lbfgs", "trust-exact", "trust-krylov", "trust-ncg"
 class MinimiseResult:
     """Outcome of :func:`minimise`.
 
-    ``status`` is ``"converged"``, ``"step limit"`` or ``"no progress"``; ``converged`` is True
-    only when ‖g‖₂ ≤ gtol was measured at the returned state.
+    ``status`` is ``"converged"`` (a verified minimum: ``converged`` and ``verified`` True),
+    ``"step limit"`` or ``"no progress"``.  ``min_eigenvalue`` is the smallest eigenvalue of the
+    reduced Hessian (outside the exact zero modes) checked at the returned state, eV/Å² (NaN
+    when ‖g‖ never reached gtol there); ``escapes`` counts the steps taken along negative
+    curvature from states with ‖g‖ ≤ gtol.
     """
     converged: bool
     status: str
@@ -69,17 +91,26 @@ class MinimiseResult:
     gtol: float
     wall_time: float        #: s
     min_gap: float = np.nan  #: smallest surface gap between aggregates at the end, Å
-    history: list = field(default_factory=list)  #: (energy, ‖g‖) after each accepted step
+    history: list = field(default_factory=list)  #: (energy, ‖g‖, α, radius) per accepted step
+    min_eigenvalue: float = np.nan  #: eV/Å², see above
+    verified: bool = False  #: the returned state passed the minimum test
+    escapes: int = 0        #: negative-curvature steps
+    curvature_tol: float = CURVATURE_TOL  #: eV/Å²
 
     def __str__(self):
+        lam = "" if not np.isfinite(self.min_eigenvalue) else \
+            f", λ_min = {self.min_eigenvalue:.3g} eV/Å²"
         return (f"{self.method}: {self.status} after {self.nit} iterations ({self.nfev} "
                 f"evaluations, {self.nhev} Hessians, {self.wall_time:.3g} s): ‖g‖ = "
-                f"{self.gradient_norm:.3g} eV/Å (gtol {self.gtol:g}), E = {self.energy:.10g} eV")
+                f"{self.gradient_norm:.3g} eV/Å (gtol {self.gtol:g}){lam}, "
+                f"E = {self.energy:.10g} eV")
 
 
-def minimise(atoms, gtol=0.01, method="auto", maxiter=10000, *, length=None, fraction=0.5,
-             callback=None, trust_radius=10.0, max_trust_radius=1000.0):
-    """Minimise the energy of ``atoms`` over the rigid-body coordinates of its aggregates.
+def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=None,
+             fraction=DEFAULT_FRACTION, callback=None, trust_radius=10.0,
+             max_trust_radius=1e4, curvature_tol=CURVATURE_TOL):
+    """Minimise the energy of ``atoms`` over the rigid-body coordinates of its aggregates, to a
+    verified local minimum.
 
     Parameters
     ----------
@@ -87,19 +118,25 @@ def minimise(atoms, gtol=0.01, method="auto", maxiter=10000, *, length=None, fra
         With a :class:`~ase_vdwcomposite.CompositeCalculator`; aggregates from the attached
         :class:`~ase_vdwcomposite.RigidAggregates` or the tags.  Updated in place.
     gtol : float
-        Convergence: ‖g‖₂ ≤ gtol, eV/Å (torques divided by ``length``).
+        ‖g‖₂ ≤ gtol, eV/Å (torques divided by ``length``), is the first half of the test
+        (default :data:`DEFAULT_GTOL`); the second is the curvature test.
     method : str
-        One of :data:`METHODS` (default ``"auto"``: L-BFGS, then Newton if it stalls).
+        One of :data:`METHODS` (default ``"auto"``: ``"newton"`` up to
+        :data:`~.equilibrium.DENSE_LIMIT` coordinates, ``"lbfgs"`` beyond).
     maxiter : int
         Iteration limit (then ``status == "step limit"``).
     length : float, optional
         Rotation length scale L, Å (default: the particle radius).
     fraction : float
-        Largest fraction of any pair's gap a step may close (0 < fraction < 1; default 0.5).
+        A pair within the well may close by this fraction of its gap in one step, one farther
+        out onto the well's minimum (0 < fraction < 1; default :data:`DEFAULT_FRACTION`).
     callback : callable, optional
         ``callback(system, result_so_far)`` after every accepted step.
     trust_radius, max_trust_radius : float
         Initial and largest trust radius of the Newton method, Å.
+    curvature_tol : float
+        Negative-curvature tolerance of the minimum test, eV/Å² (default
+        :data:`~.equilibrium.CURVATURE_TOL`).
 
     Returns
     -------
@@ -115,30 +152,31 @@ def minimise(atoms, gtol=0.01, method="auto", maxiter=10000, *, length=None, fra
         raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
     if int(maxiter) < 0:
         raise ValueError(f"maxiter must be >= 0, got {maxiter!r}")
+    if not (np.isfinite(curvature_tol) and curvature_tol > 0):
+        raise ValueError(f"curvature_tol must be a positive curvature in eV/Å², got "
+                         f"{curvature_tol!r}")
     system = RigidSystem(atoms, length)
+    maxiter = int(maxiter)
     t0 = time.perf_counter()
+    if method == "auto":
+        method = "newton" if system.ndof <= DENSE_LIMIT else "lbfgs"
+        label = "auto"
+    else:
+        label = method
     # the dense algebra is small: BLAS threads only contend (7× slower eigh on 2 busy cores)
     with blas_single_thread():
         if method == "newton":
-            res = _newton(system, gtol, int(maxiter), fraction, callback, trust_radius,
-                          max_trust_radius)
-        elif method == "lbfgs":
-            res = _lbfgs(system, gtol, int(maxiter), fraction, callback)
-        elif method == "auto":
-            res = _lbfgs(system, gtol, int(maxiter), fraction, callback, patience=500)
-            if not res.converged and res.nit < int(maxiter):
-                first = res
-                res = _newton(system, gtol, int(maxiter) - first.nit, fraction, callback,
-                              trust_radius, max_trust_radius)
-                res.nit += first.nit
-                res.history = first.history + res.history
-                res.message += f" (lbfgs: {first.nit} iterations, {first.status}; then newton)"
-            res.method = "auto"
+            res = _newton(system, gtol, maxiter, fraction, callback, trust_radius,
+                          max_trust_radius, curvature_tol)
         else:
-            res = _scipy(system, gtol, int(maxiter), method, fraction, callback)
+            res = _gradient_method(system, method, gtol, maxiter, fraction, callback,
+                                   curvature_tol, trust_radius, max_trust_radius)
+    res.method = label if label == method else f"{label} ({method})"
     system.write()
     res.wall_time = time.perf_counter() - t0
     res.nfev, res.nhev = system.nevaluations, system.nhessians
+    res.min_gap = system.smallest_gap()
+    res.curvature_tol = float(curvature_tol)
     return res
 
 
@@ -190,70 +228,7 @@ def trust_region_step(lam, vecs, g, radius):
     return vecs @ pt, float(gt @ pt + 0.5 * (lam * pt) @ pt), True
 
 
-class NewtonTrustRegion:
-    """Trust-region Newton iterations on a :class:`RigidSystem` (see the module docstring).
-
-    ``step()`` makes one trial step and returns whether it was accepted; ``gradient_norm``
-    and ``energy`` describe the current (accepted) state.
-    """
-
-    def __init__(self, system, fraction=0.5, radius=10.0, max_radius=1000.0):
-        self.system, self.fraction = system, fraction
-        self.radius, self.max_radius = float(radius), float(max_radius)
-        self.energy, forces, hess = system.evaluate(hessian=True)
-        self._take(forces, hess)
-        self.rejections = 0
-        self.alpha = 1.0
-
-    def _take(self, forces, hess):
-        arms = self.system.arms()
-        self.g = self.system.gradient(forces, arms)
-        self.h = self.system.hessian(hess, forces, arms)
-        self.gradient_norm = float(np.linalg.norm(self.g))
-
-    @property
-    def stuck(self):
-        return self.radius < 1e-10 or self.rejections > 60
-
-    def step(self):
-        system, g, h = self.system, self.g, self.h
-        sol = trust_region_step_cholesky(h, g, self.radius)
-        if sol is None:  # the factorisations failed: the eigendecomposition always works
-            lam, vecs = np.linalg.eigh(h)
-            sol = trust_region_step(lam, vecs, g, self.radius)
-        p, _, boundary = sol
-        alpha, _ = system.step_bound(p, self.fraction)
-        self.alpha = alpha
-        if alpha < 1.0:
-            p = alpha * p
-            boundary = False
-        pred = float(g @ p + 0.5 * p @ (h @ p))
-        centres, rotations = system.moved(p)
-        try:
-            e_new, f_new, hess_new = system.evaluate(centres, rotations, hessian=True)
-        except OverlapError:  # excluded by the step bound; a rejection if it happens
-            e_new = np.inf
-        actual = e_new - self.energy
-        scale = 1e-13 * max(1.0, abs(self.energy))
-        if abs(pred) < scale and np.isfinite(e_new):
-            rho = 1.0 if actual <= scale else -1.0  # rounding level: judge by the sign only
-        else:
-            rho = actual / pred if pred < 0 else -1.0
-        if rho < 0.25:
-            self.radius = 0.25 * float(np.linalg.norm(p))
-        elif rho > 0.75 and boundary:
-            self.radius = min(2.0 * self.radius, self.max_radius)
-        if rho > 1e-4 and np.isfinite(e_new):
-            system.accept(centres, rotations)
-            self.energy = e_new
-            self._take(f_new, hess_new)
-            self.rejections = 0
-            return True
-        self.rejections += 1
-        return False
-
-
-def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50):
+def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10):
     """The trust-region subproblem of :func:`trust_region_step` by Cholesky factorisations
     (Moré–Sorensen): Newton on 1/‖p(μ)‖ − 1/Δ with p(μ) = −(H + μI)⁻¹g, safeguarded by a
     bracket.  An indefinite H costs one extreme eigenpair (for the bound μ > −λ₁ and the hard
@@ -262,16 +237,17 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50):
 
     Returns ``(p, predicted change, on_boundary)``, or None when the iteration fails (the
     caller then falls back to :func:`trust_region_step`).  ‖p‖ matches ``radius`` to ``rtol``.
+    ``shift`` (relative to the largest diagonal entry) is added to H: a small one makes a
+    periodic system's exact zero mode definite; 0 when the caller has lifted its zero modes
+    (a shift also hides negative curvature smaller than itself).
     """
     n = len(h)
-    # a periodic system's total translation is a zero mode (g has no component along it): a
-    # relative shift of 1e-10 makes H definite without changing the step measurably
     scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
     eye = np.eye(n)
 
     def solve(mu):
         try:
-            factor = scipy.linalg.cho_factor(h + (mu + 1e-10 * scale) * eye, lower=True,
+            factor = scipy.linalg.cho_factor(h + (mu + shift * scale) * eye, lower=True,
                                              check_finite=False)
         except np.linalg.LinAlgError:
             return None, None
@@ -327,12 +303,143 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50):
     return None
 
 
+class NewtonTrustRegion:
+    """Trust-region Newton iterations with curved steps on a :class:`RigidSystem` (see the
+    module docstring).
+
+    ``step()`` makes one trial step and returns whether it was accepted; ``gradient_norm``,
+    ``energy`` and :meth:`lowest` describe the current (accepted) state.  ``curved=False``
+    gives plain straight steps (no pivots, projection or curvature term).
+    """
+
+    def __init__(self, system, fraction=DEFAULT_FRACTION, radius=10.0, max_radius=1e4,
+                 curved=True):
+        self.system, self.fraction = system, float(fraction)
+        self.radius, self.max_radius = float(radius), float(max_radius)
+        self.curved = bool(curved) and np.isfinite(system.well_gap)
+        self.landing = system.well_gap
+        self.zero = system.zero_modes()
+        self.energy, forces, hess = system.evaluate(hessian=True)
+        self._take(forces, hess)
+        self.rejections = 0
+        self.alpha = 1.0
+
+    def _take(self, forces, hess):
+        s = self.system
+        self.forces, self.hess = forces, hess
+        self.contacts = None
+        if self.curved:
+            self.contacts = Contacts(s, s.centres, s.rotations, s.contact_gap)
+            s.set_pivots(np.concatenate([self.contacts.i_c, self.contacts.j_c]))
+        arms = s.arms()
+        self.g = s.gradient(forces, arms)
+        self.h = s.hessian(hess, forces, arms)
+        self.model = self.h
+        if self.contacts is not None and len(self.contacts):
+            # the model of the projected path: H − Σ w_c ∇²r_c (contacts.py)
+            w = self.contacts.forces(self.g)
+            self.model = self.contacts.curvature(-w, out=self.h.copy())
+        self.gradient_norm = float(np.linalg.norm(self.g))
+        self._lowest = None
+
+    @property
+    def stuck(self):
+        return self.radius < 1e-10 or self.rejections > 60
+
+    def lowest(self, curvature_tol=CURVATURE_TOL):
+        """Lowest eigenpair (λ eV/Å², v) of the reduced Hessian in centroid coordinates at the
+        current state, outside the exact zero modes (cached per state)."""
+        if self._lowest is None:
+            s = self.system
+            pivots, s.pivots = s.pivots, np.zeros_like(s.pivots)
+            h = s.hessian(self.hess, self.forces, s.arms(), dense=s.ndof <= DENSE_LIMIT)
+            s.pivots = pivots
+            self._lowest = lowest_mode(h, self.zero, curvature_tol)
+        return self._lowest
+
+    def uncertainty(self):
+        """How far the curvature test can trust the Hessian here, eV/Å²
+        (:func:`~.equilibrium.hessian_uncertainty`)."""
+        return hessian_uncertainty(self.gradient_norm, self.system.arms(), self.system.length)
+
+    def _project(self, p, pose):
+        """End point of the curved step p (contacts back on their linear prediction), or None
+        when the projection fails or its correction is not provably safe."""
+        s = self.system
+        start = (s.centres, s.rotations)
+        centres, rotations, worst = self.contacts.project(start, p, pose)
+        if not worst <= 1e-6:
+            return None
+        # the correction is a second leg of the path, from the straight end point: the plain
+        # no-overlap rule along it (closing onto half the well's gap at most)
+        pivots = s.pivots
+        s.accept(*pose)
+        s.pivots = np.zeros_like(pivots)
+        dq = s.step_between(pose[0], pose[1], centres, rotations, pivots=False)
+        alpha, _ = s.step_bound(dq, 0.5, 0.5 * self.landing)
+        s.accept(*start)
+        s.pivots = pivots
+        return (centres, rotations) if alpha >= 1.0 else None
+
+    def step(self, direction=None):
+        """One trial step: the trust-region step of the model, or (``direction`` a unit vector)
+        a step of the trust radius along ±direction, downhill."""
+        s, g = self.system, self.g
+        z = self.zero
+        if direction is None:
+            gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
+            hz = lifted(self.model, z)
+            sol = trust_region_step_cholesky(hz, gz, self.radius, shift=0.0)
+            if sol is None:  # the factorisations failed: the eigendecomposition always works
+                lam, vecs = np.linalg.eigh(hz)
+                sol = trust_region_step(lam, vecs, gz, self.radius)
+            p, _, boundary = sol
+        else:
+            p = (-1.0 if g @ direction > 0 else 1.0) * self.radius * direction
+            boundary = True
+        projected = s.contact_gap if self.contacts is not None and len(self.contacts) else 0.0
+        alpha, _ = s.step_bound(p, self.fraction, self.landing, projected)
+        self.alpha = alpha
+        if alpha < 1.0:
+            p = alpha * p
+            boundary = False
+        pred = float(g @ p + 0.5 * p @ (self.model @ p))
+        pose = s.moved(p)
+        if projected:
+            pose = self._project(p, pose)
+        e_new = np.inf
+        if pose is not None:
+            try:
+                e_new, f_new, hess_new = s.evaluate(*pose, hessian=True)
+            except OverlapError:  # excluded by the step bound; a rejection if it happens
+                e_new = np.inf
+        actual = e_new - self.energy
+        scale = 1e-13 * max(1.0, abs(self.energy))
+        if abs(pred) < scale and np.isfinite(e_new):
+            rho = 1.0 if actual <= scale else -1.0  # rounding level: judge by the sign only
+        else:
+            rho = actual / pred if pred < 0 else -1.0
+        if rho < 0.25:
+            self.radius = 0.25 * float(np.linalg.norm(p))
+        elif rho > 0.75 and boundary:
+            self.radius = min(2.0 * self.radius, self.max_radius)
+        if rho > 1e-4 and np.isfinite(e_new):
+            s.accept(*pose)
+            self.energy = e_new
+            self._take(f_new, hess_new)
+            self.rejections = 0
+            return True
+        self.rejections += 1
+        return False
+
+
 def _finished(res, gnorm, gtol, maxiter):
-    """Record ‖g‖ and stop (True) on convergence or at the iteration limit."""
+    """Record ‖g‖ and stop (True) when ‖g‖ ≤ gtol (the minimum test follows, see
+    :func:`_gradient_method`) or at the iteration limit."""
     res.gradient_norm = gnorm
     if gnorm <= gtol:
-        res.converged, res.status = True, "converged"
-        res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å"
+        res.status = "gradient"
+        res.message = f"‖g‖ = {gnorm:.3g} ≤ gtol = {gtol:g} eV/Å (minimum test pending)"
         return True
     if res.nit >= maxiter:
         res.status = "step limit"
@@ -341,27 +448,125 @@ def _finished(res, gnorm, gtol, maxiter):
     return False
 
 
-def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius):
-    opt = NewtonTrustRegion(system, fraction, radius, max_radius)
-    res = MinimiseResult(False, "step limit", "", opt.gradient_norm, opt.energy, 0, 0, 0,
-                         "newton", gtol, 0.0)
+def _stop(res, status, message, converged=False):
+    res.status, res.message, res.converged = status, message, converged
+    res.verified = converged
+    return True
+
+
+def _newton_loop(opt, res, gtol, maxiter, callback, curvature_tol):
+    """Newton iterations until a verified minimum, the iteration limit or no progress; the
+    minimum test runs whenever ‖g‖ ≤ gtol."""
     while True:
         gnorm = opt.gradient_norm
-        res.energy = opt.energy
-        if _finished(res, gnorm, gtol, maxiter):
+        res.energy, res.gradient_norm = opt.energy, gnorm
+        direction = None
+        if gnorm <= gtol:
+            lam, vec = opt.lowest(curvature_tol)
+            res.min_eigenvalue = lam
+            if lam >= -curvature_tol:
+                _stop(res, "converged", f"verified minimum: ‖g‖ = {gnorm:.3g} ≤ gtol = "
+                      f"{gtol:g} eV/Å, λ_min = {lam:.3g} ≥ −{curvature_tol:g} eV/Å²", True)
+                break
+            if lam < -curvature_tol - opt.uncertainty():
+                if res.escapes >= MAX_ESCAPES:
+                    _stop(res, "no progress", f"no progress: {res.escapes} negative-curvature "
+                          f"steps, still λ_min = {lam:.3g} eV/Å² at ‖g‖ = {gnorm:.3g} eV/Å")
+                    break
+                direction = vec  # a saddle or a plateau: leave it downhill
+            # else: the curvature is within what a gradient this large leaves uncertain:
+            # polish with a Newton step and test again
+        if res.nit >= maxiter:
+            _stop(res, "step limit", f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å")
             break
         if opt.stuck:
-            res.status = "no progress"
-            res.message = (f"no progress: {opt.rejections} rejected steps in a row, trust "
-                           f"radius {opt.radius:.3g} Å, ‖g‖ = {gnorm:.3g} eV/Å")
+            lam = res.min_eigenvalue if gnorm <= gtol else np.nan
+            extra = f", λ_min = {lam:.3g} eV/Å² not resolved" if np.isfinite(lam) else ""
+            _stop(res, "no progress", f"no progress: {opt.rejections} rejected steps in a "
+                  f"row, trust radius {opt.radius:.3g} Å, ‖g‖ = {gnorm:.3g} eV/Å{extra}")
             break
         res.nit += 1
-        if opt.step():
+        if opt.step(direction):
+            res.escapes += direction is not None
             res.history.append((opt.energy, opt.gradient_norm, opt.alpha, opt.radius))
             if callback is not None:
-                callback(system, res)
-    res.min_gap = system.smallest_gap()
+                callback(opt.system, res)
+    if not res.converged and opt.gradient_norm > gtol:
+        res.min_eigenvalue = np.nan
     return res
+
+
+def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius, curvature_tol,
+            res=None):
+    opt = NewtonTrustRegion(system, fraction, radius, max_radius)
+    if res is None:
+        res = MinimiseResult(False, "step limit", "", opt.gradient_norm, opt.energy, 0, 0, 0,
+                             "newton", gtol, 0.0)
+    return _newton_loop(opt, res, gtol, maxiter, callback, curvature_tol)
+
+
+def _gradient_method(system, method, gtol, maxiter, fraction, callback, curvature_tol,
+                     radius, max_radius):
+    """A gradient method (lbfgs, scipy) to gtol, then the minimum test: Newton takes over up
+    to the dense limit; beyond it the sparse test decides and a negative-curvature step
+    restarts the method."""
+    run = (lambda left: _lbfgs(system, gtol, left, fraction, callback)) if method == "lbfgs" \
+        else (lambda left: _scipy(system, gtol, left, method, fraction, callback))
+    res = run(maxiter)
+    res.method = method
+    while res.gradient_norm <= gtol and not res.verified:
+        if system.ndof <= DENSE_LIMIT:
+            return _newton(system, gtol, maxiter, fraction, callback, radius, max_radius,
+                           curvature_tol, res)
+        energy, forces, hess = system.evaluate(hessian=True)
+        arms = system.arms()
+        g = system.gradient(forces, arms)
+        lam, vec = lowest_mode(system.hessian(hess, forces, arms, dense=False),
+                               system.zero_modes(), curvature_tol)
+        res.min_eigenvalue = lam
+        if lam >= -curvature_tol:
+            _stop(res, "converged", f"verified minimum: ‖g‖ = {res.gradient_norm:.3g} ≤ gtol "
+                  f"= {gtol:g} eV/Å, λ_min = {lam:.3g} eV/Å² (sparse test)", True)
+            break
+        if res.nit >= maxiter or res.escapes >= MAX_ESCAPES:
+            _stop(res, "step limit" if res.nit >= maxiter else "no progress",
+                  f"stopped at a saddle: ‖g‖ = {res.gradient_norm:.3g} eV/Å but λ_min = "
+                  f"{lam:.3g} eV/Å²")
+            break
+        if not _escape(system, energy, g, vec, lam, radius, fraction):
+            _stop(res, "no progress", f"no downhill step along the negative curvature "
+                  f"λ_min = {lam:.3g} eV/Å²")
+            break
+        res.escapes += 1
+        more = run(maxiter - res.nit)
+        res.nit += more.nit
+        res.history += more.history
+        res.status, res.message = more.status, more.message
+        res.gradient_norm, res.energy = more.gradient_norm, more.energy
+    if not res.verified and res.status == "converged":
+        res.status = "no progress"
+    res.converged = res.verified
+    return res
+
+
+def _escape(system, energy, g, vec, lam, length, fraction):
+    """Step along the negative-curvature direction ``vec`` (downhill sign), halving its
+    length from ``length`` Å until the energy falls; True when a step was taken."""
+    d = (-1.0 if g @ vec > 0 else 1.0) * vec
+    t = float(length)
+    for _ in range(40):
+        p = t * d
+        alpha, _ = system.step_bound(p, fraction, system.well_gap)
+        pose = system.moved(alpha * p)
+        try:
+            e_new = system.evaluate(*pose)[0]
+        except OverlapError:
+            e_new = np.inf
+        if e_new < energy:
+            system.accept(*pose)
+            return True
+        t *= 0.5
+    return False
 
 
 # --- L-BFGS ------------------------------------------------------------------------------------
@@ -410,7 +615,7 @@ def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, 
         if slope >= 0:
             pairs.clear()
             d, slope = -g / curvature, -float(g @ g) / curvature
-        alpha, _ = system.step_bound(d, fraction)
+        alpha, _ = system.step_bound(d, fraction, system.well_gap)
         t = min(1.0, alpha)
         for _ in range(40):
             centres, rotations = system.moved(t * d)
@@ -438,7 +643,6 @@ def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, 
         res.history.append((energy, float(np.linalg.norm(g)), t, np.nan))
         if callback is not None:
             callback(system, res)
-    res.min_gap = system.smallest_gap()
     return res
 
 
@@ -482,7 +686,7 @@ def _scipy(system, gtol, maxiter, method, fraction, callback):
         cx, rx, _ = pose(x)
         system.centres, system.rotations = ca, ra
         q = system.step_between(ca, ra, cx, rx)
-        alpha, _ = system.step_bound(q, fraction)
+        alpha, _ = system.step_bound(q, fraction, system.well_gap)
         return alpha >= 1.0
 
     def fun(x):
@@ -570,5 +774,4 @@ def _scipy(system, gtol, maxiter, method, fraction, callback):
     if not _finished(res, gnorm, gtol, maxiter):
         res.status = "no progress"
         res.message = f"no progress: scipy stopped ({out.message}), ‖g‖ = {gnorm:.3g} eV/Å"
-    res.min_gap = system.smallest_gap()
     return res

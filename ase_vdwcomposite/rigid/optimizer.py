@@ -6,13 +6,16 @@ Drops into ASE scripts beside FIRE and BFGS::
     opt.run(fmax=0.01)
 
 ``fmax`` is the convergence threshold on the 2-norm of the rigid-body gradient (eV/Å, torques
-divided by the rotation length, see ``minimise.py``) — not ASE's largest atomic force.
+divided by the rotation length, see ``minimise.py``) — not ASE's largest atomic force.  As in
+:func:`~ase_vdwcomposite.minimise`, the run ends only at a verified minimum: below ``fmax``
+a state with negative curvature (a saddle, a plateau) is left along it.
 """
 import time
 
 from ase.optimize.optimize import Optimizer
 
-from .minimise import NewtonTrustRegion, blas_single_thread
+from .equilibrium import CURVATURE_TOL
+from .minimise import DEFAULT_FRACTION, NewtonTrustRegion, blas_single_thread
 from .system import RigidSystem
 
 
@@ -28,16 +31,20 @@ class RigidNewton(Optimizer):
     length : float, optional
         Rotation length scale, Å (default: the particle radius).
     fraction : float
-        Largest fraction of a pair's gap one step may close (default 0.5).
+        Fraction of its gap a pair within the well may close in one step (default 0.1; pairs
+        farther out may close onto the well).
     trust_radius, max_trust_radius : float
         Initial and largest trust radius, Å.
     max_rejections : int
         Trial steps per ``step()`` before it gives up (the run then stops: no progress).
+    curvature_tol : float
+        Negative-curvature tolerance of the minimum test, eV/Å² (default 1e-10).
     """
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, *,
-                 length=None, fraction=0.5, trust_radius=10.0, max_trust_radius=1000.0,
-                 max_rejections=60, **kwargs):
+                 length=None, fraction=DEFAULT_FRACTION, trust_radius=10.0,
+                 max_trust_radius=1e4, max_rejections=60, curvature_tol=CURVATURE_TOL,
+                 **kwargs):
         super().__init__(atoms, logfile=logfile, trajectory=trajectory,
                          append_trajectory=append_trajectory, **kwargs)
         self.system = RigidSystem(atoms, length)
@@ -45,17 +52,28 @@ class RigidNewton(Optimizer):
             self.newton = NewtonTrustRegion(self.system, fraction, trust_radius,
                                             max_trust_radius)
         self.max_rejections = int(max_rejections)
+        self.curvature_tol = float(curvature_tol)
         self.stopped = None
+        self.min_eigenvalue = float("nan")
 
     @property
     def gradient_norm(self):
         """‖g‖₂ of the current state, eV/Å."""
         return self.newton.gradient_norm
 
+    def _saddle_direction(self):
+        """The negative-curvature direction to leave along, when ‖g‖ ≤ fmax at a saddle."""
+        if self.fmax is None or self.newton.gradient_norm > self.fmax:
+            return None
+        lam, vec = self.newton.lowest(self.curvature_tol)
+        self.min_eigenvalue = lam
+        return vec if lam < -self.curvature_tol - self.newton.uncertainty() else None
+
     def step(self):
         with blas_single_thread():
+            direction = self._saddle_direction()
             for _ in range(self.max_rejections):
-                if self.newton.step():
+                if self.newton.step(direction):
                     break
             else:
                 self.stopped = "no progress"
@@ -65,7 +83,12 @@ class RigidNewton(Optimizer):
     def gradient_converged(self, gradient=None):
         if self.stopped:
             self.max_steps = self.nsteps  # ends the run: Dynamics.irun checks max_steps
-        return self.newton.gradient_norm <= self.fmax
+        if self.newton.gradient_norm > self.fmax:
+            return False
+        with blas_single_thread():
+            lam, _ = self.newton.lowest(self.curvature_tol)
+        self.min_eigenvalue = lam
+        return lam >= -self.curvature_tol
 
     def log(self, gradient=None):
         if self.logfile is None:

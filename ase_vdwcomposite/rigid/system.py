@@ -10,20 +10,53 @@ import scipy.sparse
 
 from .._jit import jit
 from ..calculators.scene import Scene
-from .bodies import rotation_matrices
+from .bodies import rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
 from .jacobian import rigid_gradient, rigid_hessian_coo, rigid_hessian_dense
 
 
 @jit
-def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, c_n, contact, fraction):
-    """Largest α ≤ 1 such that along the step α·q no listed pair closes more than ``fraction``
-    of its current gap, and the smallest gap (Å).
+def _path_alpha(b, a2, a3, budget, alpha):
+    """Largest t ≤ alpha with t·b + t²·a2 + t³·a3 ≤ budget (coefficients ≥ 0, budget > 0).
+    Newton from the right on this increasing convex cubic stays at or above the root; a
+    relative 1e-9 below it is feasible unless rounding says otherwise (then bisection)."""
+    if alpha * (b + alpha * (a2 + alpha * a3)) <= budget:
+        return alpha
+    t = alpha
+    for _ in range(50):
+        f = t * (b + t * (a2 + t * a3)) - budget
+        df = b + t * (2.0 * a2 + 3.0 * t * a3)
+        t_new = t - f / df
+        if not t_new < t * (1.0 - 1e-13):
+            break
+        t = t_new
+    lo, hi = 0.0, t
+    t *= 1.0 - 1e-9
+    if t * (b + t * (a2 + t * a3)) <= budget:
+        return t
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid * (b + mid * (a2 + mid * a3)) <= budget:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
-    A particle moves by δu(t) = t v + e(t) for t ∈ [0, α], with v = δc + θ × a its velocity and
-    |e(t)| ≤ t² c (c = (θ²/2 + θ³/6)|a|, the remainder of the rotation).  As |r| ≥ r̂₀·r, a
-    pair's gap falls by at most α max(0, −r̂₀·(v_j − v_i)) + α² (c_i + c_j) along the whole
-    path, so no pair can close — or pass through another — beyond that bound.
+
+@jit
+def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_n, contact,
+                fraction, landing, projected, safe_fraction):
+    """Largest α ≤ 1 such that along the step α·q no listed pair closes more than its budget
+    max(fraction·gap, gap − landing), and the smallest gap (Å).
+
+    Particle n moves as u(t) = u₀ + t v + e(t), t ∈ [0, α], with v its linear velocity and
+    e(t) = P (cos tφ − 1) + Q (sin tφ − tφ) the remainder of the exact rotation (φ the
+    aggregate's rotation angle, P the arm's part perpendicular to the axis, Q = axis × arm;
+    in 2D P is the arm).  As |r| ≥ r̂₀·r, a pair's gap along the path is at least
+    gap₀ − t b − t² A₂ − t³ A₃ with b = max(0, −r̂₀·(v_j − v_i)), A₂ = Σ max(0, ±r̂₀·P)φ²/2
+    (the centripetal part, counted only where it closes the pair) and
+    A₃ = Σ |r̂₀·Q| φ³/6, using 1 − cos x ≤ x²/2 and |sin x − x| ≤ |x|³/6.  So no pair closes —
+    or passes through another — beyond its budget anywhere on the path.
     """
     n, d = w_nc.shape
     alpha = 1.0
@@ -41,18 +74,53 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, c_n, contact, fraction
             if gap < gmin:
                 gmin = gap
             w = 0.0
+            pj = 0.0
+            pi = 0.0
+            qj = 0.0
+            qi = 0.0
             for c in range(d):
                 w += x[c] * (v_nc[j, c] - v_nc[i, c])
+                pj += x[c] * perp_nc[j, c]
+                pi += x[c] * perp_nc[i, c]
+                qj += x[c] * tang_nc[j, c]
+                qi += x[c] * tang_nc[i, c]
             b = max(0.0, -w / r)
-            a = c_n[i] + c_n[j]
-            budget = fraction * gap
+            a2 = 0.5 * (max(0.0, pj / r) * phi_n[j] ** 2 + max(0.0, -pi / r) * phi_n[i] ** 2)
+            a3 = (abs(qj / r) * phi_n[j] ** 3 + abs(qi / r) * phi_n[i] ** 3) / 6.0
+            budget = max(fraction * gap, gap - landing) if gap > landing else fraction * gap
             if budget <= 0.0:
-                if b > 0.0 or a > 0.0:
+                if b > 0.0 or a2 > 0.0 or a3 > 0.0:
                     alpha = 0.0
                 continue
-            if alpha * (b + alpha * a) > budget:
-                alpha = 2.0 * budget / (b + np.sqrt(b * b + 4.0 * a * budget))
+            if gap < projected:
+                # the endpoint is projected back onto the linear prediction: the budget bounds
+                # the linear closing; along the path only no-overlap matters
+                if alpha * b > budget:
+                    alpha = budget / b
+                alpha = _path_alpha(b, a2, a3, safe_fraction * gap, alpha)
+            else:
+                alpha = _path_alpha(b, a2, a3, budget, alpha)
     return alpha, gmin
+
+
+@jit
+def _close_pairs(w_nc, indptr, j_p, sid_p, shift_sc, below):
+    """Indices of listed pairs with a centre distance below ``below``, Å."""
+    n, d = w_nc.shape
+    out = np.empty(j_p.shape[0], dtype=np.int64)
+    count = 0
+    b2 = below * below
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = j_p[p]
+            r2 = 0.0
+            for c in range(d):
+                x = w_nc[j, c] + shift_sc[sid_p[p], c] - w_nc[i, c]
+                r2 += x * x
+            if r2 < b2:
+                out[count] = p
+                count += 1
+    return out[:count]
 
 
 class RigidSystem:
@@ -107,6 +175,18 @@ class RigidSystem:
         self.nevaluations = 0
         self.nhessians = 0
         self._vdw = next((t for t in self.terms if hasattr(t, "neighbours")), None)
+        #: Pivot of every aggregate's rotation in a step, as an offset from its centre (A, d),
+        #: Å: a step rotates each aggregate about its pivot (first order: the same motion).
+        self.pivots = np.zeros((self.bodies.naggregates, self.dim))
+        #: Centre distance of touching particles, 2R, Å.
+        self.contact_distance = 2.0 * self.radius
+        #: Surface gap of the van der Waals well's minimum, Å (inf without a vdW term): the
+        #: step bound lets an approaching pair close onto it in one step.
+        self.well_gap = np.inf
+        if self._vdw is not None:
+            self.well_gap = float(self._vdw.potential.minimum()[0] - self._vdw.potential.contact)
+        #: Pairs with a gap below this are contacts (1.5 × ``well_gap``), Å.
+        self.contact_gap = 1.5 * self.well_gap
 
     # --- poses -------------------------------------------------------------------------------
     def positions(self, centres=None, rotations=None):
@@ -128,21 +208,100 @@ class RigidSystem:
         rot = full[:, d:] / self.length
         return full[:, :d], (rot[:, 0] if d == 2 else rot)
 
-    def moved(self, q):
-        """Pose (centres, rotations) after the step q from the current pose."""
-        dc, rot = self.split(q)
-        return self.centres + dc, rotation_matrices(rot, self.dim) @ self.rotations
+    def _pivot_shift(self, rot, pivots):
+        """Centre shift (A, d) that turns a rotation about the centre into one about the
+        pivot with the same first-order motion: o + θ × o − R(θ) o, o the pivot offset."""
+        o = self.pivots if pivots is True else pivots
+        if o is False or o is None or not o.any():
+            return 0.0
+        rmat = rotation_matrices(rot, self.dim)
+        if self.dim == 2:
+            lin = rot[:, None] * np.stack([-o[:, 1], o[:, 0]], -1)
+        else:
+            lin = np.cross(rot, o)
+        return o + lin - np.einsum("aij,aj->ai", rmat, o)
 
-    def step_between(self, c1, r1, c2, r2):
-        """Reduced step (ndof,) that takes pose (c1, r1) to (c2, r2)."""
-        from .bodies import rotation_angles
+    def moved(self, q, centres=None, rotations=None, pivots=True):
+        """Pose (centres, rotations) after the step q from the pose (centres, rotations)
+        (default: the current one).  Each aggregate turns about its pivot (:attr:`pivots`,
+        or the offsets ``pivots`` (A, d); False: about its centre), so the motion is the same
+        to first order whatever the pivots, and exact rigid motion at every order."""
+        c = self.centres if centres is None else centres
+        r = self.rotations if rotations is None else rotations
+        dc, rot = self.split(q)
+        return c + dc + self._pivot_shift(rot, pivots), rotation_matrices(rot, self.dim) @ r
+
+    def step_between(self, c1, r1, c2, r2, pivots=True):
+        """Reduced step (ndof,) that takes pose (c1, r1) to (c2, r2): the inverse of
+        :meth:`moved` from (c1, r1) with the same ``pivots``."""
         d = self.dim
         full = np.zeros(self.dof_ak.shape)
-        full[:, :d] = c2 - c1
-        rot = rotation_angles(r2 @ np.swapaxes(r1, 1, 2)) * self.length
+        ang = rotation_angles(r2 @ np.swapaxes(r1, 1, 2))
+        full[:, :d] = c2 - c1 - self._pivot_shift(ang, pivots)
+        rot = ang * self.length
         full[:, d:] = rot[:, None] if d == 2 else rot
         keep = self.dof_ak >= 0
         return full[keep]
+
+    def set_pivots(self, particles):
+        """Pivot of every aggregate at the mean of its ``particles`` (indices) at the current
+        pose; the centre for aggregates with none."""
+        particles = np.unique(np.asarray(particles, dtype=np.intp))
+        self.pivots = np.zeros((self.bodies.naggregates, self.dim))
+        if particles.size:
+            agg = self.bodies.agg_n[particles]
+            arms = self.arms()[particles]
+            count = np.bincount(agg, minlength=self.bodies.naggregates)
+            for c in range(self.dim):
+                total = np.bincount(agg, arms[:, c], minlength=self.bodies.naggregates)
+                self.pivots[:, c] = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+
+    def zero_modes(self):
+        """Orthonormal basis (ndof, m) of the exact zero modes of every pair energy: the
+        rigid translations of the whole system, and its rotations about axes normal to
+        non-periodic planes (none in a periodic cell)."""
+        d = self.dim
+        modes = []
+        for c in range(d):
+            v = np.zeros(self.ndof)
+            v[self.dof_ak[:, c]] = 1.0
+            modes.append(v)
+        axes = [(0, 1, 2)] if d == 2 else [(1, 2, 0), (2, 0, 1), (0, 1, 2)]
+        centre = self.centres.mean(axis=0)
+        for a, b, axis in axes:
+            if self.pbc[a] or self.pbc[b]:
+                continue
+            rel = self.centres - centre
+            full = np.zeros(self.dof_ak.shape)
+            full[:, a], full[:, b] = -rel[:, b], rel[:, a]
+            full[:, d + (0 if d == 2 else axis)] = self.length
+            modes.append(full[self.dof_ak >= 0])
+        q, _ = np.linalg.qr(np.array(modes).T)
+        return q
+
+    def pair_vectors(self, centres=None, rotations=None, sel=None):
+        """Listed pairs of the van der Waals neighbour list (of its last update) at a pose:
+        ``(i_p, j_p, x_pd)`` with x = r_j − r_i the minimum-image vector, Å; ``sel`` picks
+        pairs by their index in the list.  Empty without a vdW term."""
+        nl = self._vdw.neighbours if self._vdw is not None else None
+        if nl is None or getattr(nl, "i_p", None) is None:
+            e = np.zeros(0, dtype=np.int64)
+            return e, e, np.zeros((0, self.dim))
+        i_p, j_p, sid_p = nl.i_p, nl.j_p, nl.sid_p
+        if sel is not None:
+            i_p, j_p, sid_p = i_p[sel], j_p[sel], sid_p[sel]
+        w = self.positions(centres, rotations) - nl.wrap_nc
+        return i_p, j_p, w[j_p] + nl.shift_sc[sid_p] - w[i_p]
+
+    def close_pairs(self, gap, centres=None, rotations=None):
+        """Indices (into :meth:`pair_vectors`) of the listed pairs with a surface gap below
+        ``gap`` Å at a pose."""
+        nl = self._vdw.neighbours if self._vdw is not None else None
+        if nl is None or getattr(nl, "i_p", None) is None:
+            return np.zeros(0, dtype=np.int64)
+        w = self.positions(centres, rotations) - nl.wrap_nc
+        return _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc,
+                            self.contact_distance + gap)
 
     def accept(self, centres, rotations):
         self.centres, self.rotations = centres, rotations
@@ -176,14 +335,16 @@ class RigidSystem:
     def hessian(self, hess, forces, arms, dense=True):
         """Reduced Hessian, eV/Å²: dense (ndof, ndof) array or scipy CSR."""
         agg = self.bodies.agg_n
+        levers = arms - self.pivots[agg]
         if dense:
             out = np.zeros((self.ndof, self.ndof))
             for t, h in enumerate(hess):
                 rigid_hessian_dense(h.indptr, h.indices, h.data, arms, agg, self.dof_ak,
-                                    self.length, forces, t == 0, out)
+                                    self.length, forces, t == 0, out, levers)
             return out
         parts = [rigid_hessian_coo(h.indptr, h.indices, h.data, arms, agg, self.dof_ak,
-                                   self.length, forces, t == 0) for t, h in enumerate(hess)]
+                                   self.length, forces, t == 0, levers)
+                 for t, h in enumerate(hess)]
         rows = np.concatenate([p[0] for p in parts])
         cols = np.concatenate([p[1] for p in parts])
         vals = np.concatenate([p[2] for p in parts])
@@ -191,30 +352,46 @@ class RigidSystem:
                                        shape=(self.ndof, self.ndof)).tocsr()
 
     # --- safety ------------------------------------------------------------------------------
-    def step_bound(self, q, fraction=0.5):
-        """(α, smallest gap): the largest α ≤ 1 for which the step α·q cannot close any pair
-        by more than ``fraction`` of its gap along the path (nor move a particle farther than
-        ``fraction`` of half the cutoff minus 2R, so pairs not in the neighbour list stay
-        safe).  Rigorous for the exact rotation, not only its linearisation."""
+    def step_bound(self, q, fraction=0.5, landing=np.inf, projected=0.0, safe_fraction=0.5):
+        """(α, smallest gap Å): the largest α ≤ 1 such that along the whole path of the step
+        α·q (exact rotations about the pivots) no listed pair closes by more than its budget,
+        and no particle moves farther than a quarter of (cutoff − 2R), so that pairs beyond the
+        neighbour list stay beyond reach.
+
+        A pair at gap h > ``landing`` may close to ``landing`` (Å; an approaching pair lands
+        on the well in one step) or by ``fraction``·h if that is more; a pair at h ≤ landing
+        by ``fraction``·h.  For pairs below ``projected`` (Å; contacts whose end point
+        :meth:`Contacts.project` restores) the budget bounds only the linear closing, and the
+        path only has to keep ``1 − safe_fraction`` of the gap.  The defaults are the plain
+        rule: no pair closes by more than half its gap.  No pair can overlap or pass through
+        another along the path, by construction."""
         dc, rot = self.split(q)
         arms = self.arms()
         agg = self.bodies.agg_n
+        levers = arms - self.pivots[agg]  # the remainder of the rotation is about the pivot
         if self.dim == 2:
             ang = np.abs(rot)
             v = dc[agg] + rot[agg][:, None] * np.stack([-arms[:, 1], arms[:, 0]], -1)
+            perp = levers
+            tang = np.stack([-levers[:, 1], levers[:, 0]], -1)
         else:
             ang = np.linalg.norm(rot, axis=1)
             v = dc[agg] + np.cross(rot[agg], arms)
+            axis = rot / np.where(ang > 0, ang, 1.0)[:, None]
+            k = axis[agg]
+            perp = levers - k * np.einsum("nc,nc->n", k, levers)[:, None]
+            tang = np.cross(k, levers)
         th = ang[agg]
-        c = (0.5 * th**2 + th**3 / 6.0) * np.linalg.norm(arms, axis=1)
+        c = (0.5 * th**2 + th**3 / 6.0) * np.linalg.norm(levers, axis=1)
         nl = self._vdw.neighbours if self._vdw is not None else None
         alpha, gmin = 1.0, np.inf
         if nl is not None and getattr(nl, "i_p", None) is not None and nl.npairs:
             w = self.positions() - nl.wrap_nc
-            alpha, gmin = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v, c,
-                                      2 * self.radius, fraction)
+            alpha, gmin = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v, perp,
+                                      tang, th, 2 * self.radius, fraction, landing, projected,
+                                      safe_fraction)
         if nl is not None:
-            reach = fraction * 0.5 * (nl.cutoff - 2 * self.radius)
+            reach = 0.25 * (nl.cutoff - 2 * self.radius)
             move = (np.linalg.norm(v, axis=1) + c).max(initial=0.0)
             if move * alpha > reach:
                 alpha = reach / move

@@ -1,0 +1,284 @@
+"""Stiff contacts between aggregates, and the curved path that keeps them intact.
+
+A *contact* is a listed pair of particles of different aggregates whose surface gap lies in the
+van der Waals well (below :attr:`RigidSystem.contact_gap`, 1.5 × the gap of the well's
+minimum).  Its distance r_c(q) is a stiff coordinate (U'' ≈ 22 eV/Å² at the minimum for the
+paper's parameters) while the motions that keep it — rolling and sliding about the contact — are
+soft.  A straight step in rigid-body coordinates moves a contact off the sphere |r| = r_c at
+second order (a tangential shift s opens it by s²/2r, 0.8 Å for s = 40 Å, which costs eV in a
+well ±0.3 Å wide), so a trust region on straight steps shrinks to a few Å.  Newton's method here
+takes curved steps instead (the second-order correction of SQP methods; SHAKE in constrained
+molecular dynamics):
+
+* :meth:`Contacts.project` moves the end point of a step back so that every contact distance
+  has exactly its linearly predicted value r_c + J_c p (Gauss–Newton, minimum-norm corrections);
+* :meth:`Contacts.curvature` gives the term that makes the quadratic model exact to second
+  order along that curved path: H_path = H − Σ_c w_c ∇²r_c, with w = (J_c J_cᵀ)⁻¹ J_c g the
+  contact forces that explain the gradient.  At an equilibrium w_c = U'(r_c) and H_path is the
+  Hessian of the energy restricted to the contact manifold.
+
+Array names: ``_c`` contacts, ``_n`` particles, ``_a`` aggregates, ``_q`` reduced coordinates.
+"""
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+
+from .._jit import jit
+from .jacobian import _block, _jacobian
+
+#: Gauss–Newton iterations of :meth:`Contacts.project` at most.
+PROJECT_ITERATIONS = 8
+#: Residual of the projected contact distances that ends the iteration, Å.
+PROJECT_TOLERANCE = 1e-8
+#: Contact Jacobians with at most this many entries are dense arrays.
+DENSE_ENTRIES = 4_000_000
+
+
+@jit
+def _jacobian_rows(x_cd, i_c, j_c, arms_n, agg_n, dof_ak, length):
+    """Distances (nc,), and rows of the contact Jacobian ∂r_c/∂q as (nc, 2k) column indices
+    and values (−1: no coordinate)."""
+    nc, d = x_cd.shape
+    k = dof_ak.shape[1]
+    r_c = np.empty(nc)
+    cols = np.full((nc, 2 * k), -1, dtype=np.int64)
+    vals = np.zeros((nc, 2 * k))
+    inv_l = 1.0 / length
+    for c in range(nc):
+        r = 0.0
+        for m in range(d):
+            r += x_cd[c, m] * x_cd[c, m]
+        r = np.sqrt(r)
+        r_c[c] = r
+        for side in range(2):
+            p = j_c[c] if side == 0 else i_c[c]
+            sign = 1.0 if side == 0 else -1.0
+            a = agg_n[p]
+            off = side * k
+            for m in range(d):
+                cols[c, off + m] = dof_ak[a, m]
+                vals[c, off + m] = sign * x_cd[c, m] / r
+            arm = arms_n[p]
+            if d == 2:
+                cols[c, off + 2] = dof_ak[a, 2]
+                vals[c, off + 2] = sign * (arm[0] * x_cd[c, 1] - arm[1] * x_cd[c, 0]) / r * inv_l
+            else:
+                t0 = arm[1] * x_cd[c, 2] - arm[2] * x_cd[c, 1]
+                t1 = arm[2] * x_cd[c, 0] - arm[0] * x_cd[c, 2]
+                t2 = arm[0] * x_cd[c, 1] - arm[1] * x_cd[c, 0]
+                cols[c, off + 3] = dof_ak[a, 3]
+                cols[c, off + 4] = dof_ak[a, 4]
+                cols[c, off + 5] = dof_ak[a, 5]
+                vals[c, off + 3] = sign * t0 / r * inv_l
+                vals[c, off + 4] = sign * t1 / r * inv_l
+                vals[c, off + 5] = sign * t2 / r * inv_l
+    return r_c, cols, vals
+
+
+@jit
+def _curvature_coo(x_cd, i_c, j_c, arms_n, levers_n, agg_n, dof_ak, length, w_c):
+    """Σ_c w_c ∇²r_c as COO triplets (duplicates to be summed): the reduced Hessian of the
+    linear pair energies w_c·r_c — particle blocks (w/r)(I − n nᵀ) through the Jacobians, plus
+    the curvature of the rotations (about the pivots, ``levers_n``) under the forces ∓w n."""
+    nc, d = x_cd.shape
+    k = dof_ak.shape[1]
+    size = nc * (4 * k * k + 18)
+    rows = np.empty(size, dtype=np.int64)
+    cols = np.empty(size, dtype=np.int64)
+    vals = np.empty(size)
+    ji = np.empty((d, k))
+    jj = np.empty((d, k))
+    kj = np.empty((d, k))
+    hk = np.empty((k, k))
+    blk = np.empty((d, d))
+    inv_l = 1.0 / length
+    pos = 0
+    for c in range(nc):
+        r = 0.0
+        for m in range(d):
+            r += x_cd[c, m] * x_cd[c, m]
+        r = np.sqrt(r)
+        s = w_c[c] / r
+        for m in range(d):
+            for q in range(d):
+                blk[m, q] = -s * x_cd[c, m] * x_cd[c, q] / (r * r)
+            blk[m, m] += s
+        i, j = i_c[c], j_c[c]
+        _jacobian(arms_n[i], inv_l, d, ji)
+        _jacobian(arms_n[j], inv_l, d, jj)
+        for side in range(4):
+            if side == 0:
+                _block(ji, blk, ji, kj, hk)
+                a, b, sign = agg_n[i], agg_n[i], 1.0
+            elif side == 1:
+                _block(jj, blk, jj, kj, hk)
+                a, b, sign = agg_n[j], agg_n[j], 1.0
+            elif side == 2:
+                _block(ji, blk, jj, kj, hk)
+                a, b, sign = agg_n[i], agg_n[j], -1.0
+            else:
+                _block(jj, blk, ji, kj, hk)
+                a, b, sign = agg_n[j], agg_n[i], -1.0
+            for p in range(k):
+                qa = dof_ak[a, p]
+                if qa < 0:
+                    continue
+                for q in range(k):
+                    qb = dof_ak[b, q]
+                    if qb >= 0:
+                        rows[pos] = qa
+                        cols[pos] = qb
+                        vals[pos] = sign * hk[p, q]
+                        pos += 1
+        # the rotation curvature, as in jacobian._curvature, for f_j = −w n and f_i = +w n
+        for side in range(2):
+            p_n = j if side == 0 else i
+            sign = -1.0 if side == 0 else 1.0
+            a = agg_n[p_n]
+            lev = levers_n[p_n]
+            fa = 0.0
+            for m in range(d):
+                fa += sign * w_c[c] * x_cd[c, m] / r * lev[m]
+            if d == 2:
+                q = dof_ak[a, 2]
+                if q >= 0:
+                    rows[pos] = q
+                    cols[pos] = q
+                    vals[pos] = fa * inv_l * inv_l
+                    pos += 1
+            else:
+                for m in range(3):
+                    qm = dof_ak[a, 3 + m]
+                    if qm < 0:
+                        continue
+                    for q in range(3):
+                        qq = dof_ak[a, 3 + q]
+                        if qq < 0:
+                            continue
+                        f_m = sign * w_c[c] * x_cd[c, m] / r
+                        f_q = sign * w_c[c] * x_cd[c, q] / r
+                        v = -0.5 * (f_q * lev[m] + f_m * lev[q])
+                        if m == q:
+                            v += fa
+                        rows[pos] = qm
+                        cols[pos] = qq
+                        vals[pos] = v * inv_l * inv_l
+                        pos += 1
+    return rows[:pos], cols[:pos], vals[:pos]
+
+
+@jit
+def _scatter_rows(out, cols, vals):
+    for c in range(cols.shape[0]):
+        for t in range(cols.shape[1]):
+            if cols[c, t] >= 0:
+                out[c, cols[c, t]] += vals[c, t]
+
+
+@jit
+def _scatter_add(out, rows, cols, vals):
+    for t in range(rows.shape[0]):
+        out[rows[t], cols[t]] += vals[t]
+
+
+class Contacts:
+    """The contacts of a pose: the listed pairs (``i_c``, ``j_c``, periodic offsets) of
+    ``system`` with a gap below ``gap`` (Å) at the pose (centres, rotations)."""
+
+    def __init__(self, system, centres, rotations, gap):
+        self.system = system
+        sel = system.close_pairs(gap, centres, rotations)
+        self.i_c, self.j_c, x = system.pair_vectors(centres, rotations, sel)
+        # the pairs' periodic offsets, fixed: the neighbour list may be rebuilt meanwhile
+        pos = system.positions(centres, rotations)
+        self.offset_cd = x - (pos[self.j_c] - pos[self.i_c])
+        self.gap = float(gap)
+        self._start = None  # (distances, Jacobian, normal factor) where they were found
+
+    def __len__(self):
+        return len(self.i_c)
+
+    def _vectors(self, centres, rotations):
+        pos = self.system.positions(centres, rotations)
+        return pos[self.j_c] - pos[self.i_c] + self.offset_cd
+
+    def jacobian(self, centres, rotations):
+        """Contact distances (nc,) Å and their Jacobian ∂r/∂q (nc × ndof) at a pose: a dense
+        array for small systems, else CSR."""
+        s = self.system
+        x = self._vectors(centres, rotations)
+        r, cols, vals = _jacobian_rows(x, self.i_c, self.j_c, s.arms(rotations),
+                                       s.bodies.agg_n, s.dof_ak, s.length)
+        if len(r) * s.ndof <= DENSE_ENTRIES:
+            jac = np.zeros((len(r), s.ndof))
+            _scatter_rows(jac, cols, vals)
+            return r, jac
+        keep = cols >= 0
+        rows = np.broadcast_to(np.arange(len(r))[:, None], cols.shape)
+        jac = scipy.sparse.csr_matrix((vals[keep], (rows[keep], cols[keep])),
+                                      shape=(len(r), s.ndof))
+        return r, jac
+
+    @staticmethod
+    def _normal_factor(jac):
+        """Cholesky factor of J Jᵀ + εI, ε a relative 1e-10 (redundant contacts make J Jᵀ
+        singular); a pseudo-inverse when that fails."""
+        a = jac @ jac.T
+        a = a.toarray() if scipy.sparse.issparse(a) else np.array(a)
+        a[np.diag_indices_from(a)] += 1e-10 * max(np.trace(a) / max(len(a), 1), 1e-300)
+        try:
+            return scipy.linalg.cho_factor(a, check_finite=False)
+        except np.linalg.LinAlgError:
+            return np.linalg.pinv(a, hermitian=True)
+
+    @staticmethod
+    def _solve(factor, rhs):
+        if isinstance(factor, tuple):
+            return scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+        return factor @ rhs
+
+    def _start_state(self, start):
+        if self._start is None:
+            r0, jac0 = self.jacobian(*start)
+            self._start = (r0, jac0, self._normal_factor(jac0))
+        return self._start
+
+    def forces(self, gradient):
+        """w = (J Jᵀ)⁻¹ J g (nc,), eV/Å: the contact forces that best explain the reduced
+        gradient at the pose the contacts were found at (least squares)."""
+        s = self.system
+        _, jac, factor = self._start_state((s.centres, s.rotations))
+        return self._solve(factor, jac @ gradient)
+
+    def curvature(self, weights, out=None):
+        """Σ_c w_c ∇²r_c at the current pose of the system, eV/Å²: added into the dense
+        ``out`` (ndof, ndof) if given, else returned as a CSR matrix."""
+        s = self.system
+        x = self._vectors(s.centres, s.rotations)
+        arms = s.arms()
+        levers = arms - s.pivots[s.bodies.agg_n]
+        rows, cols, vals = _curvature_coo(x, self.i_c, self.j_c, arms, levers, s.bodies.agg_n,
+                                          s.dof_ak, s.length, np.asarray(weights, float))
+        if out is not None:
+            _scatter_add(out, rows, cols, vals)
+            return out
+        return scipy.sparse.coo_matrix((vals, (rows, cols)), shape=(s.ndof, s.ndof)).tocsr()
+
+    def project(self, start, step, pose):
+        """Move ``pose`` (centres, rotations), reached by ``step`` from the pose ``start``
+        (the contacts' own, where they were found), until every contact distance equals its linear prediction
+        r_c(start) + J_c step.  Returns (centres, rotations, largest residual Å)."""
+        s = self.system
+        r0, jac0, _ = self._start_state(start)
+        target = r0 + jac0 @ step
+        centres, rotations = pose
+        worst = np.inf
+        for _ in range(PROJECT_ITERATIONS):
+            r, jac = self.jacobian(centres, rotations)
+            res = r - target
+            last, worst = worst, float(np.abs(res).max(initial=0.0))
+            if worst <= PROJECT_TOLERANCE or not worst < last:  # converged, or diverging
+                break
+            delta = -(jac.T @ self._solve(self._normal_factor(jac), res))
+            centres, rotations = s.moved(delta, centres, rotations, pivots=False)
+        return centres, rotations, worst
