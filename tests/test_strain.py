@@ -168,8 +168,10 @@ def chain():
 
 
 def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
+    # released to 35 % only: the bonds stay in tension (a compressed straight chain is a saddle
+    # that the minimiser leaves by buckling, test_minimise.py)
     prony = Prony.from_mpa(1.0, (10.0, 3.0), (1.0, 30.0))
-    prot = Protocol.paper(steps=(4, 6, 4, 6))
+    prot = Protocol((ramp(0.5, 4), hold(6), ramp(0.35, 4), hold(6)))
     out = io.StringIO()
     res = run_strain(chain(), tmp_path / "chain.traj", prot, horizon=3000.5, prony=prony,
                      calculator=dict(cutoff=2500.0), progress=out)
@@ -179,7 +181,8 @@ def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
         frames = list(traj)
     t = np.array([f.info["time"] for f in frames])
     assert np.array_equal(t, np.arange(21.0))
-    exact = prony.piecewise_linear_stress(t, [0, 4, 10, 14, 20], [0, 0.5, 0.5, 0, 0])
+    exact = prony.piecewise_linear_stress(t, [0, 4, 10, 14, 20], [0, 0.5, 0.5, 0.35, 0.35])
+    assert (exact[1:] > 0).all()
     total = np.array([f.info["stress"] for f in frames])
     assert frames[0].info["nbonds"] == 2
     assert np.max(np.abs(total - 2 * np.abs(exact))) < 1e-12 * np.abs(exact).max()

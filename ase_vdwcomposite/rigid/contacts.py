@@ -266,8 +266,8 @@ class Contacts:
 
     def project(self, start, step, pose):
         """Move ``pose`` (centres, rotations), reached by ``step`` from the pose ``start``
-        (the contacts' own, where they were found), until every contact distance equals its linear prediction
-        r_c(start) + J_c step.  Returns (centres, rotations, largest residual Å)."""
+        (where the contacts were found), until every contact distance equals its linear
+        prediction r_c(start) + J_c step.  Returns (centres, rotations, largest residual Å)."""
         s = self.system
         r0, jac0, _ = self._start_state(start)
         target = r0 + jac0 @ step

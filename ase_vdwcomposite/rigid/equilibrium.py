@@ -20,9 +20,12 @@ critical point the Hessian depends on the coordinates chosen, by about ‖g‖ �
 threshold is polished with more Newton steps before it is judged.
 
 Large systems (more than :data:`DENSE_LIMIT` coordinates) use a sparse test instead of the dense
-eigensolver: a shift-invert Lanczos iteration (ARPACK) on (H + tol·I)⁻¹, whose eigenvalues
-1/(λ + tol) are negative exactly when some λ < −tol.
+eigensolver: the inertia of H + tol·I from a sparse LDLᵀ factorisation counts the eigenvalues
+below −tol exactly (Sylvester's law of inertia), and a negative pivot gives a direction of
+negative curvature to leave along.
 """
+import warnings
+
 import numpy as np
 import scipy.linalg
 import scipy.sparse
@@ -49,8 +52,8 @@ def lifted(h, zero_modes):
 
 def lowest_mode(h, zero_modes, curvature_tol=CURVATURE_TOL):
     """Lowest eigenpair ``(λ, v)`` of the reduced Hessian ``h`` (dense array, or sparse for
-    the sparse test) outside its exact zero modes.  For the sparse test λ is exact when it is
-    below −``curvature_tol`` and otherwise the eigenvalue just above −curvature_tol."""
+    the sparse test) outside its exact zero modes.  The sparse test is exact about whether
+    λ < −``curvature_tol``; below it, it returns an eigenvalue there, not always the lowest."""
     a = lifted(h, zero_modes)
     n = a.shape[0]
     if n == 0:
@@ -61,16 +64,42 @@ def lowest_mode(h, zero_modes, curvature_tol=CURVATURE_TOL):
     if n <= 2:
         lam, vec = np.linalg.eigh(a.toarray())
         return float(lam[0]), vec[:, 0]
-    sigma = -float(curvature_tol)
-    lu = scipy.sparse.linalg.splu((a - sigma * scipy.sparse.identity(n)).tocsc())
-    op = scipy.sparse.linalg.LinearOperator((n, n), matvec=lu.solve, dtype=float)
-    # ν = 1/(λ − σ): some ν < 0 ⇔ some λ < σ; the most negative ν is the λ just below σ,
-    # the largest ν the λ just above it
-    nu, vec = scipy.sparse.linalg.eigsh(op, k=1, which="SA", tol=1e-8)
-    if nu[0] < 0:
-        return float(sigma + 1.0 / nu[0]), vec[:, 0]
-    nu, vec = scipy.sparse.linalg.eigsh(op, k=1, which="LA", tol=1e-8)
-    return float(sigma + 1.0 / nu[0]), vec[:, 0]
+    return _sparse_lowest(a.tocsc(), float(curvature_tol))
+
+
+def _sparse_lowest(a, tol):
+    """The sparse test: the inertia of A + tol·I from an LDLᵀ factorisation (SuperLU with
+    diagonal pivots in symmetric mode; by Sylvester's law its negative pivots count the
+    eigenvalues below −tol), then the eigenpair: the one just above −tol by shift-invert
+    Lanczos when there is none below, else the direction of a negative pivot refined by LOBPCG
+    (an eigenvalue below −tol and its vector; not always the lowest)."""
+    n = a.shape[0]
+    b = (a + tol * scipy.sparse.identity(n, format="csc")).tocsc()
+    lu = scipy.sparse.linalg.splu(b, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                  options={"SymmetricMode": True})
+    if not np.array_equal(lu.perm_r, lu.perm_c):  # pivoted off the diagonal: no inertia
+        lam, vec = scipy.sparse.linalg.eigsh(a, k=1, which="SA", tol=1e-10, maxiter=100 * n)
+        return float(lam[0]), vec[:, 0]
+    pivots = lu.U.diagonal()
+    if not (pivots < 0).any():
+        op = scipy.sparse.linalg.LinearOperator((n, n), matvec=lu.solve, dtype=float)
+        nu, vec = scipy.sparse.linalg.eigsh(op, k=1, which="LA", tol=1e-10)
+        return float(1.0 / nu[0] - tol), vec[:, 0]
+    k = int(np.argmin(pivots))
+    e = np.zeros(n)
+    e[k] = 1.0
+    y = scipy.sparse.linalg.spsolve_triangular(lu.L.T.tocsr(), e, lower=False,
+                                               unit_diagonal=True)
+    x = y[lu.perm_c]  # x = P_c y, with P_r (A + tol·I) P_c = L U = L D Lᵀ: xᵀ(A + tol·I)x = d_k
+    x /= np.linalg.norm(x)
+    rho = float(x @ (a @ x))
+    with warnings.catch_warnings():  # LOBPCG warns when it stops short: any lower ρ will do
+        warnings.simplefilter("ignore", UserWarning)
+        _, vec = scipy.sparse.linalg.lobpcg(a, x[:, None], largest=False, maxiter=200,
+                                            tol=1e-9, verbosityLevel=0)
+    v = vec[:, 0] / np.linalg.norm(vec[:, 0])
+    lam = float(v @ (a @ v))
+    return (lam, v) if lam <= rho else (rho, x)
 
 
 def hessian_uncertainty(gradient_norm, arms, length):

@@ -108,7 +108,7 @@ class MinimiseResult:
 
 def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=None,
              fraction=DEFAULT_FRACTION, callback=None, trust_radius=10.0,
-             max_trust_radius=1e4, curvature_tol=CURVATURE_TOL):
+             max_trust_radius=1e4, curvature_tol=CURVATURE_TOL, trial_callback=None):
     """Minimise the energy of ``atoms`` over the rigid-body coordinates of its aggregates, to a
     verified local minimum.
 
@@ -137,6 +137,10 @@ def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=N
     curvature_tol : float
         Negative-curvature tolerance of the minimum test, eV/Å² (default
         :data:`~.equilibrium.CURVATURE_TOL`).
+    trial_callback : callable, optional
+        ``trial_callback(newton)`` after every trial step of the Newton method, accepted or
+        not, with the :class:`NewtonTrustRegion` (``newton.last_step`` says what limited the
+        step; ``benchmarks/profile_newton.py``).
 
     Returns
     -------
@@ -167,10 +171,11 @@ def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=N
     with blas_single_thread():
         if method == "newton":
             res = _newton(system, gtol, maxiter, fraction, callback, trust_radius,
-                          max_trust_radius, curvature_tol)
+                          max_trust_radius, curvature_tol, trial_callback=trial_callback)
         else:
             res = _gradient_method(system, method, gtol, maxiter, fraction, callback,
-                                   curvature_tol, trust_radius, max_trust_radius)
+                                   curvature_tol, trust_radius, max_trust_radius,
+                                   trial_callback)
     res.method = label if label == method else f"{label} ({method})"
     system.write()
     res.wall_time = time.perf_counter() - t0
@@ -228,7 +233,7 @@ def trust_region_step(lam, vecs, g, radius):
     return vecs @ pt, float(gt @ pt + 0.5 * (lam * pt) @ pt), True
 
 
-def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10):
+def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10, info=None):
     """The trust-region subproblem of :func:`trust_region_step` by Cholesky factorisations
     (Moré–Sorensen): Newton on 1/‖p(μ)‖ − 1/Δ with p(μ) = −(H + μI)⁻¹g, safeguarded by a
     bracket.  An indefinite H costs one extreme eigenpair (for the bound μ > −λ₁ and the hard
@@ -239,7 +244,8 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10)
     caller then falls back to :func:`trust_region_step`).  ‖p‖ matches ``radius`` to ``rtol``.
     ``shift`` (relative to the largest diagonal entry) is added to H: a small one makes a
     periodic system's exact zero mode definite; 0 when the caller has lifted its zero modes
-    (a shift also hides negative curvature smaller than itself).
+    (a shift also hides negative curvature smaller than itself).  ``info`` (a dict), if
+    given, gets ``indefinite``: whether H + shift was not positive definite.
     """
     n = len(h)
     scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
@@ -259,6 +265,8 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10)
 
     gnorm = float(np.linalg.norm(g))
     factor, p = solve(0.0)
+    if info is not None:
+        info["indefinite"] = factor is None
     if factor is not None:
         if np.linalg.norm(p) <= radius:
             return done(p, False)
@@ -309,15 +317,17 @@ class NewtonTrustRegion:
 
     ``step()`` makes one trial step and returns whether it was accepted; ``gradient_norm``,
     ``energy`` and :meth:`lowest` describe the current (accepted) state.  ``curved=False``
-    gives plain straight steps (no pivots, projection or curvature term).
+    gives plain straight steps (no pivots, projection or curvature term); ``landing`` (Å)
+    overrides the gap approaching pairs may close onto (default the well's; ``np.inf`` with
+    ``fraction=0.5`` is the plain half-the-gap rule).
     """
 
     def __init__(self, system, fraction=DEFAULT_FRACTION, radius=10.0, max_radius=1e4,
-                 curved=True):
+                 curved=True, landing=None):
         self.system, self.fraction = system, float(fraction)
         self.radius, self.max_radius = float(radius), float(max_radius)
         self.curved = bool(curved) and np.isfinite(system.well_gap)
-        self.landing = system.well_gap
+        self.landing = system.well_gap if landing is None else float(landing)
         self.zero = system.zero_modes()
         self.energy, forces, hess = system.evaluate(hessian=True)
         self._take(forces, hess)
@@ -386,10 +396,11 @@ class NewtonTrustRegion:
         a step of the trust radius along ±direction, downhill."""
         s, g = self.system, self.g
         z = self.zero
+        info = {"indefinite": True}
         if direction is None:
             gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
             hz = lifted(self.model, z)
-            sol = trust_region_step_cholesky(hz, gz, self.radius, shift=0.0)
+            sol = trust_region_step_cholesky(hz, gz, self.radius, shift=0.0, info=info)
             if sol is None:  # the factorisations failed: the eigendecomposition always works
                 lam, vecs = np.linalg.eigh(hz)
                 sol = trust_region_step(lam, vecs, gz, self.radius)
@@ -404,9 +415,19 @@ class NewtonTrustRegion:
             p = alpha * p
             boundary = False
         pred = float(g @ p + 0.5 * p @ (self.model @ p))
+        #: What the last trial step was limited by (for profiles, benchmarks/profile_newton.py)
+        limit_gap = np.nan
+        if alpha < 1.0 and s.bound_limit >= 0:
+            x = s.pair_vectors(sel=np.array([s.bound_limit]))[2]
+            limit_gap = float(np.linalg.norm(x[0])) - s.contact_distance
+        self.last_step = dict(radius=self.radius, norm=float(np.linalg.norm(p)), alpha=alpha,
+                              limit=s.bound_limit, limit_gap=limit_gap, trust=bool(boundary),
+                              escape=direction is not None,
+                              indefinite=bool(info["indefinite"]), pred=pred, unsafe=False)
         pose = s.moved(p)
         if projected:
             pose = self._project(p, pose)
+            self.last_step["unsafe"] = pose is None
         e_new = np.inf
         if pose is not None:
             try:
@@ -419,6 +440,8 @@ class NewtonTrustRegion:
             rho = 1.0 if actual <= scale else -1.0  # rounding level: judge by the sign only
         else:
             rho = actual / pred if pred < 0 else -1.0
+        self.last_step.update(rho=rho, actual=actual, accepted=bool(rho > 1e-4 and
+                                                                     np.isfinite(e_new)))
         if rho < 0.25:
             self.radius = 0.25 * float(np.linalg.norm(p))
         elif rho > 0.75 and boundary:
@@ -431,6 +454,59 @@ class NewtonTrustRegion:
             return True
         self.rejections += 1
         return False
+
+    def run(self, gtol, maxiter, res=None, callback=None, curvature_tol=CURVATURE_TOL,
+            trial_callback=None):
+        """Iterate until a verified minimum (‖g‖ ≤ gtol, eV/Å, and no curvature below
+        −``curvature_tol``, eV/Å²), ``maxiter`` iterations or no progress; the minimum test runs
+        whenever ‖g‖ ≤ gtol.  Fills and returns a :class:`MinimiseResult` (``res`` to
+        continue one); ``callback(system, res)`` after accepted steps, ``trial_callback(self)``
+        after every trial step."""
+        if res is None:
+            res = MinimiseResult(False, "step limit", "", self.gradient_norm, self.energy, 0, 0,
+                                 0, "newton", gtol, 0.0)
+        while True:
+            gnorm = self.gradient_norm
+            res.energy, res.gradient_norm = self.energy, gnorm
+            direction = None
+            if gnorm <= gtol:
+                lam, vec = self.lowest(curvature_tol)
+                res.min_eigenvalue = lam
+                if lam >= -curvature_tol:
+                    _stop(res, "converged", f"verified minimum: ‖g‖ = {gnorm:.3g} ≤ gtol = "
+                          f"{gtol:g} eV/Å, λ_min = {lam:.3g} ≥ −{curvature_tol:g} eV/Å²", True)
+                    break
+                if lam < -curvature_tol - self.uncertainty():
+                    if res.escapes >= MAX_ESCAPES:
+                        _stop(res, "no progress", f"no progress: {res.escapes} negative-"
+                              f"curvature steps, still λ_min = {lam:.3g} eV/Å² at ‖g‖ = "
+                              f"{gnorm:.3g} eV/Å")
+                        break
+                    direction = vec  # a saddle or a plateau: leave it downhill
+                # else: the curvature is within what a gradient this large leaves uncertain:
+                # polish with a Newton step and test again
+            if res.nit >= maxiter:
+                _stop(res, "step limit", f"step limit: {maxiter} iterations, ‖g‖ = "
+                      f"{gnorm:.3g} eV/Å")
+                break
+            if self.stuck:
+                lam = res.min_eigenvalue if gnorm <= gtol else np.nan
+                extra = f", λ_min = {lam:.3g} eV/Å² not resolved" if np.isfinite(lam) else ""
+                _stop(res, "no progress", f"no progress: {self.rejections} rejected steps in a "
+                      f"row, trust radius {self.radius:.3g} Å, ‖g‖ = {gnorm:.3g} eV/Å{extra}")
+                break
+            res.nit += 1
+            accepted = self.step(direction)
+            if trial_callback is not None:
+                trial_callback(self)
+            if accepted:
+                res.escapes += direction is not None
+                res.history.append((self.energy, self.gradient_norm, self.alpha, self.radius))
+                if callback is not None:
+                    callback(self.system, res)
+        if not res.converged and self.gradient_norm > gtol:
+            res.min_eigenvalue = np.nan
+        return res
 
 
 def _finished(res, gnorm, gtol, maxiter):
@@ -454,59 +530,14 @@ def _stop(res, status, message, converged=False):
     return True
 
 
-def _newton_loop(opt, res, gtol, maxiter, callback, curvature_tol):
-    """Newton iterations until a verified minimum, the iteration limit or no progress; the
-    minimum test runs whenever ‖g‖ ≤ gtol."""
-    while True:
-        gnorm = opt.gradient_norm
-        res.energy, res.gradient_norm = opt.energy, gnorm
-        direction = None
-        if gnorm <= gtol:
-            lam, vec = opt.lowest(curvature_tol)
-            res.min_eigenvalue = lam
-            if lam >= -curvature_tol:
-                _stop(res, "converged", f"verified minimum: ‖g‖ = {gnorm:.3g} ≤ gtol = "
-                      f"{gtol:g} eV/Å, λ_min = {lam:.3g} ≥ −{curvature_tol:g} eV/Å²", True)
-                break
-            if lam < -curvature_tol - opt.uncertainty():
-                if res.escapes >= MAX_ESCAPES:
-                    _stop(res, "no progress", f"no progress: {res.escapes} negative-curvature "
-                          f"steps, still λ_min = {lam:.3g} eV/Å² at ‖g‖ = {gnorm:.3g} eV/Å")
-                    break
-                direction = vec  # a saddle or a plateau: leave it downhill
-            # else: the curvature is within what a gradient this large leaves uncertain:
-            # polish with a Newton step and test again
-        if res.nit >= maxiter:
-            _stop(res, "step limit", f"step limit: {maxiter} iterations, ‖g‖ = {gnorm:.3g} eV/Å")
-            break
-        if opt.stuck:
-            lam = res.min_eigenvalue if gnorm <= gtol else np.nan
-            extra = f", λ_min = {lam:.3g} eV/Å² not resolved" if np.isfinite(lam) else ""
-            _stop(res, "no progress", f"no progress: {opt.rejections} rejected steps in a "
-                  f"row, trust radius {opt.radius:.3g} Å, ‖g‖ = {gnorm:.3g} eV/Å{extra}")
-            break
-        res.nit += 1
-        if opt.step(direction):
-            res.escapes += direction is not None
-            res.history.append((opt.energy, opt.gradient_norm, opt.alpha, opt.radius))
-            if callback is not None:
-                callback(opt.system, res)
-    if not res.converged and opt.gradient_norm > gtol:
-        res.min_eigenvalue = np.nan
-    return res
-
-
 def _newton(system, gtol, maxiter, fraction, callback, radius, max_radius, curvature_tol,
-            res=None):
+            res=None, trial_callback=None):
     opt = NewtonTrustRegion(system, fraction, radius, max_radius)
-    if res is None:
-        res = MinimiseResult(False, "step limit", "", opt.gradient_norm, opt.energy, 0, 0, 0,
-                             "newton", gtol, 0.0)
-    return _newton_loop(opt, res, gtol, maxiter, callback, curvature_tol)
+    return opt.run(gtol, maxiter, res, callback, curvature_tol, trial_callback)
 
 
 def _gradient_method(system, method, gtol, maxiter, fraction, callback, curvature_tol,
-                     radius, max_radius):
+                     radius, max_radius, trial_callback=None):
     """A gradient method (lbfgs, scipy) to gtol, then the minimum test: Newton takes over up
     to the dense limit; beyond it the sparse test decides and a negative-curvature step
     restarts the method."""
@@ -517,7 +548,7 @@ def _gradient_method(system, method, gtol, maxiter, fraction, callback, curvatur
     while res.gradient_norm <= gtol and not res.verified:
         if system.ndof <= DENSE_LIMIT:
             return _newton(system, gtol, maxiter, fraction, callback, radius, max_radius,
-                           curvature_tol, res)
+                           curvature_tol, res, trial_callback)
         energy, forces, hess = system.evaluate(hessian=True)
         arms = system.arms()
         g = system.gradient(forces, arms)
@@ -550,22 +581,38 @@ def _gradient_method(system, method, gtol, maxiter, fraction, callback, curvatur
 
 
 def _escape(system, energy, g, vec, lam, length, fraction):
-    """Step along the negative-curvature direction ``vec`` (downhill sign), halving its
-    length from ``length`` Å until the energy falls; True when a step was taken."""
+    """Step along the negative-curvature direction ``vec`` (downhill sign): from ``length`` Å,
+    doubled while the energy keeps falling (a plateau is wide) or halved until it falls; each
+    trial within the step bound.  True when a step was taken."""
     d = (-1.0 if g @ vec > 0 else 1.0) * vec
-    t = float(length)
-    for _ in range(40):
-        p = t * d
-        alpha, _ = system.step_bound(p, fraction, system.well_gap)
-        pose = system.moved(alpha * p)
+    start = (system.centres, system.rotations)
+
+    def trial(t):
+        alpha, _ = system.step_bound(t * d, fraction, system.well_gap)
+        pose = system.moved(alpha * t * d, *start)
         try:
-            e_new = system.evaluate(*pose)[0]
+            return system.evaluate(*pose)[0], pose, alpha
         except OverlapError:
-            e_new = np.inf
-        if e_new < energy:
-            system.accept(*pose)
-            return True
-        t *= 0.5
+            return np.inf, pose, alpha
+
+    t = float(length)
+    best = trial(t)
+    if best[0] < energy:
+        while best[2] >= 1.0 and t < 1e8:
+            t *= 2.0
+            nxt = trial(t)
+            if not nxt[0] < best[0]:
+                break
+            best = nxt
+    else:
+        for _ in range(40):
+            t *= 0.5
+            best = trial(t)
+            if best[0] < energy:
+                break
+    if best[0] < energy:
+        system.accept(*best[1])
+        return True
     return False
 
 
@@ -573,8 +620,10 @@ def _escape(system, energy, g, vec, lam, length, fraction):
 def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, patience=None):
     """L-BFGS over rigid-body coordinates (re-based at every accepted point; s and y are in the
     world frame, so pairs stay consistent to first order).  ``curvature`` (eV/Å²) sets the
-    first step −g / curvature.  With ``patience``, stops (no progress) when ‖g‖ has not reached
-    a new low for that many iterations."""
+    first step −g / curvature.  Where the curvature along the steps is negative (the attractive
+    tail) no pair is kept, and the steepest-descent step doubles in length while it is accepted
+    whole.  With ``patience``, stops (no progress) when ‖g‖ has not reached a new low for that
+    many iterations."""
     energy, forces, _ = system.evaluate()
     g = system.gradient(forces, system.arms())
     res = MinimiseResult(False, "step limit", "", float(np.linalg.norm(g)), energy, 0, 0, 0,
@@ -582,6 +631,7 @@ def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, 
     pairs = []
     fails = 0
     best, best_at = np.inf, 0
+    reach = None  # length of the steepest-descent step without curvature information, Å
     while True:
         gnorm = float(np.linalg.norm(g))
         res.gradient_norm, res.energy = gnorm, energy
@@ -615,6 +665,9 @@ def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, 
         if slope >= 0:
             pairs.clear()
             d, slope = -g / curvature, -float(g @ g) / curvature
+        if not pairs and reach is not None and np.linalg.norm(d) < reach:
+            scale = reach / max(float(np.linalg.norm(d)), 1e-300)
+            d, slope = d * scale, slope * scale
         alpha, _ = system.step_bound(d, fraction, system.well_gap)
         t = min(1.0, alpha)
         for _ in range(40):
@@ -639,6 +692,9 @@ def _lbfgs(system, gtol, maxiter, fraction, callback, memory=20, curvature=1.0, 
             pairs.append((s_, y_, 1.0 / sy))
             if len(pairs) > memory:
                 pairs.pop(0)
+            reach = None
+        elif not pairs:
+            reach = 2.0 * float(np.linalg.norm(s_)) if t >= min(1.0, alpha) else None
         energy, g = e_new, g_new
         res.history.append((energy, float(np.linalg.norm(g)), t, np.nan))
         if callback is not None:

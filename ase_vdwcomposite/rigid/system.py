@@ -61,6 +61,7 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
     n, d = w_nc.shape
     alpha = 1.0
     gmin = np.inf
+    limit = -1
     x = np.empty(d)
     for i in range(n):
         for p in range(indptr[i], indptr[i + 1]):
@@ -88,11 +89,11 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
             a2 = 0.5 * (max(0.0, pj / r) * phi_n[j] ** 2 + max(0.0, -pi / r) * phi_n[i] ** 2)
             a3 = (abs(qj / r) * phi_n[j] ** 3 + abs(qi / r) * phi_n[i] ** 3) / 6.0
             budget = max(fraction * gap, gap - landing) if gap > landing else fraction * gap
+            before = alpha
             if budget <= 0.0:
                 if b > 0.0 or a2 > 0.0 or a3 > 0.0:
                     alpha = 0.0
-                continue
-            if gap < projected:
+            elif gap < projected:
                 # the endpoint is projected back onto the linear prediction: the budget bounds
                 # the linear closing; along the path only no-overlap matters
                 if alpha * b > budget:
@@ -100,7 +101,9 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
                 alpha = _path_alpha(b, a2, a3, safe_fraction * gap, alpha)
             else:
                 alpha = _path_alpha(b, a2, a3, budget, alpha)
-    return alpha, gmin
+            if alpha < before:
+                limit = p
+    return alpha, gmin, limit
 
 
 @jit
@@ -384,10 +387,10 @@ class RigidSystem:
         th = ang[agg]
         c = (0.5 * th**2 + th**3 / 6.0) * np.linalg.norm(levers, axis=1)
         nl = self._vdw.neighbours if self._vdw is not None else None
-        alpha, gmin = 1.0, np.inf
+        alpha, gmin, limit = 1.0, np.inf, -1
         if nl is not None and getattr(nl, "i_p", None) is not None and nl.npairs:
             w = self.positions() - nl.wrap_nc
-            alpha, gmin = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v, perp,
+            alpha, gmin, limit = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v, perp,
                                       tang, th, 2 * self.radius, fraction, landing, projected,
                                       safe_fraction)
         if nl is not None:
@@ -395,6 +398,9 @@ class RigidSystem:
             move = (np.linalg.norm(v, axis=1) + c).max(initial=0.0)
             if move * alpha > reach:
                 alpha = reach / move
+                limit = -2
+        #: What set the last bound: the listed pair's index, −2 the reach, −1 nothing.
+        self.bound_limit = int(limit)
         return alpha, gmin
 
     def smallest_gap(self):

@@ -1,0 +1,152 @@
+"""Curved Newton steps (contacts.py, system.py): pivots, the contact projection and its model
+term, and the step bound's landing rule — each against finite differences or exact geometry,
+in 2D and 3D."""
+import numpy as np
+import pytest
+from ase import Atoms
+
+from ase_vdwcomposite import CompositeCalculator, RigidAggregates
+from ase_vdwcomposite.build.simple import random_composite
+from ase_vdwcomposite.rigid.contacts import Contacts
+from ase_vdwcomposite.rigid.system import RigidSystem
+
+R = 500.0
+
+
+def touching(dim, seed=3):
+    """Random aggregates, then every aggregate moved onto its nearest neighbour so that pairs
+    sit in the well (contacts to find)."""
+    atoms = random_composite([5, 3, 4, 2, 3], radius=R, area_fraction=0.4 if dim == 2 else 0.25,
+                             dim=dim, seed=seed, min_gap=3.0)
+    RigidAggregates.attach(atoms)
+    atoms.calc = CompositeCalculator(cutoff=3000.0)
+    from ase_vdwcomposite import minimise
+    minimise(atoms, gtol=1e-3)  # a minimum: aggregates in contact
+    return atoms
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pivots_change_the_path_but_not_its_first_order(dim):
+    system = RigidSystem(touching(dim))
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=system.ndof)
+    t = 1e-6
+    plain = system.positions(*system.moved(t * q, pivots=False))
+    system.pivots = rng.normal(size=system.pivots.shape) * 400.0
+    pivoted = system.positions(*system.moved(t * q))
+    assert np.abs(pivoted - plain).max() < 1e-9 * np.abs(plain - system.positions()).max()
+    # exact rigid motion about the pivot: the pivot point moves by the first-order velocity
+    c, r = system.moved(q)
+    back = system.step_between(system.centres, system.rotations, c, r)
+    assert np.allclose(back, q, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_hessian_with_pivots_matches_the_energy_along_pivoted_paths(dim):
+    system = RigidSystem(touching(dim))
+    rng = np.random.default_rng(1)
+    system.pivots = rng.normal(size=system.pivots.shape) * 400.0
+    _, f, hess = system.evaluate(hessian=True)
+    h = system.hessian(hess, f, system.arms())
+
+    def energy(q):
+        return system.evaluate(*system.moved(q))[0]
+
+    hh = 1e-4
+    for _ in range(4):
+        v, w = rng.normal(size=system.ndof), rng.normal(size=system.ndof)
+        fd = (energy(hh * (v + w)) - energy(hh * (v - w)) - energy(hh * (w - v))
+              + energy(-hh * (v + w))) / (4 * hh * hh)
+        assert fd == pytest.approx(v @ h @ w, rel=1e-3, abs=1e-7 * np.abs(h).max())
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_contact_curvature_is_the_second_derivative_of_the_weighted_distances(dim):
+    system = RigidSystem(touching(dim))
+    rng = np.random.default_rng(2)
+    system.pivots = rng.normal(size=system.pivots.shape) * 300.0
+    contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+    assert len(contacts) >= 2
+    w = rng.normal(size=len(contacts))
+    c = contacts.curvature(w).toarray()
+    dense = contacts.curvature(w, out=np.zeros((system.ndof, system.ndof)))
+    assert np.allclose(c, dense, rtol=1e-12, atol=1e-14)
+
+    def weighted(q):
+        return w @ contacts.jacobian(*system.moved(q))[0]
+
+    h = 1e-2  # Å: distances are smooth; smaller steps drown in the rounding of r ~ 1000 Å
+    for _ in range(4):
+        v, u = rng.normal(size=system.ndof), rng.normal(size=system.ndof)
+        fd = (weighted(h * (v + u)) - weighted(h * (v - u)) - weighted(h * (u - v))
+              + weighted(-h * (v + u))) / (4 * h * h)
+        assert fd == pytest.approx(v @ c @ u, rel=1e-5, abs=1e-6 * np.abs(c).max())
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_projection_puts_every_contact_on_its_linear_prediction(dim):
+    system = RigidSystem(touching(dim))
+    contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+    r0, jac = contacts.jacobian(system.centres, system.rotations)
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=system.ndof) * 30.0  # tens of Å: contacts open by ~1 Å when straight
+    straight = system.moved(p)
+    r_straight = contacts.jacobian(*straight)[0]
+    target = r0 + jac @ p
+    assert np.abs(r_straight - target).max() > 0.05
+    centres, rotations, worst = contacts.project((system.centres, system.rotations), p,
+                                                 straight)
+    assert worst <= 1e-8
+    assert np.allclose(contacts.jacobian(centres, rotations)[0], target, rtol=0, atol=1e-8)
+    # the correction is of second order: halving the step quarters it
+    dq = system.step_between(*straight, centres, rotations, pivots=False)
+    half = contacts.project((system.centres, system.rotations), p / 2, system.moved(p / 2))
+    dq2 = system.step_between(*system.moved(p / 2), *half[:2], pivots=False)
+    assert np.linalg.norm(dq2) / np.linalg.norm(dq) == pytest.approx(0.25, abs=0.08)
+
+
+def test_contact_forces_explain_the_gradient_of_loaded_contacts():
+    # one contact, compressed by hand: its force is U' and the gradient is U' ∇r exactly
+    pos = np.array([[0, 0, 0], [1001.8, 0, 0]])
+    atoms = Atoms("C2", positions=pos, cell=[30000, 30000, 1000], pbc=(1, 1, 0), tags=[0, 1])
+    atoms.info["radius"] = R
+    atoms.calc = CompositeCalculator(cutoff=3000.0)
+    system = RigidSystem(atoms)
+    _, f, _ = system.evaluate()
+    g = system.gradient(f, system.arms())
+    contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+    assert len(contacts) == 1
+    du = system.terms[0].potential.first_derivative(1001.8)
+    assert contacts.forces(g)[0] == pytest.approx(du, rel=1e-9)
+
+
+def approach(dim):
+    """A particle 300 Å from an aggregate, pulled toward it."""
+    pos = np.array([[0, 0, 0], [1000, 0, 0], [2000, 0, 0], [1000, 1300, 0]], float)
+    atoms = Atoms("C4", positions=pos, cell=[20000, 20000, 20000 if dim == 3 else 1000],
+                  pbc=(1, 1, dim == 3), tags=[0, 0, 0, 1])
+    if dim == 3:
+        atoms.positions[:, 2] = 100.0
+    atoms.info["radius"] = R
+    atoms.calc = CompositeCalculator(cutoff=6000.0)
+    return atoms
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_an_approaching_pair_may_close_onto_the_well_but_not_beyond(dim):
+    system = RigidSystem(approach(dim))
+    system.evaluate()
+    gap0 = system.smallest_gap()
+    assert gap0 == pytest.approx(300.0)
+    q = np.zeros(system.ndof)
+    q[system.dof_ak[1, 1]] = -1000.0  # straight into the aggregate
+    landing = system.well_gap
+    alpha_plain, _ = system.step_bound(q, 0.5)
+    alpha, _ = system.step_bound(q, 0.1, landing)
+    assert alpha_plain * 1000 == pytest.approx(150.0)  # the plain rule: half the gap
+    assert gap0 - alpha * 1000 == pytest.approx(landing, abs=1e-6)  # onto the well
+    system.accept(*system.moved(alpha * q))
+    assert system.smallest_gap() == pytest.approx(landing, abs=1e-6)
+    # from the well, only a fraction of the gap more
+    alpha, _ = system.step_bound(q, 0.1, landing)
+    assert alpha * 1000 == pytest.approx(0.1 * landing, rel=1e-6)
