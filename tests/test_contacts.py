@@ -75,12 +75,15 @@ def test_contact_curvature_is_the_second_derivative_of_the_weighted_distances(di
     def weighted(q):
         return w @ contacts.jacobian(*system.moved(q))[0]
 
-    h = 1e-2  # Å: distances are smooth; smaller steps drown in the rounding of r ~ 1000 Å
+    def second(v, u, h):
+        return (weighted(h * (v + u)) - weighted(h * (v - u)) - weighted(h * (u - v))
+                + weighted(-h * (v + u))) / (4 * h * h)
+
+    # h = 1e-2 Å: the distances are smooth, and the sum w·r (~1e4 Å) rounds to ~1e-12, i.e.
+    # ~1e-8 in the second difference
     for _ in range(4):
         v, u = rng.normal(size=system.ndof), rng.normal(size=system.ndof)
-        fd = (weighted(h * (v + u)) - weighted(h * (v - u)) - weighted(h * (u - v))
-              + weighted(-h * (v + u))) / (4 * h * h)
-        assert fd == pytest.approx(v @ c @ u, rel=1e-5, abs=1e-6 * np.abs(c).max())
+        assert second(v, u, 1e-2) == pytest.approx(v @ c @ u, rel=1e-5, abs=3e-8)
 
 
 @pytest.mark.parametrize("dim", [2, 3])
