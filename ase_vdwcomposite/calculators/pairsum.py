@@ -18,6 +18,9 @@ from ..potentials.everaers import (P_KATT, P_KREP, P_RADIUS, P_RFAR2, P_RREP2, P
                                    _inverses, _repulsion_direct, everaers_pair, far_attraction)
 
 CHUNK = 512
+#: ``want_hessian`` value asking for the pair values U'/r, U'' (``hdata`` (npairs, 1, 2))
+#: instead of the BSR blocks.
+PAIR_VALUES = 2
 
 
 @jit(inline="always")
@@ -102,7 +105,14 @@ def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_
             for k in range(d):
                 for kk in range(d):
                     virial[k, kk] += gm * dv[m, k] * dv[m, kk]
-    if want_hessian:
+    if want_hessian == PAIR_VALUES:
+        # per pair q: U'/r and U'' into hdata[q, 0, :] (the pair Hessian's two numbers, for a
+        # caller that reduces it itself, e.g. onto rigid-body coordinates)
+        for m in range(ne):
+            q = eq[m]
+            hdata[q, 0, 0] = g[m]
+            hdata[q, 0, 1] = h[m]
+    elif want_hessian:
         # K = U'' n⊗n + (U'/r)(I − n⊗n); H_ij −= K, H_ji −= K into the BSR blocks, and
         # H_ii += K, H_jj += K into the compact per-atom array hdiag (N, 3, 3), which stays in
         # cache where the BSR data does not; the caller adds hdiag to the diagonal blocks
@@ -191,7 +201,9 @@ def _make_everaers_sum(d):
         shift_sc[sid_p[q]] (Å).  ``order`` 0: energy only, 1: + forces.  With ``want_hessian``
         the (d × d) off-diagonal pair blocks are added into ``hdata`` (nblocks, 3, 3; zeroed by
         the caller) at the slots of the Hessian pattern, the diagonal ones into ``hdiag``
-        (N, 3, 3; zeroed), to be added to the diagonal slots by the caller.
+        (N, 3, 3; zeroed), to be added to the diagonal slots by the caller; with
+        ``want_hessian == PAIR_VALUES`` instead U'/r and U'' of pair q go to ``hdata[q, 0]``
+        ((npairs, 1, 2), zeroed: pairs beyond the cutoff stay 0).
 
         Returns (energy eV, forces (N, d) eV/Å, virial (d, d) eV = Σ U'(r) D⊗D / r,
         overlap pair index (−1 if none: otherwise the pair of smallest centre distance ≤ 2R),

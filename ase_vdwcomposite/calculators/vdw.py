@@ -4,7 +4,35 @@ import numpy as np
 from ..errors import OverlapError
 from ..neighbours import NeighbourList
 from .hessian import HessianPattern
-from .pairsum import EMPTY_HDATA, EMPTY_SLOTS, everaers_sum
+from .pairsum import EMPTY_HDATA, EMPTY_SLOTS, PAIR_VALUES, everaers_sum
+
+
+class PairHessian:
+    """The Hessian of a pair energy as its pairs' values: pair q of ``neighbours`` (between i_p
+    and the image of j_p, see :class:`~ase_vdwcomposite.neighbours.NeighbourList`) has
+    K_q = U'' n⊗n + U'/r (I − n⊗n), with ``values[q, 0]`` = U'/r (eV/Å²) and
+    ``values[q, 1]`` = U'' (eV/Å²) — what a reduction onto other coordinates needs, without
+    the (3N, 3N) matrix (:meth:`RigidSystem.hessian` reduces it directly)."""
+
+    def __init__(self, neighbours, values):
+        self.neighbours, self.values = neighbours, values
+
+    def matrix(self, positions):
+        """The particle Hessian (scipy BSR (3N, 3N), 3×3 blocks) at ``positions`` (N, d), Å,
+        those the values were computed at."""
+        nl = self.neighbours
+        n, d = positions.shape
+        w = positions - nl.wrap_nc
+        x = w[nl.j_p] + nl.shift_sc[nl.sid_p] - w[nl.i_p]
+        g, h = self.values[:, 0, 0], self.values[:, 0, 1]
+        a = (h - g) / np.einsum("pd,pd->p", x, x)
+        k = a[:, None, None] * x[:, :, None] * x[:, None, :] + g[:, None, None] * np.eye(d)
+        pattern = HessianPattern(n, nl.i_p, nl.j_p)
+        data = np.zeros((pattern.nblocks, 3, 3))
+        for slot, sign in ((pattern.slot_ij, -1.0), (pattern.slot_ji, -1.0),
+                           (pattern.slot_d[nl.i_p], 1.0), (pattern.slot_d[nl.j_p], 1.0)):
+            np.add.at(data[:, :d, :d], slot, sign * k)
+        return pattern.matrix(data)
 
 
 class VdWTerm:
@@ -31,11 +59,16 @@ class VdWTerm:
         self._pattern = None
 
     def compute(self, scene, forces=False, virial=False, hessian=False):
-        """Energy (eV) and, on request, forces (N, d) eV/Å, virial (d, d) eV and Hessian (BSR)."""
+        """Energy (eV) and, on request, forces (N, d) eV/Å, virial (d, d) eV and Hessian (BSR;
+        ``hessian="pairs"``: a :class:`PairHessian`)."""
         nl = self.neighbours
         if nl.update(scene.positions, scene.cell, scene.pbc, scene.tags):
             self._pattern = None
-        if hessian:
+        pairs = isinstance(hessian, str) and hessian == "pairs"
+        if pairs:
+            hdata = np.zeros((nl.npairs, 1, 2))
+            hargs = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
+        elif hessian:
             if self._pattern is None:
                 self._pattern = HessianPattern(scene.natoms, nl.i_p, nl.j_p)
             pat = self._pattern
@@ -47,7 +80,8 @@ class VdWTerm:
             hargs = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
         energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
             scene.positions - nl.wrap_nc, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, self._p,
-            self._c, 1 if forces else 0, virial, hessian, *hargs, hdata)
+            self._c, 1 if forces else 0, virial, PAIR_VALUES if pairs else int(bool(hessian)),
+            *hargs, hdata)
         if worst >= 0:
             i, j = nl.i_p[worst], nl.j_p[worst]
             S = nl.S_p[worst]
@@ -61,7 +95,9 @@ class VdWTerm:
             out["forces"] = f
         if virial:
             out["virial"] = w
-        if hessian:
+        if pairs:
+            out["hessian"] = PairHessian(nl, hdata)
+        elif hessian:
             hdata[self._pattern.slot_d] += hdiag
             out["hessian"] = self._pattern.matrix(hdata)
         return out

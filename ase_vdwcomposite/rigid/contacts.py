@@ -13,9 +13,9 @@ molecular dynamics):
 * :meth:`Contacts.project` moves the end point of a step back so that every contact distance
   has exactly its linearly predicted value r_c + J_c p (Gauss–Newton, minimum-norm corrections);
 * :meth:`Contacts.curvature` gives the term that makes the quadratic model exact to second
-  order along that curved path: H_path = H − Σ_c w_c ∇²r_c, with w = (J_c J_cᵀ)⁻¹ J_c g the
-  contact forces that explain the gradient.  At an equilibrium w_c = U'(r_c) and H_path is the
-  Hessian of the energy restricted to the contact manifold.
+  order along that curved path: H_path = H − Σ_c w_c ∇²r_c, with w = U' + (J Jᵀ)⁻¹ J (g − JᵀU')
+  (:meth:`Contacts.forces`).  At an equilibrium w_c = U'(r_c) and H_path is the Hessian of the
+  energy restricted to the contact manifold.
 
 Array names: ``_c`` contacts, ``_n`` particles, ``_a`` aggregates, ``_q`` reduced coordinates.
 """
@@ -30,8 +30,6 @@ from .jacobian import _block, _jacobian
 PROJECT_ITERATIONS = 8
 #: Residual of the projected contact distances that ends the iteration, Å.
 PROJECT_TOLERANCE = 1e-8
-#: Contact Jacobians with at most this many entries are dense arrays.
-DENSE_ENTRIES = 4_000_000
 
 
 @jit
@@ -72,7 +70,69 @@ def _jacobian_rows(x_cd, i_c, j_c, arms_n, agg_n, dof_ak, length):
                 vals[c, off + 3] = sign * t0 / r * inv_l
                 vals[c, off + 4] = sign * t1 / r * inv_l
                 vals[c, off + 5] = sign * t2 / r * inv_l
+    for c in range(nc):
+        for t in range(2 * k):
+            if cols[c, t] < 0:
+                vals[c, t] = 0.0
     return r_c, cols, vals
+
+
+@jit
+def _rows_dot(cols, vals, q):
+    """J q for a Jacobian in row form (``cols``, ``vals`` of :func:`_jacobian_rows`)."""
+    nc = cols.shape[0]
+    out = np.zeros(nc)
+    for c in range(nc):
+        s = 0.0
+        for t in range(cols.shape[1]):
+            if cols[c, t] >= 0:
+                s += vals[c, t] * q[cols[c, t]]
+        out[c] = s
+    return out
+
+
+@jit
+def _rows_tdot(cols, vals, y, ndof):
+    """Jᵀ y for a Jacobian in row form."""
+    out = np.zeros(ndof)
+    for c in range(cols.shape[0]):
+        for t in range(cols.shape[1]):
+            if cols[c, t] >= 0:
+                out[cols[c, t]] += vals[c, t] * y[c]
+    return out
+
+
+@jit
+def _rows_normal(cols, vals, agg_cs, naggregates):
+    """J Jᵀ (nc, nc) for a Jacobian in row form: row c has a block of k values on each of the
+    aggregates agg_cs[c, 0] (particle j's) and agg_cs[c, 1] (particle i's), so two rows meet
+    only on a shared aggregate — Σ over aggregates of their blocks' dot products."""
+    nc = cols.shape[0]
+    k = cols.shape[1] // 2
+    count = np.zeros(naggregates + 1, dtype=np.int64)
+    for c in range(nc):
+        for side in range(2):
+            count[agg_cs[c, side] + 1] += 1
+    for a in range(naggregates):
+        count[a + 1] += count[a]
+    entries = np.empty(2 * nc, dtype=np.int64)  # c * 2 + side, grouped by aggregate
+    fill = count[:-1].copy()
+    for c in range(nc):
+        for side in range(2):
+            a = agg_cs[c, side]
+            entries[fill[a]] = 2 * c + side
+            fill[a] += 1
+    out = np.zeros((nc, nc))
+    for a in range(naggregates):
+        for e in range(count[a], count[a + 1]):
+            c, sc = entries[e] // 2, entries[e] % 2
+            for f in range(count[a], count[a + 1]):
+                c2, s2 = entries[f] // 2, entries[f] % 2
+                dot = 0.0
+                for t in range(k):
+                    dot += vals[c, sc * k + t] * vals[c2, s2 * k + t]
+                out[c, c2] += dot
+    return out
 
 
 @jit
@@ -168,14 +228,6 @@ def _curvature_coo(x_cd, i_c, j_c, arms_n, levers_n, agg_n, dof_ak, length, w_c)
 
 
 @jit
-def _scatter_rows(out, cols, vals):
-    for c in range(cols.shape[0]):
-        for t in range(cols.shape[1]):
-            if cols[c, t] >= 0:
-                out[c, cols[c, t]] += vals[c, t]
-
-
-@jit
 def _scatter_add(out, rows, cols, vals):
     for t in range(rows.shape[0]):
         out[rows[t], cols[t]] += vals[t]
@@ -202,29 +254,28 @@ class Contacts:
         pos = self.system.positions(centres, rotations)
         return pos[self.j_c] - pos[self.i_c] + self.offset_cd
 
-    def jacobian(self, centres, rotations):
-        """Contact distances (nc,) Å and their Jacobian ∂r/∂q (nc × ndof) at a pose: a dense
-        array for small systems, else CSR."""
+    def _rows(self, centres, rotations):
+        """Distances (nc,) Å and the Jacobian ∂r/∂q in row form (cols, vals (nc, 2k))."""
         s = self.system
-        x = self._vectors(centres, rotations)
-        r, cols, vals = _jacobian_rows(x, self.i_c, self.j_c, s.arms(rotations),
-                                       s.bodies.agg_n, s.dof_ak, s.length)
-        if len(r) * s.ndof <= DENSE_ENTRIES:
-            jac = np.zeros((len(r), s.ndof))
-            _scatter_rows(jac, cols, vals)
-            return r, jac
+        return _jacobian_rows(self._vectors(centres, rotations), self.i_c, self.j_c,
+                              s.arms(rotations), s.bodies.agg_n, s.dof_ak, s.length)
+
+    def jacobian(self, centres, rotations):
+        """Contact distances (nc,) Å and their Jacobian ∂r/∂q (CSR, nc × ndof) at a pose."""
+        r, cols, vals = self._rows(centres, rotations)
         keep = cols >= 0
         rows = np.broadcast_to(np.arange(len(r))[:, None], cols.shape)
         jac = scipy.sparse.csr_matrix((vals[keep], (rows[keep], cols[keep])),
-                                      shape=(len(r), s.ndof))
+                                      shape=(len(r), self.system.ndof))
         return r, jac
 
-    @staticmethod
-    def _normal_factor(jac):
+    def _normal_factor(self, cols, vals):
         """Cholesky factor of J Jᵀ + εI, ε a relative 1e-10 (redundant contacts make J Jᵀ
         singular); a pseudo-inverse when that fails."""
-        a = jac @ jac.T
-        a = a.toarray() if scipy.sparse.issparse(a) else np.array(a)
+        s = self.system
+        agg = s.bodies.agg_n
+        a = _rows_normal(cols, vals, np.stack([agg[self.j_c], agg[self.i_c]], axis=1),
+                         s.bodies.naggregates)
         a[np.diag_indices_from(a)] += 1e-10 * max(np.trace(a) / max(len(a), 1), 1e-300)
         try:
             return scipy.linalg.cho_factor(a, check_finite=False)
@@ -239,16 +290,21 @@ class Contacts:
 
     def _start_state(self, start):
         if self._start is None:
-            r0, jac0 = self.jacobian(*start)
-            self._start = (r0, jac0, self._normal_factor(jac0))
+            r0, cols, vals = self._rows(*start)
+            self._start = (r0, cols, vals, self._normal_factor(cols, vals))
         return self._start
 
     def forces(self, gradient):
-        """w = (J Jᵀ)⁻¹ J g (nc,), eV/Å: the contact forces that best explain the reduced
-        gradient at the pose the contacts were found at (least squares)."""
+        """w (nc,), eV/Å: the weights of the model's curvature term at the pose the contacts
+        were found at, w = U' + (J Jᵀ)⁻¹ J (g − Jᵀ U') — the contacts' own forces U'(r_c),
+        corrected by the least-squares fit of what they leave of the gradient.  (Where loops
+        of contacts overconstrain them, J Jᵀ is singular and U' keeps its self-stress part,
+        which the projected path feels too.)"""
         s = self.system
-        _, jac, factor = self._start_state((s.centres, s.rotations))
-        return self._solve(factor, jac @ gradient)
+        r0, cols, vals, factor = self._start_state((s.centres, s.rotations))
+        du = s.contact_derivative(r0)
+        rest = np.asarray(gradient, float) - _rows_tdot(cols, vals, du, s.ndof)
+        return du + self._solve(factor, _rows_dot(cols, vals, rest))
 
     def curvature(self, weights, out=None):
         """Σ_c w_c ∇²r_c at the current pose of the system, eV/Å²: added into the dense
@@ -267,18 +323,28 @@ class Contacts:
     def project(self, start, step, pose):
         """Move ``pose`` (centres, rotations), reached by ``step`` from the pose ``start``
         (where the contacts were found), until every contact distance equals its linear
-        prediction r_c(start) + J_c step.  Returns (centres, rotations, largest residual Å)."""
+        prediction r_c(start) + J_c step, or as close as Gauss–Newton gets (least squares,
+        where loops of contacts overconstrain them).  Returns the closest pose found,
+        (centres, rotations, largest residual Å)."""
         s = self.system
-        r0, jac0, _ = self._start_state(start)
-        target = r0 + jac0 @ step
+        r0, cols0, vals0, factor = self._start_state(start)
+        target = r0 + _rows_dot(cols0, vals0, np.asarray(step, float))
         centres, rotations = pose
-        worst = np.inf
-        for _ in range(PROJECT_ITERATIONS):
-            r, jac = self.jacobian(centres, rotations)
+        best = (np.inf, centres, rotations)
+        last = np.inf
+        for it in range(PROJECT_ITERATIONS):
+            r, cols, vals = self._rows(centres, rotations)
             res = r - target
-            last, worst = worst, float(np.abs(res).max(initial=0.0))
-            if worst <= PROJECT_TOLERANCE or not worst < last:  # converged, or diverging
+            worst = float(np.abs(res).max(initial=0.0))
+            if worst < best[0]:
+                best = (worst, centres, rotations)
+            # converged; or a least-squares point: overconstrained loops of contacts cannot
+            # all keep their linear prediction beyond first order
+            if worst <= PROJECT_TOLERANCE or (it >= 2 and not worst < 0.5 * last):
                 break
-            delta = -(jac.T @ self._solve(self._normal_factor(jac), res))
+            last = worst
+            if it:  # the first correction reuses the start's normal matrix (a chord step)
+                factor = self._normal_factor(cols, vals)
+            delta = -_rows_tdot(cols, vals, self._solve(factor, res), s.ndof)
             centres, rotations = s.moved(delta, centres, rotations, pivots=False)
-        return centres, rotations, worst
+        return best[1], best[2], best[0]

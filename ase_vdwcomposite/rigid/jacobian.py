@@ -257,3 +257,145 @@ def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, 
         for t in range(end):
             out[rows[t], cols[t]] += vals[t]
 
+
+
+@jit
+def _add_block(out, qa, qb, blk, sign, transpose):
+    k = blk.shape[0]
+    for p in range(k):
+        r = qa[p]
+        if r < 0:
+            continue
+        for c in range(k):
+            col = qb[c]
+            if col >= 0:
+                out[r, col] += sign * (blk[c, p] if transpose else blk[p, c])
+
+
+@jit
+def _rigid_hessian_pairs_2d(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_ak,
+                            length, out):
+    """2D :func:`rigid_hessian_pairs` written out: with J = [I | u], u = (−a_y, a_x)/L,
+    J_iᵀKJ_m = [[K, K u_m], [u_iᵀK, u_iᵀK u_m]]."""
+    n = w_nc.shape[0]
+    inv_l = 1.0 / length
+    b = np.empty((3, 3))
+    for i in range(n):
+        ai = agg_n[i]
+        ui0 = -arms_n[i, 1] * inv_l
+        ui1 = arms_n[i, 0] * inv_l
+        for q in range(indptr[i], indptr[i + 1]):
+            g = values[q, 0, 0]
+            h = values[q, 0, 1]
+            if g == 0.0 and h == 0.0:
+                continue
+            j = j_p[q]
+            s = sid_p[q]
+            x0 = w_nc[j, 0] + shift_sc[s, 0] - w_nc[i, 0]
+            x1 = w_nc[j, 1] + shift_sc[s, 1] - w_nc[i, 1]
+            a = (h - g) / (x0 * x0 + x1 * x1)
+            k00 = a * x0 * x0 + g
+            k01 = a * x0 * x1
+            k11 = a * x1 * x1 + g
+            aj = agg_n[j]
+            uj0 = -arms_n[j, 1] * inv_l
+            uj1 = arms_n[j, 0] * inv_l
+            kui0 = k00 * ui0 + k01 * ui1  # K u_i
+            kui1 = k01 * ui0 + k11 * ui1
+            kuj0 = k00 * uj0 + k01 * uj1  # K u_j
+            kuj1 = k01 * uj0 + k11 * uj1
+            for side in range(3):
+                if side == 0:    # +J_iᵀ K J_i
+                    ra, rb, sign = ai, ai, 1.0
+                    c0, c1, r0, r1 = kui0, kui1, kui0, kui1
+                    cc = ui0 * kui0 + ui1 * kui1
+                elif side == 1:  # +J_jᵀ K J_j
+                    ra, rb, sign = aj, aj, 1.0
+                    c0, c1, r0, r1 = kuj0, kuj1, kuj0, kuj1
+                    cc = uj0 * kuj0 + uj1 * kuj1
+                else:            # −J_iᵀ K J_j (and its transpose)
+                    ra, rb, sign = ai, aj, -1.0
+                    c0, c1, r0, r1 = kuj0, kuj1, kui0, kui1
+                    cc = ui0 * kuj0 + ui1 * kuj1
+                b[0, 0] = k00
+                b[0, 1] = k01
+                b[0, 2] = c0
+                b[1, 0] = k01
+                b[1, 1] = k11
+                b[1, 2] = c1
+                b[2, 0] = r0
+                b[2, 1] = r1
+                b[2, 2] = cc
+                for p in range(3):
+                    qp = dof_ak[ra, p]
+                    if qp < 0:
+                        continue
+                    for c in range(3):
+                        qc = dof_ak[rb, c]
+                        if qc >= 0:
+                            out[qp, qc] += sign * b[p, c]
+                            if side == 2:
+                                out[qc, qp] += sign * b[p, c]
+
+
+@jit
+def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_ak,
+                        length, out):
+    """Jᵀ H J of a pair energy into the dense ``out``, straight from its pairs: pair q joins i
+    and the image of j_p[q] at w_j + shift_sc[sid_p[q]] − w_i, with ``values[q, 0]`` = U'/r
+    and ``values[q, 1]`` = U'' (both 0: beyond the cutoff).  The pair block
+    K = (U'' − U'/r) n⊗n + U'/r I enters as +J_iᵀKJ_i, +J_jᵀKJ_j, −J_iᵀKJ_j and its transpose
+    — the same sum as the particle Hessian's reduction, without building it."""
+    n, d = w_nc.shape
+    if d == 2:
+        _rigid_hessian_pairs_2d(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n,
+                                dof_ak, length, out)
+        return
+    k = dof_ak.shape[1]
+    inv_l = 1.0 / length
+    x = np.empty(d)
+    blk = np.empty((d, d))
+    ji = np.empty((d, k))
+    jj = np.empty((d, k))
+    kj = np.empty((d, k))
+    hk = np.empty((k, k))
+    for i in range(n):
+        ai = agg_n[i]
+        qa = dof_ak[ai]
+        _jacobian(arms_n[i], inv_l, d, ji)
+        for q in range(indptr[i], indptr[i + 1]):
+            g = values[q, 0, 0]
+            h = values[q, 0, 1]
+            if g == 0.0 and h == 0.0:
+                continue
+            j = j_p[q]
+            r2 = 0.0
+            for c in range(d):
+                x[c] = w_nc[j, c] + shift_sc[sid_p[q], c] - w_nc[i, c]
+                r2 += x[c] * x[c]
+            a = (h - g) / r2
+            for c in range(d):
+                for e in range(d):
+                    blk[c, e] = a * x[c] * x[e]
+                blk[c, c] += g
+            qb = dof_ak[agg_n[j]]
+            _jacobian(arms_n[j], inv_l, d, jj)
+            _block(ji, blk, ji, kj, hk)
+            _add_block(out, qa, qa, hk, 1.0, False)
+            _block(jj, blk, jj, kj, hk)
+            _add_block(out, qb, qb, hk, 1.0, False)
+            _block(ji, blk, jj, kj, hk)
+            _add_block(out, qa, qb, hk, -1.0, False)
+            _add_block(out, qb, qa, hk, -1.0, True)
+
+
+@jit
+def rigid_curvature_dense(forces_n, levers_n, agg_n, dof_ak, length, out):
+    """The rotation curvature alone (see :func:`rigid_hessian_dense`) added into ``out``."""
+    n = levers_n.shape[0]
+    rows = np.empty(n * 9, dtype=np.int64)
+    cols = np.empty(n * 9, dtype=np.int64)
+    vals = np.empty(n * 9)
+    end = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, 0)
+    for t in range(end):
+        out[rows[t], cols[t]] += vals[t]

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.optimize
 import scipy.sparse
 from threadpoolctl import ThreadpoolController
@@ -233,6 +234,19 @@ def trust_region_step(lam, vecs, g, radius):
     return vecs @ pt, float(gt @ pt + 0.5 * (lam * pt) @ pt), True
 
 
+_POTRF, _POTRS, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
+                                  for name in ("potrf", "potrs", "trtrs", "syevr"))
+
+
+def _lowest_eigenpair(h):
+    """(λ₁, v₁) of a dense symmetric matrix (LAPACK dsyevr)."""
+    w, z, m, _, info = _SYEVR(np.asarray(h, dtype=float), compute_v=1, range="I", il=1, iu=1)
+    if info != 0 or m < 1:
+        lam, vec = np.linalg.eigh(h)
+        return float(lam[0]), vec[:, 0]
+    return float(w[0]), z[:, 0]
+
+
 def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10, info=None):
     """The trust-region subproblem of :func:`trust_region_step` by Cholesky factorisations
     (Moré–Sorensen): Newton on 1/‖p(μ)‖ − 1/Δ with p(μ) = −(H + μI)⁻¹g, safeguarded by a
@@ -249,16 +263,17 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     """
     n = len(h)
     scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
-    eye = np.eye(n)
+    diag = np.diag_indices(n)
 
-    def solve(mu):
-        try:
-            factor = scipy.linalg.cho_factor(h + (mu + shift * scale) * eye, lower=True,
-                                             check_finite=False)
-        except np.linalg.LinAlgError:
+    def solve(mu):  # LAPACK directly: scipy.linalg's wrappers cost more than n = 150 work
+        a = np.array(h, dtype=float, order="F")
+        a[diag] += mu + shift * scale
+        factor, info = _POTRF(a, lower=1, clean=0, overwrite_a=1)
+        if info != 0:
             return None, None
-        p = -scipy.linalg.cho_solve(factor, g, check_finite=False)
-        return (factor, p) if np.isfinite(p).all() else (None, None)
+        p, info = _POTRS(factor, g, lower=1)
+        p = -p
+        return (factor, p) if info == 0 and np.isfinite(p).all() else (None, None)
 
     def done(p, boundary):
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
@@ -272,9 +287,9 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             return done(p, False)
         lo, mu = 0.0, 0.0
     else:
-        lam, vec = scipy.linalg.eigh(h, subset_by_index=[0, 0], check_finite=False)
-        lo = max(0.0, -float(lam[0]))
-        v = vec[:, 0]
+        lam, vec = _lowest_eigenpair(h)
+        lo = max(0.0, -lam)
+        v = vec
         for bump in (1e-12, 1e-9, 1e-6):
             mu = lo + bump * (lo + scale)
             factor, p = solve(mu)
@@ -298,7 +313,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             lo = mu
         else:
             hi = mu
-        q = scipy.linalg.solve_triangular(factor[0], p, lower=True, check_finite=False)
+        q = _TRTRS(factor, p, lower=1)[0]
         mu_new = mu + (pn / np.linalg.norm(q)) ** 2 * (pn - radius) / radius
         mu = mu_new if lo < mu_new < hi else 0.5 * (lo + hi)
         factor, p = solve(mu)
@@ -373,13 +388,13 @@ class NewtonTrustRegion:
         return hessian_uncertainty(self.gradient_norm, self.system.arms(), self.system.length)
 
     def _project(self, p, pose):
-        """End point of the curved step p (contacts back on their linear prediction), or None
-        when the projection fails or its correction is not provably safe."""
+        """End point of the curved step p (contacts back on their linear prediction, or as
+        close as they get), or None when its correction is not provably safe."""
         s = self.system
         start = (s.centres, s.rotations)
         centres, rotations, worst = self.contacts.project(start, p, pose)
-        if not worst <= 1e-6:
-            return None
+        if not np.isfinite(worst):
+            return None  # (a residual left by overconstrained contacts: the energy judges it)
         # the correction is a second leg of the path, from the straight end point: the plain
         # no-overlap rule along it (closing onto half the well's gap at most)
         pivots = s.pivots
@@ -400,7 +415,8 @@ class NewtonTrustRegion:
         if direction is None:
             gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
             hz = lifted(self.model, z)
-            sol = trust_region_step_cholesky(hz, gz, self.radius, shift=0.0, info=info)
+            sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=1e-3, shift=0.0,
+                                             info=info)
             if sol is None:  # the factorisations failed: the eigendecomposition always works
                 lam, vecs = np.linalg.eigh(hz)
                 sol = trust_region_step(lam, vecs, gz, self.radius)

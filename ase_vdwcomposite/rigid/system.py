@@ -12,7 +12,9 @@ from .._jit import jit
 from ..calculators.scene import Scene
 from .bodies import rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
-from .jacobian import rigid_gradient, rigid_hessian_coo, rigid_hessian_dense
+from ..calculators.vdw import PairHessian
+from .jacobian import (rigid_curvature_dense, rigid_gradient, rigid_hessian_coo,
+                       rigid_hessian_dense, rigid_hessian_pairs)
 
 
 @jit
@@ -306,6 +308,13 @@ class RigidSystem:
         return _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc,
                             self.contact_distance + gap)
 
+    def contact_derivative(self, r):
+        """dU/dr of the van der Waals pair potential at centre distances ``r`` (Å), eV/Å
+        (0 without a vdW term)."""
+        if self._vdw is None:
+            return np.zeros_like(np.asarray(r, dtype=float))
+        return np.atleast_1d(self._vdw.potential.first_derivative(np.asarray(r, dtype=float)))
+
     def accept(self, centres, rotations):
         self.centres, self.rotations = centres, rotations
 
@@ -321,7 +330,9 @@ class RigidSystem:
         forces = np.zeros_like(scene.positions)
         hess = []
         for term in self.terms:
-            out = term.compute(scene, forces=True, virial=False, hessian=hessian)
+            # a pair term hands over its pair values: reduced without the particle Hessian
+            want = "pairs" if hessian and term is self._vdw else hessian
+            out = term.compute(scene, forces=True, virial=False, hessian=want)
             energy += out["energy"]
             forces += out["forces"]
             if hessian:
@@ -339,11 +350,26 @@ class RigidSystem:
         """Reduced Hessian, eV/Å²: dense (ndof, ndof) array or scipy CSR."""
         agg = self.bodies.agg_n
         levers = arms - self.pivots[agg]
+        pairs = [h for h in hess if isinstance(h, PairHessian)]
+        if dense:
+            hess = [h for h in hess if not isinstance(h, PairHessian)]
+        else:
+            hess = [h.matrix(self.positions()) if isinstance(h, PairHessian) else h for h in hess]
         if dense:
             out = np.zeros((self.ndof, self.ndof))
-            for t, h in enumerate(hess):
+            for h in pairs:
+                nl = h.neighbours
+                rigid_hessian_pairs(self.positions() - nl.wrap_nc, nl.indptr_n, nl.j_p,
+                                    nl.sid_p, nl.shift_sc, h.values, arms, agg, self.dof_ak,
+                                    self.length, out)
+            # the rotation curvature (from the total forces) comes with the first term
+            first = True
+            for h in hess:
                 rigid_hessian_dense(h.indptr, h.indices, h.data, arms, agg, self.dof_ak,
-                                    self.length, forces, t == 0, out, levers)
+                                    self.length, forces, first, out, levers)
+                first = False
+            if first:
+                rigid_curvature_dense(forces, levers, agg, self.dof_ak, self.length, out)
             return out
         parts = [rigid_hessian_coo(h.indptr, h.indices, h.data, arms, agg, self.dof_ak,
                                    self.length, forces, t == 0, levers)
