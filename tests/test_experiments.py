@@ -107,8 +107,11 @@ def test_growth_with_density_is_the_weighted_slope():
 def test_strain_case_validates_and_keys_by_every_setting():
     a, b = StrainCase(0.30), StrainCase(0.30, area=1e5)
     assert a.key != b.key and a.key.startswith("f0.30-")
-    # the keys of runs already on disk never change: fields added later count only when set
-    assert a.key == "f0.30-bed8d50c"
+    # keys are stable (fields added later count only when set); runs started from starts that
+    # were not verified minima (start_gtol None, the stop at gtol before minima were verified)
+    # keep their old keys and are never mistaken for the default's
+    assert a.key == "f0.30-89f4bd6b"
+    assert StrainCase(0.30, start_gtol=None).key == "f0.30-bed8d50c"
     assert StrainCase(0.30, start_gtol=1e-3).key != a.key
     with pytest.raises(ValueError, match="start_gtol"):
         StrainCase(0.3, start_gtol=0.0)
@@ -204,17 +207,21 @@ def test_system1_quick_minimisation_lowers_rhobar(tmp_path):
                  "-q"]) == 0
     folder = tmp_path / "system1"
     report = (folder / "report.md").read_text()
-    assert "| start |" in report and "| 2 | 0.1 |" in report
+    assert "| start |" in report and "| first below gtol | 0.1 |" in report
+    assert "| verified minimum (1/1) |" in report
     assert (folder / "system1_structure.png").exists() and (folder / "system1_gtol.png").exists()
     from ase.io import read
     frames = read(next((folder / "runs").glob("*/seed01.traj")), ":")  # runs/<settings>/
-    assert [f.info["gtol"] for f in frames] == [np.inf, 0.5, 0.1]
-    assert frames[-1].get_potential_energy() < frames[0].get_potential_energy()
-    # other stages are another run, not the cached one
+    assert [f.info["gtol"] for f in frames[:-1]] == [np.inf, 0.5, 0.1]
+    assert [f.info["gradient_norm"] <= g for f, g in zip(frames[1:3], (0.5, 0.1))] == [1, 1]
+    assert frames[-1].info["verified"] and frames[-1].info["gradient_norm"] <= 1e-5
+    energies = [f.get_potential_energy() for f in frames]
+    assert energies[-1] < energies[2] < energies[0]  # the minimum lies below the gtol stops
+    # other checkpoints are another run, not the cached one
     assert main(["paper", "system1", "--quick", "--out", str(tmp_path), "--gtols", "0.5",
                  "-q"]) == 0
     assert len(list((folder / "runs").glob("*/seed01.traj"))) == 2
-    assert "| 2 |" not in (folder / "report.md").read_text()
+    assert "| 0.1 |" not in (folder / "report.md").read_text()
 
 
 def test_bad_experiment_name_is_refused(capsys):

@@ -109,9 +109,10 @@ def test_cholesky_subproblem_matches_the_eigendecomposition(kind):
     g = rng.normal(size=n)
     if kind in ("hard", "near-hard"):
         g -= vecs[:, 0] * (vecs[:, 0] @ g) * (1.0 if kind == "hard" else 1 - 1e-7)
-    for radius in (1e-3, 0.05, 0.5, 5.0, 500.0):
+    for radius, mu0 in [(r, m) for r in (1e-3, 0.05, 0.5, 5.0, 500.0)
+                        for m in (None, 7.0, 0.5, 1e3)]:  # warm starts: definite or not
         ref_p, ref_pred, ref_on = trust_region_step(lam, vecs, g, radius)
-        p, pred, on = trust_region_step_cholesky(h, g, radius)
+        p, pred, on = trust_region_step_cholesky(h, g, radius, mu0=mu0)
         assert pred == pytest.approx(g @ p + 0.5 * p @ h @ p, rel=1e-12)
         assert pred <= ref_pred + 1e-6 * abs(ref_pred), (kind, radius)
         assert pred == pytest.approx(ref_pred, rel=1e-6), (kind, radius)

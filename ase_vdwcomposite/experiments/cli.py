@@ -51,8 +51,8 @@ def register(subparsers):
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", choices=EXPERIMENTS + ("all",))
     p.add_argument("--quick", action="store_true",
-                   help="the small variant: 2 seeds (system1: 1), steps 4,12,4,12, system1 to "
-                        "gtol 0.01")
+                   help="the small variant: 2 seeds (system1: 1), steps 4,12,4,12, system1 "
+                        "checkpoints to gtol 0.01")
     p.add_argument("-o", "--out", type=Path, default=Path("paper-results"),
                    help="output folder (paper-results)")
     p.add_argument("--seeds", type=int, metavar="N",
@@ -63,16 +63,19 @@ def register(subparsers):
     p.add_argument("--steps", type=_ints, metavar="A,B,C,D",
                    help="ramp, hold, release, hold steps (default 20,120,20,120)")
     p.add_argument("--gtols", type=_floats, metavar="G,G,...",
-                   help="system1 stages, eV/Å (default 10,1,0.1,0.01,0.001)")
+                   help="system1 checkpoints (the first state below each on the way to the "
+                        "verified minimum), eV/Å (default 10,1,0.1,0.01,1e-3,1e-4,1e-5)")
     g = p.add_argument_group("model and minimiser (strain runs)")
     g.add_argument("--cutoff", type=float, help="vdW cutoff, Å (strain: 4000; system1: 8000)")
     g.add_argument("--area", type=float, help="bond cross-section, Å² (5.23e5)")
     g.add_argument("--horizon", type=float, help="bond horizon, Å (3000)")
-    g.add_argument("--gtol", type=float, help="‖g‖ tolerance, eV/Å (0.01)")
+    g.add_argument("--gtol", type=float,
+                   help="‖g‖ tolerance of every strain step, eV/Å (0.01); each step ends at a "
+                        "verified minimum")
     g.add_argument("--method", help="minimiser method (newton)")
     g.add_argument("--start-gtol", type=float,
-                   help="equilibrate each structure to this tighter ‖g‖ before the bonds are "
-                        "made, eV/Å (default: to --gtol)")
+                   help="‖g‖ of the verified minimum each structure starts from, before the "
+                        "bonds are made, eV/Å (1e-5)")
     g = p.add_argument_group("execution")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port); default local processes")

@@ -54,8 +54,9 @@ class Experiment:
     fractions : area fractions (strain; the others use 0.30)
     seeds : seeds of every ensemble (default 1–20, the paper's count; system1: 1–5)
     steps : ramp, hold, release, hold step counts
-    gtols : gtol checkpoints of ``system1``, eV/Å, decreasing
-    system1_maxiter : iteration budget of each ``system1`` stage
+    gtols : gtol checkpoints of ``system1``, eV/Å, decreasing: the states where ‖g‖ first
+        falls below each (a gradient stop there) on the way to the verified minimum
+    system1_maxiter : iteration budget of each ``system1`` run
     scheduler : Dask scheduler address (``tcp://host:port``); None for local processes
     workers : local worker processes (default: the machine's cores)
     retries : retries of a failed member
@@ -67,8 +68,8 @@ class Experiment:
     fractions: tuple = FRACTIONS
     seeds: tuple = None
     steps: tuple = PAPER_STEPS
-    gtols: tuple = (10.0, 1.0, 0.1, 0.01, 0.001)
-    system1_maxiter: int = 10000
+    gtols: tuple = (10.0, 1.0, 0.1, 0.01, 1e-3, 1e-4, 1e-5)
+    system1_maxiter: int = 30000
     scheduler: object = None
     workers: int = None
     retries: int = 1
@@ -98,8 +99,8 @@ class Experiment:
 
     @classmethod
     def quick(cls, name, **kw):
-        """The small variant: 2 seeds (1 for system1), steps 4/12/4/12, system1 down to
-        gtol 0.01."""
+        """The small variant: 2 seeds (1 for system1), steps 4/12/4/12, system1's checkpoints
+        down to gtol 0.01 (and its minimum)."""
         base = dict(seeds=(1,) if name == "system1" else (1, 2), steps=(4, 12, 4, 12),
                     gtols=(10.0, 1.0, 0.1, 0.01))
         return cls(name, **(base | kw))
@@ -255,37 +256,71 @@ def _strain_results(exp, tables, models):
 
 def system1_member(traj, seed, gtols, maxiter, cutoff=None):
     """System 1 (the paper's mixture in a 3900 nm square) from the RSA start of ``seed``,
-    minimised in stages down to each of ``gtols`` (eV/Å, decreasing; ``maxiter`` iterations per
-    stage); the start and the state after each stage are the frames of ``traj``.  Returns
-    the stages' statistics."""
+    minimised once to a verified minimum (:func:`~ase_vdwcomposite.minimise` with its default
+    gtol, at most ``maxiter`` iterations); the frames of ``traj`` are the start, the state where
+    ‖g‖ first fell below each of ``gtols`` (eV/Å, decreasing: what a gradient stop at that gtol
+    returns, the paper's Fig. 3) and the verified minimum (``info['verified']``).  Returns the
+    stages' statistics, the minimum last."""
     from ase.io import Trajectory
 
     from ..build import composite
     from ..calculators.composite import CompositeCalculator
     from ..rigid.minimise import minimise
+    from ..rigid.system import RigidSystem
     from .runs import PAPER_MIXTURE
 
     atoms = composite([list(m) for m in PAPER_MIXTURE], radius=units.PAPER_RADIUS,
                       cell=[3900 * units.nm] * 2, seed=int(seed))
     params = {} if cutoff is None else {"cutoff": float(cutoff)}
     atoms.calc = CompositeCalculator(**params)
+    todo = sorted((float(g) for g in gtols), reverse=True)
     stages = []
     t0 = time.perf_counter()
     tmp = Path(str(traj) + ".tmp")
     Path(traj).parent.mkdir(parents=True, exist_ok=True)
     with Trajectory(str(tmp), "w") as out:
-        atoms.info.update(gtol=float("inf"), nit=0, converged=False, gradient_norm=float("nan"))
-        atoms.get_potential_energy()  # the start's energy is part of its frame
-        out.write(atoms)
-        for g in gtols:
-            res = minimise(atoms, gtol=float(g), maxiter=int(maxiter))
-            atoms.info.update(gtol=float(g), nit=int(res.nit), converged=bool(res.converged),
-                              gradient_norm=float(res.gradient_norm))
-            atoms.get_potential_energy()
-            out.write(atoms)
-            stages.append(dict(gtol=float(g), nit=int(res.nit), converged=bool(res.converged),
-                               gradient_norm=float(res.gradient_norm), energy=float(res.energy),
-                               wall_time=float(res.wall_time), status=res.status))
+
+        def frame(gtol, nit, gnorm, verified, positions=None):
+            snap = atoms.copy()
+            if positions is not None:
+                snap.positions[:, :positions.shape[1]] = positions
+            snap.calc = CompositeCalculator(**params)
+            snap.info.update(gtol=float(gtol), nit=int(nit), gradient_norm=float(gnorm),
+                             converged=bool(verified), verified=bool(verified))
+            energy = snap.get_potential_energy()
+            out.write(snap)
+            return energy
+
+        def crossed(system, res):
+            gnorm = res.history[-1][1] if res.history else res.gradient_norm
+            while todo and gnorm <= todo[0]:
+                g = todo.pop(0)
+                e = frame(g, res.nit, gnorm, False, system.positions())
+                stages.append(dict(gtol=g, nit=int(res.nit), converged=False, verified=False,
+                                   gradient_norm=float(gnorm), energy=float(e),
+                                   wall_time=time.perf_counter() - t0, status="crossed"))
+
+        system = RigidSystem(atoms)
+        _, forces, _ = system.evaluate()
+        g0 = float(np.linalg.norm(system.gradient(forces, system.arms())))
+        frame(np.inf, 0, g0, False)
+        while todo and g0 <= todo[0]:  # stages the start already meets: the start itself
+            g = todo.pop(0)
+            stages.append(dict(gtol=g, nit=0, converged=False, verified=False,
+                               gradient_norm=g0, energy=float(frame(g, 0, g0, False)),
+                               wall_time=0.0, status="crossed"))
+        res = minimise(atoms, maxiter=int(maxiter), callback=crossed)
+        for g in todo:  # not reached within maxiter: the state the run ended in
+            stages.append(dict(gtol=g, nit=int(res.nit), converged=False, verified=False,
+                               gradient_norm=float(res.gradient_norm),
+                               energy=float(frame(g, res.nit, res.gradient_norm, False)),
+                               wall_time=float(res.wall_time), status="not reached"))
+        frame(res.gradient_norm, res.nit, res.gradient_norm, res.verified)
+        stages.append(dict(gtol=float(res.gtol), nit=int(res.nit),
+                           converged=bool(res.converged), verified=bool(res.verified),
+                           gradient_norm=float(res.gradient_norm), energy=float(res.energy),
+                           min_eigenvalue=float(res.min_eigenvalue),
+                           wall_time=float(res.wall_time), status=res.status))
     tmp.replace(traj)
     return dict(traj=str(traj), stages=stages, wall_time=time.perf_counter() - t0)
 

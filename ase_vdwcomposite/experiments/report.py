@@ -115,7 +115,8 @@ def models_figure(case, models):
 
 def system1_figures(result):
     """Figure 2 (structure before and after minimisation, first seed) and Figure 3 (k̄ and ρ̄
-    against gtol, mean ± SEM over seeds)."""
+    against gtol — the first state below each — down to the verified minimum, every seed and
+    the mean)."""
     from ase.io import read
 
     from ..plot import plot_structure
@@ -124,33 +125,43 @@ def system1_figures(result):
     f2 = Figure(figsize=(10, 5), layout="constrained")
     a, b = f2.subplots(1, 2)
     plot_structure(frames[0], ax=a, title="random sequential adsorption")
-    g = frames[-1].info["gtol"]
-    plot_structure(frames[-1], ax=b, title=f"after minimisation (gtol {g:g} eV/Å)")
-    f3 = Figure(figsize=(10, 3.6), layout="constrained")
+    last = frames[-1].info
+    what = "verified minimum" if last.get("verified") else "end of the run"
+    plot_structure(frames[-1], ax=b, title=f"{what} (‖g‖ = {last['gradient_norm']:.2g} eV/Å)")
+    f3 = Figure(figsize=(10, 3.8), layout="constrained")
     axes = f3.subplots(1, 2)
     gt, k, r = _system1_columns(result)
-    for ax, vals, name in ((axes[0], k, "k̄"), (axes[1], r, "ρ̄ ((g·Å)⁻¹)")):
+    for ax, vals, name in ((axes[0], k, "k̄ (mean weighted degree, 3 nm)"),
+                           (axes[1], r, "ρ̄ ((contacts·Å)⁻¹)")):
         ax.plot(gt, vals.T, color="0.7", lw=0.8)
         if name.startswith("ρ"):
             with np.errstate(divide="ignore"):
                 m = 10 ** np.nanmean(np.log10(vals), axis=0)
         else:
             m = np.nanmean(vals, axis=0)
-        ax.plot(gt, m, "o-", color="C3", label="mean" + (" (geometric)" if name[0] == "ρ" else ""))
+        ax.plot(gt[:-1], m[:-1], "o-", color="C3",
+                label="mean" + (" (geometric)" if name[0] == "ρ" else "") + ", first state "
+                "below gtol")
+        ax.plot(gt[-1:], m[-1:], "*", ms=12, color="C3", label="verified minimum")
         ax.set_xscale("log")
         ax.invert_xaxis()
-        ax.set_xlabel("gtol (eV/Å); start at left")
+        ax.set_xticks(gt[1:], [f"{g:g}" for g in gt[1:-1]] + ["min"], minor=False)
+        ax.set_xlabel("gtol (eV/Å; 0.01 eV/nm = 1e-3 eV/Å): start at left, minimum at right")
         ax.set_ylabel(name)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7)
     axes[1].set_yscale("log")
     return f2, f3
 
 
 def _system1_columns(result):
+    """x positions (start one decade above the first checkpoint, the minimum one below the
+    last), k̄ and ρ̄ per seed (rows) and frame (columns)."""
     label = result["label"]
     seeds = sorted(result["tables"])
-    gt = np.array([np.nan] + [s["gtol"] for s in result["stages"][seeds[0]]])
-    gt[0] = gt[1] * 10  # the start, drawn one decade before the first stage
+    stages = result["stages"][seeds[0]]
+    gt = np.array([np.nan] + [s["gtol"] for s in stages[:-1]] + [np.nan])
+    gt[0] = gt[1] * 10
+    gt[-1] = gt[-2] / 10
     k = np.array([result["tables"][s][f"{label}:kbar"] for s in seeds])
     r = np.array([result["tables"][s][f"{label}:rhobar"] for s in seeds])
     return gt, k, r
@@ -316,29 +327,46 @@ def _system1_report(exp, result):
     _save(f3, exp.folder / "system1_gtol.png")
     gt, k, r = _system1_columns(result)
     seeds = sorted(result["tables"])
-    rows = ["| stage | gtol (eV/Å) | k̄ (mean ± SEM) | ρ̄ geometric mean | ρ̄/ρ̄(start) | "
-            "converged | ‖g‖ reached (max) | iterations (mean) |",
+    rows = ["| state | gtol (eV/Å) | k̄ (mean ± SEM) | ρ̄ geometric mean | ρ̄/ρ̄(start) | "
+            "‖g‖ (max) | iterations (mean) | E (eV, mean) |",
             "|---|---|---|---|---|---|---|---|"]
+    n = len(gt)
     with np.errstate(divide="ignore", invalid="ignore"):
         lr = np.log10(r)
-        for j in range(len(gt)):
+        for j in range(n):
             st = [result["stages"][s][j - 1] for s in seeds] if j else None
             gm = 10 ** np.nanmean(lr[:, j])
             ratio = 10 ** np.nanmean(lr[:, j] - lr[:, 0])
             sem = np.std(k[:, j], ddof=1) / np.sqrt(len(seeds)) if len(seeds) > 1 else np.nan
+            if j == 0:
+                name, g = "start", "–"
+            elif j == n - 1:
+                ok = sum(x.get("verified", False) for x in st)
+                name, g = f"verified minimum ({ok}/{len(st)})", "–"
+            else:
+                miss = sum(x.get("status") == "not reached" for x in st)
+                name = "first below gtol" + (f" ({miss} not reached)" if miss else "")
+                g = _fmt(gt[j])
             rows.append(
-                f"| {'start' if j == 0 else j} | {'–' if j == 0 else _fmt(gt[j])} | "
-                f"{_pm(np.mean(k[:, j]), sem)} | {_fmt(gm)} | {_fmt(ratio)} | "
-                + ("–" if j == 0 else f"{sum(x['converged'] for x in st)}/{len(st)}") + " | "
+                f"| {name} | {g} | {_pm(np.mean(k[:, j]), sem)} | {_fmt(gm)} | {_fmt(ratio)} | "
                 + ("–" if j == 0 else _fmt(max(x['gradient_norm'] for x in st))) + " | "
-                + ("–" if j == 0 else f"{np.mean([x['nit'] for x in st]):.0f}") + " |")
+                + ("–" if j == 0 else f"{np.mean([x['nit'] for x in st]):.0f}") + " | "
+                + ("–" if j == 0 else f"{np.mean([x['energy'] for x in st]):.1f}") + " |")
     fall = 10 ** np.nanmean(lr[:, 0] - lr[:, -1])
+    at_paper = [j for j in range(1, n - 1) if np.isclose(gt[j], 1e-3)]
+    paper = ""
+    if at_paper:
+        j = at_paper[0]
+        paper = (f" At the paper's gtol read as 0.01 eV/nm (1e-3 eV/Å) the first state below it "
+                 f"is off the minimum by Δk̄ = {np.mean(k[:, j] - k[:, -1]):+.2f} and "
+                 f"{np.nanmean(lr[:, j] - lr[:, -1]):+.2f} decades of ρ̄.")
     return [f"System 1: 25 aggregates of 15 and 25 of 5 particles (R = 50 nm) in a 3900 nm "
-            f"periodic square, seeds {', '.join(map(str, seeds))}; minimised (method auto) in "
-            f"stages to each gtol, ≤ {exp.system1_maxiter} iterations per stage; threshold "
-            "3 nm.", "",
+            f"periodic square, seeds {', '.join(map(str, seeds))}; one minimisation each "
+            f"(`minimise` defaults: Newton to a verified minimum, ≤ {exp.system1_maxiter} "
+            "iterations); the states where ‖g‖ first fell below each gtol (what a gradient stop "
+            "there returns) are the checkpoints; threshold 3 nm.", "",
             "![structure before and after](system1_structure.png)", "",
-            "![k̄ and ρ̄ against gtol](system1_gtol.png)", "",
+            "![k̄ and ρ̄ against gtol, down to the minimum](system1_gtol.png)", "",
             "\n".join(rows), "",
             f"ρ̄ falls by a factor {fall:.3g} (geometric mean over seeds) from the random start "
-            "to the last stage.", ""]
+            f"to the verified minimum.{paper}", ""]

@@ -28,8 +28,8 @@ FRACTIONS = (0.22, 0.26, 0.30, 0.38)
 STRAIN_CUTOFF = 400.0 * units.nm
 #: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
 PAPER_STEPS = (20, 120, 20, 120)
-#: Iteration limit of the tighter start equilibration (``StrainCase.start_gtol``).
-START_MAXITER = 10000
+#: Iteration limit of the start equilibration (``StrainCase.start_gtol``).
+START_MAXITER = 30000
 #: StrainCase fields added after runs were first made: left out of the key while None.
 _LATER_FIELDS = ("start_gtol",)
 
@@ -48,8 +48,9 @@ class StrainCase:
     gtol : minimiser tolerance, eV/Å (the paper's 0.01)
     method : minimiser method
     dim : 2 (the paper) or 3
-    start_gtol : equilibrate the structure to this tighter ‖g‖ (eV/Å, at most
-        :data:`START_MAXITER` iterations) before the bonds are made; default None: to ``gtol``
+    start_gtol : equilibrate the structure to a verified minimum with this ‖g‖ (eV/Å, at most
+        :data:`START_MAXITER` iterations) before the bonds are made; default
+        :data:`~ase_vdwcomposite.rigid.minimise.DEFAULT_GTOL` (1e-5)
     """
     fraction: float
     steps: tuple = PAPER_STEPS
@@ -61,7 +62,7 @@ class StrainCase:
     method: str = "newton"
     dim: int = 2
     mixture: tuple = field(default=PAPER_MIXTURE)
-    start_gtol: float = None
+    start_gtol: float = 1e-5
 
     def __post_init__(self):
         if self.start_gtol is not None and not self.start_gtol > 0:
@@ -98,7 +99,7 @@ class StrainCase:
 
     def describe(self):
         start = "" if self.start_gtol is None else \
-            f", start equilibrated to {self.start_gtol:g} eV/Å"
+            f", start a verified minimum to {self.start_gtol:g} eV/Å"
         return (f"area fraction {self.fraction:.2f}, steps {'/'.join(map(str, self.steps))}, "
                 f"peak strain {self.strain:g}, cutoff {self.cutoff / units.nm:g} nm, bond area "
                 f"{self.area:.3g} Å², horizon {self.horizon:g} Å, gtol {self.gtol:g} eV/Å, "
@@ -141,7 +142,7 @@ def strain_member(traj, case, seed):
             protocol = Protocol.paper(case.strain, 1.0, case.steps)
             res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
                              calculator={"cutoff": case.cutoff}, gtol=case.gtol,
-                             method=case.method, progress=log)
+                             method=case.method, progress=log, start_gtol=case.start_gtol)
         print(res, file=log)
     if not res.complete:
         raise RuntimeError(f"{traj}: the run stopped at frame {res.frames}")

@@ -95,7 +95,11 @@ def register(subparsers):
     g.add_argument("--g-inf", type=float, default=1.0, help="long-term modulus G∞, MPa (1)")
     g.add_argument("--terms", type=_terms, default=[(10.0, 1.0)],
                    help="Prony terms G:TAU (MPa:s), comma-separated (10:1)")
-    g.add_argument("--gtol", type=float, default=0.01, help="‖g‖ tolerance, eV/Å (0.01)")
+    g.add_argument("--gtol", type=float, default=0.01,
+                   help="‖g‖ tolerance of every step, eV/Å (0.01); each step ends at a verified "
+                        "minimum")
+    g.add_argument("--start-gtol", type=float, default=None,
+                   help="‖g‖ tolerance of the start's equilibration, eV/Å (1e-5)")
     g.add_argument("--method", default="newton", help="minimiser method (newton)")
     g.add_argument("--maxiter", type=int, default=10000, help="iterations per minimisation")
     g.add_argument("--cutoff", type=float, default=None, help="vdW cutoff, Å (8000)")
@@ -133,7 +137,8 @@ def run(args):
                              area=args.area, calculator=calculator, gtol=args.gtol,
                              method=args.method, maxiter=args.maxiter,
                              equilibrate=not args.no_equilibrate, resume=args.resume,
-                             stop_after=args.stop_after, progress=progress)
+                             stop_after=args.stop_after, progress=progress,
+                             start_gtol=args.start_gtol)
     except (ValueError, TypeError, OSError, RuntimeError) as err:
         print(f"strain: {err}", file=sys.stderr)
         return 2

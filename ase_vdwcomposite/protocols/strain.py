@@ -76,12 +76,14 @@ from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, 
 from ..calculators.composite import CompositeCalculator
 from ..potentials.everaers import Everaers
 from ..rigid.constraint import RigidAggregates
-from ..rigid.minimise import minimise
+from ..rigid.minimise import DEFAULT_GTOL, minimise
 from .deformation import Deformation, deform, deformed_cell
 
 FORMAT = "ase_vdwcomposite.strain/1"
 #: Tolerance of the minimisations between the halves of a split deformation, × gtol.
 RELAX_GTOL = 10.0
+#: Iteration limit of the start's equilibration at least (from a random structure).
+START_MAXITER = 30000
 
 
 # --- protocols ---------------------------------------------------------------------------------
@@ -370,9 +372,10 @@ def step_frame(frame, step=None):
 
 def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
                 area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
-                maxiter=10000, equilibrate=True):
-    """Frame 0 of a run: ``atoms`` (van der Waals equilibrated first if ``equilibrate``) with
-    bonds created at t = 0.  Returns (frame, MinimiseResult or None)."""
+                maxiter=10000, equilibrate=True, start_gtol=None):
+    """Frame 0 of a run: ``atoms`` (if ``equilibrate``, first brought to a verified van der
+    Waals minimum with ‖g‖ ≤ ``start_gtol``, eV/Å, default :data:`DEFAULT_GTOL`) with bonds
+    created at t = 0.  Returns (frame, MinimiseResult or None)."""
     settings = _settings(atoms, protocol, calculator, gtol, method, maxiter)
     params = settings.calculator
     with blas_single_thread():
@@ -383,7 +386,9 @@ def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
         RigidAggregates.attach(work)
         calc = CompositeCalculator(**params)
         work.calc = calc
-        res = minimise(work, gtol=gtol, method=method, maxiter=maxiter) if equilibrate else None
+        res = minimise(work, gtol=DEFAULT_GTOL if start_gtol is None else start_gtol,
+                       method=method, maxiter=max(maxiter, START_MAXITER)) \
+            if equilibrate else None
         state = create_bonds(work, horizon=horizon, prony=prony, area=area, time=0.0,
                              dt=protocol.dt)
         calc.set_bonds(state)
@@ -476,7 +481,8 @@ class StrainResult:
 
 def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=None,
                area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
-               maxiter=10000, equilibrate=True, resume=False, stop_after=None, progress=True):
+               maxiter=10000, equilibrate=True, resume=False, stop_after=None, progress=True,
+               start_gtol=None):
     """Run a strain protocol on ``atoms`` and write every step to the trajectory ``path``.
 
     Parameters
@@ -498,13 +504,17 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
     calculator : dict or CompositeCalculator, optional
         Parameters of the van der Waals term (default the paper's).
     gtol : float
-        Minimiser tolerance on ‖g‖₂, eV/Å (default 0.01, the paper's).
+        Minimiser tolerance on ‖g‖₂ of every step, eV/Å (default 0.01): each step ends at a
+        verified minimum with ‖g‖ ≤ gtol (see :func:`~ase_vdwcomposite.minimise`).
     method : str
         Minimiser method (default ``"newton"``).
     maxiter : int
         Iteration limit of one minimisation.
     equilibrate : bool
         Minimise ``atoms`` without bonds before creating them (default True).
+    start_gtol : float, optional
+        Tolerance of that equilibration, eV/Å (default :data:`DEFAULT_GTOL`, 1e-5: a polished
+        verified minimum, what the strain study must start from).
     resume : bool
         If ``path`` has frames, continue it (its settings must equal the ones given) instead
         of refusing to overwrite.
@@ -540,7 +550,7 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
               f"→ {path}", file=out, flush=True)
     frame, res = start_frame(atoms, protocol, horizon=horizon, prony=prony, area=area,
                              calculator=calculator, gtol=gtol, method=method, maxiter=maxiter,
-                             equilibrate=equilibrate)
+                             equilibrate=equilibrate, start_gtol=start_gtol)
     path.parent.mkdir(parents=True, exist_ok=True)
     with Trajectory(str(path), "w") as traj:
         traj.write(frame)

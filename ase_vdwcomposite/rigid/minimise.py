@@ -247,49 +247,56 @@ def _lowest_eigenpair(h):
     return float(w[0]), z[:, 0]
 
 
-def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10, info=None):
+def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10, info=None,
+                               mu0=None):
     """The trust-region subproblem of :func:`trust_region_step` by Cholesky factorisations
     (Moré–Sorensen): Newton on 1/‖p(μ)‖ − 1/Δ with p(μ) = −(H + μI)⁻¹g, safeguarded by a
     bracket.  An indefinite H costs one extreme eigenpair (for the bound μ > −λ₁ and the hard
-    case) instead of the full eigendecomposition; a definite H costs a few factorisations,
-    ~0.1 ms each for 150 coordinates against 2.6 ms for ``eigh``.
+    case) — unless ``mu0``, a multiplier that made H + μ₀I definite (the last one of a slowly
+    changing model), starts the iteration: then a failed factorisation only raises the
+    bracket's lower end.  Each factorisation costs ~20 µs for 150 coordinates, ``eigh`` 0.5–2 ms.
 
     Returns ``(p, predicted change, on_boundary)``, or None when the iteration fails (the
     caller then falls back to :func:`trust_region_step`).  ‖p‖ matches ``radius`` to ``rtol``.
     ``shift`` (relative to the largest diagonal entry) is added to H: a small one makes a
     periodic system's exact zero mode definite; 0 when the caller has lifted its zero modes
     (a shift also hides negative curvature smaller than itself).  ``info`` (a dict), if
-    given, gets ``indefinite``: whether H + shift was not positive definite.
+    given, gets ``indefinite`` (whether H + shift was not positive definite) and ``mu``.
     """
     n = len(h)
     scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
     diag = np.diag_indices(n)
+    info = {} if info is None else info
 
     def solve(mu):  # LAPACK directly: scipy.linalg's wrappers cost more than n = 150 work
         a = np.array(h, dtype=float, order="F")
         a[diag] += mu + shift * scale
-        factor, info = _POTRF(a, lower=1, clean=0, overwrite_a=1)
-        if info != 0:
+        factor, status = _POTRF(a, lower=1, clean=0, overwrite_a=1)
+        if status != 0:
             return None, None
-        p, info = _POTRS(factor, g, lower=1)
+        p, status = _POTRS(factor, g, lower=1)
         p = -p
-        return (factor, p) if info == 0 and np.isfinite(p).all() else (None, None)
+        return (factor, p) if status == 0 and np.isfinite(p).all() else (None, None)
 
-    def done(p, boundary):
+    def done(p, boundary, mu):
+        info["mu"] = mu
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
     gnorm = float(np.linalg.norm(g))
     factor, p = solve(0.0)
-    if info is not None:
-        info["indefinite"] = factor is None
-    if factor is not None:
-        if np.linalg.norm(p) <= radius:
-            return done(p, False)
-        lo, mu = 0.0, 0.0
-    else:
-        lam, vec = _lowest_eigenpair(h)
+    info["indefinite"] = factor is None
+    lo = mu = 0.0
+    if factor is not None and np.linalg.norm(p) <= radius:
+        return done(p, False, 0.0)
+    if factor is None and mu0 is not None and mu0 > 0:
+        for mu in float(mu0) * np.array([1.0, 4.0, 16.0]):
+            factor, p = solve(mu)  # definite: −λ₁ < μ, and the failed ones bound μ* below
+            if factor is not None:
+                break
+            lo = mu
+    if factor is None:
+        lam, v = _lowest_eigenpair(h)
         lo = max(0.0, -lam)
-        v = vec
         for bump in (1e-12, 1e-9, 1e-6):
             mu = lo + bump * (lo + scale)
             factor, p = solve(mu)
@@ -303,27 +310,33 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             b, c = p @ v, pn**2 - radius**2
             disc = np.sqrt(b * b - c)
             cands = [p + (-b + disc) * v, p + (-b - disc) * v]
-            return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True)
-    hi = lo + gnorm / radius + 1e-300
+            return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True, mu)
+    hi = max(lo, mu) + gnorm / radius + 1e-300
     for _ in range(maxiter):
         pn = np.linalg.norm(p)
         if abs(pn - radius) <= rtol * radius:
-            return done(p, True)
+            return done(p, True, mu)
         if pn > radius:
             lo = mu
         else:
             hi = mu
+        if hi - lo <= 1e-13 * (hi + scale):  # the hard case, met from above: eigenpairs needed
+            return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol,
+                                                                       maxiter, shift, info)
         q = _TRTRS(factor, p, lower=1)[0]
         mu_new = mu + (pn / np.linalg.norm(q)) ** 2 * (pn - radius) / radius
         mu = mu_new if lo < mu_new < hi else 0.5 * (lo + hi)
         factor, p = solve(mu)
-        if factor is None:  # rounding just above −λ₁: move up inside the bracket
+        while factor is None:  # μ ≤ −λ₁ (or rounding just above it): raise the lower end
             lo = mu
             mu = 0.5 * (lo + hi)
+            if hi - lo <= 1e-13 * (hi + scale):
+                return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol,
+                                                                           maxiter, shift, info)
             factor, p = solve(mu)
-            if factor is None:
-                return None
-    return None
+    # not converged: without the warm start
+    return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol, maxiter, shift,
+                                                               info)
 
 
 class NewtonTrustRegion:
@@ -348,6 +361,7 @@ class NewtonTrustRegion:
         self._take(forces, hess)
         self.rejections = 0
         self.alpha = 1.0
+        self.mu = None  # the subproblem's last multiplier: the next one starts from it
 
     def _take(self, forces, hess):
         s = self.system
@@ -407,23 +421,27 @@ class NewtonTrustRegion:
         return (centres, rotations) if alpha >= 1.0 else None
 
     def step(self, direction=None):
-        """One trial step: the trust-region step of the model, or (``direction`` a unit vector)
-        a step of the trust radius along ±direction, downhill."""
+        """One trial step: the trust-region step of the model — which follows its negative
+        curvature where it has some — or, when ``direction`` (a unit vector of negative
+        curvature of the Hessian) is given and the model has none, a step of the trust radius
+        along ±direction, downhill."""
         s, g = self.system, self.g
         z = self.zero
         info = {"indefinite": True}
-        if direction is None:
-            gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
-            hz = lifted(self.model, z)
-            sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=1e-3, shift=0.0,
-                                             info=info)
-            if sol is None:  # the factorisations failed: the eigendecomposition always works
-                lam, vecs = np.linalg.eigh(hz)
-                sol = trust_region_step(lam, vecs, gz, self.radius)
-            p, _, boundary = sol
-        else:
+        gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
+        hz = lifted(self.model, z)
+        sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=1e-3, shift=0.0,
+                                         info=info, mu0=self.mu)
+        self.mu = info.get("mu")
+        if sol is None:  # the factorisations failed: the eigendecomposition always works
+            lam, vecs = np.linalg.eigh(hz)
+            sol = trust_region_step(lam, vecs, gz, self.radius)
+        p, _, boundary = sol
+        if direction is not None and not info["indefinite"]:
             p = (-1.0 if g @ direction > 0 else 1.0) * self.radius * direction
             boundary = True
+        else:
+            direction = None
         projected = s.contact_gap if self.contacts is not None and len(self.contacts) else 0.0
         alpha, _ = s.step_bound(p, self.fraction, self.landing, projected)
         self.alpha = alpha

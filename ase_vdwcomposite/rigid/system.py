@@ -47,7 +47,7 @@ def _path_alpha(b, a2, a3, budget, alpha):
 
 @jit
 def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_n, contact,
-                fraction, landing, projected, safe_fraction):
+                fraction, landing, projected, safe_fraction, far):
     """Largest α ≤ 1 such that along the step α·q no listed pair closes more than its budget
     max(fraction·gap, gap − landing), and the smallest gap (Å).
 
@@ -58,11 +58,14 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
     gap₀ − t b − t² A₂ − t³ A₃ with b = max(0, −r̂₀·(v_j − v_i)), A₂ = Σ max(0, ±r̂₀·P)φ²/2
     (the centripetal part, counted only where it closes the pair) and
     A₃ = Σ |r̂₀·Q| φ³/6, using 1 − cos x ≤ x²/2 and |sin x − x| ≤ |x|³/6.  So no pair closes —
-    or passes through another — beyond its budget anywhere on the path.
+    or passes through another — beyond its budget anywhere on the path.  Pairs at a centre
+    distance beyond ``far`` (whose budget exceeds what any two particles can close) are only
+    measured.
     """
     n, d = w_nc.shape
     alpha = 1.0
-    gmin = np.inf
+    r2min = np.inf
+    far2 = far * far
     limit = -1
     x = np.empty(d)
     for i in range(n):
@@ -72,10 +75,11 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
             for c in range(d):
                 x[c] = w_nc[j, c] + shift_sc[sid_p[p], c] - w_nc[i, c]
                 r2 += x[c] * x[c]
+            r2min = min(r2min, r2)
+            if r2 >= far2:
+                continue
             r = np.sqrt(r2)
             gap = r - contact
-            if gap < gmin:
-                gmin = gap
             w = 0.0
             pj = 0.0
             pi = 0.0
@@ -105,7 +109,7 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
                 alpha = _path_alpha(b, a2, a3, budget, alpha)
             if alpha < before:
                 limit = p
-    return alpha, gmin, limit
+    return alpha, np.sqrt(r2min) - contact, limit
 
 
 @jit
@@ -179,6 +183,7 @@ class RigidSystem:
         self.ndof = int(mask.sum())
         self.nevaluations = 0
         self.nhessians = 0
+        self._positions = []
         self._vdw = next((t for t in self.terms if hasattr(t, "neighbours")), None)
         #: Pivot of every aggregate's rotation in a step, as an offset from its centre (A, d),
         #: Å: a step rotates each aggregate about its pivot (first order: the same motion).
@@ -196,10 +201,17 @@ class RigidSystem:
     # --- poses -------------------------------------------------------------------------------
     def positions(self, centres=None, rotations=None):
         """Particle positions (N, d), Å, of a pose (default: the current one), with the
-        particles' periodic images as in the atoms."""
+        particles' periodic images as in the atoms.  (The last two poses are remembered by
+        identity: poses are new arrays, never changed in place.)"""
         c = self.centres if centres is None else centres
         r = self.rotations if rotations is None else rotations
-        return self.bodies.positions(c, r) - self.images_nc
+        for cc, rr, pos in self._positions:
+            if cc is c and rr is r:
+                return pos
+        pos = self.bodies.positions(c, r) - self.images_nc
+        pos.flags.writeable = False
+        self._positions = [(c, r, pos)] + self._positions[:1]
+        return pos
 
     def arms(self, rotations=None):
         return self.bodies.arms(self.rotations if rotations is None else rotations)
@@ -416,9 +428,14 @@ class RigidSystem:
         alpha, gmin, limit = 1.0, np.inf, -1
         if nl is not None and getattr(nl, "i_p", None) is not None and nl.npairs:
             w = self.positions() - nl.wrap_nc
-            alpha, gmin, limit = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v, perp,
-                                      tang, th, 2 * self.radius, fraction, landing, projected,
-                                      safe_fraction)
+            # no pair closes by more than twice the largest move; beyond the gap whose budget
+            # exceeds that, pairs cannot limit the step
+            close = 2.0 * float((np.linalg.norm(v, axis=1) + c).max(initial=0.0))
+            least = min(fraction, safe_fraction) if projected > 0 else fraction
+            far = self.contact_distance + min(close / least, close + landing) * 1.01 + 1e-9
+            alpha, gmin, limit = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v,
+                                             perp, tang, th, self.contact_distance, fraction,
+                                             landing, projected, safe_fraction, far)
         if nl is not None:
             reach = 0.25 * (nl.cutoff - 2 * self.radius)
             move = (np.linalg.norm(v, axis=1) + c).max(initial=0.0)
