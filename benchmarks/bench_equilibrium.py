@@ -140,6 +140,12 @@ def crossings(job):
 
     res = minimise(atoms, gtol=min(gtols), method=job["method"],
                    maxiter=MAXITER[job["method"]], callback=keep)
+    return dict(job, rows=snapshot_rows(atoms, snaps, gtols), final_status=res.status,
+                final_nit=int(res.nit))
+
+
+def snapshot_rows(atoms, snaps, gtols):
+    """Rows of the states kept at each gtol (``snaps[g]`` = (x, y positions, time, iterations))."""
     rows = []
     for g in gtols:
         if g not in snaps:
@@ -150,7 +156,7 @@ def crossings(job):
         full[:, :2] = pos
         e, k, rho = state(atoms, full)
         rows.append(dict(gtol=g, reached=True, time=t, nit=nit, energy=e, kbar=k, rhobar=rho))
-    return dict(job, rows=rows, final_status=res.status, final_nit=int(res.nit))
+    return rows
 
 
 def verified(job):
@@ -193,17 +199,8 @@ def paper(job):
         scipy.optimize.minimize(plain.fun, np.zeros(3 * plain.na), jac=plain.jac,
                                 hess=plain.hess, method="trust-exact", callback=stop,
                                 options={"gtol": min(gtols), "maxiter": 10 ** 6})
-    rows = []
-    for g in gtols:
-        if g not in snaps:
-            rows.append(dict(gtol=g, reached=False))
-            continue
-        x, t, nit = snaps[g]
-        full = atoms.positions.copy()
-        full[:, :2] = plain.positions(x)
-        e, k, rho = state(atoms, full)
-        rows.append(dict(gtol=g, reached=True, time=t, nit=nit, energy=e, kbar=k, rhobar=rho))
-    return dict(job, rows=rows, elapsed=time.perf_counter() - t0)
+    snaps = {g: (plain.positions(x), t, nit) for g, (x, t, nit) in snaps.items()}
+    return dict(job, rows=snapshot_rows(atoms, snaps, gtols), elapsed=time.perf_counter() - t0)
 
 
 def run(jobs, workers):
@@ -328,7 +325,8 @@ def figure(truths, cross, ver, path):
                          color=col)
             axes[1].plot([v["gtol"] for v in vr], [v["rhobar"] for v in vr], "s", mfc="none",
                          color=col)
-    for ax, lab in zip(axes, ("k̄ (weighted degree, 3 nm)", "ρ̄ (resistivity measure, Å)")):
+    for ax, lab in zip(axes, ("k̄ (mean weighted degree, 3 nm)",
+                              "ρ̄ = 1/σ̄ ((contacts·Å)⁻¹, 3 nm)")):
         ax.set_xscale("log")
         ax.invert_xaxis()
         ax.set_xlabel("gtol (eV/Å): ‖g‖ at the stop")
@@ -357,7 +355,22 @@ def main():
                     "baseline")
     ap.add_argument("--json", help="write the raw rows here")
     ap.add_argument("--figure", help="write the k̄, ρ̄ against gtol figure here (PNG)")
+    ap.add_argument("--replot", metavar="JSON", help="tables and figure from a --json file of "
+                    "an earlier run, without running anything")
     a = ap.parse_args()
+    if a.replot:
+        with open(a.replot) as fh:
+            old = json.load(fh)
+        gtols = tuple(sorted({r["gtol"] for c in old["crossings"] for r in c["rows"]},
+                             reverse=True))
+        err_seeds = {c["seed"] for c in old["crossings"]}
+        minima_table([t for t in old["minima"]])
+        err = [t for t in old["minima"] if t["seed"] in err_seeds]
+        error_table(err, old["crossings"], old["verified"], old["paper"], gtols)
+        target_table(err, old["paper"])
+        if a.figure:
+            figure(err, old["crossings"], old["verified"], a.figure)
+        return
     gtols = tuple(float(g) for g in a.gtols.split(","))
     methods = a.methods.split(",")
     if a.quick:

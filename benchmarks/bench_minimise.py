@@ -1,23 +1,18 @@
-"""Speed against error of the rigid-body minimisers on the paper's System 1.
+"""Cutoff and method study of the rigid-body minimisers on the paper's System 1, by
+continuation: every state where ‖g‖ first falls below a gtol is continued with ``newton`` to
+gtol/10, and its energy is compared under the paper's 800 nm cutoff and the run's own.
+
+For the equilibrium itself — verified minima of 80 starts, speed against the error of stopping
+early *against the verified minimum*, the paper's method in the same run — use
+``bench_equilibrium.py``; for where the Newton iterations go, ``profile_newton.py``.  What this
+script adds: E(800) − E(cut), the truncation error of the potential at 400 and 200 nm (the
+strain presets' 400 nm cutoff rests on it), and one strain step re-minimised.
 
 System 1: 25 aggregates of 15 + 25 of 5 particles (DLA, RSA start, min gap 5 Å), 2D, square
-periodic cell of side 3900 nm, Everaers vdW (R = 50 nm, σ = 0.34 nm, A = 1e-19 J).
-
-For every method × cutoff one run goes from the RSA start to the tightest gtol; the state where
-‖g‖ first falls below each gtol is kept (with its wall time and counts).  Errors of a state:
-
-* ΔE, Δk̄, Δρ̄/ρ̄: change of energy and network measures (3 nm threshold) when the same state
-  is continued with ``newton`` at the same cutoff to gtol/10 (at most ``--continue-iter``
-  iterations): the error of stopping early.  On this landscape it is large: below ~1 eV/Å the
-  aggregates still drift under the weak tail, so a tighter gtol keeps restructuring the
-  network (the paper's gtol study); the table says how much.
-* E(800) − E(cut): the state's energy under the paper's 800 nm cutoff minus under the cutoff
-  of the run (the truncation error of the potential itself).
-
-Baselines in the same run, same seeds, gtol 0.01 (800 nm): a plain scipy ``trust-exact`` on
-(x, y, L·θ) with numpy energies over all pairs (``baselines.PlainRigid2D``), and ASE's FIRE with
-RigidAggregates on Cartesian coordinates (time-limited).  One strain step (the paper's ramp
-increment, Δλ = 0.025, isochoric) from an equilibrium is re-minimised to 0.01 and timed.
+periodic cell of side 3900 nm, Everaers vdW (R = 50 nm, σ = 0.34 nm, A = 1e-19 J).  Baselines
+in the same run, same seeds, gtol 0.01 (800 nm): a plain scipy ``trust-exact`` on (x, y, L·θ)
+with numpy energies over all pairs (``baselines.PlainRigid2D``), and ASE's FIRE with
+RigidAggregates on Cartesian coordinates (time-limited).
 
     python benchmarks/bench_minimise.py                  # 3 seeds, all methods, ~30 min
     python benchmarks/bench_minimise.py --quick          # 1 seed, newton only, 3 gtols

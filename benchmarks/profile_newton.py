@@ -119,7 +119,8 @@ def table(label, results):
         n = sum(sum(counts[p].values()) for p in sel)
         cells = [sum(counts[p][c] for p in sel) for c in CAUSES]
         ng = sum(neg[p] for p in sel)
-        pct = (lambda k: f"{k} ({100 * k / n:.0f} %)" if n else "0")
+        def pct(k, n=n):
+            return f"{k} ({100 * k / n:.0f} %)" if n else "0"
         print(f"| {ph} | {n} | " + " | ".join(pct(k) for k in cells) + f" | {pct(ng)} |")
 
 

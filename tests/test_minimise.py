@@ -229,3 +229,20 @@ def test_ase_style_optimizer_with_trajectory_and_observers(tmp_path):
     assert frames[-1].get_potential_energy() < frames[0].get_potential_energy()
     assert "|g| (eV/Å)" in (tmp_path / "relax.log").read_text()
     assert reduced_gradient_norm(atoms) <= 1e-2 * (1 + 1e-9)
+
+
+def test_pair_hessian_outlives_a_neighbour_list_rebuild():
+    """The minimiser keeps a state's Hessian (pair values of the vdW term) while trial steps
+    rebuild the neighbour list: the reduction must use the list the values belong to."""
+    atoms = scene(2, seed=11)
+    system = RigidSystem(atoms)
+    _, f, hess = system.evaluate(hessian=True)
+    before = system.hessian(hess, f, system.arms())
+    builds = system.terms[0].neighbours.builds
+    q = np.zeros(system.ndof)
+    q[system.dof_ak[0, 0]] = 400.0  # far enough to rebuild the list (skin 150 Å)
+    system.evaluate(*system.moved(q))
+    assert system.terms[0].neighbours.builds > builds
+    assert np.array_equal(system.hessian(hess, f, system.arms()), before)
+    sparse = system.hessian(hess, f, system.arms(), dense=False).toarray()
+    assert np.allclose(sparse, before, rtol=1e-12, atol=1e-12 * np.abs(before).max())

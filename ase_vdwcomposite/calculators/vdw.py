@@ -8,19 +8,24 @@ from .pairsum import EMPTY_HDATA, EMPTY_SLOTS, PAIR_VALUES, everaers_sum
 
 
 class PairHessian:
-    """The Hessian of a pair energy as its pairs' values: pair q of ``neighbours`` (between i_p
-    and the image of j_p, see :class:`~ase_vdwcomposite.neighbours.NeighbourList`) has
+    """The Hessian of a pair energy as its pairs' values: pair q of the neighbour list as it
+    was (between i_p and the image of j_p, see
+    :class:`~ase_vdwcomposite.neighbours.NeighbourList`) has
     K_q = U'' n⊗n + U'/r (I − n⊗n), with ``values[q, 0]`` = U'/r (eV/Å²) and
     ``values[q, 1]`` = U'' (eV/Å²) — what a reduction onto other coordinates needs, without
     the (3N, 3N) matrix (:meth:`RigidSystem.hessian` reduces it directly)."""
 
     def __init__(self, neighbours, values):
-        self.neighbours, self.values = neighbours, values
+        # the list's arrays as they are now: a later rebuild replaces them, not these
+        nl = neighbours
+        self.indptr_n, self.i_p, self.j_p, self.sid_p = nl.indptr_n, nl.i_p, nl.j_p, nl.sid_p
+        self.shift_sc, self.wrap_nc = nl.shift_sc, nl.wrap_nc
+        self.values = values
 
     def matrix(self, positions):
         """The particle Hessian (scipy BSR (3N, 3N), 3×3 blocks) at ``positions`` (N, d), Å,
         those the values were computed at."""
-        nl = self.neighbours
+        nl = self
         n, d = positions.shape
         w = positions - nl.wrap_nc
         x = w[nl.j_p] + nl.shift_sc[nl.sid_p] - w[nl.i_p]

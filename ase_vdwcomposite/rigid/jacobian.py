@@ -166,6 +166,39 @@ def rigid_hessian_coo(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, fo
     return rows[:pos], cols[:pos], vals[:pos]
 
 
+@jit(inline="always")
+def _block_2d(k00, k01, k10, k11, ui0, ui1, um0, um1, blk):
+    """J_iᵀ K J_m for 2D, J = [I | u], u = (−a_y, a_x)/L: [[K, K u_m], [u_iᵀK, u_iᵀK u_m]]."""
+    ku0 = k00 * um0 + k01 * um1
+    ku1 = k10 * um0 + k11 * um1
+    blk[0, 0] = k00
+    blk[0, 1] = k01
+    blk[0, 2] = ku0
+    blk[1, 0] = k10
+    blk[1, 1] = k11
+    blk[1, 2] = ku1
+    blk[2, 0] = ui0 * k00 + ui1 * k10
+    blk[2, 1] = ui0 * k01 + ui1 * k11
+    blk[2, 2] = ui0 * ku0 + ui1 * ku1
+
+
+@jit(inline="always")
+def _scatter_block(out, qa, qb, blk, sign, mirror):
+    """out[qa, qb] += sign·blk (and its transpose at [qb, qa] with ``mirror``), skipping
+    missing coordinates (−1)."""
+    k = blk.shape[0]
+    for p in range(k):
+        r = qa[p]
+        if r < 0:
+            continue
+        for c in range(k):
+            col = qb[c]
+            if col >= 0:
+                out[r, col] += sign * blk[p, c]
+                if mirror:
+                    out[col, r] += sign * blk[p, c]
+
+
 @jit
 def _rigid_hessian_dense_2d(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, out):
     """2D Jᵀ H J into ``out``: with J = [I | u], u = (−a_y, a_x)/L, a block is
@@ -185,33 +218,9 @@ def _rigid_hessian_dense_2d(indptr, indices, blocks, arms_n, agg_n, dof_ak, leng
             am = agg_n[m]
             um0 = -arms_n[m, 1] * inv_l
             um1 = arms_n[m, 0] * inv_l
-            k00 = blocks[b, 0, 0]
-            k01 = blocks[b, 0, 1]
-            k10 = blocks[b, 1, 0]
-            k11 = blocks[b, 1, 1]
-            ku0 = k00 * um0 + k01 * um1
-            ku1 = k10 * um0 + k11 * um1
-            uk0 = ui0 * k00 + ui1 * k10
-            uk1 = ui0 * k01 + ui1 * k11
-            blk[0, 0] = k00
-            blk[0, 1] = k01
-            blk[0, 2] = ku0
-            blk[1, 0] = k10
-            blk[1, 1] = k11
-            blk[1, 2] = ku1
-            blk[2, 0] = uk0
-            blk[2, 1] = uk1
-            blk[2, 2] = ui0 * ku0 + ui1 * ku1
-            for p in range(3):
-                qp = dof_ak[ai, p]
-                if qp < 0:
-                    continue
-                for c in range(3):
-                    qc = dof_ak[am, c]
-                    if qc >= 0:
-                        out[qp, qc] += blk[p, c]
-                        if m != i:
-                            out[qc, qp] += blk[p, c]
+            _block_2d(blocks[b, 0, 0], blocks[b, 0, 1], blocks[b, 1, 0], blocks[b, 1, 1],
+                      ui0, ui1, um0, um1, blk)
+            _scatter_block(out, dof_ak[ai], dof_ak[am], blk, 1.0, m != i)
 
 
 @jit
@@ -260,19 +269,6 @@ def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, 
 
 
 @jit
-def _add_block(out, qa, qb, blk, sign, transpose):
-    k = blk.shape[0]
-    for p in range(k):
-        r = qa[p]
-        if r < 0:
-            continue
-        for c in range(k):
-            col = qb[c]
-            if col >= 0:
-                out[r, col] += sign * (blk[c, p] if transpose else blk[p, c])
-
-
-@jit
 def _rigid_hessian_pairs_2d(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_ak,
                             length, out):
     """2D :func:`rigid_hessian_pairs` written out: with J = [I | u], u = (−a_y, a_x)/L,
@@ -300,42 +296,13 @@ def _rigid_hessian_pairs_2d(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, 
             aj = agg_n[j]
             uj0 = -arms_n[j, 1] * inv_l
             uj1 = arms_n[j, 0] * inv_l
-            kui0 = k00 * ui0 + k01 * ui1  # K u_i
-            kui1 = k01 * ui0 + k11 * ui1
-            kuj0 = k00 * uj0 + k01 * uj1  # K u_j
-            kuj1 = k01 * uj0 + k11 * uj1
-            for side in range(3):
-                if side == 0:    # +J_iᵀ K J_i
-                    ra, rb, sign = ai, ai, 1.0
-                    c0, c1, r0, r1 = kui0, kui1, kui0, kui1
-                    cc = ui0 * kui0 + ui1 * kui1
-                elif side == 1:  # +J_jᵀ K J_j
-                    ra, rb, sign = aj, aj, 1.0
-                    c0, c1, r0, r1 = kuj0, kuj1, kuj0, kuj1
-                    cc = uj0 * kuj0 + uj1 * kuj1
-                else:            # −J_iᵀ K J_j (and its transpose)
-                    ra, rb, sign = ai, aj, -1.0
-                    c0, c1, r0, r1 = kuj0, kuj1, kui0, kui1
-                    cc = ui0 * kuj0 + ui1 * kuj1
-                b[0, 0] = k00
-                b[0, 1] = k01
-                b[0, 2] = c0
-                b[1, 0] = k01
-                b[1, 1] = k11
-                b[1, 2] = c1
-                b[2, 0] = r0
-                b[2, 1] = r1
-                b[2, 2] = cc
-                for p in range(3):
-                    qp = dof_ak[ra, p]
-                    if qp < 0:
-                        continue
-                    for c in range(3):
-                        qc = dof_ak[rb, c]
-                        if qc >= 0:
-                            out[qp, qc] += sign * b[p, c]
-                            if side == 2:
-                                out[qc, qp] += sign * b[p, c]
+            qa, qb = dof_ak[ai], dof_ak[aj]
+            _block_2d(k00, k01, k01, k11, ui0, ui1, ui0, ui1, b)  # +J_iᵀ K J_i
+            _scatter_block(out, qa, qa, b, 1.0, False)
+            _block_2d(k00, k01, k01, k11, uj0, uj1, uj0, uj1, b)  # +J_jᵀ K J_j
+            _scatter_block(out, qb, qb, b, 1.0, False)
+            _block_2d(k00, k01, k01, k11, ui0, ui1, uj0, uj1, b)  # −J_iᵀ K J_j, and its transpose
+            _scatter_block(out, qa, qb, b, -1.0, True)
 
 
 @jit
@@ -381,12 +348,11 @@ def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_
             qb = dof_ak[agg_n[j]]
             _jacobian(arms_n[j], inv_l, d, jj)
             _block(ji, blk, ji, kj, hk)
-            _add_block(out, qa, qa, hk, 1.0, False)
+            _scatter_block(out, qa, qa, hk, 1.0, False)
             _block(jj, blk, jj, kj, hk)
-            _add_block(out, qb, qb, hk, 1.0, False)
+            _scatter_block(out, qb, qb, hk, 1.0, False)
             _block(ji, blk, jj, kj, hk)
-            _add_block(out, qa, qb, hk, -1.0, False)
-            _add_block(out, qb, qa, hk, -1.0, True)
+            _scatter_block(out, qa, qb, hk, -1.0, True)
 
 
 @jit

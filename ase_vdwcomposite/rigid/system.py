@@ -370,10 +370,9 @@ class RigidSystem:
         if dense:
             out = np.zeros((self.ndof, self.ndof))
             for h in pairs:
-                nl = h.neighbours
-                rigid_hessian_pairs(self.positions() - nl.wrap_nc, nl.indptr_n, nl.j_p,
-                                    nl.sid_p, nl.shift_sc, h.values, arms, agg, self.dof_ak,
-                                    self.length, out)
+                rigid_hessian_pairs(self.positions() - h.wrap_nc, h.indptr_n, h.j_p, h.sid_p,
+                                    h.shift_sc, h.values, arms, agg, self.dof_ak, self.length,
+                                    out)
             # the rotation curvature (from the total forces) comes with the first term
             first = True
             for h in hess:
