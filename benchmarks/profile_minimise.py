@@ -1,6 +1,7 @@
-"""Where the minimiser's time goes: cProfile of one System 1 equilibration, the cost of the
-plain-numpy baseline's evaluations, eigh of the reduced Hessian with and without the BLAS
-thread limit, and (given a strain-run trajectory) the re-minimisation of hold steps.
+"""Where the minimiser's time goes: the time per iteration of the Newton method's pieces and a
+cProfile of one System 1 equilibration (to a verified minimum), the cost of the plain-numpy
+baseline's evaluations, eigh of the reduced Hessian with and without the BLAS thread limit,
+and (given a strain-run trajectory) the re-minimisation of hold steps.
 
     python benchmarks/profile_minimise.py [--seed 1] [--method newton] [--strain run.traj]
 """
@@ -29,6 +30,50 @@ def per_call(fn, n=10):
     return (time.perf_counter() - t0) / n
 
 
+def pieces(atoms, method):
+    """Wall time per iteration of the pieces of one minimisation (nested: a piece's time
+    includes the pieces it calls), by wrapping them for the run."""
+    import collections
+
+    from ase_vdwcomposite.rigid import contacts, minimise as _  # noqa: F401
+    from ase_vdwcomposite.rigid.system import RigidSystem
+    mod = sys.modules["ase_vdwcomposite.rigid.minimise"]
+    total, calls = collections.defaultdict(float), collections.Counter()
+    targets = [(mod, "trust_region_step_cholesky", "subproblem (Cholesky)"),
+               (mod, "_lowest_eigenpair", "  of which eigenpairs"),
+               (mod.NewtonTrustRegion, "_project", "curved end point + its bound"),
+               (mod.NewtonTrustRegion, "_take", "new state: gradient, Hessian, contacts"),
+               (RigidSystem, "hessian", "  reduced Hessian"),
+               (contacts.Contacts, "forces", "  contact forces"),
+               (contacts.Contacts, "curvature", "  contact curvature term"),
+               (RigidSystem, "evaluate", "energy, forces, pair values"),
+               (RigidSystem, "step_bound", "step bounds")]
+    saved = []
+    for owner, name, label in targets:
+        fn = getattr(owner, name)
+        saved.append((owner, name, fn))
+
+        def timed(*args, _fn=fn, _label=label, **kw):
+            t0 = time.perf_counter()
+            try:
+                return _fn(*args, **kw)
+            finally:
+                total[_label] += time.perf_counter() - t0
+                calls[_label] += 1
+        setattr(owner, name, timed)
+    try:
+        atoms.calc = CompositeCalculator()
+        res = minimise(atoms, method=method)
+    finally:
+        for owner, name, fn in saved:
+            setattr(owner, name, fn)
+    print(f"{res}\n\n| piece | ms per iteration | calls |\n|---|---|---|")
+    print(f"| all | {1e3 * res.wall_time / res.nit:.2f} | {res.nit} iterations |")
+    for _, _, label in targets:
+        print(f"| {label} | {1e3 * total[label] / res.nit:.3f} | {calls[label]} |")
+    print()
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=1)
@@ -42,10 +87,11 @@ def main():
     minimise(warm, gtol=1.0, method=a.method, maxiter=2)
     atoms = composite([(25, 15), (25, 5)], cell=[39000.0, 39000.0], seed=a.seed)
     start = atoms.copy()
+    pieces(start.copy(), a.method)
     atoms.calc = CompositeCalculator()
     prof = cProfile.Profile()
     prof.enable()
-    res = minimise(atoms, gtol=0.01, method=a.method)
+    res = minimise(atoms, method=a.method)
     prof.disable()
     print(res)
     print(f"per iteration: {1e3 * res.wall_time / max(res.nit, 1):.2f} ms")
