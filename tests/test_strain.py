@@ -18,7 +18,7 @@ from ase.io import Trajectory, write
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise
 from ase_vdwcomposite.analysis import analyze_trajectory
 from ase_vdwcomposite.build import random_composite
-from ase_vdwcomposite.calculators.bonds import DEFAULT_BOND_AREA, BondState
+from ase_vdwcomposite.calculators.bonds import DEFAULT_BOND_AREA, BondState, create_bonds
 from ase_vdwcomposite.calculators.scene import Scene
 from ase_vdwcomposite.cli import main
 from ase_vdwcomposite.neighbours import NeighbourList
@@ -26,6 +26,7 @@ from ase_vdwcomposite.potentials.prony import Prony
 from ase_vdwcomposite.protocols.deformation import (Deformation, JammedError, biaxial, deform,
                                                     deformed_cell, isochoric_uniaxial,
                                                     simple_shear, uniaxial)
+from ase_vdwcomposite.protocols.response import predictor
 from ase_vdwcomposite.protocols.strain import (Protocol, hold, ramp, readable_frames,
                                                resume_strain, run_strain)
 
@@ -137,6 +138,55 @@ def test_deform_splits_a_jammed_step_and_relaxes_between_the_halves(contacts):
     assert minimise(atoms, gtol=0.1).converged  # a valid start for the minimiser
 
 
+def test_linear_response_predicts_the_equilibrium_in_the_deformed_cell(contacts):
+    """The predicted pose differs from the minimum in the new cell by the second order of the
+    strain increment; the affine move alone by the first."""
+    atoms = contacts.copy()
+    RigidAggregates.attach(atoms)
+    atoms.calc = CompositeCalculator(**CALC)
+    minimise(atoms, gtol=1e-9)
+    state = create_bonds(atoms, horizon=3000.0, dt=1.0)
+    atoms.calc = CompositeCalculator(bonds=state, **CALC)
+    assert minimise(atoms, gtol=1e-9).nit == 0  # fresh bonds: still the minimum
+    pos0 = atoms.positions.copy()
+    errors = {}
+    for eps in (2e-4, 1e-4):
+        cell = deformed_cell(contacts.cell.array, isochoric_uniaxial(1.0 + eps, 2))
+        work = atoms.copy()
+        RigidAggregates.attach(work)
+        work.calc = CompositeCalculator(bonds=state, **CALC)
+        apply = predictor(work, cell)
+        assert np.array_equal(work.positions, pos0)  # the response leaves the atoms alone
+        work.constraints[0].set_cell(work, cell)
+        affine = work.positions.copy()
+        apply(work)
+        predicted = work.positions.copy()
+        assert not np.array_equal(predicted, affine)
+        res = minimise(work, gtol=1e-9)
+        assert res.converged
+        exact = work.positions
+        errors[eps] = (np.abs(predicted - exact).max(), np.abs(affine - exact).max())
+    for eps, (pred, aff) in errors.items():
+        assert pred < 0.05 * aff, (eps, pred, aff)
+    # first order against second order in the increment
+    assert errors[2e-4][1] / errors[1e-4][1] == pytest.approx(2.0, rel=0.1)
+    assert errors[2e-4][0] / errors[1e-4][0] > 3.0
+
+
+def test_a_ramp_step_with_the_predictor_reaches_a_verified_minimum_without_overlap(contacts):
+    atoms = contacts.copy()
+    RigidAggregates.attach(atoms)
+    state = create_bonds(atoms, horizon=3000.0, dt=1.0)
+    atoms.calc = CompositeCalculator(bonds=state, **CALC)
+    cell = deformed_cell(contacts.cell.array, isochoric_uniaxial(1.05, 2))
+    sep = deform(atoms, cell, floor=1.93, relax=lambda a: minimise(a, gtol=0.1),
+                 predict=predictor)
+    assert sep.predicted == sep.increments >= 1 and sep.min_gap > 0
+    assert np.array_equal(atoms.cell.array, cell)
+    assert min(close_gaps(atoms).values()) > 0
+    assert minimise(atoms, gtol=1e-3).converged
+
+
 # --- protocols ---------------------------------------------------------------------------------
 def test_paper_protocol_and_specs():
     p = Protocol.paper()
@@ -169,12 +219,14 @@ def chain():
 
 def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
     # released to 35 % only: the bonds stay in tension (a compressed straight chain is a saddle
-    # that the minimiser leaves by buckling, test_minimise.py)
+    # that the minimiser leaves by buckling, test_minimise.py); gtol 1e-12: the chain's
+    # affine move is its exact equilibrium, and the predictor's central difference leaves it
+    # ~1e-12 relative off it (far below the default gtol) — polished away here
     prony = Prony.from_mpa(1.0, (10.0, 3.0), (1.0, 30.0))
     prot = Protocol((ramp(0.5, 4), hold(6), ramp(0.35, 4), hold(6)))
     out = io.StringIO()
     res = run_strain(chain(), tmp_path / "chain.traj", prot, horizon=3000.5, prony=prony,
-                     calculator=dict(cutoff=2500.0), progress=out)
+                     calculator=dict(cutoff=2500.0), progress=out, gtol=1e-12)
     assert res.complete and res.frames == 21 and not res.unconverged
     assert out.getvalue().count("\n") >= 21 and "step   20/20" in out.getvalue()
     with Trajectory(tmp_path / "chain.traj") as traj:

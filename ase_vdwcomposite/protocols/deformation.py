@@ -18,7 +18,10 @@ other: each such pair of aggregates is translated apart along the line of the tw
 centres, in proportion to the other aggregate's number of particles, until every pair is at
 least at half of min(its gap before the move, the gap of the vdW well) — the minimiser's own
 rule for a step (no gap closes by more than half); Gauss–Seidel sweeps in a fixed
-order (deterministic).  Where the contacts jam (a chain that only rotations or sliding can
+order (deterministic).  With a predictor (``predict``, the linear response of the equilibrium,
+``response.py``) the aggregates first take the predicted non-affine motion — contacts roll
+instead of being pressed together — and only the few pairs the prediction leaves too close are
+pushed.  Where the contacts jam (a chain that only rotations or sliding can
 shorten; seen at 30 % density near 45 % strain) the step is split in halves with a
 minimisation between them.  This is a starting point only — the minimiser then finds the
 equilibrium in the new cell.
@@ -159,6 +162,11 @@ def deformed_cell(reference_cell, gradient):
 #: the minimiser lets a step close at most half of a gap: the slack lets small increments
 #: through without any push, so splitting always ends.
 SLACK = 0.5
+#: The same after a predicted move (``predict``): the prediction leaves few pairs too close,
+#: and pushing them only as far as needed for a finite energy keeps the sweeps from jamming a
+#: loop of compressed contacts (measured at 30 %: 0.2 never jammed in the paper's ramp, 0.3
+#: and 0.5 did); the minimiser opens them.
+PREDICTED_SLACK = 0.2
 
 
 class JammedError(RuntimeError):
@@ -167,11 +175,12 @@ class JammedError(RuntimeError):
 
 @dataclass
 class Separation:
-    """What :func:`deform` did: affine increments (1 unless the step had to be split),
-    relaxations between them, pairs pushed apart, Gauss–Seidel sweeps, the largest total
-    translation of an aggregate by the pushes (Å) and the smallest gap after the last
-    increment (Å)."""
+    """What :func:`deform` did: affine increments (1 unless the step had to be split), how
+    many of them with the predicted motion, relaxations between them, pairs pushed apart,
+    Gauss–Seidel sweeps, the largest total translation of an aggregate by the pushes (Å) and
+    the smallest gap after the last increment (Å)."""
     increments: int = 0
+    predicted: int = 0
     relaxations: int = 0
     pairs: int = 0
     sweeps: int = 0
@@ -179,7 +188,8 @@ class Separation:
     min_gap: float = np.inf
 
 
-def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, max_splits=10):
+def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, max_splits=10,
+           predict=None):
     """Change the cell of ``atoms`` with rigid aggregates: centres follow the cell affinely,
     orientations are kept, then pairs the move pushed too close are separated (see the module
     docstring).
@@ -208,6 +218,12 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
     max_splits : int
         Deepest recursion of the splitting (the smallest increment is 2^-max_splits of the
         step).
+    predict : callable, optional
+        ``predict(atoms, cell)`` is called before each affine increment and returns
+        ``apply(atoms)``, which moves the aggregates once their centres are in ``cell`` (the
+        non-affine motion of the linear response, :func:`.response.predictor`).  Pairs then
+        end at least at :data:`PREDICTED_SLACK` of their gap; an increment that jams is
+        tried again without the prediction.
 
     Returns
     -------
@@ -220,38 +236,51 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
     floor = 1.9304 if floor is None else float(floor)
     out = Separation()
     _reach(atoms, con, np.array(cell, dtype=float), 2.0 * R, floor, relax, max_sweeps,
-           max_splits, 0, out)
+           max_splits, 0, out, predict)
     return out
 
 
-def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth, out):
-    """Deform to ``cell`` in one affine increment, or split it (see :func:`deform`)."""
+def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth, out,
+           predict=None):
+    """Deform to ``cell`` in one affine increment — with the predicted non-affine motion when
+    ``predict`` is given, and without it when that one jams — or split it (see
+    :func:`deform`)."""
     pos0, cell0 = atoms.positions.copy(), atoms.cell.array.copy()
-    try:
-        _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out)
-        out.increments += 1
-        return
-    except JammedError:
-        atoms.set_cell(cell0, scale_atoms=False)
-        atoms.positions[:] = pos0
-        con._last = None
-        if relax is None or depth >= max_splits:
-            raise
+    for pred in ((predict, None) if predict is not None else (None,)):
+        try:
+            _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, pred)
+            out.increments += 1
+            out.predicted += pred is not None
+            return
+        except JammedError:
+            atoms.set_cell(cell0, scale_atoms=False)
+            atoms.positions[:] = pos0
+            con._last = None
+    if relax is None or depth >= max_splits:
+        raise JammedError(f"deform: pairs still too close after {max_sweeps} separation sweeps "
+                          f"in an increment of 2^-{depth} of the step")
     mid = cell0 + 0.5 * (cell - cell0)
-    _reach(atoms, con, mid, contact, floor, relax, max_sweeps, max_splits, depth + 1, out)
+    _reach(atoms, con, mid, contact, floor, relax, max_sweeps, max_splits, depth + 1, out,
+           predict)
     relax(atoms)
     out.relaxations += 1
-    _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth + 1, out)
+    _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth + 1, out,
+           predict)
 
 
-def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out):
+def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict=None):
     """Affine move of the centres to ``cell``, then Gauss–Seidel separation sweeps; raises
     :class:`JammedError` (atoms then half-way: the caller restores them)."""
     before = Scene.from_atoms(atoms)
     close = NeighbourList(contact + floor, 0.0, contact, con.tolerance)
     close.update(before.positions, before.cell, before.pbc, before.tags)
     gaps0 = _pair_gaps(before, close, contact)
+    apply = predict(atoms, cell) if predict is not None else None
     con.set_cell(atoms, cell)
+    slack = SLACK
+    if apply is not None:
+        apply(atoms)
+        slack = PREDICTED_SLACK
     scene = Scene.from_atoms(atoms)
     agg_n = np.ascontiguousarray(con.bodies.agg_n, dtype=np.int64)
     size_a = np.bincount(agg_n).astype(float)
@@ -264,7 +293,7 @@ def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out):
     while True:
         nl = NeighbourList(contact + floor, skin, contact, con.tolerance)
         nl.update(pos, scene.cell, scene.pbc, scene.tags)
-        target_p = _targets(nl, gaps0, floor, scene.natoms)
+        target_p = _targets(nl, gaps0, floor, slack)
         off_pc = np.ascontiguousarray(nl.S_p @ scene.cell)
         status, n_sw, n_push, gmin = _separate(
             pos, nl.i_p.astype(np.int64), nl.j_p.astype(np.int64), off_pc, agg_n, order,
@@ -366,8 +395,8 @@ def _pair_gaps(scene, nl, contact):
     return _pair_rows(nl), np.sqrt(np.einsum("pc,pc->p", D, D)) - contact
 
 
-def _targets(nl, gaps0, floor, natoms):
-    """Target gap of every listed pair: SLACK × min(gap before the move, floor)."""
+def _targets(nl, gaps0, floor, slack=SLACK):
+    """Target gap of every listed pair: ``slack`` × min(gap before the move, floor)."""
     rows0, g0 = gaps0
     out = np.full(nl.npairs, float(floor))
     if rows0.shape[0] and nl.npairs:
@@ -378,4 +407,4 @@ def _targets(nl, gaps0, floor, natoms):
         gap_of = np.full(ids.max() + 1, np.inf)
         gap_of[ids[:rows0.shape[0]]] = g0
         out = np.minimum(out, gap_of[ids[rows0.shape[0]:]])
-    return SLACK * out
+    return slack * out

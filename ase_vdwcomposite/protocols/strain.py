@@ -11,9 +11,10 @@ equilibrated first unless told otherwise) with fresh bonds at t = 0.  Step k = 1
 
 1. opens the step [t_{k−1}, t_k] on the bond state of frame k − 1 (history frozen);
 2. deforms the cell to ``reference_cell @ F(s_k).T`` with rigid aggregates
-   (:func:`~.deformation.deform`: centres follow the cell, orientations kept, pairs pushed into
-   each other separated; a jammed step is split in halves with a minimisation at
-   ``RELAX_GTOL`` × gtol between them);
+   (:func:`~.deformation.deform`: centres follow the cell, orientations kept, then the
+   predicted non-affine motion of the linear response, :mod:`.response`; pairs left too close
+   are separated; a jammed step is split in halves with a minimisation at ``RELAX_GTOL`` ×
+   gtol between them); a hold step leaves the cell alone;
 3. minimises the energy (vdW + the bonds' incremental potential) over the rigid-body
    coordinates (:func:`~ase_vdwcomposite.minimise`);
 4. closes the step — :func:`~ase_vdwcomposite.calculators.bonds.advance` updates the internal
@@ -77,7 +78,8 @@ from ..calculators.composite import CompositeCalculator
 from ..potentials.everaers import Everaers
 from ..rigid.constraint import RigidAggregates
 from ..rigid.minimise import DEFAULT_GTOL, minimise
-from .deformation import Deformation, deform, deformed_cell
+from .deformation import Deformation, Separation, deform, deformed_cell
+from . import response
 
 FORMAT = "ase_vdwcomposite.strain/1"
 #: Tolerance of the minimisations between the halves of a split deformation, × gtol.
@@ -214,12 +216,16 @@ class RunSettings:
     gtol: float = 0.01             #: eV/Å
     method: str = "newton"
     maxiter: int = 10000
+    #: A ramp step starts from the linear response of the previous equilibrium
+    #: (``response.py``); runs written before it existed read back False.
+    predictor: bool = True
 
     def todict(self):
         return dict(format=FORMAT, protocol=self.protocol.todict(),
                     reference_cell=np.array(self.reference_cell, dtype=float),
                     calculator=json.dumps(self.calculator, sort_keys=True), gtol=self.gtol,
-                    method=self.method, maxiter=self.maxiter, nsteps=self.protocol.nsteps)
+                    method=self.method, maxiter=self.maxiter, nsteps=self.protocol.nsteps,
+                    predictor=self.predictor)
 
     @classmethod
     def fromdict(cls, d):
@@ -229,7 +235,7 @@ class RunSettings:
         return cls(Protocol.fromdict(d["protocol"]),
                    tuple(map(tuple, np.asarray(d["reference_cell"], dtype=float))),
                    json.loads(d["calculator"]), float(d["gtol"]), d["method"],
-                   int(d["maxiter"]))
+                   int(d["maxiter"]), bool(d.get("predictor", False)))
 
     def same_as(self, other):
         return json.dumps(_plain(self.todict()), sort_keys=True) == \
@@ -258,14 +264,14 @@ def _calculator_parameters(calculator):
 
 
 # --- frames ------------------------------------------------------------------------------------
-def _settings(atoms, protocol, calculator, gtol, method, maxiter):
+def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True):
     """The settings of a run on ``atoms`` (its cell is the reference cell; the calculator's
     radius defaults to ``atoms.info['radius']``)."""
     params = _calculator_parameters(calculator)
     if "radius" not in params and "radius" in atoms.info:
         params["radius"] = float(atoms.info["radius"])
     return RunSettings(protocol, tuple(map(tuple, atoms.cell.array)), params, float(gtol),
-                       method, int(maxiter))
+                       method, int(maxiter), bool(predictor))
 
 
 def _frame(atoms, info, results):
@@ -360,7 +366,11 @@ def step_frame(frame, step=None):
             relaxations.append(minimise(a, gtol=RELAX_GTOL * settings.gtol,
                                         method=settings.method, maxiter=settings.maxiter))
 
-        sep = deform(atoms, cell, floor=_well_gap(settings.calculator), relax=relax)
+        if np.array_equal(cell, atoms.cell.array):
+            sep = Separation()  # a hold step: nothing to deform
+        else:
+            sep = deform(atoms, cell, floor=_well_gap(settings.calculator), relax=relax,
+                         predict=response.predictor if settings.predictor else None)
         res = minimise(atoms, gtol=settings.gtol, method=settings.method,
                        maxiter=settings.maxiter)
         res.nit += sum(r.nit for r in relaxations)
@@ -372,11 +382,11 @@ def step_frame(frame, step=None):
 
 def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
                 area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
-                maxiter=10000, equilibrate=True, start_gtol=None):
+                maxiter=10000, equilibrate=True, start_gtol=None, predictor=True):
     """Frame 0 of a run: ``atoms`` (if ``equilibrate``, first brought to a verified van der
     Waals minimum with ‖g‖ ≤ ``start_gtol``, eV/Å, default :data:`DEFAULT_GTOL`) with bonds
     created at t = 0.  Returns (frame, MinimiseResult or None)."""
-    settings = _settings(atoms, protocol, calculator, gtol, method, maxiter)
+    settings = _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor)
     params = settings.calculator
     with blas_single_thread():
         work = atoms.copy()
@@ -482,7 +492,7 @@ class StrainResult:
 def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=None,
                area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
                maxiter=10000, equilibrate=True, resume=False, stop_after=None, progress=True,
-               start_gtol=None):
+               start_gtol=None, predictor=True):
     """Run a strain protocol on ``atoms`` and write every step to the trajectory ``path``.
 
     Parameters
@@ -515,6 +525,9 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
     start_gtol : float, optional
         Tolerance of that equilibration, eV/Å (default :data:`DEFAULT_GTOL`, 1e-5: a polished
         verified minimum, what the strain study must start from).
+    predictor : bool
+        Start each ramp step from the linear response of the previous equilibrium
+        (:mod:`.response`; default True); False: from the affine move alone.
     resume : bool
         If ``path`` has frames, continue it (its settings must equal the ones given) instead
         of refusing to overwrite.
@@ -536,7 +549,8 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
         raise FileExistsError(f"{path} exists with {have} frames; pass resume=True (--resume) "
                               "to continue it, or remove it")
     if have:
-        mine = _settings(read_frame(path, 0), protocol, calculator, gtol, method, maxiter)
+        mine = _settings(read_frame(path, 0), protocol, calculator, gtol, method, maxiter,
+                         predictor)
         theirs = RunSettings.fromdict(read_frame(path, -1).info["strain_run"])
         if not mine.same_as(theirs):
             raise ValueError(f"{path} was written with other settings ({theirs.protocol}, gtol "
@@ -550,7 +564,8 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
               f"→ {path}", file=out, flush=True)
     frame, res = start_frame(atoms, protocol, horizon=horizon, prony=prony, area=area,
                              calculator=calculator, gtol=gtol, method=method, maxiter=maxiter,
-                             equilibrate=equilibrate, start_gtol=start_gtol)
+                             equilibrate=equilibrate, start_gtol=start_gtol,
+                             predictor=predictor)
     path.parent.mkdir(parents=True, exist_ok=True)
     with Trajectory(str(path), "w") as traj:
         traj.write(frame)
