@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 from ase import Atoms
-from ase.io import Trajectory
 
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, units
 from ase_vdwcomposite.build import random_composite
@@ -19,7 +18,7 @@ from ase_vdwcomposite.calculators.bonds import (DEFAULT_BOND_AREA, BondState, Bo
 from ase_vdwcomposite.calculators.scene import Scene
 from ase_vdwcomposite.numerical import numerical_forces, numerical_stress
 from ase_vdwcomposite.potentials.prony import Prony
-from ase_vdwcomposite.protocols.strain import Protocol, run_strain
+from ase_vdwcomposite.protocols.strain import Protocol, read_frame, readable_frames, run_strain
 from ase_vdwcomposite.rigid.system import RigidSystem
 
 PAPER = Prony.paper()
@@ -198,11 +197,10 @@ def bond_rows():
         path = Path(d) / "chain.traj"
         run_strain(chain, path, Protocol.paper(), horizon=3000.5, prony=TWO,
                    calculator=dict(cutoff=2500.0), progress=io.StringIO())
-        with Trajectory(str(path)) as traj:
-            frames = list(traj)
+        frames = [read_frame(path, k) for k in range(readable_frames(path))]
     tt = np.array([f.info["time"] for f in frames])
     ex = TWO.piecewise_linear_stress(tt, kt, ke)
-    total = np.array([f.info["stress"] for f in frames])
+    total = np.array([f.info["bond_stress_sum"] for f in frames])
     row("bond chain through the runner (deform, minimise, advance), full paper protocol: "
         "Σ|σ| vs closed form (/ max)", rel(total, 2 * np.abs(ex)), "1e-12")
     st = [BondState.fromdict(f.info["bonds"]) for f in frames]

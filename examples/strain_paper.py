@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from ase.io import Trajectory
 
 from ase_vdwcomposite import units
+from ase_vdwcomposite.frames import read_frames
 from ase_vdwcomposite.build import composite
 from ase_vdwcomposite.protocols.strain import Protocol, run_strain
 
@@ -31,10 +31,9 @@ def figure(path, png):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with Trajectory(str(path)) as traj:
-        info = [f.info for f in traj]
+    info = [f.info for f in read_frames(path, rigid=False)]
     t = np.array([i["time"] for i in info])
-    s = np.array([i["stress"] for i in info]) / units.MPa
+    s = np.array([i["bond_stress_sum"] for i in info]) / units.MPa
     e = np.array([i["strain"] for i in info])
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
     ax.plot(t, s, color="C0", lw=1.5)
@@ -51,8 +50,7 @@ def figure(path, png):
 
 
 def summary(path):
-    with Trajectory(str(path)) as traj:
-        info = [f.info for f in traj]
+    info = [f.info for f in read_frames(path, rigid=False)]
     steps = info[1:]
     tm = np.array([i["minimise_time"] for i in steps])
     nit = np.array([i["nit"] for i in steps])

@@ -75,7 +75,7 @@ def test_phenomena_over_seeds_and_a_run_without_network():
         t, y, ph = synthetic(rise=3.0 + 0.2 * k, noise=0.005, rng=rng)
         _, s, _ = synthetic(rise=10.0, tau=1.0)
         tables.append(Table({"time": t, "strain": np.zeros_like(t), "m:rhobar": y,
-                             "stress": s}))
+                             "bond_stress_sum": s}))
     tables[0]["m:rhobar"][0] = np.inf  # a start without any contact: rise undefined
     p = phenomena(tables, "m:rhobar", ph)
     assert p.rise.n == 4 and p.rise.excluded == 1

@@ -27,7 +27,8 @@ from ase_vdwcomposite.protocols.deformation import (Deformation, JammedError, bi
                                                     deformed_cell, isochoric_uniaxial,
                                                     simple_shear, uniaxial)
 from ase_vdwcomposite.protocols.response import predictor
-from ase_vdwcomposite.protocols.strain import (Protocol, hold, ramp, readable_frames,
+from ase_vdwcomposite.frames import read_traj_frame
+from ase_vdwcomposite.protocols.strain import (Protocol, hold, ramp, read_frame, readable_frames,
                                                resume_strain, run_strain)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -229,13 +230,12 @@ def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
                      calculator=dict(cutoff=2500.0), progress=out, gtol=1e-12)
     assert res.complete and res.frames == 21 and not res.unconverged
     assert out.getvalue().count("\n") >= 21 and "step   20/20" in out.getvalue()
-    with Trajectory(tmp_path / "chain.traj") as traj:
-        frames = list(traj)
+    frames = [read_frame(tmp_path / "chain.traj", k) for k in range(21)]
     t = np.array([f.info["time"] for f in frames])
     assert np.array_equal(t, np.arange(21.0))
     exact = prony.piecewise_linear_stress(t, [0, 4, 10, 14, 20], [0, 0.5, 0.5, 0.35, 0.35])
     assert (exact[1:] > 0).all()
-    total = np.array([f.info["stress"] for f in frames])
+    total = np.array([f.info["bond_stress_sum"] for f in frames])
     assert frames[0].info["nbonds"] == 2
     assert np.max(np.abs(total - 2 * np.abs(exact))) < 1e-12 * np.abs(exact).max()
     for f, sig in zip(frames, exact):
@@ -258,12 +258,10 @@ def test_a_3d_run_with_biaxial_strain(tmp_path):
                                                                               ratio=0.5))
     res = run_strain(atoms, tmp_path / "3d.traj", prot, calculator=CALC, progress=False)
     assert res.complete and not res.unconverged
-    with Trajectory(tmp_path / "3d.traj") as traj:
-        last = traj[-1]
-        first = traj[0]
+    last, first = read_frame(tmp_path / "3d.traj", -1), read_frame(tmp_path / "3d.traj", 0)
     assert last.info["time"] == 1.5 and BondState.fromdict(last.info["bonds"]).dim == 3
     assert np.allclose(last.cell.array, first.cell.array @ np.diag([1.05, 1.025, 1.0]))
-    assert last.info["stress"] > 0 and np.all(np.isfinite(last.get_stress()))
+    assert last.info["bond_stress_sum"] > 0 and np.all(np.isfinite(last.get_stress()))
 
 
 def frames_equal(path_a, path_b, skip=("minimise_time",)):
@@ -280,7 +278,8 @@ def frames_equal(path_a, path_b, skip=("minimise_time",)):
 
     with Trajectory(path_a) as A, Trajectory(path_b) as B:
         assert len(A) == len(B)
-        for k, (a, b) in enumerate(zip(A, B)):
+        for k in range(len(A)):  # with the state (bond arrays, settings) of every frame
+            a, b = read_traj_frame(A, k), read_traj_frame(B, k)
             assert a.positions.tobytes() == b.positions.tobytes(), k
             assert a.cell.array.tobytes() == b.cell.array.tobytes(), k
             assert set(a.info) == set(b.info), k
@@ -305,13 +304,12 @@ def reference(tmp_path_factory):
 
 def test_frames_hold_the_protocol_measures_and_state(reference):
     d, atoms = reference
-    with Trajectory(d / "ref.traj") as traj:
-        frames = list(traj)
+    frames = [read_frame(d / "ref.traj", k) for k in range(readable_frames(d / "ref.traj"))]
     assert len(frames) == SMALL.nsteps + 1
     assert [f.info["step"] for f in frames] == list(range(SMALL.nsteps + 1))
     assert np.allclose([f.info["strain"] for f in frames], SMALL.strains())
     first, peak = frames[0], frames[3]
-    assert first.info["stress"] == 0.0 and first.info["converged"]
+    assert first.info["bond_stress_sum"] == 0.0 and first.info["converged"]
     assert peak.info["stretch"] == pytest.approx(1.2)
     assert np.allclose(peak.cell.array[:2, :2], np.diag([1.2, 1 / 1.2]) @ first.cell.array[:2, :2])
     for f in frames[1:]:
@@ -320,16 +318,16 @@ def test_frames_hold_the_protocol_measures_and_state(reference):
         assert f.get_potential_energy() == pytest.approx(i["energy_vdw"] + i["energy_bonds"])
         st = BondState.fromdict(i["bonds"])
         assert st.time == i["time"] and st.nbonds == i["nbonds"] > 0
-        assert i["stress"] == pytest.approx(np.abs(st.stress()).sum(), rel=1e-12)
+        assert i["bond_stress_sum"] == pytest.approx(np.abs(st.stress()).sum(), rel=1e-12)
         assert i["elastic_energy"] == pytest.approx(st.elastic_energy(), rel=1e-10)
         assert f.get_stress().shape == (6,) and f.get_forces().shape == (len(atoms), 3)
     # stress relaxes during the holds
-    s = [f.info["stress"] for f in frames]
+    s = [f.info["bond_stress_sum"] for f in frames]
     assert s[3] > s[4] > s[5] > s[6]
     # the network analysis reads the run
     table = analyze_trajectory(d / "ref.traj")
     assert np.allclose(table["time"], np.arange(SMALL.nsteps + 1))
-    assert np.allclose(table["stress"], s) and np.allclose(table["strain"], SMALL.strains())
+    assert np.allclose(table["bond_stress_sum"], s) and np.allclose(table["strain"], SMALL.strains())
 
 
 def test_resume_in_chunks_is_bit_identical(reference, tmp_path):
@@ -413,7 +411,7 @@ def test_cli_builds_runs_and_resumes(tmp_path, capsys):
     assert "complete" in capsys.readouterr().err
     with Trajectory(path) as t:
         assert len(t) == 5 and t[0].info["seed"] == 3
-        assert BondState.fromdict(t[0].info["bonds"]).horizon == 2500.0
+    assert BondState.fromdict(read_frame(path, 0).info["bonds"]).horizon == 2500.0
     assert main(args) == 2  # exists, no --resume
     assert "resume" in capsys.readouterr().err
     assert main(["strain", "-o", str(tmp_path / "x.traj")]) == 2

@@ -29,6 +29,9 @@ STRESS = ("stress_xx", "stress_yy", "stress_zz", "stress_yz", "stress_xz", "stre
 STRUCTURE_INFO = ("radius", "dimension")
 #: columns that an ensemble copies from its runs instead of averaging (they must agree).
 SHARED = ("frame", "time", "strain", "stretch")
+#: info keys and columns renamed since (old → new): older trajectories and cached tables read
+#: with today's names (the strain runner's total bond stress was ``stress``, beside ASE's).
+RENAMED = {"stress": "bond_stress_sum"}
 
 
 def column_name(measure, label=None, stat=None):
@@ -106,6 +109,7 @@ class Table:
             raise ValueError(f"{path}: row {bad[0] + 2} has {len(data[bad[0]])} fields, the "
                              f"header {len(names)}")
         values = np.array([[float(x) for x in r] for r in data]).reshape(len(data), len(names))
+        names = [RENAMED.get(n, n) if RENAMED.get(n) not in names else n for n in names]
         return cls({n: values[:, k] for k, n in enumerate(names)})
 
 
@@ -153,7 +157,7 @@ def frame_record(atoms):
         if key in STRUCTURE_INFO:
             continue
         if isinstance(value, (bool, int, float, np.number, np.bool_)):
-            rec[str(key)] = float(value)
+            rec[RENAMED.get(str(key), str(key))] = float(value)
     results = getattr(atoms.calc, "results", None) or {}
     if "energy" in results:
         rec["energy"] = float(results["energy"])

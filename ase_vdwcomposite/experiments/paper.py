@@ -189,7 +189,7 @@ def summary_table(tables, label):
                                       inverse_kbar=1.0 / kbar, rhobar=rho,
                                       log10_rhobar=np.log10(rho),
                                       sigmabar=t[f"{label}:sigmabar"],
-                                      stress=t["stress"] / units.MPa)))
+                                      stress=t["bond_stress_sum"] / units.MPa)))
     ens = ensemble_table(derived)
     out = Table(dict(time=ens["time"], strain=ens["strain"]))
     for name in ("kbar", "inverse_kbar", "rhobar", "log10_rhobar", "sigmabar", "stress"):

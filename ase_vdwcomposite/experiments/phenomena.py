@@ -188,14 +188,14 @@ class Phenomena:
                     tau_stress_err=self.tau_stress.tau_error)
 
 
-def stress_time_constant(tables, phases, stress="stress", rng=None):
+def stress_time_constant(tables, phases, stress="bond_stress_sum", rng=None):
     """:func:`time_constant` of the total bond stress column ``stress`` over the runs."""
     time = np.asarray(tables[0]["time"], dtype=float)
     stresses = np.array([np.asarray(t[stress], dtype=float) for t in tables])
     return time_constant(time, stresses, phases, rng)
 
 
-def phenomena(tables, column, phases, stress="stress", inverse=False, rng=None,
+def phenomena(tables, column, phases, stress="bond_stress_sum", inverse=False, rng=None,
               tau_stress=None):
     """:class:`Phenomena` of ``column`` over the runs ``tables`` (analysis tables, one per
     seed); ``inverse`` measures 1/column (1/k̄).  ``tau_stress``: the runs'

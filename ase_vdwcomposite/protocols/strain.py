@@ -27,35 +27,10 @@ file (:func:`resume_strain`, ``vdwcomposite strain --resume``) and produces bit-
 frames an uninterrupted run writes — only ``minimise_time`` (wall clock) differs.  A last frame
 that cannot be read (a truncated file) is dropped with a warning before resuming.
 
-**Frame contents** (``atoms.info``; units Å, eV, s; stresses in eV/Å³):
-
-==================== ====================================================================
-``step``             k (0 = start)
-``time``             t_k = k Δt, s
-``strain``           protocol strain s_k (engineering strain along x for the uniaxial,
-                     isochoric and biaxial modes; γ for shear)
-``stretch``          1 + s_k (λ)
-``deformation_gradient``  F(s_k), 3 × 3
-``energy_vdw``       van der Waals energy, eV
-``energy_bonds``     the bonds' incremental potential of the step (minimised), eV
-``elastic_energy``   the paper's Σ ½ σ ε r₀ a_b, eV
-``stress``           total viscoelastic stress Σ_b |σ_b| (the paper's measure), eV/Å³
-``nbonds``           number of bonds
-``gtol`` ``nit`` ``nfev`` ``gradient_norm`` ``converged`` ``minimise_status``
-                     minimiser settings and statistics (gradient norm in eV/Å; nit and nfev
-                     include the relaxations of a split deformation)
-``minimise_time``    wall time of the step's minimisation, s
-``separation_pairs`` pairs pushed apart by the deformation (``separation_shift``: the
-                     largest translation, Å; ``deform_increments``: 1, or more when jammed
-                     contacts made :func:`~.deformation.deform` split the step)
-``bonds``            the full bond state after the step (``BondState.todict()``)
-``strain_run``       the run's settings: protocol, calculator parameters, gtol, method,
-                     maxiter, reference cell, total steps
-==================== ====================================================================
-
-The calculator results of a frame (``SinglePointCalculator``): ``energy`` (vdW + incremental
-potential, eV), ``forces`` (eV/Å, particle forces before the rigid projection) and ``stress``
-(the virial stress, Voigt, eV/Å³; 2D: V = area × |a₃|).
+**Frames** are defined in :mod:`ase_vdwcomposite.frames`: the step's scalars in ``info``
+(:data:`~ase_vdwcomposite.frames.FIELDS`, e.g. ``bond_stress_sum``, the paper's Σ_b |σ_b| in
+eV/Å³, beside the calculator's virial ``stress``), the calculator results, and the step's state
+— bond state and run settings — stored binary beside the atoms.
 """
 import functools
 import json
@@ -66,8 +41,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from ase import Atoms
-from ase.calculators.singlepoint import SinglePointCalculator
 from ase.io import Trajectory
 from ..rigid.minimise import blas_single_thread
 
@@ -80,8 +53,11 @@ from ..rigid.constraint import RigidAggregates
 from ..rigid.minimise import DEFAULT_GTOL, minimise
 from .deformation import Deformation, Separation, deform, deformed_cell
 from . import response
+from .. import frames
 
-FORMAT = "ase_vdwcomposite.strain/1"
+FORMAT = "ase_vdwcomposite.strain/2"
+#: Formats :meth:`RunSettings.fromdict` reads (1: the state as JSON in ``info``).
+FORMATS = ("ase_vdwcomposite.strain/1", FORMAT)
 #: Tolerance of the minimisations between the halves of a split deformation, × gtol.
 RELAX_GTOL = 10.0
 #: Iteration limit of the start's equilibration at least (from a random structure).
@@ -229,7 +205,7 @@ class RunSettings:
 
     @classmethod
     def fromdict(cls, d):
-        if d.get("format") != FORMAT:
+        if d.get("format") not in FORMATS:
             raise ValueError(f"not a strain-run frame (format {d.get('format')!r}, expected "
                              f"{FORMAT!r})")
         return cls(Protocol.fromdict(d["protocol"]),
@@ -274,37 +250,6 @@ def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True
                        method, int(maxiter), bool(predictor))
 
 
-def _frame(atoms, info, results):
-    """A constraint-free copy of ``atoms`` with ``info`` added and calculator ``results``."""
-    out = Atoms(numbers=atoms.numbers, positions=atoms.positions.copy(),
-                cell=atoms.cell.array.copy(), pbc=atoms.pbc.copy(), tags=atoms.get_tags())
-    if atoms.has("masses"):
-        out.set_masses(atoms.get_masses())
-    out.info.update({k: v for k, v in atoms.info.items() if k not in info})
-    out.info.update(info)
-    out.calc = SinglePointCalculator(out, **results)
-    return out
-
-
-def _rebuild(frame):
-    """Atoms for the next step from a frame: positions, cell, pbc, tags, structure info and a
-    fresh RigidAggregates constraint — the same whether the frame is in memory or read back."""
-    atoms = Atoms(numbers=frame.numbers, positions=frame.positions.copy(),
-                  cell=frame.cell.array.copy(), pbc=frame.pbc.copy(), tags=frame.get_tags())
-    if frame.has("masses"):
-        atoms.set_masses(frame.get_masses())
-    atoms.info.update({k: v for k, v in frame.info.items() if k not in _STEP_KEYS})
-    RigidAggregates.attach(atoms)
-    return atoms
-
-
-_STEP_KEYS = ("step", "time", "strain", "stretch", "deformation_gradient", "energy_vdw",
-              "energy_bonds", "elastic_energy", "stress", "nbonds", "gtol", "nit", "nfev",
-              "gradient_norm", "converged", "minimise_status", "minimise_time",
-              "separation_pairs", "separation_shift", "deform_increments", "bonds",
-              "strain_run")
-
-
 def _record(atoms, calc, state_after, step, settings, res, sep):
     """The frame of a finished step (or of the start, step 0)."""
     terms = calc.get_energy_terms(atoms)
@@ -318,7 +263,7 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
                 energy_vdw=float(terms.get("vdw", 0.0)),
                 energy_bonds=float(terms.get("bonds", 0.0)),
                 elastic_energy=float(bonds["elastic_energy"]),
-                stress=float(bonds["stress_sum"]), nbonds=int(state_after.nbonds),
+                bond_stress_sum=float(bonds["stress_sum"]), nbonds=int(state_after.nbonds),
                 gtol=float(settings.gtol),
                 nit=int(res.nit) if res is not None else 0,
                 nfev=int(res.nfev) if res is not None else 0,
@@ -329,11 +274,12 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
                 separation_pairs=int(sep.pairs) if sep is not None else 0,
                 separation_shift=float(sep.max_shift) if sep is not None else 0.0,
                 deform_increments=int(sep.increments) if sep is not None else 0,
+
                 bonds=state_after.todict(), strain_run=settings.todict())
     results = dict(energy=float(calc.get_potential_energy(atoms)),
                    free_energy=float(calc.get_potential_energy(atoms)),
                    forces=calc.get_forces(atoms).copy(), stress=calc.get_stress(atoms).copy())
-    return _frame(atoms, info, results)
+    return frames.frame(atoms, info, results)
 
 
 def _well_gap(params):
@@ -355,7 +301,7 @@ def step_frame(frame, step=None):
     step = int(frame.info["step"]) + 1 if step is None else int(step)
     prot = settings.protocol
     with blas_single_thread():
-        atoms = _rebuild(frame)
+        atoms = frames.structure(frame)
         state = BondState.fromdict(frame.info["bonds"]).with_step(prot.dt)
         cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
         calc = CompositeCalculator(bonds=state, **settings.calculator)
@@ -427,8 +373,8 @@ def readable_frames(path, repair=True):
         good = n
         while good > 0:
             try:
-                a = traj[good - 1]
-                _touch(a.info)  # every array of the frame read from the file
+                a = frames.read_traj_frame(traj, good - 1)
+                _touch(a.info)  # every array of the frame (and of its state) read from the file
                 if a.calc is not None:
                     _touch(a.calc.results)
                 break
@@ -458,15 +404,16 @@ def _rewrite(path, n):
     tmp = path.with_name(path.name + ".repair")
     with Trajectory(str(path)) as src, Trajectory(str(tmp), "w") as dst:
         for k in range(n):
-            dst.write(src[k])
+            frames.write(dst, frames.read_traj_frame(src, k))
     tmp.replace(path)
 
 
 def read_frame(path, index=-1):
-    """One frame of a strain-run trajectory (no constraint attached; see
-    :func:`ase_vdwcomposite.trajectory.read_frame` for that)."""
+    """One frame of a strain-run trajectory with its state (bond state and run settings) in
+    ``info`` — the input of :func:`step_frame`; no constraint attached (see
+    :func:`ase_vdwcomposite.frames.read_frames` for frames to analyse)."""
     with Trajectory(str(path)) as traj:
-        return traj[index]
+        return frames.read_traj_frame(traj, index)
 
 
 # --- the runner --------------------------------------------------------------------------------
@@ -568,7 +515,7 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
                              predictor=predictor)
     path.parent.mkdir(parents=True, exist_ok=True)
     with Trajectory(str(path), "w") as traj:
-        traj.write(frame)
+        frames.write(traj, frame)
     if out:
         eq = f"equilibrated: {res}" if res is not None else "not equilibrated"
         print(f"strain: step 0: {frame.info['nbonds']} bonds (horizon {horizon:g} Å), {eq}",
@@ -604,7 +551,7 @@ def resume_strain(path, *, stop_after=None, progress=True):
         while k < last:
             ts = time.perf_counter()
             frame = step_frame(read_frame(path, -1), k + 1)  # the file is the only input
-            traj.write(frame)
+            frames.write(traj, frame)
             k += 1
             times.append(time.perf_counter() - ts)
             if not frame.info["converged"]:
@@ -625,7 +572,7 @@ def _progress_line(frame, total, seconds):
     i = frame.info
     flag = "" if i["converged"] else f"  NOT CONVERGED ({i['minimise_status']})"
     return (f"step {i['step']:4d}/{total}  t = {i['time']:7.4g} s  strain = {i['strain']:6.4f}  "
-            f"Σ|σ| = {i['stress'] / units.MPa:9.4g} MPa  E = {frame.get_potential_energy():11.6g}"
+            f"Σ|σ| = {i['bond_stress_sum'] / units.MPa:9.4g} MPa  E = {frame.get_potential_energy():11.6g}"
             f" eV  nit = {i['nit']:4d}  ‖g‖ = {i['gradient_norm']:.2e}  "
             f"pushed {i['separation_pairs']:3d}"
             + (f" ({i['deform_increments']} increments)" if i["deform_increments"] > 1 else "")

@@ -1,0 +1,253 @@
+"""Strain-run frames, defined in one place: what a time step writes, and how to read it back.
+
+A frame is a plain :class:`ase.Atoms` — positions (Å), cell, pbc, tags (aggregate ids), masses,
+the structure record in ``info`` (``radius`` Å, ``dimension``, ``fraction``, ``seed``, ``units``,
+``builder``), the step's scalars :data:`FIELDS` in ``info``, and a
+``SinglePointCalculator`` with ``energy`` / ``free_energy`` (vdW + the bonds' incremental
+potential, eV), ``forces`` (eV/Å, particle forces before the rigid projection) and ``stress``
+(the virial stress, Voigt, eV/Å³; 2D: V = area × |a₃|).  No ``info`` key collides with a
+calculator property, so ``ase.io`` writes a frame to ``.traj``, extxyz or an ``ase db`` and
+reads it back unchanged, with only ASE installed.
+
+The step's state — the bond state (:class:`~ase_vdwcomposite.BondState`, arrays) and the run's
+settings — is what the next step needs besides the atoms.  In memory it sits in ``info`` under
+:data:`STATE_KEYS` (``bonds``, ``strain_run``, plain dicts).  :func:`write` stores it in the
+``.traj`` frame as binary arrays beside the atoms (a ``strain`` entry that ``ase.io.read``,
+``ase gui`` and ``ase db`` skip); :func:`read_frame` with ``state=True`` puts it back.  Files
+written before (format 1) held it as JSON in ``info``; they read the same.
+"""
+import json
+from pathlib import Path
+
+import numpy as np
+from ase import Atoms
+from ase.calculators.singlepoint import SinglePointCalculator
+from ase.io import Trajectory, read
+
+from .rigid.constraint import RigidAggregates
+
+#: The scalars of a step in ``info``: name → (unit, meaning).
+FIELDS = {
+    "step": ("", "k, 0 = the start"),
+    "time": ("s", "t_k = k Δt"),
+    "strain": ("", "protocol strain s_k (engineering strain along x; γ for shear)"),
+    "stretch": ("", "1 + s_k (λ)"),
+    "deformation_gradient": ("", "F(s_k), 3 × 3"),
+    "energy_vdw": ("eV", "van der Waals energy"),
+    "energy_bonds": ("eV", "the bonds' incremental potential of the step (minimised)"),
+    "elastic_energy": ("eV", "the paper's Σ ½ σ ε r₀ a_b"),
+    "bond_stress_sum": ("eV/Å³", "total viscoelastic bond stress Σ_b |σ_b| (the paper's "
+                                 "measure; not the virial stress, which is the calculator's)"),
+    "nbonds": ("", "number of bonds"),
+    "gtol": ("eV/Å", "minimiser tolerance of the step"),
+    "nit": ("", "minimiser iterations (with the relaxations of a split deformation)"),
+    "nfev": ("", "energy evaluations"),
+    "gradient_norm": ("eV/Å", "‖g‖₂ at the end of the step"),
+    "converged": ("", "the step ended at a verified minimum"),
+    "minimise_status": ("", "the minimiser's status"),
+    "minimise_time": ("s", "wall time of the step's minimisation"),
+    "separation_pairs": ("", "pairs the deformation pushed apart after its move"),
+    "separation_shift": ("Å", "the largest translation of an aggregate by those pushes"),
+    "deform_increments": ("", "affine increments of the deformation (1; more when jammed "
+                              "contacts split the step; 0 on a hold)"),
+}
+#: The step's state, kept in ``info`` in memory and stored binary in a ``.traj``.
+STATE_KEYS = ("bonds", "strain_run")
+#: Frame fields of format 1 under their old names.
+RENAMED = {"stress": "bond_stress_sum"}
+
+
+def frame(atoms, info, results):
+    """A constraint-free frame of ``atoms`` (positions, cell, pbc, tags, masses, structure
+    ``info``) with the step's ``info`` added and calculator ``results``."""
+    out = Atoms(numbers=atoms.numbers, positions=atoms.positions.copy(),
+                cell=atoms.cell.array.copy(), pbc=atoms.pbc.copy(), tags=atoms.get_tags())
+    if atoms.has("masses"):
+        out.set_masses(atoms.get_masses())
+    out.info.update({k: v for k, v in atoms.info.items() if k not in info})
+    out.info.update(info)
+    out.calc = SinglePointCalculator(out, **results)
+    return out
+
+
+def structure(frame_atoms, rigid=True):
+    """The atoms of a frame without the step: positions, cell, pbc, tags, masses, structure
+    ``info``, and (``rigid``) a fresh :class:`~ase_vdwcomposite.RigidAggregates` — the same
+    whether the frame is in memory or read back."""
+    atoms = Atoms(numbers=frame_atoms.numbers, positions=frame_atoms.positions.copy(),
+                  cell=frame_atoms.cell.array.copy(), pbc=frame_atoms.pbc.copy(),
+                  tags=frame_atoms.get_tags())
+    if frame_atoms.has("masses"):
+        atoms.set_masses(frame_atoms.get_masses())
+    skip = set(FIELDS) | set(STATE_KEYS) | set(RENAMED)
+    atoms.info.update({k: v for k, v in frame_atoms.info.items() if k not in skip})
+    if rigid:
+        RigidAggregates.attach(atoms)
+    return atoms
+
+
+# --- .traj files -------------------------------------------------------------------------------
+def write(traj, atoms):
+    """Append the frame ``atoms`` to the open :class:`ase.io.Trajectory` ``traj``: its state
+    (:data:`STATE_KEYS` in ``info``) as binary arrays beside the atoms, the rest as ASE writes
+    it."""
+    state = {k: atoms.info[k] for k in STATE_KEYS if k in atoms.info}
+    plain = atoms
+    if state:
+        plain = atoms.copy()
+        plain.calc = atoms.calc
+        for k in state:
+            del plain.info[k]
+        child = traj.backend.child("strain")
+        if "bonds" in state:
+            _write_dict(child.child("bonds"), state["bonds"])
+        if "strain_run" in state:
+            _write_dict(child.child("run"), state["strain_run"])
+    traj.write(plain)
+
+
+def _write_dict(writer, d):
+    """Arrays of ``d`` binary, nested dicts and scalars as they are."""
+    for key, value in d.items():
+        if isinstance(value, np.ndarray) and value.ndim:
+            writer.write(key, value)
+        elif isinstance(value, dict):
+            writer.write(key, {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                               for k, v in value.items()})
+        else:
+            writer.write(key, value)
+
+
+def _read_dict(reader):
+    out = {}
+    for key in reader.keys():
+        value = reader.get(key)
+        out[key] = np.asarray(value) if hasattr(value, "read") else value
+    return out
+
+
+def state_of(traj, index):
+    """The state dicts (:data:`STATE_KEYS`) of frame ``index`` of an open trajectory, {} when it
+    has none (a frame that is not from a strain run, or format 1: then in ``info``)."""
+    item = traj.backend[index]
+    if "strain" not in item:
+        return {}
+    entry = item.strain
+    out = {}
+    if "bonds" in entry:
+        out["bonds"] = _read_dict(entry.bonds)
+    if "run" in entry:
+        out["strain_run"] = _read_dict(entry.run)
+    return out
+
+
+def _upgrade(atoms):
+    for old, new in RENAMED.items():
+        if old in atoms.info and new not in atoms.info and "strain_run" in atoms.info:
+            atoms.info[new] = atoms.info.pop(old)
+    return atoms
+
+
+def read_traj_frame(traj, index=-1, state=True):
+    """Frame ``index`` of an open strain-run :class:`ase.io.Trajectory`, with its state in
+    ``info`` (``state=True``) or without it."""
+    atoms = _upgrade(traj[index])
+    if state:
+        atoms.info.update(state_of(traj, index))
+    else:
+        for k in STATE_KEYS:
+            atoms.info.pop(k, None)
+    return atoms
+
+
+# --- any file ------------------------------------------------------------------------------------
+def read_frames(path, index=":", rigid=True, state=False):
+    """Frames of a file that ``ase.io.read`` reads (``.traj``, extxyz, an ``ase db``, …) as a
+    list, each with :class:`~ase_vdwcomposite.RigidAggregates` attached unless ``rigid=False``.
+    ``index`` is an ``ase.io.read`` index (string, int or slice).  From a ``.traj``,
+    ``state=True`` adds each frame's bond state and run settings to ``info``; from an
+    ``ase db``, the rows' key-value pairs and data become ``info`` (as :func:`to_db` wrote
+    them).  Format-1 frames read with today's field names (``bond_stress_sum``)."""
+    path = Path(path)
+    if path.suffix == ".traj":
+        with Trajectory(str(path)) as traj:
+            ids = range(len(traj))[_slice(index)]
+            ids = [ids] if isinstance(ids, int) else list(ids)
+            frames = [read_traj_frame(traj, k, state) for k in ids]
+    elif path.suffix == ".db":
+        frames = _read_db(path, index)
+    else:
+        frames = read(str(path), index=index)
+        frames = [frames] if isinstance(frames, Atoms) else list(frames)
+        frames = [_upgrade(f) for f in frames]
+    if rigid:
+        for atoms in frames:
+            RigidAggregates.attach(atoms)
+    return frames
+
+
+def read_frame(path, index=-1, rigid=True, state=False):
+    """One frame (default the last) of :func:`read_frames`."""
+    return read_frames(path, int(index), rigid, state)[0]
+
+
+def _slice(index):
+    if isinstance(index, (int, np.integer, slice)):
+        return index
+    from ase.io.formats import string2index
+    return string2index(index)
+
+
+#: ``ase db`` names a frame's key-value pairs may not take.
+def _db_reserved():
+    from ase.db.core import reserved_keys
+    return set(reserved_keys)
+
+
+def to_db(db, atoms, **key_value_pairs):
+    """Write the frame ``atoms`` to the open ``ase db`` ``db`` (``ase.db.connect``): scalar
+    ``info`` as key-value pairs, the rest (arrays, dicts, strings ASE does not take as keys) as
+    row data; returns the row id.  :func:`read_frames` puts them back into ``info``."""
+    reserved = _db_reserved()
+    kvp, data = {}, {}
+    for key, value in atoms.info.items():
+        if isinstance(value, (np.bool_, np.integer, np.floating)):
+            value = value.item()
+        if (isinstance(value, (bool, int, float, str)) and key not in reserved
+                and key.isidentifier() and not (isinstance(value, float)
+                                                 and not np.isfinite(value))):
+            kvp[key] = value
+        else:
+            data[key] = json.dumps(value, default=_plain) if isinstance(value, dict) else value
+    kvp.update(key_value_pairs)
+    plain = atoms.copy()
+    plain.info = {}
+    plain.calc = atoms.calc
+    return db.write(plain, key_value_pairs=kvp, data={"info": data})
+
+
+def _plain(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"cannot store {type(x).__name__} in an ase db row")
+
+
+def _read_db(path, index):
+    from ase.db import connect
+    db = connect(str(path))
+    rows = list(db.select(sort="id"))
+    picked = rows[_slice(index)]
+    picked = [picked] if not isinstance(picked, list) else picked
+    out = []
+    for row in picked:
+        atoms = row.toatoms()
+        info = dict(row.key_value_pairs)
+        for key, value in row.data.get("info", {}).items():
+            if isinstance(value, str) and value[:1] == "{":
+                value = json.loads(value)
+            info[key] = value
+        atoms.info.update(info)
+        out.append(atoms)
+    return out
