@@ -228,3 +228,22 @@ def test_bad_experiment_name_is_refused(capsys):
     with pytest.raises(SystemExit):
         main(["paper", "nonsense"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_the_report_flags_fits_that_mean_nothing_instead_of_printing_them():
+    from ase_vdwcomposite.experiments.phenomena import Estimate, TimeConstant
+    from ase_vdwcomposite.experiments.report import _change, _tau
+
+    good = TimeConstant(9.0, 0.9, (0.5, 0.5), 0.01, True)
+    assert good.meaningless(120.0) is None and _tau(good, 120.0) == str(good)
+    cases = {"beyond": TimeConstant(800.0, 50.0, (), 0.0, True),
+             "ill-conditioned": TimeConstant(9.0, 12.0, (), 0.0, True),
+             "did not converge": TimeConstant(9.0, 0.1, (), 0.0, False),
+             "no fit": TimeConstant(np.nan, np.nan, (), np.nan, False)}
+    for word, tc in cases.items():
+        assert word in tc.meaningless(120.0)
+        cell = _tau(tc, 120.0)
+        assert cell.startswith("—") and word in cell and "±" not in cell
+    assert "no rise" in _change(Estimate(0.4, 0.05, 20), rise=True)
+    assert "(fall)" in _change(Estimate(0.4, 0.05, 20)) and "(rise)" in _change(
+        Estimate(3.0, 0.05, 20))

@@ -114,6 +114,20 @@ class TimeConstant:
     runs: int = 0
     excluded: int = 0
 
+    def meaningless(self, hold):
+        """Why this τ says nothing for holds of ``hold`` s, or None when it does: no fit, a
+        fit that did not converge, τ beyond the hold (the decay is not resolved), or an error
+        as large as τ (an ill-conditioned fit)."""
+        if not np.isfinite(self.tau):
+            return "no fit"
+        if not self.success:
+            return "the fit did not converge"
+        if self.tau > hold:
+            return f"τ beyond the {hold:g} s hold: not resolved"
+        if not np.isfinite(self.tau_error) or self.tau_error >= self.tau:
+            return "ill-conditioned: error ≥ τ"
+        return None
+
     def __str__(self):
         if not np.isfinite(self.tau):
             return "n/a"

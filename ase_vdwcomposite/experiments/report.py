@@ -186,30 +186,78 @@ def _ratio(e):
     return f"{e.value:.3g}{err}" + (f", {e.excluded} without a network" if e.excluded else "")
 
 
-def _phenomena_table(cases, label):
-    rows = ["| area fraction | seeds | rise: peak ρ̄ in the ramp / ρ̄(0) | ρ̄(ramp end) / ρ̄(0) | "
-            "decay in hold 1 | τ ρ̄ (s) | τ stress (s) | secondary peak | rise of 1/k̄ | "
-            "peak of 1/k̄ |",
+def _tau(tc, hold):
+    """A τ cell, or why the fit means nothing (the fitted value in brackets)."""
+    why = tc.meaningless(hold)
+    if why is None:
+        return str(tc)
+    fitted = f"; fitted {tc.tau:.3g} s" if np.isfinite(tc.tau) else ""
+    return f"— ({why}{fitted})"
+
+
+def _change(e, rise=False):
+    """A ratio to the start with its sign spelled out: a 'rise' below 1 is a fall."""
+    text = _ratio(e)
+    if not np.isfinite(e.value):
+        return text
+    if rise and e.value <= 1.0:
+        return f"{text}: no rise"
+    return f"{text} ({'rise' if e.value > 1 else 'fall'})"
+
+
+def _phenomena_table(cases, label, hold):
+    rows = ["| area fraction | seeds | 1. peak ρ̄ in the ramp / ρ̄(0) | 1. ρ̄(ramp end) / ρ̄(0) | "
+            "2. decay of ρ̄ in hold 1 | 5. τ ρ̄ (s) | 5. τ stress (s) | 3. secondary peak of "
+            "ρ̄ | 1. peak 1/k̄ in the ramp / 1/k̄(0) | 3. secondary peak of 1/k̄ |",
             "|---|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         p, q = c["phenomena"][label]
-        rows.append(f"| {c['case'].fraction:.2f} | {p.runs} | {_ratio(p.rise)} | "
-                    f"{_ratio(p.ramp_end)} | {_pm(p.decay.value, p.decay.error)} | {p.tau} | "
-                    f"{p.tau_stress} | {_pm(p.peak.value, p.peak.error)} | {_ratio(q.rise)} | "
+        rows.append(f"| {c['case'].fraction:.2f} | {p.runs} | {_change(p.rise, True)} | "
+                    f"{_change(p.ramp_end)} | {_pm(p.decay.value, p.decay.error)} | "
+                    f"{_tau(p.tau, hold)} | {_tau(p.tau_stress, hold)} | "
+                    f"{_pm(p.peak.value, p.peak.error)} | {_change(q.rise, True)} | "
                     f"{_pm(q.peak.value, q.peak.error)} |")
     return "\n".join(rows)
+
+
+MEASURES = """**Measures.** The network has one node per aggregate; two aggregates are joined by every
+pair of their particles whose surface gap lies below the tunnelling threshold (3 nm here), each
+such contact of conductance g.  **k̄** = 2 Σ_{i<j} g_ij / n, the weighted average degree
+(contacts per aggregate, unit g).  **σ̄** = Σ_{i<j} r_ij / R_eff(i, j), the effective
+conductances between all pairs of aggregates weighted by their distance (g·Å); **ρ̄** = 1/σ̄,
+the resistivity measure ((g·Å)⁻¹; ∞ without a network).  **Σ|σ_b|** = the total stress of
+the viscoelastic bonds (MPa).  The numbered columns are the paper's claims: (1) a large change
+under strain, with its sign; (2) decay at constant strain; (3) a secondary peak on release,
+(4) growing with density (below the table); (5) distinct time constants of ρ̄ and of the bond
+stress."""
 
 
 DEFINITIONS = """Definitions (computed by `ase_vdwcomposite.experiments.phenomena`, per seed,
 then summarised over seeds): **rise** = the largest ρ̄ during the ramp / ρ̄ at the start, and
 the same at the end of the ramp (geometric means over seeds, uncertainty as
-×10^±SEM(log10)); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean ± SEM); **τ** =
-relaxation time of a one-term Prony series fitted over both holds (shared τ) to the ensemble
-mean, ± the standard deviation over 50 bootstrap resamplings of the seeds (the fit's own
-error where marked: fewer than two resamplings could be fitted); **secondary peak** = the
-largest ρ̄ from the end of the release (strain back at 0) on / ρ̄ at the end of the second
-hold − 1 (0: no transient peak; mean ± SEM); the same for 1/k̄.  ρ̄ in (g·Å)⁻¹ with g the
-number of contacts (threshold models)."""
+×10^±SEM(log10); "fall" when below 1); **decay** = 1 − ρ̄(end of hold 1)/ρ̄(end of ramp) (mean
+± SEM); **τ** = relaxation time of a one-term Prony series fitted over both holds (shared τ)
+to the ensemble mean, ± the standard deviation over 50 bootstrap resamplings of the seeds (the
+fit's own error where marked: fewer than two resamplings could be fitted); a τ is not printed
+but flagged when the fit did not converge, when τ exceeds the hold (the decay is not resolved)
+or when its error is as large as τ; **secondary peak** = the largest ρ̄ from the end of the
+release (strain back at 0) on / ρ̄ at the end of the second hold − 1 (0: no transient peak;
+mean ± SEM); the same for 1/k̄."""
+
+
+def _quick_note(exp):
+    """What a run smaller than the paper's can and cannot show."""
+    from .runs import PAPER_STEPS
+    if tuple(exp.steps) == tuple(PAPER_STEPS) and len(exp.seeds) >= 20:
+        return []
+    a, b, c, d = exp.steps
+    return [f"**A small run** ({len(exp.seeds)} seed(s) instead of 20, steps {a}/{b}/{c}/{d} "
+            "instead of 20/120/20/120).  It shows that the whole "
+            "pipeline runs and the direction of the changes under strain and on release.  It "
+            "cannot show their size with a meaningful error (a standard error over "
+            f"{len(exp.seeds)} seed(s) is not one), nor time constants longer than its "
+            f"{b} s holds, nor a growth with density beyond the noise; run "
+            "`vdwcomposite paper strain` for those.", ""]
 
 
 def write(exp, result):
@@ -264,10 +312,12 @@ def _strain_report(exp, result):
                                     " (time s, strain, kbar, inverse_kbar, rhobar (g·Å)⁻¹, "
                                     "log10_rhobar, sigmabar g·Å, stress MPa, each with _sem); "
                                     "every analysed column in `full/`.", "",
-                                    "## Phenomena", "", _phenomena_table(cases, label), ""]
+                                    MEASURES, ""] + _quick_note(exp) + [
+                                    "## Phenomena", "",
+                                    _phenomena_table(cases, label, float(exp.steps[1])), ""]
     slope = result["growth"].get(label)
     if slope is not None:
-        out += [f"Growth of the secondary peak with density: d(peak)/d(fraction) = "
+        out += [f"4. Growth of the secondary peak of ρ̄ with density: d(peak)/d(fraction) = "
                 f"{_pm(*slope)} per unit area fraction (weighted least squares over the "
                 "densities).", ""]
     return out + [DEFINITIONS, ""]
@@ -298,8 +348,9 @@ def _stress_report(exp, result):
         "![stress and ρ̄ against time](stress_vs_resistivity.png)", "",
         "## Prony fits over the holds (ensemble mean; αᵢ = Gᵢ/G₀, shared τᵢ)", "",
         "\n".join(rows), "",
-        f"One-term relaxation times: ρ̄ {p.tau}, stress {p.tau_stress} (errors: bootstrap over "
-        "seeds unless marked).",
+        f"One-term relaxation times: ρ̄ {_tau(p.tau, float(exp.steps[1]))}, stress "
+        f"{_tau(p.tau_stress, float(exp.steps[1]))} (errors: bootstrap over seeds unless "
+        "marked).",
         "", f"Table: `ensemble_f{case['case'].fraction:.2f}.csv`.", ""]
 
 
@@ -312,11 +363,12 @@ def _models_report(exp, result):
             "τ ρ̄ (s) | secondary peak |", "|---|---|---|---|---|---|"]
     for label in result["models"]:
         p = case["phenomena"][label][0]
-        rows.append(f"| {label} | {_ratio(p.rise)} | {_ratio(p.ramp_end)} | "
-                    f"{_pm(p.decay.value, p.decay.error)} | {p.tau} | "
+        rows.append(f"| {label} | {_change(p.rise, True)} | {_change(p.ramp_end)} | "
+                    f"{_pm(p.decay.value, p.decay.error)} | {_tau(p.tau, float(exp.steps[1]))} | "
                     f"{_pm(p.peak.value, p.peak.error)} |")
     return _settings(exp, result) + [
         "![ρ̄ and 1/k̄ relative to the start, per model](conduction_models.png)", "",
+        MEASURES.replace("(3 nm here)", "(each model's)"), "", *_quick_note(exp),
         "## Phenomena per conduction model", "", "\n".join(rows), "", DEFINITIONS, ""]
 
 
