@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from ase.calculators.calculator import all_changes
 from ase.io import Trajectory
 from ..rigid.minimise import blas_single_thread
 
@@ -193,7 +194,8 @@ class RunSettings:
     method: str = "newton"
     maxiter: int = 10000
     #: A ramp step starts from the linear response of the previous equilibrium
-    #: (``response.py``); runs written before it existed read back False.
+    #: (``response.py``) and a hold step's minimisation from the Newton step; runs written
+    #: before these existed read back False.
     predictor: bool = True
 
     def todict(self):
@@ -252,6 +254,8 @@ def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True
 
 def _record(atoms, calc, state_after, step, settings, res, sep):
     """The frame of a finished step (or of the start, step 0)."""
+    # one evaluation for every property of the frame (get_* would make one each)
+    calc.calculate(atoms, ["energy", "forces", "stress"], all_changes)
     terms = calc.get_energy_terms(atoms)
     bonds = calc.get_bond_results(atoms)
     dim = state_after.dim
@@ -312,13 +316,16 @@ def step_frame(frame, step=None):
             relaxations.append(minimise(a, gtol=RELAX_GTOL * settings.gtol,
                                         method=settings.method, maxiter=settings.maxiter))
 
+        radius = 10.0
         if np.array_equal(cell, atoms.cell.array):
             sep = Separation()  # a hold step: nothing to deform
+            if settings.predictor:  # near the last minimum: the Newton step first
+                radius = None
         else:
             sep = deform(atoms, cell, floor=_well_gap(settings.calculator), relax=relax,
                          predict=response.predictor if settings.predictor else None)
         res = minimise(atoms, gtol=settings.gtol, method=settings.method,
-                       maxiter=settings.maxiter)
+                       maxiter=settings.maxiter, trust_radius=radius)
         res.nit += sum(r.nit for r in relaxations)
         res.nfev += sum(r.nfev for r in relaxations)
         res.wall_time += sum(r.wall_time for r in relaxations)

@@ -55,6 +55,8 @@ DEFAULT_GTOL = 1e-5
 #: Default fraction of its gap a pair below the well may close in one step (see
 #: :meth:`RigidSystem.step_bound`; pairs farther out may close onto the well).
 DEFAULT_FRACTION = 0.1
+#: Default initial trust radius of the Newton method, Å.
+TRUST_RADIUS = 10.0
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 
@@ -108,7 +110,7 @@ class MinimiseResult:
 
 
 def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=None,
-             fraction=DEFAULT_FRACTION, callback=None, trust_radius=10.0,
+             fraction=DEFAULT_FRACTION, callback=None, trust_radius=TRUST_RADIUS,
              max_trust_radius=1e4, curvature_tol=CURVATURE_TOL, trial_callback=None):
     """Minimise the energy of ``atoms`` over the rigid-body coordinates of its aggregates, to a
     verified local minimum.
@@ -134,7 +136,10 @@ def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=N
     callback : callable, optional
         ``callback(system, result_so_far)`` after every accepted step.
     trust_radius, max_trust_radius : float
-        Initial and largest trust radius of the Newton method, Å.
+        Initial and largest trust radius of the Newton method, Å (default 10 Å and 1e4 Å).
+        ``trust_radius=None``: the length of the Newton step when the start's model is
+        positive definite (a start near a minimum, e.g. the previous step of a strain run
+        held at constant strain: its first trial is the Newton step), else 10 Å.
     curvature_tol : float
         Negative-curvature tolerance of the minimum test, eV/Å² (default
         :data:`~.equilibrium.CURVATURE_TOL`).
@@ -350,15 +355,16 @@ class NewtonTrustRegion:
     ``fraction=0.5`` is the plain half-the-gap rule).
     """
 
-    def __init__(self, system, fraction=DEFAULT_FRACTION, radius=10.0, max_radius=1e4,
+    def __init__(self, system, fraction=DEFAULT_FRACTION, radius=TRUST_RADIUS, max_radius=1e4,
                  curved=True, landing=None):
         self.system, self.fraction = system, float(fraction)
-        self.radius, self.max_radius = float(radius), float(max_radius)
+        self.max_radius = float(max_radius)
         self.curved = bool(curved) and np.isfinite(system.well_gap)
         self.landing = system.well_gap if landing is None else float(landing)
         self.zero = system.zero_modes()
         self.energy, forces, hess = system.evaluate(hessian=True)
         self._take(forces, hess)
+        self.radius = self._newton_norm() if radius is None else float(radius)
         self.rejections = 0
         self.alpha = 1.0
         self.mu = None  # the subproblem's last multiplier: the next one starts from it
@@ -380,6 +386,19 @@ class NewtonTrustRegion:
             self.model = self.contacts.curvature(-w, out=self.h.copy())
         self.gradient_norm = float(np.linalg.norm(self.g))
         self._lowest = None
+
+    def _newton_norm(self):
+        """‖Newton step‖ (Å) when the model is positive definite — a start near a minimum,
+        whose first trial is then the Newton step — else :data:`TRUST_RADIUS`."""
+        z = self.zero
+        gz = self.g - z @ (z.T @ self.g)
+        try:
+            c = scipy.linalg.cho_factor(lifted(self.model, z), check_finite=False)
+        except np.linalg.LinAlgError:
+            return TRUST_RADIUS
+        norm = float(np.linalg.norm(scipy.linalg.cho_solve(c, gz, check_finite=False)))
+        return min(max(norm * (1.0 + 1e-9), 1e-3), self.max_radius) if np.isfinite(norm) \
+            else TRUST_RADIUS
 
     @property
     def stuck(self):
