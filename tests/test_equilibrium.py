@@ -3,6 +3,8 @@
 A saddle and a plateau that a gradient-only stop accepts are left along their negative
 curvature; a verified minimum is reported as one, with its smallest eigenvalue checked against
 an independent finite-difference Hessian; the same in 3D; the sparse test of large systems."""
+import importlib
+
 import numpy as np
 import pytest
 import scipy.sparse
@@ -137,3 +139,25 @@ def test_beyond_the_dense_limit_the_gradient_method_uses_the_sparse_test(monkeyp
 def test_bad_curvature_tolerance_is_an_error():
     with pytest.raises(ValueError, match="curvature_tol"):
         minimise(balanced_pair(2), curvature_tol=-1.0)
+
+
+def test_a_negative_curvature_polishing_cannot_resolve_is_followed(monkeypatch):
+    """When Newton steps cannot shrink the Hessian's uncertainty below |λ_min| (a gradient at
+    its rounding floor), the curvature is followed after POLISH_LIMIT steps rather than
+    polished until the iteration limit."""
+    M = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+
+    monkeypatch.setattr(M.NewtonTrustRegion, "uncertainty", lambda self: 1e3)
+    step = M.NewtonTrustRegion.step
+
+    def stalled(self, direction=None):  # a polishing Newton step gets nowhere
+        if direction is None and self.gradient_norm <= 1e-5:
+            self.rejections += 1
+            return False
+        return step(self, direction)
+
+    monkeypatch.setattr(M.NewtonTrustRegion, "step", stalled)
+    atoms = balanced_pair(2)
+    res = minimise(atoms, gtol=1e-5, method="newton", maxiter=5000)
+    assert res.converged and res.escapes >= 1 and res.nit < 20 * M.POLISH_LIMIT, str(res)
+    assert res.energy == pytest.approx(WELL[1], abs=1e-6)

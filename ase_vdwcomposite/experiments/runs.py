@@ -28,8 +28,6 @@ FRACTIONS = (0.22, 0.26, 0.30, 0.38)
 STRAIN_CUTOFF = 400.0 * units.nm
 #: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
 PAPER_STEPS = (20, 120, 20, 120)
-#: Iteration limit of the start equilibration (``StrainCase.start_gtol``).
-START_MAXITER = 30000
 #: StrainCase fields added after runs were first made: left out of the key while None.
 _LATER_FIELDS = ("start_gtol",)
 
@@ -49,7 +47,7 @@ class StrainCase:
     method : minimiser method
     dim : 2 (the paper) or 3
     start_gtol : equilibrate the structure to a verified minimum with this ‖g‖ (eV/Å, at most
-        :data:`START_MAXITER` iterations) before the bonds are made; default
+        :data:`~ase_vdwcomposite.protocols.strain.START_MAXITER` iterations) before the bonds are made; default
         :data:`~ase_vdwcomposite.rigid.minimise.DEFAULT_GTOL` (1e-5)
     """
     fraction: float
@@ -116,34 +114,28 @@ def strain_member(traj, case, seed):
     (a dict of :class:`StrainCase` fields) into ``traj``; progress goes to ``traj``'s
     ``.log``.  Returns a JSON summary of the run."""
     from ..build import composite
-    from ..calculators.composite import CompositeCalculator
-    from ..protocols.strain import Protocol, readable_frames, resume_strain, run_strain
-    from ..rigid.minimise import minimise
+    from ..protocols.strain import (Protocol, read_frame, readable_frames, resume_strain,
+                                    run_strain)
 
     case = StrainCase(**case)
     traj = Path(traj)
     traj.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    start = None  # the tighter start equilibration, when asked for
     with open(traj.with_suffix(".log"), "a") as log:
         if traj.exists() and readable_frames(traj):
             res = resume_strain(traj, progress=log)
         else:
             atoms = composite([list(m) for m in case.mixture], radius=units.PAPER_RADIUS,
                               fraction=case.fraction, dim=case.dim, seed=int(seed))
-            if case.start_gtol is not None:
-                atoms.calc = CompositeCalculator(cutoff=case.cutoff)
-                res = minimise(atoms, gtol=case.start_gtol, maxiter=START_MAXITER)
-                print(f"start equilibration: {res}", file=log, flush=True)
-                start = dict(converged=bool(res.converged),
-                             gradient_norm=float(res.gradient_norm), nit=int(res.nit),
-                             wall_time=float(res.wall_time))
-                atoms.calc = None
             protocol = Protocol.paper(case.strain, 1.0, case.steps)
+            # frame 0 is the start equilibrated to case.start_gtol (one minimisation)
             res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
                              calculator={"cutoff": case.cutoff}, gtol=case.gtol,
                              method=case.method, progress=log, start_gtol=case.start_gtol)
         print(res, file=log)
+    first = read_frame(traj, 0).info
+    start = dict(converged=bool(first["converged"]), gradient_norm=float(first["gradient_norm"]),
+                 nit=int(first["nit"]), wall_time=float(first["minimise_time"]))
     if not res.complete:
         raise RuntimeError(f"{traj}: the run stopped at frame {res.frames}")
     return dict(traj=str(traj), frames=res.frames, steps_run=res.steps_run,

@@ -59,6 +59,9 @@ DEFAULT_FRACTION = 0.1
 TRUST_RADIUS = 10.0
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
+#: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
+#: before it is followed as a real one.
+POLISH_LIMIT = 30
 
 
 def blas_single_thread():
@@ -518,6 +521,7 @@ class NewtonTrustRegion:
         if res is None:
             res = MinimiseResult(False, "step limit", "", self.gradient_norm, self.energy, 0, 0,
                                  0, "newton", gtol, 0.0)
+        polish = 0  # Newton steps in a row spent resolving an uncertain negative curvature
         while True:
             gnorm = self.gradient_norm
             res.energy, res.gradient_norm = self.energy, gnorm
@@ -529,7 +533,11 @@ class NewtonTrustRegion:
                     _stop(res, "converged", f"verified minimum: ‖g‖ = {gnorm:.3g} ≤ gtol = "
                           f"{gtol:g} eV/Å, λ_min = {lam:.3g} ≥ −{curvature_tol:g} eV/Å²", True)
                     break
-                if lam < -curvature_tol - self.uncertainty():
+                polish += 1
+                if lam < -curvature_tol - self.uncertainty() or polish > POLISH_LIMIT:
+                    # (polishing that cannot shrink the uncertainty — a gradient at its rounding
+                    # floor — must not hide a negative curvature: follow it)
+                    polish = 0
                     if res.escapes >= MAX_ESCAPES:
                         _stop(res, "no progress", f"no progress: {res.escapes} negative-"
                               f"curvature steps, still λ_min = {lam:.3g} eV/Å² at ‖g‖ = "
