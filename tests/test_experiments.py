@@ -107,11 +107,13 @@ def test_growth_with_density_is_the_weighted_slope():
 def test_strain_case_validates_and_keys_by_every_setting():
     a, b = StrainCase(0.30), StrainCase(0.30, area=1e5)
     assert a.key != b.key and a.key.startswith("f0.30-")
-    # keys are stable (fields added later count only when set); runs started from starts that
-    # were not verified minima (start_gtol None, the stop at gtol before minima were verified)
-    # keep their old keys and are never mistaken for the default's
-    assert a.key == "f0.30-89f4bd6b"
-    assert StrainCase(0.30, start_gtol=None).key == "f0.30-bed8d50c"
+    # keys are stable (fields added later count only away from what the runs before them did):
+    # runs from starts that were not verified minima (start_gtol None) and runs without the
+    # ramp and hold predictors (predictor False) keep their old keys and are never mistaken
+    # for the default's
+    assert a.key == "f0.30-795a7c43"
+    assert StrainCase(0.30, gtol=0.01, predictor=False).key == "f0.30-89f4bd6b"
+    assert StrainCase(0.30, gtol=0.01, start_gtol=None, predictor=False).key == "f0.30-bed8d50c"
     assert StrainCase(0.30, start_gtol=1e-3).key != a.key
     with pytest.raises(ValueError, match="start_gtol"):
         StrainCase(0.3, start_gtol=0.0)

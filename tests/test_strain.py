@@ -314,7 +314,7 @@ def test_frames_hold_the_protocol_measures_and_state(reference):
     assert np.allclose(peak.cell.array[:2, :2], np.diag([1.2, 1 / 1.2]) @ first.cell.array[:2, :2])
     for f in frames[1:]:
         i = f.info
-        assert i["converged"] and i["gradient_norm"] <= 0.01 and i["gtol"] == 0.01
+        assert i["converged"] and i["gradient_norm"] <= 1e-3 and i["gtol"] == 1e-3
         assert f.get_potential_energy() == pytest.approx(i["energy_vdw"] + i["energy_bonds"])
         st = BondState.fromdict(i["bonds"])
         assert st.time == i["time"] and st.nbonds == i["nbonds"] > 0

@@ -70,8 +70,8 @@ def register(subparsers):
     g.add_argument("--area", type=float, help="bond cross-section, Å² (5.23e5)")
     g.add_argument("--horizon", type=float, help="bond horizon, Å (3000)")
     g.add_argument("--gtol", type=float,
-                   help="‖g‖ tolerance of every strain step, eV/Å (0.01); each step ends at a "
-                        "verified minimum")
+                   help="‖g‖ tolerance of every strain step, eV/Å (1e-3, the paper's 0.01 "
+                        "eV/nm); each step ends at a verified minimum")
     g.add_argument("--method", help="minimiser method (newton)")
     g.add_argument("--start-gtol", type=float,
                    help="‖g‖ of the verified minimum each structure starts from, before the "

@@ -28,8 +28,9 @@ FRACTIONS = (0.22, 0.26, 0.30, 0.38)
 STRAIN_CUTOFF = 400.0 * units.nm
 #: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
 PAPER_STEPS = (20, 120, 20, 120)
-#: StrainCase fields added after runs were first made: left out of the key while None.
-_LATER_FIELDS = ("start_gtol",)
+#: StrainCase fields added after runs were first made, and the value that means what the runs
+#: before them did: left out of the key at that value, so those runs keep their keys.
+_LATER_FIELDS = {"start_gtol": None, "predictor": False}
 
 
 @dataclass(frozen=True)
@@ -43,12 +44,16 @@ class StrainCase:
     area : bond cross-section a_b, Å²
         (:data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`)
     horizon : bond horizon (centre distance), Å
-    gtol : minimiser tolerance, eV/Å (the paper's 0.01)
+    gtol : minimiser tolerance of every step, eV/Å (1e-3: the paper's 0.01 read as eV/nm;
+        chosen by measurement, :data:`~ase_vdwcomposite.protocols.strain.STEP_GTOL`)
     method : minimiser method
     dim : 2 (the paper) or 3
     start_gtol : equilibrate the structure to a verified minimum with this ‖g‖ (eV/Å, at most
         :data:`~ase_vdwcomposite.protocols.strain.START_MAXITER` iterations) before the bonds are made; default
         :data:`~ase_vdwcomposite.rigid.minimise.DEFAULT_GTOL` (1e-5)
+    predictor : ramp steps start from the linear response of the last equilibrium and hold
+        steps from the Newton step (``run_strain(predictor=)``); False: the affine start and
+        fixed trust radius of the runs made before
     """
     fraction: float
     steps: tuple = PAPER_STEPS
@@ -56,11 +61,12 @@ class StrainCase:
     cutoff: float = STRAIN_CUTOFF
     area: float = DEFAULT_BOND_AREA
     horizon: float = DEFAULT_HORIZON
-    gtol: float = 0.01
+    gtol: float = 1e-3
     method: str = "newton"
     dim: int = 2
     mixture: tuple = field(default=PAPER_MIXTURE)
     start_gtol: float = 1e-5
+    predictor: bool = True
 
     def __post_init__(self):
         if self.start_gtol is not None and not self.start_gtol > 0:
@@ -86,8 +92,8 @@ class StrainCase:
         """Folder name: the fraction, plus a hash of every other setting (so that a changed
         setting never reuses runs made with another)."""
         d = asdict(self)
-        for name in _LATER_FIELDS:  # at their default they leave the keys of older runs alone
-            if d[name] is None:
+        for name, before in _LATER_FIELDS.items():  # the keys of older runs stay
+            if d[name] == before:
                 del d[name]
         digest = hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:8]
         return f"f{self.fraction:.2f}-{digest}"
@@ -131,7 +137,8 @@ def strain_member(traj, case, seed):
             # frame 0 is the start equilibrated to case.start_gtol (one minimisation)
             res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
                              calculator={"cutoff": case.cutoff}, gtol=case.gtol,
-                             method=case.method, progress=log, start_gtol=case.start_gtol)
+                             method=case.method, progress=log, start_gtol=case.start_gtol,
+                             predictor=case.predictor)
         print(res, file=log)
     first = read_frame(traj, 0).info
     start = dict(converged=bool(first["converged"]), gradient_norm=float(first["gradient_norm"]),

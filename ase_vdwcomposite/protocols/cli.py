@@ -95,9 +95,9 @@ def register(subparsers):
     g.add_argument("--g-inf", type=float, default=1.0, help="long-term modulus G∞, MPa (1)")
     g.add_argument("--terms", type=_terms, default=[(10.0, 1.0)],
                    help="Prony terms G:TAU (MPa:s), comma-separated (10:1)")
-    g.add_argument("--gtol", type=float, default=0.01,
-                   help="‖g‖ tolerance of every step, eV/Å (0.01); each step ends at a verified "
-                        "minimum")
+    g.add_argument("--gtol", type=float, default=1e-3,
+                   help="‖g‖ tolerance of every step, eV/Å (1e-3, the paper's 0.01 eV/nm); each "
+                        "step ends at a verified minimum")
     g.add_argument("--start-gtol", type=float, default=None,
                    help="‖g‖ tolerance of the start's equilibration, eV/Å (1e-5)")
     g.add_argument("--method", default="newton", help="minimiser method (newton)")

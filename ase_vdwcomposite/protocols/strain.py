@@ -59,6 +59,12 @@ from .. import frames
 FORMAT = "ase_vdwcomposite.strain/2"
 #: Formats :meth:`RunSettings.fromdict` reads (1: the state as JSON in ``info``).
 FORMATS = ("ase_vdwcomposite.strain/1", FORMAT)
+#: Default ‖g‖ tolerance of every step, eV/Å: the paper's 0.01 read as eV/nm.  Measured
+#: (docs/strain.md, benchmarks/bench_step_tolerance.py): every step a verified minimum, the
+#: phenomena at 30 and 38 % (20 seeds) at gtol 1e-2, 1e-3, 1e-4 are within 0.3 standard
+#: errors of 1e-5's, and tightening beyond 1e-3 changes nothing while 1e-2 → 1e-3 moves them
+#: by up to 0.15 errors, for the same cost (Newton converges quadratically at a minimum).
+STEP_GTOL = 1e-3
 #: Tolerance of the minimisations between the halves of a split deformation, × gtol.
 RELAX_GTOL = 10.0
 #: Iteration limit of the start's equilibration at least (from a random structure).
@@ -190,7 +196,7 @@ class RunSettings:
     protocol: Protocol
     reference_cell: tuple          #: the cell at step 0, Å (3 × 3)
     calculator: dict = field(default_factory=dict)  #: CompositeCalculator parameters
-    gtol: float = 0.01             #: eV/Å
+    gtol: float = STEP_GTOL        #: eV/Å
     method: str = "newton"
     maxiter: int = 10000
     #: A ramp step starts from the linear response of the previous equilibrium
@@ -334,7 +340,7 @@ def step_frame(frame, step=None):
 
 
 def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
-                area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
+                area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL, method="newton",
                 maxiter=10000, equilibrate=True, start_gtol=None, predictor=True):
     """Frame 0 of a run: ``atoms`` (if ``equilibrate``, first brought to a verified van der
     Waals minimum with ‖g‖ ≤ ``start_gtol``, eV/Å, default :data:`DEFAULT_GTOL`) with bonds
@@ -444,7 +450,7 @@ class StrainResult:
 
 
 def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=None,
-               area=DEFAULT_BOND_AREA, calculator=None, gtol=0.01, method="newton",
+               area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL, method="newton",
                maxiter=10000, equilibrate=True, resume=False, stop_after=None, progress=True,
                start_gtol=None, predictor=True):
     """Run a strain protocol on ``atoms`` and write every step to the trajectory ``path``.
@@ -468,8 +474,9 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
     calculator : dict or CompositeCalculator, optional
         Parameters of the van der Waals term (default the paper's).
     gtol : float
-        Minimiser tolerance on ‖g‖₂ of every step, eV/Å (default 0.01): each step ends at a
-        verified minimum with ‖g‖ ≤ gtol (see :func:`~ase_vdwcomposite.minimise`).
+        Minimiser tolerance on ‖g‖₂ of every step, eV/Å (default :data:`STEP_GTOL`, 1e-3):
+        each step ends at a verified minimum with ‖g‖ ≤ gtol (see
+        :func:`~ase_vdwcomposite.minimise`).
     method : str
         Minimiser method (default ``"newton"``).
     maxiter : int
