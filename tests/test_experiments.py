@@ -247,5 +247,5 @@ def test_the_report_flags_fits_that_mean_nothing_instead_of_printing_them():
         cell = _tau(tc, 120.0)
         assert cell.startswith("—") and word in cell and "±" not in cell
     assert "no rise" in _change(Estimate(0.4, 0.05, 20), rise=True)
-    assert "(fall)" in _change(Estimate(0.4, 0.05, 20)) and "(rise)" in _change(
+    assert "a fall" in _change(Estimate(0.4, 0.05, 20)) and "a rise" in _change(
         Estimate(3.0, 0.05, 20))

@@ -202,7 +202,7 @@ def _change(e, rise=False):
         return text
     if rise and e.value <= 1.0:
         return f"{text}: no rise"
-    return f"{text} ({'rise' if e.value > 1 else 'fall'})"
+    return f"{text}, {'a rise' if e.value > 1 else 'a fall'}"
 
 
 def _phenomena_table(cases, label, hold):
@@ -368,7 +368,9 @@ def _models_report(exp, result):
                     f"{_pm(p.peak.value, p.peak.error)} |")
     return _settings(exp, result) + [
         "![ρ̄ and 1/k̄ relative to the start, per model](conduction_models.png)", "",
-        MEASURES.replace("(3 nm here)", "(each model's)"), "", *_quick_note(exp),
+        MEASURES.replace("below the tunnelling threshold (3 nm here)",
+                         "below each model's threshold (Simmons: the conductance of the "
+                         "Simmons formula)"), "", *_quick_note(exp),
         "## Phenomena per conduction model", "", "\n".join(rows), "", DEFINITIONS, ""]
 
 
