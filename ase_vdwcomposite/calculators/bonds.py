@@ -281,10 +281,18 @@ def bond_strains(state, atoms):
     return _strains(scene, state, S_b)
 
 
+def _readonly(a):
+    """A read-only view: the kernels see the same array type for a BondState's arrays and
+    fresh ones (numba compiles once per type, and read-only is a type)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 def _lengths(scene, i_b, j_b, S_b):
     r_b = np.empty(i_b.size)
-    _bond_lengths(np.ascontiguousarray(scene.positions, dtype=float), i_b, j_b,
-                  np.ascontiguousarray(S_b @ scene.cell, dtype=float), r_b)
+    _bond_lengths(np.ascontiguousarray(scene.positions, dtype=float), _readonly(i_b),
+                  _readonly(j_b), np.ascontiguousarray(S_b @ scene.cell, dtype=float), r_b)
     return r_b
 
 

@@ -208,8 +208,9 @@ class RigidSystem:
         for cc, rr, pos in self._positions:
             if cc is c and rr is r:
                 return pos
+        # (writable, like the atoms' own positions: numba compiles a kernel once per array
+        # type, and read-only is a type of its own)
         pos = self.bodies.positions(c, r) - self.images_nc
-        pos.flags.writeable = False
         self._positions = [(c, r, pos)] + self._positions[:1]
         return pos
 
