@@ -57,13 +57,19 @@ STATE_KEYS = ("bonds", "strain_run")
 RENAMED = {"stress": "bond_stress_sum"}
 
 
-def frame(atoms, info, results):
-    """A constraint-free frame of ``atoms`` (positions, cell, pbc, tags, masses, structure
-    ``info``) with the step's ``info`` added and calculator ``results``."""
+def _bare(atoms):
+    """numbers, positions, cell, pbc, tags and masses of ``atoms``, nothing else."""
     out = Atoms(numbers=atoms.numbers, positions=atoms.positions.copy(),
                 cell=atoms.cell.array.copy(), pbc=atoms.pbc.copy(), tags=atoms.get_tags())
     if atoms.has("masses"):
         out.set_masses(atoms.get_masses())
+    return out
+
+
+def frame(atoms, info, results):
+    """A constraint-free frame of ``atoms`` (positions, cell, pbc, tags, masses, structure
+    ``info``) with the step's ``info`` added and calculator ``results``."""
+    out = _bare(atoms)
     out.info.update({k: v for k, v in atoms.info.items() if k not in info})
     out.info.update(info)
     out.calc = SinglePointCalculator(out, **results)
@@ -74,11 +80,7 @@ def structure(frame_atoms, rigid=True):
     """The atoms of a frame without the step: positions, cell, pbc, tags, masses, structure
     ``info``, and (``rigid``) a fresh :class:`~ase_vdwcomposite.RigidAggregates` — the same
     whether the frame is in memory or read back."""
-    atoms = Atoms(numbers=frame_atoms.numbers, positions=frame_atoms.positions.copy(),
-                  cell=frame_atoms.cell.array.copy(), pbc=frame_atoms.pbc.copy(),
-                  tags=frame_atoms.get_tags())
-    if frame_atoms.has("masses"):
-        atoms.set_masses(frame_atoms.get_masses())
+    atoms = _bare(frame_atoms)
     skip = set(FIELDS) | set(STATE_KEYS) | set(RENAMED)
     atoms.info.update({k: v for k, v in frame_atoms.info.items() if k not in skip})
     if rigid:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..frames import RENAMED as FRAME_RENAMES
 from .measures import compute_measures, measure_names
 from .network import Contacts, electrical_network, particle_radius
 from .tunnelling import as_conduction
@@ -29,9 +30,9 @@ STRESS = ("stress_xx", "stress_yy", "stress_zz", "stress_yz", "stress_xz", "stre
 STRUCTURE_INFO = ("radius", "dimension")
 #: columns that an ensemble copies from its runs instead of averaging (they must agree).
 SHARED = ("frame", "time", "strain", "stretch")
-#: info keys and columns renamed since (old → new): older trajectories and cached tables read
-#: with today's names (the strain runner's total bond stress was ``stress``, beside ASE's).
-RENAMED = {"stress": "bond_stress_sum"}
+#: info keys and columns renamed since (old → new, :data:`ase_vdwcomposite.frames.RENAMED`):
+#: older trajectories and cached tables read with today's names.
+RENAMED = FRAME_RENAMES
 
 
 def column_name(measure, label=None, stat=None):

@@ -49,8 +49,8 @@ class StrainCase:
     method : minimiser method
     dim : 2 (the paper) or 3
     start_gtol : equilibrate the structure to a verified minimum with this ‖g‖ (eV/Å, at most
-        :data:`~ase_vdwcomposite.protocols.strain.START_MAXITER` iterations) before the bonds are made; default
-        :data:`~ase_vdwcomposite.rigid.minimise.DEFAULT_GTOL` (1e-5)
+        :data:`~ase_vdwcomposite.protocols.strain.START_MAXITER` iterations) before the bonds
+        are made; default :data:`~ase_vdwcomposite.rigid.minimise.DEFAULT_GTOL` (1e-5)
     predictor : ramp steps start from the linear response of the last equilibrium and hold
         steps from the Newton step (``run_strain(predictor=)``); False: the affine start and
         fixed trust radius of the runs made before

@@ -253,9 +253,7 @@ def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, dept
             out.predicted += pred is not None
             return
         except JammedError:
-            atoms.set_cell(cell0, scale_atoms=False)
-            atoms.positions[:] = pos0
-            con._last = None
+            con.restore(atoms, pos0, cell0)
     if relax is None or depth >= max_splits:
         raise JammedError(f"deform: pairs still too close after {max_sweeps} separation sweeps "
                           f"in an increment of 2^-{depth} of the step")

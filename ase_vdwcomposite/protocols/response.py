@@ -15,10 +15,9 @@ or break during the step are beyond a linear model; the caller separates the pai
 prediction leaves too close (``deformation.deform``) and the minimiser does the rest.
 """
 import numpy as np
-import scipy.linalg
 
 from ..rigid.constraint import RigidAggregates
-from ..rigid.equilibrium import lifted
+from ..rigid.equilibrium import lifted, newton_step
 from ..rigid.system import RigidSystem
 
 #: Relative size of the cell change of the central difference of ∂g/∂t.
@@ -55,18 +54,14 @@ def linear_response(atoms, cell, delta=DELTA):
         try:
             g_t.append(_gradient(atoms, cell0 + t * (cell - cell0))[1])
         finally:  # back to the start, exactly
-            atoms.set_cell(cell0, scale_atoms=False)
-            atoms.positions[:] = pos0
-            con._last = None
+            con.restore(atoms, pos0, cell0)
     b = g0 + (g_t[0] - g_t[1]) / (2.0 * delta)
     z = system.zero_modes()
-    b -= z @ (z.T @ b)  # the zero modes: no force, no motion
-    a = lifted(h, z)
     try:
-        return -scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, check_finite=False), b,
-                                       check_finite=False)
+        return newton_step(h, b, z)
     except np.linalg.LinAlgError:  # not at a minimum: the saddle-free |H| step
-        lam, vec = np.linalg.eigh(a)
+        b -= z @ (z.T @ b)  # the zero modes: no force, no motion
+        lam, vec = np.linalg.eigh(lifted(h, z))
         lam = np.maximum(np.abs(lam), 1e-12 * max(1.0, np.abs(lam).max(initial=0.0)))
         return -vec @ ((vec.T @ b) / lam)
 

@@ -51,7 +51,7 @@ from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, 
 from ..calculators.composite import CompositeCalculator
 from ..potentials.everaers import Everaers
 from ..rigid.constraint import RigidAggregates
-from ..rigid.minimise import DEFAULT_GTOL, minimise
+from ..rigid.minimise import DEFAULT_GTOL, TRUST_RADIUS, minimise
 from .deformation import Deformation, Separation, deform, deformed_cell
 from . import response
 from .. import frames
@@ -284,7 +284,6 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
                 separation_pairs=int(sep.pairs) if sep is not None else 0,
                 separation_shift=float(sep.max_shift) if sep is not None else 0.0,
                 deform_increments=int(sep.increments) if sep is not None else 0,
-
                 bonds=state_after.todict(), strain_run=settings.todict())
     results = dict(energy=float(calc.get_potential_energy(atoms)),
                    free_energy=float(calc.get_potential_energy(atoms)),
@@ -322,7 +321,7 @@ def step_frame(frame, step=None):
             relaxations.append(minimise(a, gtol=RELAX_GTOL * settings.gtol,
                                         method=settings.method, maxiter=settings.maxiter))
 
-        radius = 10.0
+        radius = TRUST_RADIUS
         if np.array_equal(cell, atoms.cell.array):
             sep = Separation()  # a hold step: nothing to deform
             if settings.predictor:  # near the last minimum: the Newton step first
@@ -488,7 +487,8 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
         verified minimum, what the strain study must start from).
     predictor : bool
         Start each ramp step from the linear response of the previous equilibrium
-        (:mod:`.response`; default True); False: from the affine move alone.
+        (:mod:`.response`) and each hold step's minimisation with the Newton step (default
+        True); False: the affine move alone and a 10 Å initial trust radius.
     resume : bool
         If ``path`` has frames, continue it (its settings must equal the ones given) instead
         of refusing to overwrite.
@@ -586,8 +586,9 @@ def _progress_line(frame, total, seconds):
     i = frame.info
     flag = "" if i["converged"] else f"  NOT CONVERGED ({i['minimise_status']})"
     return (f"step {i['step']:4d}/{total}  t = {i['time']:7.4g} s  strain = {i['strain']:6.4f}  "
-            f"Σ|σ| = {i['bond_stress_sum'] / units.MPa:9.4g} MPa  E = {frame.get_potential_energy():11.6g}"
-            f" eV  nit = {i['nit']:4d}  ‖g‖ = {i['gradient_norm']:.2e}  "
+            f"Σ|σ| = {i['bond_stress_sum'] / units.MPa:9.4g} MPa  "
+            f"E = {frame.get_potential_energy():11.6g} eV  nit = {i['nit']:4d}  "
+            f"‖g‖ = {i['gradient_norm']:.2e}  "
             f"pushed {i['separation_pairs']:3d}"
             + (f" ({i['deform_increments']} increments)" if i["deform_increments"] > 1 else "")
             + f"  {seconds:6.2f} s{flag}")

@@ -171,6 +171,13 @@ class RigidAggregates:
                 f"atoms, {self.dim}D, radius={self.radius:g} Å)")
 
     # --- rigid cell changes ------------------------------------------------------------------
+    def restore(self, atoms, positions, cell):
+        """Put ``atoms`` back exactly at ``positions`` in ``cell`` (a pose they had, e.g. before
+        a trial :meth:`set_cell`), without projection."""
+        atoms.set_cell(cell, scale_atoms=False)
+        atoms.positions[:] = positions
+        self._last = None
+
     def set_cell(self, atoms, cell):
         """Change the cell with aggregate centres following it affinely and orientations kept
         (``atoms.set_cell(cell, scale_atoms=True)`` would distort aggregates).  For a 2D scene

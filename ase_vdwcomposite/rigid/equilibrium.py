@@ -50,6 +50,15 @@ def lifted(h, zero_modes):
     return h + kappa * (zero_modes @ zero_modes.T)
 
 
+def newton_step(h, g, zero_modes):
+    """−H⁻¹g outside the exact zero modes (g's part along them dropped), by a Cholesky
+    factorisation of the dense ``h``; raises ``numpy.linalg.LinAlgError`` when H is not
+    positive definite there."""
+    gz = g - zero_modes @ (zero_modes.T @ g)
+    c = scipy.linalg.cho_factor(lifted(h, zero_modes), check_finite=False)
+    return -scipy.linalg.cho_solve(c, gz, check_finite=False)
+
+
 def lowest_mode(h, zero_modes, curvature_tol=CURVATURE_TOL):
     """Lowest eigenpair ``(λ, v)`` of the reduced Hessian ``h`` (dense array, or sparse for
     the sparse test) outside its exact zero modes.  The sparse test is exact about whether

@@ -45,7 +45,8 @@ from threadpoolctl import ThreadpoolController
 from ..errors import OverlapError
 from .bodies import left_jacobian, rotation_matrices
 from .contacts import Contacts
-from .equilibrium import CURVATURE_TOL, DENSE_LIMIT, hessian_uncertainty, lifted, lowest_mode
+from .equilibrium import (CURVATURE_TOL, DENSE_LIMIT, hessian_uncertainty, lifted, lowest_mode,
+                          newton_step)
 from .system import RigidSystem
 
 _CONTROLLER = []
@@ -393,13 +394,10 @@ class NewtonTrustRegion:
     def _newton_norm(self):
         """‖Newton step‖ (Å) when the model is positive definite — a start near a minimum,
         whose first trial is then the Newton step — else :data:`TRUST_RADIUS`."""
-        z = self.zero
-        gz = self.g - z @ (z.T @ self.g)
         try:
-            c = scipy.linalg.cho_factor(lifted(self.model, z), check_finite=False)
+            norm = float(np.linalg.norm(newton_step(self.model, self.g, self.zero)))
         except np.linalg.LinAlgError:
             return TRUST_RADIUS
-        norm = float(np.linalg.norm(scipy.linalg.cho_solve(c, gz, check_finite=False)))
         return min(max(norm * (1.0 + 1e-9), 1e-3), self.max_radius) if np.isfinite(norm) \
             else TRUST_RADIUS
 
