@@ -68,6 +68,21 @@ def test_time_constant_recovers_tau_and_bootstrap_gives_its_spread():
     assert 0 < tc.tau_error < 1.0
 
 
+def test_time_constant_flags_a_tau_that_runs_away_in_a_resampling():
+    """One run relaxes with τ = 8 s, the other drifts linearly (τ → ∞ alone): the mean fits,
+    but the resamplings of the drifting run alone do not converge, so the error is infinite
+    and the τ is flagged instead of carrying the spread of the resamplings that converged."""
+    t, y, ph = synthetic(tau=8.0)
+    drift = y.copy()
+    for a, b in ((ph.ramp, ph.hold), (ph.release, ph.end)):
+        drift[a:b + 1] = np.linspace(y[a], y[a] * 0.9, b - a + 1)
+    tc = time_constant(t, np.array([y, drift]), ph)
+    assert np.isfinite(tc.tau) and tc.tau_error == np.inf
+    assert "error ≥ τ" in tc.meaningless(hold=60.0)
+    alone = time_constant(t, np.array([drift, drift]), ph)
+    assert alone.tau > 60.0 and "not resolved" in alone.meaningless(hold=60.0)
+
+
 def test_phenomena_over_seeds_and_a_run_without_network():
     rng = np.random.default_rng(2)
     tables = []

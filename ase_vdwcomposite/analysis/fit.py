@@ -87,6 +87,10 @@ class PronyFit:
         return "\n".join(lines)
 
 
+#: Residual evaluations of a Prony fit before it is declared not converged (``success`` False).
+MAX_EVALUATIONS = 100
+
+
 def fit_prony(t, y, n_terms=1, segments=None, shared_tau=True, sigma=None, tau_guess=None):
     """Least-squares Prony-series fit over one or more segments of a time series.
 
@@ -173,8 +177,20 @@ def fit_prony(t, y, n_terms=1, segments=None, shared_tau=True, sigma=None, tau_g
     def residual(p):
         return (design(p[n_lin:]) @ p[:n_lin] - ys) / ss
 
-    res = least_squares(residual, p0, method="lm" if ts.size > p0.size else "trf",
-                        x_scale="jac")
+    amp = n_seg + seg_of[:, None] * n_terms + np.arange(n_terms)[None, :]  # column of Gᵢₛ
+
+    def jacobian(p):
+        """∂r/∂[G∞ₛ, Gᵢₛ] = X/σ; ∂r/∂log τᵢ = Gᵢₛ e^(−t/τᵢ) t/τᵢ / σ (analytic: finite
+        differences cost a residual per parameter and iteration)."""
+        X = design(p[n_lin:])
+        x = ts[:, None] / np.exp(p[n_lin:])[None, :]
+        return np.hstack([X, p[amp] * np.exp(-x) * x]) / ss[:, None]
+
+    # converging fits take ≤ 15 evaluations (the paper's holds); beyond 100 τ runs away (a
+    # decay the segments do not resolve), and the default 100·n_par would only waste time
+    res = least_squares(residual, p0, jac=jacobian,
+                        method="lm" if ts.size > p0.size else "trf", x_scale="jac",
+                        max_nfev=MAX_EVALUATIONS)
     p = res.x
     m, n_par = ts.size, p.size
     resid = res.fun

@@ -225,9 +225,10 @@ def _make_everaers_sum(d):
         fi, fj, fq, fd, fr2, fu, fg, fh = buffers(d)
         mi, mj, mq, md, mr2, mu, mg, mh = buffers(d)
         oi, oj, oq, od, or2, ou, og, oh = buffers(d)
-        nf = 0
-        nm = 0
-        no = 0
+        # np.int64, not the literal 0: a literal count would compile every flush twice
+        nf = np.int64(0)
+        nm = np.int64(0)
+        no = np.int64(0)
         for i in range(n):
             for q in range(indptr[i], indptr[i + 1]):
                 j = j_p[q]

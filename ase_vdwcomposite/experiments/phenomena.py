@@ -115,15 +115,16 @@ class TimeConstant:
     excluded: int = 0
 
     def meaningless(self, hold):
-        """Why this τ says nothing for holds of ``hold`` s, or None when it does: no fit, a
-        fit that did not converge, τ beyond the hold (the decay is not resolved), or an error
-        as large as τ (an ill-conditioned fit)."""
+        """Why this τ says nothing for holds of ``hold`` s, or None when it does: no fit, τ
+        beyond the hold (the decay is not resolved; a fit whose τ runs away stops there
+        too), a fit that did not converge, or an error as large as τ (an ill-conditioned
+        fit)."""
         if not np.isfinite(self.tau):
             return "no fit"
-        if not self.success:
-            return "the fit did not converge"
         if self.tau > hold:
             return f"τ beyond the {hold:g} s hold: not resolved"
+        if not self.success:
+            return "the fit did not converge"
         if not np.isfinite(self.tau_error) or self.tau_error >= self.tau:
             return "ill-conditioned: error ≥ τ"
         return None
@@ -149,7 +150,8 @@ def fit_holds(time, y, phases, n_terms=1):
 
 def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
     """Prony fit (shared τ) over the holds of the mean of ``series`` (runs × frames), with the
-    standard deviation of τ over ``bootstrap`` resamplings of the runs as its error."""
+    standard deviation of τ over ``bootstrap`` resamplings of the runs as its error (infinite
+    when a resampling's fit does not converge)."""
     series = np.atleast_2d(np.asarray(series, dtype=float))
     in_holds = np.r_[phases.ramp:phases.hold + 1, phases.release:phases.end + 1]
     keep = np.isfinite(series[:, in_holds]).all(axis=1)
@@ -171,10 +173,14 @@ def time_constant(time, series, phases, rng=None, bootstrap=50, n_terms=1):
     if len(series) > 1:
         for _ in range(bootstrap):
             f = fit(series[rng.integers(0, len(series), len(series))])
-            if f is not None and f.success:
-                taus.append(f.tau[0, -1])
+            # a resampling whose τ runs away (no convergence) counts as τ = ∞: dropping it
+            # would give the spread of the others, a tight error for an unresolved τ
+            taus.append(f.tau[0, -1] if f is not None and f.success else np.inf)
     source = "bootstrap" if len(taus) > 1 else "fit"
-    err = float(np.std(taus, ddof=1)) if len(taus) > 1 else float(best.tau_err[0, -1])
+    if len(taus) > 1:
+        err = float(np.std(taus, ddof=1)) if np.isfinite(taus).all() else np.inf
+    else:
+        err = float(best.tau_err[0, -1])
     return TimeConstant(float(best.tau[0, -1]), err,
                         tuple(float(a) for a in best.alpha[:, -1]), float(best.rms),
                         bool(best.success), source, len(series), excluded)
