@@ -7,7 +7,17 @@ import signal
 import pytest
 
 from ase_vdwcomposite.experiments import EnsembleError, Member, run_members
-from ase_vdwcomposite.experiments._demo import always_fail, die, fail_until, seeded, square
+from functools import partial
+
+from ase_vdwcomposite.experiments._demo import (
+    always_fail,
+    die,
+    exists,
+    fail_until,
+    seeded,
+    square,
+    touch,
+)
 
 MARKER_KEYS = {"key", "result", "wall_time", "host", "pid", "attempt"}
 
@@ -42,6 +52,26 @@ def test_local_processes(tmp_path):
         assert marker["result"] == report.results[m.key]
         assert marker["pid"] != os.getpid()          # ran in a worker process
         assert not m.done.with_suffix(".json.tmp").exists()
+
+
+def test_warmups_run_once_each_in_parallel_before_the_members(tmp_path):
+    marks = [tmp_path / "warm0", tmp_path / "warm1"]
+    members = [Member(f"m{k}", exists, {"path": str(marks[k % 2])}, tmp_path / f"m{k}.json")
+               for k in range(4)]
+    out = io.StringIO()
+    report = run_members(members, workers=2, progress=out,
+                         warmup=[partial(touch, str(p)) for p in marks])
+    assert report.ok and all(r["exists"] for r in report.results.values())
+    assert {int(p.read_text()) for p in marks} == {r["pid"] for r in report.results.values()}
+    assert "compiling" in out.getvalue()
+    # serially there is no pool to warm: the warm-ups are not run
+    for m in members:
+        m.done.unlink()
+    for p in marks:
+        p.unlink()
+    run_members(members, workers=1, progress=False,
+                warmup=[partial(touch, str(p)) for p in marks])
+    assert not any(p.exists() for p in marks)
 
 
 def test_rerun_skips(tmp_path):

@@ -47,3 +47,14 @@ def seeded(seed):
     """Deterministic summary of ``numpy.random.default_rng(seed)``: a few draws and their mean."""
     draws = np.random.default_rng(seed).standard_normal(5)
     return {"seed": seed, "draws": draws.tolist(), "mean": float(draws.mean())}
+
+
+def touch(path):
+    """Create ``path`` (a warm-up that leaves a trace), after 0.3 s."""
+    time.sleep(0.3)
+    Path(path).write_text(str(os.getpid()))
+
+
+def exists(path):
+    """``{"exists": whether path exists, "pid": this process}``."""
+    return {"exists": Path(path).exists(), "pid": os.getpid()}

@@ -168,13 +168,30 @@ def _start_pool(nworkers):
     return pool
 
 
-def _run_local(book, nworkers):
+def _warm(pool, warmup, bar):
+    """Run the ``warmup`` callables once each on the pool, in parallel, and wait for them.  A
+    warm-up only saves time (e.g. compiles kernels into the cache the members then load), so
+    its failure is left for the members to meet."""
+    bar.draw(WARMUP_TEXT)
+    wait([pool.submit(w) for w in warmup])
+    bar.warmed()
+
+
+#: What the bar shows while the warm-ups run.
+WARMUP_TEXT = "compiling the numba kernels (cached: only the first run after an install)"
+
+
+def _run_local(book, nworkers, warmup=()):
     """Process pool. After a worker death, the members then in flight (the culprit is not known)
     are rerun one at a time, uncharged; a death while a member runs alone counts as its failure."""
     pool, inflight, finished = None, {}, False
     try:
         while book.queue or inflight:
-            pool = pool or _start_pool(nworkers)
+            if pool is None:
+                pool = _start_pool(nworkers)
+                if warmup:
+                    _warm(pool, warmup, book.bar)
+                    warmup = ()
             try:
                 while book.queue and len(inflight) < nworkers:
                     m = book.queue[0]
@@ -244,7 +261,8 @@ def _run_dask(book, scheduler):
             client.close()
 
 
-def run_members(members, *, scheduler=None, workers=None, retries=1, progress=True):
+def run_members(members, *, scheduler=None, workers=None, retries=1, progress=True,
+                warmup=()):
     """Run ensemble members in parallel, skipping those whose ``done`` marker exists.
 
     Parameters
@@ -263,6 +281,10 @@ def run_members(members, *, scheduler=None, workers=None, retries=1, progress=Tr
         A member that raises (or whose worker dies) is resubmitted up to `retries` more times.
     progress : bool or file
         True: progress bar on stderr, False: silent, or a file object to write it to.
+    warmup : sequence of callables, optional
+        Picklable zero-argument functions run once each, in parallel, on a local pool before
+        the members, e.g. to compile numba kernels once, split across the workers, instead of
+        every worker compiling all of them.  Not run serially or on Dask.
 
     Returns
     -------
@@ -308,7 +330,7 @@ def run_members(members, *, scheduler=None, workers=None, retries=1, progress=Tr
         elif todo and workers == 1:
             _run_serial(book)
         elif todo:
-            _run_local(book, min(workers or os.cpu_count() or 1, len(todo)))
+            _run_local(book, min(workers or os.cpu_count() or 1, len(todo)), warmup)
     except KeyboardInterrupt:
         book.bar.draw("interrupted: " + book.bar.line(), end="\n")
         raise
@@ -333,6 +355,7 @@ class _Bar:
 
     def __init__(self, stream, total, skipped, start, width=20):
         self.stream, self.total, self.width, self.start = stream, total, width, start
+        self.since = start  # the ETA's clock: starts after the warm-ups
         self.skipped, self.ran, self.failed = skipped, 0, 0
         self.tty = bool(getattr(stream, "isatty", lambda: False)())
         self.draw()
@@ -340,7 +363,8 @@ class _Bar:
     def line(self):
         n, elapsed = self.skipped + self.ran, time.perf_counter() - self.start
         fill = self.width * n // max(self.total, 1)
-        eta = _clock(elapsed / self.ran * (self.total - n)) if self.ran else "?"
+        rate = (time.perf_counter() - self.since) / self.ran if self.ran else None
+        eta = _clock(rate * (self.total - n)) if self.ran else "?"
         return (f"[{'#' * fill}{'.' * (self.width - fill)}] {n}/{self.total} members  "
                 f"{self.skipped} skipped  {self.failed} failed  elapsed {_clock(elapsed)}  "
                 f"eta {eta}")
@@ -350,6 +374,10 @@ class _Bar:
             text = text or self.line()
             self.stream.write(f"\r{text:<100}{end}" if self.tty else text + "\n")
             self.stream.flush()
+
+    def warmed(self):
+        self.since = time.perf_counter()
+        self.draw()
 
     def update(self, ran, failed):
         self.ran, self.failed = self.ran + ran, self.failed + failed

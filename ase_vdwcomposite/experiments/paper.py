@@ -15,6 +15,7 @@ import hashlib
 import json
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,8 @@ from .runs import (
     analysis_member,
     run_path,
     strain_member,
+    warm_build,
+    warm_strain,
 )
 
 EXPERIMENTS = ("system1", "strain", "stress-vs-resistivity", "conduction-models")
@@ -114,13 +117,14 @@ class Experiment:
 
 
 # --- running members -------------------------------------------------------------------------
-def _members_done(members, exp, what, log=None):
-    """Run ``members``; ``log`` (a list) gets (what, members run now, reused, failed, their
-    summed wall time in s) for the report."""
+def _members_done(members, exp, what, log=None, warmup=()):
+    """Run ``members`` (after the ``warmup`` callables, see :func:`.run_members`); ``log`` (a
+    list) gets (what, members run now, reused, failed, their summed wall time in s) for the
+    report."""
     if not members:
         return {}
     report = run_members(members, scheduler=exp.scheduler, workers=exp.workers,
-                         retries=exp.retries, progress=exp.progress)
+                         retries=exp.retries, progress=exp.progress, warmup=warmup)
     if exp.progress:
         print(f"{what}: {report}", file=_stream(exp.progress), flush=True)
     if log is not None:
@@ -152,7 +156,10 @@ def ensure_runs(exp, log=None):
             members.append(Member(key, strain_member,
                                   dict(traj=str(traj), case=case.todict(), seed=int(seed)),
                                   traj.with_suffix(".done.json")))
-    report = _members_done(members, exp, "strain runs", log)
+    todo = [m for m in members if not m.done.exists()]
+    # two workers compile the kernels once between them instead of each compiling all
+    warm = [partial(w, todo[0].kwargs["case"]) for w in (warm_strain, warm_build)] if todo else []
+    report = _members_done(members, exp, "strain runs", log, warm)
     failed = dict(report.failed) if report else {}
     return {run: traj for key, (run, traj) in paths.items() if key not in failed}, failed
 

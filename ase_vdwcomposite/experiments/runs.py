@@ -162,3 +162,45 @@ def analysis_member(traj, csv, models):
     table.write_csv(tmp)
     tmp.replace(csv)
     return dict(csv=str(csv), rows=len(table), wall_time=time.perf_counter() - t0)
+
+
+# --- warm-ups: the members' numba kernels compiled once, split over two workers --------------
+def warm_strain(case):
+    """Compile the kernels of a strain run (pair sum, Hessian, minimiser, bonds, deformation)
+    with a 4-step run of 8 random-walk aggregates: no DLA, which :func:`warm_build` compiles
+    meanwhile in another worker.  ``case``: a :class:`StrainCase` dict."""
+    import tempfile
+
+    from ..build.simple import random_composite
+    from ..protocols.strain import Protocol, run_strain
+
+    case = StrainCase(**case)
+    atoms = random_composite([5] * 8, radius=units.PAPER_RADIUS, area_fraction=case.fraction,
+                             dim=case.dim, seed=0)
+    with tempfile.TemporaryDirectory() as tmp:
+        run_strain(atoms, Path(tmp) / "warm.traj", Protocol.paper(case.strain, 1.0, (1, 1, 1, 1)),
+                   horizon=case.horizon, area=case.area, calculator={"cutoff": case.cutoff},
+                   gtol=case.gtol, method=case.method, progress=False,
+                   start_gtol=case.start_gtol, predictor=case.predictor)
+
+
+def warm_build(case):
+    """Compile the kernels of the DLA build and of the network analysis: a small
+    :func:`~ase_vdwcomposite.build.composite`, and the analysis of four particles on a square
+    lattice whose contacts wind around the cell (a periodic, biconnected network)."""
+    from ase import Atoms
+
+    from ..analysis.trajectory import analyze_frames
+    from ..build import composite
+
+    case = StrainCase(**case)
+    composite([(2, 5)], radius=units.PAPER_RADIUS, fraction=case.fraction, dim=case.dim, seed=1)
+    a = 2 * units.PAPER_RADIUS + 1.0 * units.nm
+    dim = case.dim
+    corners = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0)] if dim == 2 else \
+        [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+    lattice = Atoms("C" * len(corners), positions=[[a * x for x in c] for c in corners],
+                    cell=[2 * a, 2 * a, 2 * a if dim == 3 else a], pbc=(True, True, dim == 3),
+                    tags=range(len(corners)))
+    lattice.info.update(radius=units.PAPER_RADIUS, dimension=dim)
+    analyze_frames([lattice])
