@@ -564,7 +564,9 @@ def resume_strain(path, *, stop_after=None, progress=True):
     with Trajectory(str(path), "a") as traj:
         while k < last:
             ts = time.perf_counter()
-            frame = step_frame(read_frame(path, -1), k + 1)  # the file is the only input
+            # the frame just written is the next step's only input: the same numbers reading
+            # it back gives (binary float64), so a resumed run makes the same frames
+            frame = step_frame(frame, k + 1)
             frames.write(traj, frame)
             k += 1
             times.append(time.perf_counter() - ts)
