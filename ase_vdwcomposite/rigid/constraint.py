@@ -111,6 +111,26 @@ class RigidAggregates:
         """Arms a_n = r_n − c_a (N, d) of the current state, Å."""
         return self.bodies.arms(self.bodies.fit(self._unwrapped(atoms))[1])
 
+    def poses(self, atoms):
+        """Pose of every aggregate in the current state: centres (A, d), Å, of the unwrapped
+        aggregates, and rotations (A, d, d) from the body frame."""
+        centres, rotations, _ = self.bodies.fit(self._unwrapped(atoms))
+        return centres, rotations
+
+    def set_poses(self, atoms, centres, rotations):
+        """Move every aggregate exactly to the pose (centres (A, d) Å, rotations (A, d, d)),
+        keeping the periodic images it is drawn with (no projection: the motion is rigid)."""
+        self._check(atoms)
+        d = self.dim
+        cell = self._cell(atoms)
+        self._unwrapped(atoms)  # refresh the images if the positions were re-imaged
+        pos = atoms.positions.copy()
+        pos[:, :d] = self.bodies.positions(np.asarray(centres, dtype=float),
+                                           np.asarray(rotations, dtype=float)) \
+            - self.images_n @ cell
+        atoms.positions[:] = pos
+        self._last = (atoms.positions.copy(), cell.copy())
+
     # --- ASE constraint protocol -------------------------------------------------------------
     def adjust_positions(self, atoms, new):
         """Replace ``new`` by the closest rigid motion of every aggregate (least squares)."""

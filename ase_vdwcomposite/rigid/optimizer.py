@@ -22,6 +22,11 @@ from .system import RigidSystem
 class RigidNewton(Optimizer):
     """Trust-region Newton over rigid-body coordinates, one accepted step per ``step()``.
 
+    ``run(fmax=...)``: ``fmax`` (eV/Å) bounds the 2-norm of the whole rigid-body gradient
+    (aggregate forces and torques / ``length``), not ASE's largest per-atom force; the run
+    ends only at a verified minimum.  For ASE's own optimisers with a per-aggregate ``fmax``
+    use :class:`~ase_vdwcomposite.rigid.RigidBodyFilter`.
+
     Parameters
     ----------
     atoms : ase.Atoms
