@@ -9,6 +9,7 @@ from ase_vdwcomposite.analysis import (GapError, Simmons, Threshold, electrical_
                                        electrical_network, interaction_graph, network_measures,
                                        particle_graph)
 from ase_vdwcomposite.build import random_composite
+from ase_vdwcomposite.errors import OverlapError
 
 R = 500.0          # particle radius, Å
 GAP = 10.0         # surface gap of the hand-made contacts, Å
@@ -214,6 +215,15 @@ def test_simmons_touching_pair_names_the_atoms():
         network_measures(atoms, Simmons(1.0))
     assert (e.value.i, e.value.j) == (1, 2)
     assert network_measures(atoms, Threshold())["n_contacts"] == 1
+
+
+def test_overlapping_aggregates_are_an_error_not_a_contact():
+    xy = rod(1000, 1000, 2) + [(1000 + 2 * R, 1000 + 2 * R - 30.0)]  # 30 Å into atom 1
+    atoms = frame(xy, [0, 0, 1])
+    with pytest.raises(OverlapError, match=r"atoms 1 and 2 of different aggregates overlap") \
+            as e:
+        network_measures(atoms, Threshold())
+    assert (e.value.i, e.value.j) == (1, 2) and e.value.gap == pytest.approx(-30.0, abs=0.1)
 
 
 def test_missing_radius_and_bad_tags():

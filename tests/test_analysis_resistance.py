@@ -77,6 +77,14 @@ def test_disconnected_isolated_and_empty():
     assert np.isinf(R[np.triu_indices(3, 1)]).all()
 
 
+def test_a_resistance_beyond_float64_is_inf_without_a_warning():
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        R = effective_resistances(2, [0], [1], [1e-310])  # a subnormal Simmons conductance
+    assert R[0, 1] == np.inf == R[1, 0]
+
+
 def test_bad_edges_named():
     with pytest.raises(ValueError, match=r"edge 1 \(1–2\) has conductance -1.0"):
         effective_resistances(3, [0, 1], [1, 2], [1.0, -1.0])

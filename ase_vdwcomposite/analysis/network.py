@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..calculators.scene import Scene
+from ..errors import OverlapError
 from ..neighbours import NeighbourList
 from .tunnelling import DEFAULT_THRESHOLD, GapError, as_conduction
 
@@ -100,6 +101,9 @@ class Contacts:
             Largest surface gap listed, Å (the largest threshold of the models to evaluate).
         contact_tolerance : float
             Relative tolerance on 2R for particles of one aggregate (as the calculator's).
+
+        Raises :class:`~ase_vdwcomposite.OverlapError` naming the atoms when particles of
+        different aggregates overlap (a negative gap would count as a contact).
         """
         radius = particle_radius(atoms, radius)
         if not (np.isfinite(reach) and reach > 0):
@@ -123,6 +127,9 @@ class Contacts:
         shift_pd = nl.S_p
         vec_pd = pos[j_p] - pos[i_p] + shift_pd @ cell
         gap_p = np.sqrt(np.einsum("pk,pk->p", vec_pd, vec_pd)) - 2 * radius
+        if gap_p.size and gap_p.min() < 0:  # a negative gap is no contact: the frame is broken
+            q = int(np.argmin(gap_p))
+            raise OverlapError(i_p[q], j_p[q], gap_p[q], shift_pd[q])
         winding_pd = shift_pd + images_n[i_p] - images_n[j_p]
         unwrapped = pos + images_n @ cell
         masses = atoms.get_masses()

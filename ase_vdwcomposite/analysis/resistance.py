@@ -358,7 +358,8 @@ def effective_resistances(n, edge_a, edge_b, edge_g, blocks=None):
     size = np.bincount(label, minlength=n_comp)
     comp_e = label[a]
     pair = size[comp_e] == 2  # components of one edge (merged edges: exactly one)
-    R[a[pair], b[pair]] = R[b[pair], a[pair]] = 1.0 / g[pair]
+    with np.errstate(over="ignore"):  # 1/g beyond the float64 range is inf, as documented
+        R[a[pair], b[pair]] = R[b[pair], a[pair]] = 1.0 / g[pair]
     local = np.empty(n, dtype=np.int64)
     for c, nodes in enumerate(_groups(label, n_comp)):
         if nodes.size < 3:
