@@ -77,7 +77,11 @@ def cmd_view(args):
         return
     if not args.files:
         raise SystemExit("vdwcomposite view: give a trajectory or structure file")
-    view(args.files, radius=args.radius)
+    from .gui import NoDisplayError
+    try:
+        view(args.files, radius=args.radius)
+    except NoDisplayError as exc:
+        raise SystemExit(f"vdwcomposite view: {exc}") from None
 
 
 def parser():

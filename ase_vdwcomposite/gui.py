@@ -11,6 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+class NoDisplayError(RuntimeError):
+    """``ase gui`` cannot open a window (no display)."""
+
+
 #: Path of the shipped ``ase gui`` configuration (carbon drawn at R = 500 Å).
 CONFIG = Path(str(files("ase_vdwcomposite") / "data" / "gui.ini"))
 
@@ -68,7 +72,14 @@ def view(filenames, radius=None):
     from ase.config import Config
     from ase.gui.gui import GUI
 
-    gui = GUI(images, config=Config.read(Path(config)))
+    try:
+        gui = GUI(images, config=Config.read(Path(config)))
+    except Exception as exc:  # tkinter.TclError and friends: no display to open a window on
+        if "display" not in str(exc).lower():
+            raise
+        raise NoDisplayError(f"cannot open a window: {exc}.  On a machine without a screen, "
+                             "`vdwcomposite build --png` or `ase_vdwcomposite.plot` draws "
+                             "pictures") from exc
     images.notify_new_images = gui.obs.new_images.notify
     tags = first.get_tags()
     if len(tags):

@@ -84,6 +84,19 @@ def test_gui_configuration_gives_true_radius(small, tmp_path):
     assert len(cols) == 50 and cols[0] != cols[1]
 
 
+def test_gui_config_skips_the_slow_cell_outline_and_view_without_display_says_so(small,
+                                                                                   tmp_path):
+    from ase.config import Config
+    assert Config.read(CONFIG).parser["gui"].getboolean("show_unit_cell") is False
+    path = tmp_path / "run.traj"
+    write(path, small)
+    env = {k: v for k, v in __import__("os").environ.items() if k != "DISPLAY"}
+    out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view", str(path)],
+                         capture_output=True, text=True, env=env)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert out.stderr.count("\n") == 1 and "cannot open a window" in out.stderr
+
+
 def covered(img):
     """Pixels darker than half grey: discs drawn black on white, so anti-aliased edge pixels
     count half on average."""
