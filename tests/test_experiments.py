@@ -189,8 +189,11 @@ def test_rerun_skips_finished_members_and_other_presets_reuse_the_runs(tiny, cap
     stamp = [p.stat().st_mtime_ns for p in runs]
     argv = ["paper", "stress-vs-resistivity", "--out", str(tiny), *TINY[:-1]]
     assert main(argv) == 0
-    err = capsys.readouterr().err
+    cap = capsys.readouterr()
+    err = cap.err
     assert "strain runs: 2 members" in err and "0 ran, 2 skipped" in err
+    last = cap.out.strip().splitlines()[-1]  # names everything it wrote, not only the report
+    assert "report.md" in last and "stress_vs_resistivity.png" in last and "runs" in last
     assert [p.stat().st_mtime_ns for p in runs] == stamp
     report = (tiny / "stress-vs-resistivity" / "report.md").read_text()
     assert "Prony fits" in report and "| Σ|σ_b| (MPa) | 1 | 1 |" in report

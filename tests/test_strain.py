@@ -230,6 +230,7 @@ def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
                      calculator=dict(cutoff=2500.0), progress=out, gtol=1e-12)
     assert res.complete and res.frames == 21 and not res.unconverged
     assert out.getvalue().count("\n") >= 21 and "step   20/20" in out.getvalue()
+    assert out.getvalue().count("'pushed N'") == 1  # the log explains its columns once
     frames = [read_frame(tmp_path / "chain.traj", k) for k in range(21)]
     t = np.array([f.info["time"] for f in frames])
     assert np.array_equal(t, np.arange(21.0))

@@ -121,7 +121,11 @@ def run(args):
             print(f"paper: {err}", file=sys.stderr)
             return 2
         path, failed = run_experiment(exp)
+        figures = ", ".join(str(p) for p in sorted(path.parent.glob("*.png")))
+        runs = "" if name == "system1" else f"; trajectories in {exp.out / 'runs'}/"
         print(f"paper {name}: wrote {path}" + (f" ({len(failed)} member(s) FAILED, listed "
-                                               "there)" if failed else ""))
+                                               "there)" if failed else "")
+              + (f", figures {figures}" if figures else "")
+              + f", CSV tables in {path.parent}/{runs}")
         status = max(status, 1 if failed else 0)
     return status

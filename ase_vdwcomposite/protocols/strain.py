@@ -561,6 +561,7 @@ def resume_strain(path, *, stop_after=None, progress=True):
     if out and k < last:
         print(f"strain: {'resuming' if k else 'running'} {path} at step {k + 1}/{total}",
               file=out, flush=True)
+        print(LOG_LEGEND, file=out, flush=True)
     with Trajectory(str(path), "a") as traj:
         while k < last:
             ts = time.perf_counter()
@@ -582,6 +583,13 @@ def _stream(progress):
     if progress is True:
         return sys.stderr
     return progress or None
+
+
+#: What the columns of the per-step log line mean (printed once at the start of a run).
+LOG_LEGEND = ("per step: time t, strain, total bond stress Σ|σ_b|, energy E, minimiser iterations "
+              "nit and final ‖g‖ (eV/Å); 'pushed N': particle pairs the cell move brought "
+              "closer than the well, separated before minimising (in k increments when the "
+              "contacts jammed); wall time of the step")
 
 
 def _progress_line(frame, total, seconds):
