@@ -23,7 +23,7 @@ PAPER_RADIUS = 50.0 * nm
 #: Hamaker constant A, eV (paper: 1e-19 J).
 PAPER_HAMAKER = 1e-19 * J
 #: Lennard-Jones length sigma of the Everaers potential, Å (not stated in the paper;
-#: 0.34 nm for carbon, DESIGN-NOTES §1).
+#: 0.34 nm for carbon, docs/model.md §3).
 PAPER_SIGMA = 0.34 * nm
 #: Centre-distance interaction cutoff, Å (paper: "maximum interaction distance 800 nm").
 PAPER_CUTOFF = 800.0 * nm

@@ -22,7 +22,7 @@ def test_threshold_rejects_bad_distance(bad):
 
 @pytest.mark.parametrize("barrier, nm_inv", [(1.0, 10.25), (4.0, 20.49)])
 def test_simmons_decay_constant(barrier, nm_inv):
-    # DESIGN-NOTES: 4π√(2mΔE)/h = 10.25 nm⁻¹ at 1 eV, 20.49 nm⁻¹ at 4 eV
+    # docs/model.md §8: 4π√(2mΔE)/h = 10.25 nm⁻¹ at 1 eV, 20.49 nm⁻¹ at 4 eV
     assert Simmons(barrier).decay * 10 == pytest.approx(nm_inv, abs=0.005)
 
 

@@ -99,7 +99,7 @@ def test_accuracy_against_60_digit_reference(table):
 
 
 def test_naive_formula_fails_where_ours_passes(table):
-    # the tail loses all digits in the textbook form (DESIGN-NOTES §1), ours keeps them
+    # the tail loses all digits in the textbook form (docs/model.md §3), ours keeps them
     for ratio in RATIOS:
         worst = table[ratio, "tail (20R-1000R)"]
         assert worst[3] > 0.1 and worst[0] <= 1e-14
@@ -146,7 +146,7 @@ def test_overlap_gives_inf_energy():
 
 
 def test_minimum_energy_scales_with_sigma():
-    # DESIGN-NOTES: the well depth scales about as 1/sigma, U beyond a few sigma does not depend
+    # docs/model.md §3: the well depth scales about as 1/sigma, U beyond a few sigma does not depend
     # on it
     u1 = Everaers(R, 3.4, A).minimum()[1]
     u2 = Everaers(R, 6.8, A).minimum()[1]

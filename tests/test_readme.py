@@ -54,3 +54,19 @@ def test_system1_example_runs_and_writes_its_figure(tmp_path):
     assert (tmp_path / "s.png").stat().st_size > 10000
     from ase.io import read
     assert len(read(tmp_path / "s.traj", index=":")) == 2
+
+
+def test_the_code_cites_sections_of_docs_model_that_exist():
+    """Decisions are cited as `docs/model.md §n`, a file in the repository (not notes outside
+    it), and every cited section is there."""
+    import re
+    heads = set(re.findall(r"^## (\d+)\.", (ROOT / "docs" / "model.md").read_text(), re.M))
+    cited = {}
+    for path in [*ROOT.glob("ase_vdwcomposite/**/*.py"), *ROOT.glob("tests/*.py"),
+                 *ROOT.glob("docs/*.md")]:
+        text = path.read_text()
+        if path != Path(__file__).resolve():
+            assert "DESIGN" + "-NOTES" not in text, path
+        for n in re.findall(r"model\.md[\]\)]* §(\d+)", text):
+            cited.setdefault(n, path)
+    assert cited and set(cited) <= heads, {n: str(p) for n, p in cited.items() if n not in heads}

@@ -46,7 +46,7 @@ def test_ase_optimiser_trajectory_with_the_constraint(small, tmp_path):
     atoms = small.copy()
     atoms.calc = CompositeCalculator(cutoff=3000.0)
     path = tmp_path / "opt.traj"
-    # append mode re-reads frame 0: would crash with a third-party todict (DESIGN-NOTES §2)
+    # append mode re-reads frame 0: would crash with a third-party todict (docs/model.md §13)
     with FIRE(atoms, trajectory=str(path), logfile=None) as opt:
         opt.run(fmax=1e-6, steps=3)
     frames = read(path, index=":")

@@ -4,7 +4,7 @@ With g_ij the paper's aggregate-pair conductance (Σ g_k over contacts, all imag
 number of aggregates (isolated ones included):
 
 * ``kbar`` — weighted mean nodal degree k̄ = Σ_i Σ_{j≠i} g_ij / n = 2 Σ_{i<j} g_ij / n, unit g
-  (DESIGN-NOTES §1; contacts of an aggregate with its own image are not counted).
+  (docs/model.md §7; contacts of an aggregate with its own image are not counted).
 * ``sigmabar`` — σ̄ = Σ_{i<j} σ_ij r_ij with σ_ij = 1 / R_eff(i, j) (0 between components) and
   r_ij the minimum-image distance of the aggregates' centres of mass; unit g·Å.
 * ``rhobar`` — ρ̄ = 1/σ̄, unit 1/(g·Å); ``inf`` for a network without edges.

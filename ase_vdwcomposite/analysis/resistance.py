@@ -2,7 +2,7 @@
 
 Why not a Laplacian pseudo-inverse: R_ij = L⁺_ii + L⁺_jj − 2 L⁺_ij cancels; with conductances
 spanning many decades (Simmons tunnelling: 1e26 on a small network) float64 loses about
-eps · g_max / g_min relative (DESIGN-NOTES §1; ``networkx.resistance_distance`` alike).
+eps · g_max / g_min relative (docs/model.md §7; ``networkx.resistance_distance`` alike).
 
 What is done instead (Grassmann–Taksar–Heyman): nodes are eliminated by Schur complements of the
 Laplacian written in its conductances, w_ij += w_ik w_kj / d_k, with the pivot d_k = Σ_j w_kj

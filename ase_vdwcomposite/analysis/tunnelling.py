@@ -80,7 +80,7 @@ class Simmons:
 
     with e, m the electron charge and mass and h Planck's constant (CODATA 2014, as
     ``ase.units``).  This is the dimensionally correct form of the paper's equation (its
-    exponent lacks √(2mΔE) and its prefactor the area/gap factor; DESIGN-NOTES §1).  The decay
+    exponent lacks √(2mΔE) and its prefactor the area/gap factor; docs/model.md §8).  The decay
     constant 4π√(2mΔE)/h is 10.25 nm⁻¹ at 1 eV and 20.49 nm⁻¹ at 4 eV.
 
     Parameters

@@ -48,7 +48,7 @@ DEFAULT_HORIZON = 3000.0
 #: paper's long-term modulus G∞ = 1 MPa, so that a relaxed bond at unit strain pulls with the
 #: largest van der Waals force.  At the paper's 50 % strain relaxed bonds along x carry half of
 #: it, and the instant response to one 2.5 % ramp step of 1 s (b₁ = 6.3 MPa) 0.16 of it:
-#: viscoelastic forces comparable to the largest vdW attraction (DESIGN-NOTES §1).  5.23e5 Å² is
+#: viscoelastic forces comparable to the largest vdW attraction (docs/model.md §9).  5.23e5 Å² is
 #: (72.3 nm)², 0.67 of the particle's cross-section πR².
 DEFAULT_BOND_AREA = 5.23e5
 

@@ -6,7 +6,7 @@ modes.  So ASE's optimisers (FIRE, BFGS, ...) and MD drive rigid aggregates unch
 
 The constraint is deliberately **not stored in files**: ASE rebuilds only its own constraint
 classes when reading, and a third-party ``todict`` makes ``ase.io.read``, ``ase gui`` and
-``ase db`` fail on the file (DESIGN-NOTES §2).  ASE skips constraints without ``todict`` when
+``ase db`` fail on the file (docs/model.md §13).  ASE skips constraints without ``todict`` when
 writing a trajectory; everything the constraint needs (tags, positions, ``info['radius']``) is in
 every frame, and :meth:`RigidAggregates.attach` rebuilds it with one call.
 """
