@@ -105,7 +105,10 @@ def write(traj, atoms):
             _write_dict(child.child("bonds"), state["bonds"])
         if "strain_run" in state:
             _write_dict(child.child("run"), state["strain_run"])
-    traj.write(plain)
+    # the results handed over: ASE would otherwise compare the atoms with the calculator's
+    # (np.allclose over every array) once per stored property, 1 ms of a 20 ms strain step
+    results = dict(atoms.calc.results) if isinstance(atoms.calc, SinglePointCalculator) else {}
+    traj.write(plain, **results)
 
 
 def _write_dict(writer, d):
