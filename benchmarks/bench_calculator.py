@@ -65,7 +65,7 @@ def run(sizes, cutoffs, repeat, lammps=True, skin=2.0):
             npair = pairs_within(nl, scene.positions, scene.cell, rc)
             lmp = None
             if lammps:
-                from ase_vdwcomposite.lammps_colloid import LammpsColloid
+                from ase_vdwcomposite.testing.lammps import LammpsColloid
                 lmp = LammpsColloid(atoms, calc.parameters["radius"], calc.parameters["sigma"],
                                     calc.parameters["hamaker"], rc, skin=skin)
                 steps = max(2, int(2e6 / max(npair, 1)))

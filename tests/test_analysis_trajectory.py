@@ -11,14 +11,18 @@ from ase_vdwcomposite.build import random_composite
 
 def moved_frames(n_frames, seed, drift=15.0):
     """Frames of a small composite whose aggregates drift rigidly by about ``drift`` Å per
-    frame (overlaps are not avoided: Threshold models accept them)."""
+    frame, redrawn where particles of different aggregates would overlap (an error)."""
     base = random_composite([4] * 8 + [2] * 8, area_fraction=0.3, seed=seed)
     rng = np.random.default_rng(seed)
     tags = base.get_tags()
+    other = tags[:, None] != tags[None, :]
     frames = []
     for k in range(n_frames):
-        atoms = base.copy()
-        atoms.positions[:, :2] += rng.normal(0, drift, (tags.max() + 1, 2))[tags] * k
+        while True:
+            atoms = base.copy()
+            atoms.positions[:, :2] += rng.normal(0, drift, (tags.max() + 1, 2))[tags] * k
+            if atoms.get_all_distances(mic=True)[other].min() > 2 * atoms.info["radius"]:
+                break
         frames.append(atoms)
     return frames
 

@@ -5,7 +5,7 @@ from ase import Atoms
 
 from ase_vdwcomposite import AggregateError, CompositeCalculator, GeometryError, OverlapError
 from ase_vdwcomposite.build import random_composite
-from ase_vdwcomposite.numerical import numerical_forces, numerical_hessian, numerical_stress
+from ase_vdwcomposite.testing import numerical_forces, numerical_hessian, numerical_stress
 
 # Small but dense scenes with a short cutoff, so that near-contact pairs, the well and the
 # switching zone are all exercised.

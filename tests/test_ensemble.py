@@ -111,6 +111,7 @@ def test_no_retries_serial(tmp_path):
     assert "planned failure 1 of 1" in report.failed["flaky"]
 
 
+@pytest.mark.slow
 def test_dying_worker(tmp_path):
     # "dead" kills its worker, which breaks the pool, once "slow" has started its 1 s sleep
     calls = tmp_path / "calls"

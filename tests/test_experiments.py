@@ -160,6 +160,7 @@ def tiny(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_strain_preset_writes_report_tables_figure_and_runs(tiny):
     folder = tiny / "strain"
     rows = read_csv(folder / "ensemble_f0.30.csv")
@@ -184,6 +185,7 @@ def test_strain_preset_writes_report_tables_figure_and_runs(tiny):
     assert marker["result"]["frames"] == 9
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_members_and_other_presets_reuse_the_runs(tiny, capsys):
     runs = sorted((tiny / "runs").glob("*/seed*.traj"))
     stamp = [p.stat().st_mtime_ns for p in runs]
@@ -203,6 +205,7 @@ def test_rerun_skips_finished_members_and_other_presets_reuse_the_runs(tiny, cap
         assert f"| {label} |" in report
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_same_tables_as_local_processes(tiny, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -222,6 +225,7 @@ def test_failed_members_are_retried_reported_and_set_the_exit_status(tmp_path, c
     assert "2 failed" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_system1_quick_minimisation_lowers_rhobar(tmp_path):
     assert main(["paper", "system1", "--quick", "--out", str(tmp_path), "--gtols", "0.5,0.1",
                  "-q"]) == 0

@@ -13,7 +13,7 @@ from ase_vdwcomposite import CompositeCalculator
 from ase_vdwcomposite.build import random_composite
 
 try:
-    from ase_vdwcomposite.lammps_colloid import LammpsColloid, import_lammps
+    from ase_vdwcomposite.testing.lammps import LammpsColloid, import_lammps
     import_lammps()
     HAVE_LAMMPS = True
 except Exception as exc:  # noqa: BLE001 - any import failure means "no LAMMPS"

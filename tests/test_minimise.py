@@ -122,7 +122,8 @@ def test_cholesky_subproblem_matches_the_eigendecomposition(kind):
             assert np.linalg.norm(p) == pytest.approx(radius, rel=1e-6)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", [pytest.param(m, marks=pytest.mark.slow)
+                                    if m == "trust-exact" else m for m in METHODS])
 @pytest.mark.parametrize("dim", [2, 3])
 def test_methods_converge_and_report_true_gradient_norm(method, dim):
     atoms = scene(dim)

@@ -1,6 +1,8 @@
 """The README's two commands stay true: CI runs the test command verbatim."""
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -24,6 +26,7 @@ def test_ci_runs_the_readme_test_command():
     assert tests in ci
 
 
+@pytest.mark.slow
 def test_main_command_runs_and_writes_the_figure_and_report_it_names(tmp_path):
     """The README's first command, after the install: its vdwcomposite arguments, run as is."""
     import subprocess
@@ -43,6 +46,7 @@ def test_main_command_runs_and_writes_the_figure_and_report_it_names(tmp_path):
         assert f"| {fraction} | 2 |" in report  # every density, 2 seeds each
 
 
+@pytest.mark.slow
 def test_system1_example_runs_and_writes_its_figure(tmp_path):
     import subprocess
     import sys

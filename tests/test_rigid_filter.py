@@ -131,6 +131,7 @@ def test_a_calculator_with_forces_only_is_enough():
     assert np.allclose(f.get_positions(), target, atol=1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("optimiser", [FIRE, LBFGS])
 def test_ase_optimisers_reach_the_criterion_on_system1(optimiser, tmp_path):
     atoms = composite([(25, 15), (25, 5)], radius=R, cell=[39000.0, 39000.0], seed=1)

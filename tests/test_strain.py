@@ -117,6 +117,7 @@ def test_deform_moves_centres_with_the_cell_keeps_orientations_and_never_overlap
     assert np.array_equal(again.positions, atoms.positions)
 
 
+@pytest.mark.slow
 def test_deform_splits_a_jammed_step_and_relaxes_between_the_halves(contacts):
     base = contacts
     cell = deformed_cell(base.cell.array, isochoric_uniaxial(1.1, 2))
@@ -380,6 +381,7 @@ def test_resume_refuses_files_that_are_not_strain_runs(reference, tmp_path):
         resume_strain(tmp_path / "missing.traj", progress=False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("after", [3, 7])
 def test_kill_9_then_resume_gives_the_uninterrupted_frames(reference, tmp_path, after):
     d, _ = reference

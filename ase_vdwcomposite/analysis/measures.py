@@ -27,7 +27,7 @@ import numpy as np
 
 from .._jit import jit
 from .network import electrical_network, minimum_image
-from .resistance import _components, effective_resistances, periodic_conductance
+from .resistance import components, effective_resistances, periodic_conductance
 
 AXES = "xyz"
 
@@ -129,7 +129,7 @@ def compute_measures(net):
     out = {"n_aggregates": n, "n_contacts": int(net.pair_p.size), "n_edges": int(a.size),
            "kbar": 2.0 * float(g.sum()) / n if n else np.nan}
     if n:
-        n_comp, label = _components(n, a, b)
+        n_comp, label = components(n, a, b)
         R = effective_resistances(n, a, b, g)
         sigma = _sigma_bar(net.contacts.centre_ad, R, net.contacts.cell, net.contacts.pbc)
         largest = int(np.bincount(label).max())

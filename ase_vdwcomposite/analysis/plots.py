@@ -152,7 +152,7 @@ def structure_figure(atoms, conduction=None, radius=None, ax=None, contacts=True
     Returns the Figure (``ax``'s when given).
     """
     from .network import electrical_network
-    from .resistance import _components
+    from .resistance import components
 
     net = electrical_network(atoms, conduction, radius)
     c = net.contacts
@@ -162,7 +162,7 @@ def structure_figure(atoms, conduction=None, radius=None, ax=None, contacts=True
     else:
         fig = ax.figure
     a, b, _ = net.aggregate_conductances()
-    _, label = _components(net.n_aggregates, a, b)
+    _, label = components(net.n_aggregates, a, b)
     sizes = np.bincount(label)
     rank = np.empty(sizes.size, dtype=np.int64)
     rank[np.argsort(-sizes, kind="stable")] = np.arange(sizes.size)

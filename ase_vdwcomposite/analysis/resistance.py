@@ -25,6 +25,8 @@ different windings are merged into one edge plus a dissipated power that is a po
 Only differences of windings are subtracted (exact while they are integers).
 """
 import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
@@ -203,36 +205,15 @@ def _merged(n, edge_a, edge_b, edge_g):
                                           minlength=key.size)
 
 
-@jit
-def _components(n, a, b):
-    """(number of components, label per node) of the graph with edges a–b; components are
-    numbered in the order of their smallest node."""
-    parent = np.arange(n)
-    for e in range(a.shape[0]):
-        x, y = a[e], b[e]
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        while parent[y] != y:
-            parent[y] = parent[parent[y]]
-            y = parent[y]
-        if x != y:
-            if x < y:
-                parent[y] = x
-            else:
-                parent[x] = y
-    label = np.empty(n, dtype=np.int64)
-    count = 0
-    for v in range(n):
-        r = v
-        while parent[r] != r:
-            r = parent[r]
-        if r == v:
-            label[v] = count
-            count += 1
-        else:
-            label[v] = label[r]
-    return count, label
+def components(n, edge_a, edge_b):
+    """(number of components, label (n,) per node) of the undirected graph on n nodes with
+    edges edge_a–edge_b (scipy.sparse.csgraph); components are numbered in the order of their
+    smallest node."""
+    a = np.asarray(edge_a, dtype=np.int64).reshape(-1)
+    b = np.asarray(edge_b, dtype=np.int64).reshape(-1)
+    graph = coo_matrix((np.ones(a.size), (a, b)), shape=(n, n))
+    count, label = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    return int(count), label.astype(np.int64)
 
 
 def _groups(label, n_groups):
@@ -352,7 +333,7 @@ def effective_resistances(n, edge_a, edge_b, edge_g, blocks=None):
         resistance beyond that range comes out inf.
     """
     a, b, g = _merged(n, *_checked_edges(n, edge_a, edge_b, edge_g))
-    n_comp, label = _components(n, a, b)
+    n_comp, label = components(n, a, b)
     R = np.full((n, n), np.inf)
     np.fill_diagonal(R, 0.0)
     size = np.bincount(label, minlength=n_comp)
@@ -481,7 +462,7 @@ def periodic_conductance(n, edge_a, edge_b, edge_g, edge_winding):
         raise ValueError(f"edge_winding has {edge_s.size} entries for {edge_a.size} edges")
     live = edge_g > 0
     edge_a, edge_b, edge_g, edge_s = edge_a[live], edge_b[live], edge_g[live], edge_s[live]
-    n_comp, label = _components(n, edge_a, edge_b)
+    n_comp, label = components(n, edge_a, edge_b)
     comp_e = label[edge_a]
     local = np.empty(n, dtype=np.int64)
     total = 0.0

@@ -1,0 +1,7 @@
+"""Test helpers that ship with the package (as matscipy's ``numerical.py``), for this package's
+tests and for users checking their own terms: finite-difference forces, stress and Hessian
+(``numerical.py``), and LAMMPS ``pair_style colloid`` as an independent reference of the pair sum
+(``lammps.py``; needs the ``lammps`` extra)."""
+from .numerical import numerical_forces, numerical_hessian, numerical_stress
+
+__all__ = ["numerical_forces", "numerical_hessian", "numerical_stress"]
