@@ -36,12 +36,28 @@ def config_for(radius, directory=None):
     return path
 
 
+#: The oldest ASE whose gui takes a configuration file (``Config.read(path)``,
+#: ``Images(config=...)``); the rest of the package needs only the ``ase`` bound of pyproject.
+GUI_ASE = (3, 30)
+
+
+def read_config(path):
+    """``ase.config.Config`` of the configuration file ``path``."""
+    import ase
+    from ase.config import Config
+
+    if tuple(int(x) for x in ase.__version__.split(".")[:2]) < GUI_ASE:
+        raise RuntimeError(f"ase gui with a configuration file needs ase >= "
+                           f"{'.'.join(map(str, GUI_ASE))} (found {ase.__version__}): "
+                           "pip install -U ase")
+    return Config.read(Path(path))
+
+
 def gui_images(filenames, config):
     """``ase.gui.images.Images`` read from ``filenames`` with the configuration file ``config``."""
-    from ase.config import Config
     from ase.gui.images import Images
 
-    images = Images(config=Config.read(Path(config)))
+    images = Images(config=read_config(config))
     images.read([str(f) for f in filenames])
     return images
 
@@ -69,11 +85,10 @@ def view(filenames, radius=None):
     config = config_for(radius)
     images = gui_images(filenames, config)
 
-    from ase.config import Config
     from ase.gui.gui import GUI
 
     try:
-        gui = GUI(images, config=Config.read(Path(config)))
+        gui = GUI(images, config=read_config(config))
     except Exception as exc:  # tkinter.TclError and friends: no display to open a window on
         if "display" not in str(exc).lower():
             raise

@@ -4,7 +4,8 @@ import argparse
 from test_analysis_trajectory import write_run
 
 from ase_vdwcomposite.analysis import Simmons, Table
-from ase_vdwcomposite.analysis.cli import main, models_from_args, register
+from ase_vdwcomposite.cli import main
+from ase_vdwcomposite.cli.analyze import models_from_args, register
 
 
 def test_cli_single_and_ensemble(tmp_path, capsys):

@@ -72,6 +72,12 @@ def test_ase_db_and_command_line_readers(small, tmp_path):
     assert out.returncode == 0, out.stderr
 
 
+OLD_GUI = pytest.mark.skipif(
+    tuple(int(x) for x in __import__("ase").__version__.split(".")[:2]) < (3, 30),
+    reason="ase gui takes a configuration file from ase 3.30 (the package refuses older)")
+
+
+@OLD_GUI
 def test_gui_configuration_gives_true_radius(small, tmp_path):
     path = tmp_path / "run.traj"
     write(path, small)
@@ -84,10 +90,11 @@ def test_gui_configuration_gives_true_radius(small, tmp_path):
     assert len(cols) == 50 and cols[0] != cols[1]
 
 
+@OLD_GUI
 def test_gui_config_skips_the_slow_cell_outline_and_view_without_display_says_so(small,
                                                                                    tmp_path):
-    from ase.config import Config
-    assert Config.read(CONFIG).parser["gui"].getboolean("show_unit_cell") is False
+    from ase_vdwcomposite.gui import read_config
+    assert read_config(CONFIG).parser["gui"].getboolean("show_unit_cell") is False
     path = tmp_path / "run.traj"
     write(path, small)
     env = {k: v for k, v in __import__("os").environ.items() if k != "DISPLAY"}

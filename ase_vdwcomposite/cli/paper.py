@@ -1,7 +1,6 @@
-"""The ``paper`` sub-command: ``vdwcomposite paper <experiment> [--quick]``."""
+"""``vdwcomposite paper <experiment> [--quick]``: the paper's experiments end to end."""
 import argparse
 import shlex
-import sys
 from pathlib import Path
 
 EPILOG = """\
@@ -42,7 +41,7 @@ def _floats(text):
 
 def register(subparsers):
     """Add the ``paper`` command to ``subparsers``; returns its parser."""
-    from .paper import EXPERIMENTS
+    from ..experiments.paper import EXPERIMENTS
 
     p = subparsers.add_parser(
         "paper", help="reproduce the paper's experiments (ensembles, figures, report)",
@@ -88,7 +87,7 @@ def register(subparsers):
 
 def experiment_from_args(args, name, argv=None):
     """The :class:`~.paper.Experiment` the command line asks for."""
-    from .paper import quick_or_full
+    from ..experiments.paper import quick_or_full
 
     if args.seeds is not None and args.seeds < 1:
         raise ValueError(f"--seeds {args.seeds}: give at least 1")
@@ -110,16 +109,12 @@ def experiment_from_args(args, name, argv=None):
 def run(args):
     """Handler of ``paper``: 0 when every member finished, 1 when some failed (the report
     lists them), 2 on bad input."""
-    from .paper import EXPERIMENTS, run_experiment
+    from ..experiments.paper import EXPERIMENTS, run_experiment
 
     names = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
     status = 0
     for name in names:
-        try:
-            exp = experiment_from_args(args, name, getattr(args, "argv", None))
-        except (ValueError, TypeError) as err:
-            print(f"paper: {err}", file=sys.stderr)
-            return 2
+        exp = experiment_from_args(args, name, getattr(args, "argv", None))
         path, failed = run_experiment(exp)
         figures = ", ".join(str(p) for p in sorted(path.parent.glob("*.png")))
         runs = "" if name == "system1" else f"; trajectories in {exp.out / 'runs'}/"

@@ -1,13 +1,8 @@
-"""The ``analyze`` sub-command: ``vdwcomposite analyze run.traj [more.traj ...]``.
-
-:func:`register` adds it to an ``argparse`` sub-parsers object; the package's console script
-wires it in.  Standalone: ``python -m ase_vdwcomposite.analysis.cli analyze run.traj``.
-"""
+"""``vdwcomposite analyze run.traj [more.traj ...]``: network measures of trajectories → CSV."""
 import argparse
-import sys
 from pathlib import Path
 
-from .tunnelling import DEFAULT_THRESHOLD, Simmons, Threshold
+from ..analysis.tunnelling import DEFAULT_THRESHOLD, Simmons, Threshold
 
 EPILOG = """\
 Lengths in Å, barriers in eV, areas in Å². Without --threshold/--simmons the paper's model is
@@ -62,53 +57,37 @@ def models_from_args(args):
 
 
 def run(args):
-    """Handler of ``analyze``; returns the exit status (0 ok, 2 bad input)."""
-    from .trajectory import analyze_trajectory, ensemble_table
+    """Handler of ``analyze``: 0 when done (errors propagate to the command's one-line report)."""
+    from ..analysis.trajectory import analyze_trajectory, ensemble_table
 
     if args.output is not None and len(args.trajectories) > 1:
-        print("analyze: --output names the CSV of one trajectory; with several use --outdir "
-              "(and --ensemble)", file=sys.stderr)
-        return 2
-    try:
-        models = models_from_args(args)
-        tables = []
-        for path in args.trajectories:
-            if not path.is_file():
-                raise FileNotFoundError(f"no trajectory {path}")
-            out = args.output or (args.outdir or path.parent) / (path.stem + ".csv")
-            if args.outdir is not None:
-                args.outdir.mkdir(parents=True, exist_ok=True)
-            table = analyze_trajectory(path, models, radius=args.radius, index=args.index,
-                                       csv=out)
-            tables.append(table)
+        raise ValueError("--output names the CSV of one trajectory; with several use --outdir "
+                         "(and --ensemble)")
+    models = models_from_args(args)
+    tables = []
+    for path in args.trajectories:
+        if not path.is_file():
+            raise FileNotFoundError(f"no trajectory {path}")
+        out = args.output or (args.outdir or path.parent) / (path.stem + ".csv")
+        if args.outdir is not None:
+            args.outdir.mkdir(parents=True, exist_ok=True)
+        table = analyze_trajectory(path, models, radius=args.radius, index=args.index,
+                                   csv=out)
+        tables.append(table)
+        if not args.quiet:
+            print(f"{path}: {len(table)} frames → {out}")
+    plot_table = tables[0]
+    if args.ensemble is not None or (args.plot is not None and len(tables) > 1):
+        ens = ensemble_table(tables, names=[str(p) for p in args.trajectories])
+        plot_table = ens
+        if args.ensemble is not None:
+            ens.write_csv(args.ensemble)
             if not args.quiet:
-                print(f"{path}: {len(table)} frames → {out}")
-        plot_table = tables[0]
-        if args.ensemble is not None or (args.plot is not None and len(tables) > 1):
-            ens = ensemble_table(tables, names=[str(p) for p in args.trajectories])
-            plot_table = ens
-            if args.ensemble is not None:
-                ens.write_csv(args.ensemble)
-                if not args.quiet:
-                    print(f"ensemble of {len(tables)} runs → {args.ensemble}")
-        if args.plot is not None:
-            from .plots import measure_figure, save_figure
+                print(f"ensemble of {len(tables)} runs → {args.ensemble}")
+    if args.plot is not None:
+        from ..analysis.plots import measure_figure, save_figure
 
-            paths = save_figure(measure_figure(plot_table, args.measure), args.plot)
-            if not args.quiet:
-                print("figure → " + ", ".join(str(p) for p in paths))
-    except (ValueError, OSError, KeyError) as err:
-        notes = "".join(f" ({n})" for n in getattr(err, "__notes__", []))
-        print(f"analyze: {err}{notes}", file=sys.stderr)
-        return 2
+        paths = save_figure(measure_figure(plot_table, args.measure), args.plot)
+        if not args.quiet:
+            print("figure → " + ", ".join(str(p) for p in paths))
     return 0
-
-
-def main(argv=None):
-    """Standalone entry point: the package's ``vdwcomposite`` command (one parser for all)."""
-    from ..cli import main as package_main
-    return package_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

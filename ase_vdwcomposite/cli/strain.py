@@ -1,11 +1,9 @@
-"""The ``strain`` sub-command: ``vdwcomposite strain STRUCTURE -o run.traj``.
-
-:func:`register` adds it to an ``argparse`` sub-parsers object (the package's console script
-wires it in).  Standalone: ``python -m ase_vdwcomposite.protocols.cli strain ...``.
-"""
+"""``vdwcomposite strain STRUCTURE -o run.traj``: a strain protocol → one frame per step."""
 import argparse
 import sys
 from pathlib import Path
+
+from .common import mixture
 
 EPILOG = """\
 Lengths in Å, moduli in MPa, times in s, gradient norms in eV/Å. Every step is a frame of the
@@ -47,8 +45,7 @@ def register(subparsers):
     """Add the ``strain`` command to ``subparsers``; returns its parser (handler in
     ``func``)."""
     from ..calculators.bonds import DEFAULT_BOND_AREA, DEFAULT_HORIZON
-    from ..cli import _mixture
-    from .deformation import MODES
+    from ..protocols.deformation import MODES
 
     p = subparsers.add_parser(
         "strain", help="run a strain protocol (viscoelastic bonds) → trajectory",
@@ -66,7 +63,7 @@ def register(subparsers):
     g.add_argument("--build", type=float, metavar="FRACTION",
                    help="build a structure with this area/volume fraction instead of reading one")
     g.add_argument("--seed", type=int, default=None, help="seed of --build")
-    g.add_argument("--mixture", type=_mixture, default=[(25, 15), (25, 5)],
+    g.add_argument("--mixture", type=mixture, default=[(25, 15), (25, 5)],
                    help="COUNTxSIZE,... aggregates of --build (default 25x15,25x5)")
     g.add_argument("--dim", type=int, choices=(2, 3), default=2, help="dimension of --build")
     g.add_argument("--radius", type=float, default=500.0, help="particle radius of --build, Å")
@@ -109,39 +106,35 @@ def register(subparsers):
 
 
 def run(args):
-    """Handler of ``strain``; returns the exit status (0 ok, 2 bad input)."""
+    """Handler of ``strain``: 0 when done (errors propagate to the command's one-line report)."""
     from ..potentials.prony import Prony
-    from .deformation import Deformation
-    from .strain import Protocol, readable_frames, resume_strain, run_strain
+    from ..protocols.deformation import Deformation
+    from ..protocols.strain import Protocol, readable_frames, resume_strain, run_strain
 
     progress = not args.quiet
-    try:
-        if args.resume and args.output.exists() and readable_frames(args.output):
-            res = resume_strain(args.output, stop_after=args.stop_after, progress=progress)
+    if args.resume and args.output.exists() and readable_frames(args.output):
+        res = resume_strain(args.output, stop_after=args.stop_after, progress=progress)
+    else:
+        if (args.structure is None) == (args.build is None):
+            raise ValueError("give a STRUCTURE file or --build FRACTION (exactly one)")
+        atoms = _structure(args)
+        deformation = Deformation(args.mode, poisson=args.poisson, ratio=args.ratio)
+        if args.protocol == "paper":
+            protocol = Protocol.paper(args.strain, args.dt, args.steps or (20, 120, 20, 120),
+                                      deformation)
         else:
-            if (args.structure is None) == (args.build is None):
-                raise ValueError("give a STRUCTURE file or --build FRACTION (exactly one)")
-            atoms = _structure(args)
-            deformation = Deformation(args.mode, poisson=args.poisson, ratio=args.ratio)
-            if args.protocol == "paper":
-                protocol = Protocol.paper(args.strain, args.dt, args.steps or (20, 120, 20, 120),
-                                          deformation)
-            else:
-                if args.steps is not None:
-                    raise ValueError("--steps applies to --protocol paper only")
-                protocol = Protocol.parse(args.protocol, args.dt, deformation)
-            prony = Prony.from_mpa(args.g_inf, [g for g, _ in args.terms],
-                                   [t for _, t in args.terms])
-            calculator = {} if args.cutoff is None else {"cutoff": args.cutoff}
-            res = run_strain(atoms, args.output, protocol, horizon=args.horizon, prony=prony,
-                             area=args.area, calculator=calculator, gtol=args.gtol,
-                             method=args.method, maxiter=args.maxiter,
-                             equilibrate=not args.no_equilibrate, resume=args.resume,
-                             stop_after=args.stop_after, progress=progress,
-                             start_gtol=args.start_gtol)
-    except (ValueError, TypeError, OSError, RuntimeError) as err:
-        print(f"strain: {err}", file=sys.stderr)
-        return 2
+            if args.steps is not None:
+                raise ValueError("--steps applies to --protocol paper only")
+            protocol = Protocol.parse(args.protocol, args.dt, deformation)
+        prony = Prony.from_mpa(args.g_inf, [g for g, _ in args.terms],
+                               [t for _, t in args.terms])
+        calculator = {} if args.cutoff is None else {"cutoff": args.cutoff}
+        res = run_strain(atoms, args.output, protocol, horizon=args.horizon, prony=prony,
+                         area=args.area, calculator=calculator, gtol=args.gtol,
+                         method=args.method, maxiter=args.maxiter,
+                         equilibrate=not args.no_equilibrate, resume=args.resume,
+                         stop_after=args.stop_after, progress=progress,
+                         start_gtol=args.start_gtol)
     if progress:
         print(res, file=sys.stderr)
     return 0
@@ -154,13 +147,3 @@ def _structure(args):
                          seed=args.seed)
     from ase.io import read
     return read(args.structure)
-
-
-def main(argv=None):
-    """Standalone entry point: the package's ``vdwcomposite`` command (one parser for all)."""
-    from ..cli import main as package_main
-    return package_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
