@@ -266,6 +266,8 @@ def test_parameters_edited_in_place_without_atoms_argument():
     e0 = atoms.get_potential_energy()
     calc.parameters["hamaker"] *= 3
     assert calc.get_potential_energy() == pytest.approx(3 * e0, rel=1e-12)  # no atoms given
+    calc.parameters["cutoff"] = 3000.0  # the public terms follow an in-place edit too
+    assert [t.cutoff.cutoff for t in calc.terms if t.name == "vdw"] == [3000.0]
 
 
 def test_builder_never_overlaps_an_aggregate_with_its_own_image():

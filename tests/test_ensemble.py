@@ -62,7 +62,9 @@ def test_warmups_run_once_each_in_parallel_before_the_members(tmp_path):
     report = run_members(members, workers=2, progress=out,
                          warmup=[partial(touch, str(p)) for p in marks])
     assert report.ok and all(r["exists"] for r in report.results.values())
-    assert {int(p.read_text()) for p in marks} == {r["pid"] for r in report.results.values()}
+    warm_pids = {int(p.read_text()) for p in marks}
+    assert len(warm_pids) == 2 and os.getpid() not in warm_pids  # in parallel, in the pool
+    assert {r["pid"] for r in report.results.values()} <= warm_pids  # the same workers
     assert "compiling" in out.getvalue()
     # serially there is no pool to warm: the warm-ups are not run
     for m in members:

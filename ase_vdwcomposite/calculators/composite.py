@@ -133,6 +133,9 @@ energy, strains and stresses: :meth:`get_bond_results`.
 
     @property
     def terms(self):
+        """The terms of the energy (each with ``name`` and ``compute(scene, forces, virial,
+        hessian)``) for the current parameters, also after ``parameters`` was edited in place."""
+        self._sync_parameters()
         return list(self._terms)
 
     # --- viscoelastic bonds ----------------------------------------------------------------------

@@ -314,8 +314,7 @@ def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict
                         float(np.sqrt((shift_a**2).sum(axis=1)).max(initial=0.0)))
     out.min_gap = float(gmin)
     if pairs:
-        atoms.positions[:, :scene.dim] = pos
-        con._last = None  # rigid translations: the constraint re-fits exactly
+        atoms.positions[:, :scene.dim] = pos  # rigid translations: the constraint re-fits
 
 
 @jit

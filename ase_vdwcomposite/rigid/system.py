@@ -151,8 +151,6 @@ class RigidSystem:
         if calc is None or not hasattr(calc, "terms"):
             raise TypeError("minimise needs atoms with a CompositeCalculator attached "
                             f"(got {type(calc).__name__})")
-        if hasattr(calc, "_sync_parameters"):
-            calc._sync_parameters()
         self.calc = calc
         self.terms = calc.terms
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
@@ -170,9 +168,8 @@ class RigidSystem:
             raise ValueError("the scene's dimension changed since RigidAggregates was built")
         self.dim, self.cell, self.pbc, self.tags = scene.dim, scene.cell, scene.pbc, scene.tags
         self.bodies = con.bodies
-        u = con._unwrapped(atoms)
+        self.centres, self.rotations = con.poses(atoms)
         self.images_nc = con.images_n @ self.cell
-        self.centres, self.rotations, _ = self.bodies.fit(u)
         d = self.dim
         k = d + (1 if d == 2 else 3)
         turns = self.bodies.rotational_dof() > 0
@@ -184,7 +181,7 @@ class RigidSystem:
         self.nevaluations = 0
         self.nhessians = 0
         self._positions = []
-        self._vdw = next((t for t in self.terms if hasattr(t, "neighbours")), None)
+        self._vdw = next((t for t in self.terms if t.name == "vdw"), None)
         #: Pivot of every aggregate's rotation in a step, as an offset from its centre (A, d),
         #: Å: a step rotates each aggregate about its pivot (first order: the same motion).
         self.pivots = np.zeros((self.bodies.naggregates, self.dim))
@@ -453,5 +450,4 @@ class RigidSystem:
     def write(self, atoms=None):
         """Write the current pose into the atoms (exact rigid motion: bypasses projection)."""
         atoms = self.atoms if atoms is None else atoms
-        atoms.positions[:, :self.dim] = self.positions()
-        self.constraint._last = (atoms.positions.copy(), self.cell.copy())
+        self.constraint.set_poses(atoms, self.centres, self.rotations)
