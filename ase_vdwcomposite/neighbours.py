@@ -15,6 +15,7 @@ import numpy as np
 from ._jit import jit
 
 from .errors import AggregateError, GeometryError
+from .geometry import CONTACT_TOLERANCE
 
 
 def lattice_geometry(cell, pbc):
@@ -153,7 +154,7 @@ def _aggregate_images(frac, lattice, pbc, offsets, order, starts, lo2, hi2, perp
     return images, 0, -1, -1, -1, 0.0
 
 
-def aggregate_images(positions, cell, pbc, tags, contact, tolerance=1e-4):
+def aggregate_images(positions, cell, pbc, tags, contact, tolerance=CONTACT_TOLERANCE):
     """Images n (N, d) so that positions + n @ cell puts every aggregate in one piece.
 
     Two particles of one aggregate are in contact when the centre distance of some image pair
@@ -364,7 +365,7 @@ class NeighbourList:
     cell); ``builds`` counts rebuilds.
     """
 
-    def __init__(self, cutoff, skin, contact, contact_tolerance=1e-4):
+    def __init__(self, cutoff, skin, contact, contact_tolerance=CONTACT_TOLERANCE):
         if not (np.isfinite(cutoff) and cutoff > 0):
             raise ValueError(f"cutoff must be a positive distance in Å, got {cutoff!r}")
         if not (np.isfinite(skin) and skin >= 0):

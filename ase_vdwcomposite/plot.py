@@ -5,7 +5,7 @@ No global matplotlib state is changed; every function draws on the axes it is gi
 """
 import numpy as np
 
-from .calculators.scene import Scene
+from .geometry import Scene, particle_radius
 
 
 def label_colours(labels, cmap="tab20"):
@@ -51,10 +51,7 @@ def plot_structure(atoms, ax=None, radius=None, labels=None, colours=None, image
     if scene.dim != 2:
         raise ValueError("plot_structure draws 2D frames (z = 0, pbc[2] False); for 3D use "
                          "ase.visualize.plot.plot_atoms(atoms, radii=...)")
-    if radius is None:
-        if "radius" not in atoms.info:
-            raise ValueError("atoms.info has no 'radius'; pass radius= (Å)")
-        radius = atoms.info["radius"]
+    radius = particle_radius(atoms, radius)
     scale = {"nm": 0.1, "Å": 1.0}[length_unit]
     if colours is None:
         colours = label_colours(atoms.get_tags() if labels is None else labels)

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 
 from ase_vdwcomposite import CompositeCalculator  # noqa: E402
 from ase_vdwcomposite.build import random_composite  # noqa: E402
-from ase_vdwcomposite.calculators.scene import Scene  # noqa: E402
+from ase_vdwcomposite.geometry import Scene  # noqa: E402
 
 
 def best_time(fn, repeat, min_time=0.2):
@@ -66,7 +66,7 @@ def run(sizes, cutoffs, repeat, lammps=True, skin=2.0):
             lmp = None
             if lammps:
                 from ase_vdwcomposite.testing.lammps import LammpsColloid
-                lmp = LammpsColloid(atoms, calc.parameters["radius"], calc.parameters["sigma"],
+                lmp = LammpsColloid(atoms, calc.radius_for(atoms), calc.parameters["sigma"],
                                     calc.parameters["hamaker"], rc, skin=skin)
                 steps = max(2, int(2e6 / max(npair, 1)))
             # interleave ours and LAMMPS so that both see the same machine load; keep minima

@@ -15,7 +15,7 @@ from ase_vdwcomposite import CompositeCalculator, RigidAggregates, units
 from ase_vdwcomposite.build import random_composite
 from ase_vdwcomposite.calculators.bonds import (DEFAULT_BOND_AREA, BondState, BondTerm,
                                                 advance, create_bonds)
-from ase_vdwcomposite.calculators.scene import Scene
+from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.testing import numerical_forces, numerical_stress
 from ase_vdwcomposite.potentials.prony import Prony
 from ase_vdwcomposite.protocols.strain import Protocol, read_frame, readable_frames, run_strain

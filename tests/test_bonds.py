@@ -11,7 +11,7 @@ from ase_vdwcomposite import CompositeCalculator, RigidAggregates, units
 from ase_vdwcomposite.build import random_composite
 from ase_vdwcomposite.calculators.bonds import (DEFAULT_BOND_AREA, BondState, BondTerm,
                                                 advance, bond_strains, create_bonds)
-from ase_vdwcomposite.calculators.scene import Scene
+from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.testing import numerical_forces, numerical_hessian, numerical_stress
 from ase_vdwcomposite.potentials.everaers import Everaers
 from ase_vdwcomposite.potentials.prony import Prony

@@ -298,3 +298,27 @@ def test_check_state_names_what_changed():
     changed.cell[2, 2] += 1.0
     changed.set_tags(changed.get_tags()[::-1])
     assert set(calc.check_state(changed)) == {"positions", "initial_charges", "cell", "tags"}
+
+
+def test_radius_follows_info_and_a_disagreeing_parameter_is_refused():
+    """One source of truth: the structure's info['radius'] (what the builders write)."""
+    small = random_composite([3, 3, 2], radius=300.0, area_fraction=0.3, seed=2, min_gap=1.0)
+    assert small.info["radius"] == 300.0
+    small.calc = CompositeCalculator(**KW)
+    e = small.get_potential_energy()
+    small.calc = CompositeCalculator(radius=300.0, **KW)
+    assert small.get_potential_energy() == e  # the same as saying it
+    assert small.calc.radius_for(small) == 300.0
+    small.calc = CompositeCalculator(radius=500.0, **KW)  # the old default: silently wrong
+    with pytest.raises(ValueError, match=r"radius=500.0 Å\) disagrees with atoms.info"):
+        small.get_potential_energy()
+    bare = small.copy()
+    del bare.info["radius"]
+    bare.calc = CompositeCalculator(**KW)
+    assert bare.calc.radius_for(bare) == 500.0  # no info: the paper's 50 nm
+    calc = CompositeCalculator(**KW)
+    small.calc = calc
+    small.get_potential_energy()
+    small.info["radius"] = 310.0  # not an array: the cache must notice it anyway
+    with pytest.raises(AggregateError, match="not in contact"):  # 600 Å apart, not 620 Å
+        small.get_potential_energy()

@@ -37,7 +37,7 @@ def test_energy_and_forces_match_lammps(dim, shift):
     atoms.calc = calc
     e, f = atoms.get_potential_energy(), atoms.get_forces()
     p = calc.parameters
-    lmp = LammpsColloid(atoms, p["radius"], p["sigma"], p["hamaker"], rc, shift=shift)
+    lmp = LammpsColloid(atoms, calc.radius_for(atoms), p["sigma"], p["hamaker"], rc, shift=shift)
     el, fl = lmp.energy_forces()
     lmp.close()
     assert abs(e) > 1.0  # the configuration has close contacts

@@ -19,7 +19,7 @@ from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise
 from ase_vdwcomposite.analysis import analyze_trajectory
 from ase_vdwcomposite.build import random_composite
 from ase_vdwcomposite.calculators.bonds import DEFAULT_BOND_AREA, BondState, create_bonds
-from ase_vdwcomposite.calculators.scene import Scene
+from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.cli import main
 from ase_vdwcomposite.neighbours import NeighbourList
 from ase_vdwcomposite.potentials.prony import Prony

@@ -17,23 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..calculators.scene import Scene
+from ..geometry import CONTACT_TOLERANCE, Scene, particle_radius
 from ..errors import OverlapError
 from ..neighbours import NeighbourList
 from .tunnelling import DEFAULT_THRESHOLD, GapError, as_conduction
 
-
-def particle_radius(atoms, radius=None):
-    """Particle radius R, Å: ``radius`` if given, else ``atoms.info['radius']``."""
-    if radius is None:
-        radius = atoms.info.get("radius")
-        if radius is None:
-            raise ValueError("the particle radius is unknown: pass radius= (Å) or set "
-                             "atoms.info['radius']")
-    radius = float(radius)
-    if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
-    return radius
 
 
 @dataclass(frozen=True)
@@ -43,7 +31,7 @@ class Contacts:
     Attributes
     ----------
     dim : int
-        2 or 3 (see :class:`~ase_vdwcomposite.calculators.scene.Scene`).
+        2 or 3 (see :class:`~ase_vdwcomposite.geometry.Scene`).
     cell, pbc : ndarray
         (d, d) lattice rows, Å; (d,) periodic axes.
     radius : float
@@ -88,7 +76,7 @@ class Contacts:
         return self.tag_a.shape[0]
 
     @classmethod
-    def from_atoms(cls, atoms, radius=None, reach=DEFAULT_THRESHOLD, contact_tolerance=1e-4):
+    def from_atoms(cls, atoms, radius=None, reach=DEFAULT_THRESHOLD, contact_tolerance=CONTACT_TOLERANCE):
         """Contacts of ``atoms`` with surface gap below ``reach`` (Å).
 
         Parameters
@@ -292,7 +280,7 @@ def electrical_graph(atoms, conduction=None, radius=None):
     return electrical_network(atoms, conduction, radius).graph()
 
 
-def particle_graph(atoms, conduction=None, radius=None, bonds=True, contact_tolerance=1e-4):
+def particle_graph(atoms, conduction=None, radius=None, bonds=True, contact_tolerance=CONTACT_TOLERANCE):
     """``networkx.Graph`` of particles and their conducting contacts (for the van der Waals
     interaction graph see :func:`interaction_graph`).
 
@@ -326,7 +314,7 @@ def particle_graph(atoms, conduction=None, radius=None, bonds=True, contact_tole
     return graph
 
 
-def interaction_graph(atoms, cutoff=None, radius=None, contact_tolerance=1e-4):
+def interaction_graph(atoms, cutoff=None, radius=None, contact_tolerance=CONTACT_TOLERANCE):
     """The paper's particle interaction graph: ``networkx.Graph`` of particles with an edge
     for every pair that interacts through the van der Waals term.
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from ..frames import RENAMED as FRAME_RENAMES
 from .measures import compute_measures, measure_names
-from .network import Contacts, electrical_network, particle_radius
+from ..geometry import particle_radius
+from .network import Contacts, electrical_network
 from .tunnelling import as_conduction
 
 #: info keys put first, in this order, when present.

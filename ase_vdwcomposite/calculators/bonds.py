@@ -32,10 +32,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .._jit import jit
+from ..geometry import CONTACT_TOLERANCE, Scene, particle_radius
 from ..neighbours import NeighbourList
 from ..potentials.prony import Prony, incremental
 from .hessian import HessianPattern
-from .scene import Scene
 
 #: Default bond horizon: centre distance 3000 Å = 6R for the paper's R = 500 Å (surface gap
 #: ≤ 4R).  That is about two mean particle spacings at the paper's densities (1/√n = 1620 Å at
@@ -195,7 +195,7 @@ def _scene(atoms_or_scene):
 
 
 def create_bonds(atoms, horizon=DEFAULT_HORIZON, prony=None, area=DEFAULT_BOND_AREA, *,
-                 radius=None, time=0.0, dt=0.0, contact_tolerance=1e-4):
+                 radius=None, time=0.0, dt=0.0, contact_tolerance=CONTACT_TOLERANCE):
     """Bonds between every pair of particles of different aggregates within ``horizon``.
 
     Parameters
@@ -229,11 +229,7 @@ def create_bonds(atoms, horizon=DEFAULT_HORIZON, prony=None, area=DEFAULT_BOND_A
     prony = Prony.paper() if prony is None else prony
     if not isinstance(prony, Prony):
         raise TypeError(f"prony must be a Prony series, got {type(prony).__name__}")
-    if radius is None:
-        if "radius" not in atoms.info:
-            raise ValueError("create_bonds needs the particle radius: atoms.info has no "
-                             "'radius'; pass radius= (Å)")
-        radius = atoms.info["radius"]
+    radius = particle_radius(atoms, radius)
     scene = Scene.from_atoms(atoms)
     nl = NeighbourList(horizon, 0.0, 2.0 * float(radius), contact_tolerance)
     nl.update(scene.positions, scene.cell, scene.pbc, scene.tags)

@@ -12,10 +12,10 @@ import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
 
 from .. import units
+from ..geometry import CONTACT_TOLERANCE, Scene
 from ..potentials.cutoff import DEFAULT_MODE, Cutoff
 from ..potentials.everaers import Everaers
 from .bonds import BondState, BondTerm
-from .scene import Scene
 from .vdw import VdWTerm
 
 
@@ -24,12 +24,15 @@ class CompositeCalculator(Calculator):
 
     Aggregates are read from ``atoms.get_tags()`` (one tag per rigid aggregate; pairs inside one
     copy of an aggregate do not interact).  A scene with pbc[2] False and every z = 0 is computed
-    in 2D (see :mod:`ase_vdwcomposite.calculators.scene`).
+    in 2D (see :mod:`ase_vdwcomposite.geometry`).
 
     Parameters
     ----------
-    radius : float
-        Particle radius R, Å (default 500 Å, the paper's 50 nm).
+    radius : float or None
+        Particle radius R, Å.  Default None: ``atoms.info['radius']`` (what the builders
+        write), else 500 Å, the paper's 50 nm.  A value that disagrees with
+        ``atoms.info['radius']`` is refused (ValueError), so the structure and the energy
+        cannot use two radii.
     hamaker : float
         Hamaker constant A, eV (default 1e-19 J = 0.62415 eV).
     sigma : float
@@ -66,24 +69,25 @@ energy, strains and stresses: :meth:`get_bond_results`.
 
     implemented_properties = ["energy", "free_energy", "forces", "stress", "hessian"]
     default_parameters = dict(
-        radius=units.PAPER_RADIUS,
+        radius=None,
         hamaker=units.PAPER_HAMAKER,
         sigma=units.PAPER_SIGMA,
         cutoff=units.PAPER_CUTOFF,
         cutoff_mode=DEFAULT_MODE,
         switch_width=None,
         skin=None,
-        contact_tolerance=1e-4,
+        contact_tolerance=CONTACT_TOLERANCE,
     )
 
     def __init__(self, bonds=None, **kwargs):
         self._terms = None
+        self._terms_radius = None  # the radius the terms were built with, Å
         self._used = None
         self._bonds = self._checked_bonds(bonds)
         self._bond_term = None
         super().__init__(**kwargs)
         if self._terms is None:
-            self._terms = self._make_terms(self.parameters)
+            self._terms, self._terms_radius = self._make_terms(self.parameters)
             self._used = dict(self.parameters)
 
     def set(self, **kwargs):
@@ -95,16 +99,17 @@ energy, strains and stresses: :meth:`get_bond_results`.
             raise TypeError(f"CompositeCalculator got an unknown parameter {k!r}{hint} "
                             f"Known parameters: {', '.join(self.default_parameters)}")
         candidate = dict(self.parameters or self.get_default_parameters()) | kwargs
-        terms = self._make_terms(candidate)  # validates before anything is stored
+        terms, radius = self._make_terms(candidate)  # validates before anything is stored
         changed = super().set(**kwargs)
         if changed or self._terms is None:
-            self._terms = terms
+            self._terms, self._terms_radius = terms, radius
             self._used = dict(self.parameters)
             self.reset()
         return changed
 
-    def _make_terms(self, p):
-        """The terms of the energy for parameters ``p`` (validated here, before use).
+    def _make_terms(self, p, radius=None):
+        """(terms, R): the terms of the energy for parameters ``p`` (validated here, before
+        use) and the particle radius ``radius`` (default ``p['radius']``, else 500 Å), Å.
 
         Every term has ``name`` and ``compute(scene, forces, virial, hessian)`` returning a dict
         with ``energy`` and what was asked.  The viscoelastic bond term joins this list when a
@@ -115,13 +120,38 @@ energy, strains and stresses: :meth:`get_bond_results`.
                              f"{p['contact_tolerance']!r}")
         if p["skin"] is not None and not (np.isfinite(p["skin"]) and p["skin"] >= 0):
             raise ValueError(f"skin must be a non-negative distance in Å, got {p['skin']!r}")
-        pot = Everaers(p["radius"], p["sigma"], p["hamaker"])
+        if radius is None:
+            radius = units.PAPER_RADIUS if p["radius"] is None else p["radius"]
+        pot = Everaers(radius, p["sigma"], p["hamaker"])
         cut = Cutoff(p["cutoff"], p["cutoff_mode"], p["switch_width"])
         if cut.cutoff <= pot.contact:
             raise ValueError(f"cutoff {cut.cutoff!r} Å must exceed the contact distance 2R = "
                              f"{pot.contact!r} Å")
         skin = 0.05 * cut.cutoff if p["skin"] is None else p["skin"]
-        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms()
+        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms(), \
+            float(radius)
+
+    def radius_for(self, atoms):
+        """The particle radius the energy of ``atoms`` uses, Å: the ``radius`` parameter, else
+        ``atoms.info['radius']``, else 500 Å.  Raises ValueError when the parameter and
+        ``info['radius']`` disagree."""
+        p = self.parameters["radius"]
+        info = None if atoms is None else atoms.info.get("radius")
+        if p is None:
+            return units.PAPER_RADIUS if info is None else float(info)
+        if info is not None and float(info) != float(p):
+            raise ValueError(f"CompositeCalculator(radius={float(p)!r} Å) disagrees with "
+                             f"atoms.info['radius'] = {float(info)!r} Å: leave radius out (it "
+                             "then follows info) or make the two equal")
+        return float(p)
+
+    def terms_for(self, atoms):
+        """The terms of the energy of ``atoms`` (for its :meth:`radius_for`)."""
+        self._sync_parameters()
+        radius = self.radius_for(atoms)
+        if radius != self._terms_radius:
+            self._terms, self._terms_radius = self._make_terms(self.parameters, radius)
+        return list(self._terms)
 
     def _bond_terms(self):
         """[BondTerm] of the current bond state, or [] without bonds (no cost at all)."""
@@ -134,7 +164,10 @@ energy, strains and stresses: :meth:`get_bond_results`.
     @property
     def terms(self):
         """The terms of the energy (each with ``name`` and ``compute(scene, forces, virial,
-        hessian)``) for the current parameters, also after ``parameters`` was edited in place."""
+        hessian)``) for the current parameters (also after ``parameters`` was edited in place)
+        and the radius of the atoms last calculated (:meth:`terms_for` for other atoms)."""
+        if self.atoms is not None:
+            return self.terms_for(self.atoms)
         self._sync_parameters()
         return list(self._terms)
 
@@ -177,6 +210,8 @@ energy, strains and stresses: :meth:`get_bond_results`.
                 changes.append("pbc")
         if self._sync_parameters():
             changes.append("parameters")
+        if self.radius_for(atoms) != self._terms_radius:  # info['radius'] is not an array
+            changes.append("radius")
         return changes
 
     def get_property(self, name, atoms=None, allow_calculation=True):
@@ -188,7 +223,7 @@ energy, strains and stresses: :meth:`get_bond_results`.
         """Rebuild the terms if ``parameters`` was edited in place (not through ``set``)."""
         if self._used == dict(self.parameters):
             return False
-        self._terms = self._make_terms(self.parameters)
+        self._terms, self._terms_radius = self._make_terms(self.parameters)
         self._used = dict(self.parameters)
         return True
 
@@ -204,7 +239,7 @@ energy, strains and stresses: :meth:`get_bond_results`.
         virial = np.zeros((scene.dim, scene.dim)) if want_s else None
         hessian = None
         by_term = {}
-        for term in self._terms:
+        for term in self.terms_for(self.atoms):
             out = term.compute(scene, forces=want_f, virial=want_s, hessian=want_h)
             by_term[term.name] = out["energy"]
             if term.name == "bonds":

@@ -2,6 +2,7 @@
 import numpy as np
 
 from ..errors import OverlapError
+from ..geometry import CONTACT_TOLERANCE
 from ..neighbours import NeighbourList
 from .hessian import HessianPattern
 from .pairsum import EMPTY_HDATA, EMPTY_SLOTS, PAIR_VALUES, everaers_sum
@@ -55,7 +56,7 @@ class VdWTerm:
 
     name = "vdw"
 
-    def __init__(self, potential, cutoff, skin, contact_tolerance=1e-4):
+    def __init__(self, potential, cutoff, skin, contact_tolerance=CONTACT_TOLERANCE):
         self.potential = potential
         self.cutoff = cutoff
         self._p = potential.params

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import jit
-from ..calculators.scene import Scene
+from ..geometry import Scene
 from ..neighbours import NeighbourList
 from ..rigid.constraint import RigidAggregates
 

@@ -294,7 +294,8 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
 def _well_gap(params):
     """Surface gap of the Everaers well for calculator parameters ``params``, Å."""
     p = dict(CompositeCalculator.default_parameters) | dict(params)
-    return _well_gap_of(float(p["radius"]), float(p["sigma"]), float(p["hamaker"]))
+    radius = units.PAPER_RADIUS if p["radius"] is None else p["radius"]
+    return _well_gap_of(float(radius), float(p["sigma"]), float(p["hamaker"]))
 
 
 @functools.lru_cache(maxsize=16)

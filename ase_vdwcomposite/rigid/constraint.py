@@ -12,8 +12,8 @@ every frame, and :meth:`RigidAggregates.attach` rebuilds it with one call.
 """
 import numpy as np
 
-from ..calculators.scene import Scene
 from ..errors import AggregateError
+from ..geometry import CONTACT_TOLERANCE, Scene
 from ..neighbours import aggregate_images
 from .bodies import RigidBodies
 
@@ -36,7 +36,7 @@ class RigidAggregates:
     aggregate is not a connected cluster of touching particles.
     """
 
-    def __init__(self, atoms, radius=None, tolerance=1e-4):
+    def __init__(self, atoms, radius=None, tolerance=CONTACT_TOLERANCE):
         if radius is None:
             if "radius" not in atoms.info:
                 raise ValueError("RigidAggregates needs the particle radius: atoms.info has no "
@@ -54,7 +54,7 @@ class RigidAggregates:
         self._last = None
 
     @classmethod
-    def attach(cls, atoms, radius=None, tolerance=1e-4):
+    def attach(cls, atoms, radius=None, tolerance=CONTACT_TOLERANCE):
         """Build the constraint from ``atoms`` (e.g. a frame read from a trajectory) and attach
         it, replacing any ``RigidAggregates`` already there; returns it."""
         con = cls(atoms, radius, tolerance)

@@ -9,7 +9,7 @@ import numpy as np
 import scipy.sparse
 
 from .._jit import jit
-from ..calculators.scene import Scene
+from ..geometry import Scene
 from .bodies import rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
 from ..calculators.vdw import PairHessian
@@ -152,10 +152,11 @@ class RigidSystem:
             raise TypeError("minimise needs atoms with a CompositeCalculator attached "
                             f"(got {type(calc).__name__})")
         self.calc = calc
-        self.terms = calc.terms
+        self.terms = calc.terms_for(atoms) if hasattr(calc, "terms_for") else calc.terms
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
         if con is None:
-            radius = atoms.info.get("radius", calc.parameters.get("radius"))
+            radius = atoms.info.get("radius") if "radius" in atoms.info else \
+                calc.radius_for(atoms) if hasattr(calc, "radius_for") else None
             con = RigidAggregates(atoms, radius=radius)
         self.constraint = con
         self.atoms = atoms

@@ -1,0 +1,84 @@
+"""Geometry every layer shares: the scene (2D or 3D, read from an ``ase.Atoms``), the particle
+radius from ``info``, and the one contact tolerance.
+
+A scene is **2D** when pbc[2] is False, every z is exactly 0 and the first two cell vectors lie
+in the xy plane; it is then computed on (N, 2) arrays with the 2 × 2 in-plane cell — no work on z.
+Anything else is 3D.  For stress a 2D scene uses V = (in-plane area) × |a₃|, with a₃ the third
+cell vector (which must then be non-zero); its z components of stress are 0.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import GeometryError
+
+#: Relative tolerance on the contact distance 2R that joins particles of one aggregate (the
+#: builders place them at 2R to rounding; beyond it a contact is broken, docs/model.md §5).
+CONTACT_TOLERANCE = 1e-4
+
+
+@dataclass(frozen=True)
+class Scene:
+    dim: int                 #: 2 or 3
+    positions: np.ndarray    #: (N, dim) Å
+    cell: np.ndarray         #: (dim, dim) Å, rows are lattice vectors
+    pbc: np.ndarray          #: (dim,) bool
+    tags: np.ndarray         #: (N,) int64 aggregate ids
+    volume: float            #: Å³ for stress (nan when the cell has no volume)
+
+    @classmethod
+    def from_atoms(cls, atoms):
+        pos = atoms.get_positions()
+        bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
+        if bad.size:
+            raise GeometryError(f"atom {bad[0]} has a non-finite position {pos[bad[0]].tolist()}"
+                                + (f" ({bad.size} atoms in all)" if bad.size > 1 else ""))
+        cell = np.array(atoms.get_cell())
+        if not np.isfinite(cell).all():
+            raise GeometryError(f"the cell has non-finite entries: {cell.tolist()}")
+        pbc = np.array(atoms.get_pbc(), dtype=bool)
+        tags = np.asarray(atoms.get_tags(), dtype=np.int64)
+        two_d = (not pbc[2] and not pos[:, 2].any() and not cell[:2, 2].any())
+        if two_d:
+            area = abs(np.linalg.det(cell[:2, :2]))
+            volume = area * np.linalg.norm(cell[2])
+            return cls(2, np.ascontiguousarray(pos[:, :2]), cell[:2, :2].copy(), pbc[:2].copy(),
+                       tags, volume if volume > 0 else np.nan)
+        volume = abs(np.linalg.det(cell))
+        return cls(3, pos, cell, pbc, tags, volume if volume > 0 else np.nan)
+
+    @property
+    def natoms(self):
+        return self.positions.shape[0]
+
+    def checked_volume(self):
+        """Volume for stress, Å³; raises naming the missing cell vector when there is none."""
+        if not np.isfinite(self.volume):
+            if self.dim == 2:
+                raise GeometryError("stress of a 2D scene needs a non-zero third cell vector "
+                                    "(V = area × |a3|); set e.g. atoms.cell[2] = [0, 0, Lz]")
+            raise GeometryError("stress needs a cell with non-zero volume")
+        return self.volume
+
+    def embed(self, vectors_nd):
+        """(N, dim) → (N, 3) with zeros in z for a 2D scene."""
+        if self.dim == 3:
+            return vectors_nd
+        out = np.zeros((vectors_nd.shape[0], 3))
+        out[:, :2] = vectors_nd
+        return out
+
+
+
+def particle_radius(atoms, radius=None):
+    """Particle radius R, Å: ``radius`` if given, else ``atoms.info['radius']`` (what the
+    builders write); ValueError when neither is known or it is not a positive length."""
+    if radius is None:
+        radius = atoms.info.get("radius")
+        if radius is None:
+            raise ValueError("the particle radius is unknown: pass radius= (Å) or set "
+                             "atoms.info['radius']")
+    radius = float(radius)
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
+    return radius
