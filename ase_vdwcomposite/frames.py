@@ -17,6 +17,7 @@ settings — is what the next step needs besides the atoms.  In memory it sits i
 written before (format 1) held it as JSON in ``info``; they read the same.
 """
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -256,3 +257,67 @@ def _read_db(path, index):
         atoms.info.update(info)
         out.append(atoms)
     return out
+
+
+# --- strain-run files: what reads completely, one frame with its state ----------------------
+def readable_frames(path, repair=True):
+    """Number of frames of ``path`` that read completely.  With ``repair``, trailing frames
+    that do not (a truncated file) are dropped from the file with a warning (the file is
+    rewritten through a temporary copy).  0 for a missing or empty file."""
+    path = Path(path)
+    if not path.is_file() or path.stat().st_size == 0:
+        return 0
+    if path.stat().st_size < 48:  # killed while the header was written: no frame yet
+        warnings.warn(f"{path}: {path.stat().st_size} bytes, an incomplete header; no frames",
+                      RuntimeWarning, stacklevel=2)
+        return 0
+    try:
+        traj = Trajectory(str(path))
+    except Exception as err:  # the header itself is gone: nothing to resume from
+        raise ValueError(f"{path}: not a readable ASE trajectory ({err})") from err
+    with traj:
+        n = len(traj)
+        good = n
+        while good > 0:
+            try:
+                a = read_traj_frame(traj, good - 1)
+                _touch(a.info)  # every array of the frame (and of its state) read from the file
+                if a.calc is not None:
+                    _touch(a.calc.results)
+                break
+            except Exception:
+                good -= 1
+        if good and "strain_run" not in a.info:
+            raise ValueError(f"{path} is not a strain-run trajectory (its frames have no "
+                             "'strain_run' info)")
+    if good < n:
+        warnings.warn(f"{path}: dropped {n - good} unreadable (truncated) frame(s) at the end; "
+                      f"{good} frames kept", RuntimeWarning, stacklevel=2)
+        if repair:
+            _rewrite(path, good)
+    return good
+
+
+def _touch(d):
+    """Read every value of a (nested) dict of frame data from the file."""
+    for v in d.values():
+        if isinstance(v, dict):
+            _touch(v)
+        else:
+            np.asarray(v).tobytes()
+
+
+def _rewrite(path, n):
+    tmp = path.with_name(path.name + ".repair")
+    with Trajectory(str(path)) as src, Trajectory(str(tmp), "w") as dst:
+        for k in range(n):
+            write(dst, read_traj_frame(src, k))
+    tmp.replace(path)
+
+
+def read_state_frame(path, index=-1):
+    """One frame of a strain-run trajectory with its state (bond state and run settings) in
+    ``info`` — the input of :func:`~ase_vdwcomposite.protocols.runner.step_frame`; no
+    constraint attached (:func:`read_frames` for frames to analyse)."""
+    with Trajectory(str(path)) as traj:
+        return read_traj_frame(traj, index)

@@ -71,7 +71,7 @@ def main(argv=None):
     from ase_vdwcomposite.build import composite
     from ase_vdwcomposite.experiments.runs import STRAIN_CUTOFF
     from ase_vdwcomposite.protocols.strain import Protocol, read_frame, resume_strain, run_strain
-    strain = importlib.import_module("ase_vdwcomposite.protocols.strain")
+    strain = importlib.import_module("ase_vdwcomposite.protocols.runner")
 
     atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
     path = Path(tempfile.mkdtemp()) / "run.traj"
@@ -118,7 +118,7 @@ def main(argv=None):
           "cProfile (steps 61–100)\n")
     print("| piece | ms a step |\n|---|---|")
     for (file, _, func), row in stats.items():
-        if func in pieces and ("strain.py" in file or "minimise.py" in file
+        if func in pieces and ("runner.py" in file or "minimise.py" in file
                                or "frames.py" in file):
             print(f"| {pieces[func]} | {1e3 * row[3] / 40:.1f} |")
 

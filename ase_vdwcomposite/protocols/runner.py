@@ -1,0 +1,419 @@
+"""The strain runner: one trajectory frame per time step of a :class:`~.schedule.Protocol`.
+
+**The runner** (:func:`run_strain`).  Frame 0 is the start: the structure (van der Waals
+equilibrated first unless told otherwise) with fresh bonds at t = 0.  Step k = 1 … n then
+
+1. opens the step [t_{k−1}, t_k] on the bond state of frame k − 1 (history frozen);
+2. deforms the cell to ``reference_cell @ F(s_k).T`` with rigid aggregates
+   (:func:`~.deformation.deform`: centres follow the cell, orientations kept, then the
+   predicted non-affine motion of the linear response, :mod:`.response`; pairs left too close
+   are separated; a jammed step is split in halves with a minimisation at ``RELAX_GTOL`` ×
+   gtol between them); a hold step leaves the cell alone;
+3. minimises the energy (vdW + the bonds' incremental potential) over the rigid-body
+   coordinates (:func:`~ase_vdwcomposite.minimise`);
+4. closes the step — :func:`~ase_vdwcomposite.calculators.bonds.advance` updates the internal
+   variables exactly at the minimised strains — and appends frame k.
+
+**A step is a function of the previous frame alone**: the runner reads frame k − 1 back from
+the trajectory, rebuilds the atoms, the rigid-aggregate constraint and a fresh calculator from
+it, and runs the step.  An interrupted run (``kill -9`` at any moment) therefore resumes from its
+file (:func:`resume_strain`, ``vdwcomposite strain --resume``) and produces bit-for-bit the
+frames an uninterrupted run writes — only ``minimise_time`` (wall clock) differs.  A last frame
+that cannot be read (a truncated file) is dropped with a warning before resuming.
+
+**Frames** are defined in :mod:`ase_vdwcomposite.frames`: the step's scalars in ``info``
+(:data:`~ase_vdwcomposite.frames.FIELDS`, e.g. ``bond_stress_sum``, the paper's Σ_b |σ_b| in
+eV/Å³, beside the calculator's virial ``stress``), the calculator results, and the step's state
+— bond state and run settings — stored binary beside the atoms.
+"""
+import functools
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from ase.calculators.calculator import all_changes
+from ase.io import Trajectory
+
+from .. import frames, units
+from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, advance,
+                                 create_bonds)
+from ..calculators.composite import CompositeCalculator
+from ..potentials.everaers import Everaers
+from ..rigid.constraint import RigidAggregates
+from ..rigid.minimise import DEFAULT_GTOL, TRUST_RADIUS, blas_single_thread, minimise
+from .deformation import Separation, deform, deformed_cell
+from ..frames import read_state_frame as read_frame
+from ..frames import readable_frames
+from . import response
+from .schedule import Protocol
+
+FORMAT = "ase_vdwcomposite.strain/2"
+#: Formats :meth:`RunSettings.fromdict` reads (1: the state as JSON in ``info``).
+FORMATS = ("ase_vdwcomposite.strain/1", FORMAT)
+#: Default ‖g‖ tolerance of every step, eV/Å: the paper's 0.01 read as eV/nm.  Measured
+#: (docs/strain.md, benchmarks/bench_step_tolerance.py): every step a verified minimum, the
+#: phenomena at 30 and 38 % (20 seeds) at gtol 1e-2, 1e-3, 1e-4 are within 0.3 standard
+#: errors of 1e-5's, and tightening beyond 1e-3 changes nothing while 1e-2 → 1e-3 moves them
+#: by up to 0.15 errors, for the same cost (Newton converges quadratically at a minimum).
+STEP_GTOL = 1e-3
+#: Tolerance of the minimisations between the halves of a split deformation, × gtol.
+RELAX_GTOL = 10.0
+#: Iteration limit of the start's equilibration at least (from a random structure).
+START_MAXITER = 30000
+
+
+
+# --- settings of a run ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunSettings:
+    """What a run needs besides the previous frame (stored in every frame as ``strain_run``)."""
+    protocol: Protocol
+    reference_cell: tuple          #: the cell at step 0, Å (3 × 3)
+    calculator: dict = field(default_factory=dict)  #: CompositeCalculator parameters
+    gtol: float = STEP_GTOL        #: eV/Å
+    method: str = "newton"
+    maxiter: int = 10000
+    #: A ramp step starts from the linear response of the previous equilibrium
+    #: (``response.py``) and a hold step's minimisation from the Newton step; runs written
+    #: before these existed read back False.
+    predictor: bool = True
+
+    def todict(self):
+        return dict(format=FORMAT, protocol=self.protocol.todict(),
+                    reference_cell=np.array(self.reference_cell, dtype=float),
+                    calculator=json.dumps(self.calculator, sort_keys=True), gtol=self.gtol,
+                    method=self.method, maxiter=self.maxiter, nsteps=self.protocol.nsteps,
+                    predictor=self.predictor)
+
+    @classmethod
+    def fromdict(cls, d):
+        if d.get("format") not in FORMATS:
+            raise ValueError(f"not a strain-run frame (format {d.get('format')!r}, expected "
+                             f"{FORMAT!r})")
+        return cls(Protocol.fromdict(d["protocol"]),
+                   tuple(map(tuple, np.asarray(d["reference_cell"], dtype=float))),
+                   json.loads(d["calculator"]), float(d["gtol"]), d["method"],
+                   int(d["maxiter"]), bool(d.get("predictor", False)))
+
+    def same_as(self, other):
+        return json.dumps(_plain(self.todict()), sort_keys=True) == \
+            json.dumps(_plain(other.todict()), sort_keys=True)
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
+def _calculator_parameters(calculator):
+    """Plain JSON-able parameters of a CompositeCalculator (or a dict of them)."""
+    if calculator is None:
+        return {}
+    p = dict(calculator.parameters) if isinstance(calculator, CompositeCalculator) \
+        else dict(calculator)
+    unknown = [k for k in p if k not in CompositeCalculator.default_parameters]
+    if unknown:
+        raise TypeError(f"unknown CompositeCalculator parameter {unknown[0]!r}")
+    return {k: (None if v is None else (float(v) if not isinstance(v, str) else v))
+            for k, v in p.items()}
+
+
+# --- frames ------------------------------------------------------------------------------------
+def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True):
+    """The settings of a run on ``atoms`` (its cell is the reference cell; the calculator's
+    radius defaults to ``atoms.info['radius']``)."""
+    params = _calculator_parameters(calculator)
+    if "radius" not in params and "radius" in atoms.info:
+        params["radius"] = float(atoms.info["radius"])
+    return RunSettings(protocol, tuple(map(tuple, atoms.cell.array)), params, float(gtol),
+                       method, int(maxiter), bool(predictor))
+
+
+def _record(atoms, calc, state_after, step, settings, res, sep):
+    """The frame of a finished step (or of the start, step 0)."""
+    # one evaluation for every property of the frame (get_* would make one each)
+    calc.calculate(atoms, ["energy", "forces", "stress"], all_changes)
+    terms = calc.get_energy_terms(atoms)
+    bonds = calc.get_bond_results(atoms)
+    dim = state_after.dim
+    prot = settings.protocol
+    f3 = np.eye(3)
+    f3[:dim, :dim] = prot.gradient(step, dim)
+    info = dict(step=int(step), time=float(prot.time(step)), strain=prot.strain(step),
+                stretch=1.0 + prot.strain(step), deformation_gradient=f3,
+                energy_vdw=float(terms.get("vdw", 0.0)),
+                energy_bonds=float(terms.get("bonds", 0.0)),
+                elastic_energy=float(bonds["elastic_energy"]),
+                bond_stress_sum=float(bonds["stress_sum"]), nbonds=int(state_after.nbonds),
+                gtol=float(settings.gtol),
+                nit=int(res.nit) if res is not None else 0,
+                nfev=int(res.nfev) if res is not None else 0,
+                gradient_norm=float(res.gradient_norm) if res is not None else float("nan"),
+                converged=bool(res.converged) if res is not None else False,
+                minimise_status=res.status if res is not None else "not run",
+                minimise_time=float(res.wall_time) if res is not None else 0.0,
+                separation_pairs=int(sep.pairs) if sep is not None else 0,
+                separation_shift=float(sep.max_shift) if sep is not None else 0.0,
+                deform_increments=int(sep.increments) if sep is not None else 0,
+                bonds=state_after.todict(), strain_run=settings.todict())
+    results = dict(energy=float(calc.get_potential_energy(atoms)),
+                   free_energy=float(calc.get_potential_energy(atoms)),
+                   forces=calc.get_forces(atoms).copy(), stress=calc.get_stress(atoms).copy())
+    return frames.frame(atoms, info, results)
+
+
+def _well_gap(params):
+    """Surface gap of the Everaers well for calculator parameters ``params``, Å."""
+    p = dict(CompositeCalculator.default_parameters) | dict(params)
+    radius = units.PAPER_RADIUS if p["radius"] is None else p["radius"]
+    return _well_gap_of(float(radius), float(p["sigma"]), float(p["hamaker"]))
+
+
+@functools.lru_cache(maxsize=16)
+def _well_gap_of(radius, sigma, hamaker):
+    pot = Everaers(radius, sigma, hamaker)
+    return pot.minimum()[0] - pot.contact
+
+
+def step_frame(frame, step=None):
+    """The frame after one step from ``frame`` (a frame of a strain run, step k − 1): the pure
+    step function of the runner.  Returns the new frame (step k)."""
+    settings = RunSettings.fromdict(frame.info["strain_run"])
+    step = int(frame.info["step"]) + 1 if step is None else int(step)
+    prot = settings.protocol
+    with blas_single_thread():
+        atoms = frames.structure(frame)
+        state = BondState.fromdict(frame.info["bonds"]).with_step(prot.dt)
+        cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
+        calc = CompositeCalculator(bonds=state, **settings.calculator)
+        atoms.calc = calc
+        relaxations = []
+
+        def relax(a):  # between the halves of a step split by deform (jammed contacts)
+            relaxations.append(minimise(a, gtol=RELAX_GTOL * settings.gtol,
+                                        method=settings.method, maxiter=settings.maxiter))
+
+        radius = TRUST_RADIUS
+        if np.array_equal(cell, atoms.cell.array):
+            sep = Separation()  # a hold step: nothing to deform
+            if settings.predictor:  # near the last minimum: the Newton step first
+                radius = None
+        else:
+            sep = deform(atoms, cell, floor=_well_gap(settings.calculator), relax=relax,
+                         predict=response.predictor if settings.predictor else None)
+        res = minimise(atoms, gtol=settings.gtol, method=settings.method,
+                       maxiter=settings.maxiter, trust_radius=radius)
+        res.nit += sum(r.nit for r in relaxations)
+        res.nfev += sum(r.nfev for r in relaxations)
+        res.wall_time += sum(r.wall_time for r in relaxations)
+        after = advance(state, atoms)
+        return _record(atoms, calc, after, step, settings, res, sep)
+
+
+def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
+                area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL, method="newton",
+                maxiter=10000, equilibrate=True, start_gtol=None, predictor=True):
+    """Frame 0 of a run: ``atoms`` (if ``equilibrate``, first brought to a verified van der
+    Waals minimum with ‖g‖ ≤ ``start_gtol``, eV/Å, default :data:`DEFAULT_GTOL`) with bonds
+    created at t = 0.  Returns (frame, MinimiseResult or None)."""
+    settings = _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor)
+    params = settings.calculator
+    with blas_single_thread():
+        work = atoms.copy()
+        work.info = dict(atoms.info)
+        if "radius" not in work.info:
+            work.info["radius"] = float(params.get("radius", units.PAPER_RADIUS))
+        RigidAggregates.attach(work)
+        calc = CompositeCalculator(**params)
+        work.calc = calc
+        res = minimise(work, gtol=DEFAULT_GTOL if start_gtol is None else start_gtol,
+                       method=method, maxiter=max(maxiter, START_MAXITER)) \
+            if equilibrate else None
+        state = create_bonds(work, horizon=horizon, prony=prony, area=area, time=0.0,
+                             dt=protocol.dt)
+        calc.set_bonds(state)
+        frame = _record(work, calc, state, 0, settings, res, None)
+    return frame, res
+
+
+# --- trajectory files --------------------------------------------------------------------------
+# --- the runner --------------------------------------------------------------------------------
+@dataclass
+class StrainResult:
+    """What :func:`run_strain` did: the file, frames in it, steps run now and their wall
+    times (s), and whether the protocol is complete."""
+    path: Path
+    frames: int
+    steps_run: int
+    wall_time: float
+    step_times: list
+    complete: bool
+    unconverged: list = field(default_factory=list)
+
+    def __str__(self):
+        mean = np.mean(self.step_times) if self.step_times else float("nan")
+        return (f"{self.path}: {self.frames} frames ({'complete' if self.complete else 'partial'}"
+                f"), {self.steps_run} steps run in {self.wall_time:.1f} s ({mean:.3g} s/step)"
+                + (f", {len(self.unconverged)} steps not converged" if self.unconverged else ""))
+
+
+def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=None,
+               area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL, method="newton",
+               maxiter=10000, equilibrate=True, resume=False, stop_after=None, progress=True,
+               start_gtol=None, predictor=True):
+    """Run a strain protocol on ``atoms`` and write every step to the trajectory ``path``.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        The structure (tags = aggregates, ``info['radius']``); not modified.  Ignored when
+        resuming a file that already has frames.
+    path : str or Path
+        ASE trajectory to write (``.traj``).
+    protocol : Protocol or str
+        ``"paper"`` (default), a spec for :meth:`Protocol.parse`, or a :class:`Protocol`.
+    horizon : float
+        Bond horizon, Å (default 3000 Å).
+    prony : Prony, optional
+        Relaxation modulus of the bonds (default the paper's).
+    area : float
+        Bond cross-section a_b, Å² (default 5.23e5 Å²; see
+        :data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`).
+    calculator : dict or CompositeCalculator, optional
+        Parameters of the van der Waals term (default the paper's).
+    gtol : float
+        Minimiser tolerance on ‖g‖₂ of every step, eV/Å (default :data:`STEP_GTOL`, 1e-3):
+        each step ends at a verified minimum with ‖g‖ ≤ gtol (see
+        :func:`~ase_vdwcomposite.minimise`).
+    method : str
+        Minimiser method (default ``"newton"``).
+    maxiter : int
+        Iteration limit of one minimisation.
+    equilibrate : bool
+        Minimise ``atoms`` without bonds before creating them (default True).
+    start_gtol : float, optional
+        Tolerance of that equilibration, eV/Å (default :data:`DEFAULT_GTOL`, 1e-5: a polished
+        verified minimum, what the strain study must start from).
+    predictor : bool
+        Start each ramp step from the linear response of the previous equilibrium
+        (:mod:`.response`) and each hold step's minimisation with the Newton step (default
+        True); False: the affine move alone and a 10 Å initial trust radius.
+    resume : bool
+        If ``path`` has frames, continue it (its settings must equal the ones given) instead
+        of refusing to overwrite.
+    stop_after : int, optional
+        Stop once this step is written (for runs in chunks); default the whole protocol.
+    progress : bool or file
+        One line per step on stderr (or the given file); False for none.
+
+    Returns
+    -------
+    StrainResult
+    """
+    path = Path(path)
+    if isinstance(protocol, str):
+        protocol = Protocol.parse(protocol)
+    out = _stream(progress)
+    have = readable_frames(path) if path.exists() else 0
+    if have and not resume:
+        raise FileExistsError(f"{path} exists with {have} frames; pass resume=True (--resume) "
+                              "to continue it, or remove it")
+    if have:
+        mine = _settings(read_frame(path, 0), protocol, calculator, gtol, method, maxiter,
+                         predictor)
+        theirs = RunSettings.fromdict(read_frame(path, -1).info["strain_run"])
+        if not mine.same_as(theirs):
+            raise ValueError(f"{path} was written with other settings ({theirs.protocol}, gtol "
+                             f"{theirs.gtol:g}, {theirs.method}); resume it with "
+                             "resume_strain(path) or vdwcomposite strain --resume without "
+                             "changing the protocol or minimiser options")
+        return resume_strain(path, stop_after=stop_after, progress=progress)
+    t0 = time.perf_counter()
+    if out:
+        print(f"strain: {len(atoms)} particles, protocol {protocol}, {protocol.nsteps} steps "
+              f"→ {path}", file=out, flush=True)
+    frame, res = start_frame(atoms, protocol, horizon=horizon, prony=prony, area=area,
+                             calculator=calculator, gtol=gtol, method=method, maxiter=maxiter,
+                             equilibrate=equilibrate, start_gtol=start_gtol,
+                             predictor=predictor)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with Trajectory(str(path), "w") as traj:
+        frames.write(traj, frame)
+    if out:
+        eq = f"equilibrated: {res}" if res is not None else "not equilibrated"
+        print(f"strain: step 0: {frame.info['nbonds']} bonds (horizon {horizon:g} Å), {eq}",
+              file=out, flush=True)
+    result = resume_strain(path, stop_after=stop_after, progress=progress)
+    result.wall_time = time.perf_counter() - t0
+    return result
+
+
+def resume_strain(path, *, stop_after=None, progress=True):
+    """Continue the strain run in ``path`` from its last readable frame (dropping a truncated
+    one with a warning) to the end of its protocol, or to step ``stop_after``.  The frames are
+    those an uninterrupted run writes, to the last bit (except ``minimise_time``)."""
+    path = Path(path)
+    n = readable_frames(path)
+    if n == 0:
+        raise ValueError(f"{path}: no frames to resume from (start the run with run_strain)")
+    out = _stream(progress)
+    frame = read_frame(path, n - 1)
+    settings = RunSettings.fromdict(frame.info["strain_run"])
+    total = settings.protocol.nsteps
+    last = total if stop_after is None else min(int(stop_after), total)
+    k = int(frame.info["step"])
+    if k != n - 1:
+        raise ValueError(f"{path}: frame {n - 1} holds step {k}; a strain trajectory has one "
+                         "frame per step")
+    t0 = time.perf_counter()
+    times, bad = [], []
+    if out and k < last:
+        print(f"strain: {'resuming' if k else 'running'} {path} at step {k + 1}/{total}",
+              file=out, flush=True)
+        print(LOG_LEGEND, file=out, flush=True)
+    with Trajectory(str(path), "a") as traj:
+        while k < last:
+            ts = time.perf_counter()
+            # the frame just written is the next step's only input: the same numbers reading
+            # it back gives (binary float64), so a resumed run makes the same frames
+            frame = step_frame(frame, k + 1)
+            frames.write(traj, frame)
+            k += 1
+            times.append(time.perf_counter() - ts)
+            if not frame.info["converged"]:
+                bad.append(k)
+            if out:
+                print(_progress_line(frame, total, times[-1]), file=out, flush=True)
+    return StrainResult(path, k + 1, len(times), time.perf_counter() - t0, times, k == total,
+                        bad)
+
+
+def _stream(progress):
+    if progress is True:
+        return sys.stderr
+    return progress or None
+
+
+#: What the columns of the per-step log line mean (printed once at the start of a run).
+LOG_LEGEND = ("per step: time t, strain, total bond stress Σ|σ_b|, energy E, minimiser iterations "
+              "nit and final ‖g‖ (eV/Å); 'pushed N': particle pairs the cell move brought "
+              "closer than the well, separated before minimising (in k increments when the "
+              "contacts jammed); wall time of the step")
+
+
+def _progress_line(frame, total, seconds):
+    i = frame.info
+    flag = "" if i["converged"] else f"  NOT CONVERGED ({i['minimise_status']})"
+    return (f"step {i['step']:4d}/{total}  t = {i['time']:7.4g} s  strain = {i['strain']:6.4f}  "
+            f"Σ|σ| = {i['bond_stress_sum'] / units.MPa:9.4g} MPa  "
+            f"E = {frame.get_potential_energy():11.6g} eV  nit = {i['nit']:4d}  "
+            f"‖g‖ = {i['gradient_norm']:.2e}  "
+            f"pushed {i['separation_pairs']:3d}"
+            + (f" ({i['deform_increments']} increments)" if i["deform_increments"] > 1 else "")
+            + f"  {seconds:6.2f} s{flag}")
