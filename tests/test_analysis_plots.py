@@ -38,6 +38,20 @@ def test_measure_figures_runs_and_ensembles(tmp_path):
     assert all(p.stat().st_size > 1000 for p in paths)
 
 
+def test_figures_say_what_their_bands_titles_and_axes_are():
+    """A figure a scientist can put in a paper: the shaded bands are in the legend, panels are
+    titled by the model, not its internal label, and the y axis carries the unit."""
+    run = protocol_table(0, labels=("threshold_3nm", "simmons_1eV"))
+    fig = measure_figure(run, "rhobar")
+    first, second = fig.axes[:2]
+    assert first.get_title() == "tunnelling threshold 3 nm"
+    assert second.get_title() == "Simmons tunnelling, ΔE = 1 eV"
+    legend = [t.get_text() for t in first.get_legend().get_texts()]
+    assert legend == ["stretching (strain rising)", "releasing (strain falling)"]
+    assert first.get_ylabel().endswith("(1/Å)") and second.get_ylabel().endswith("(1/(S·Å))")
+    assert measure_figure(run, "kbar").axes[1].get_ylabel().endswith("(S)")
+
+
 def test_structure_and_convergence(tmp_path):
     atoms = random_composite([15] * 10 + [5] * 10, area_fraction=0.3, seed=3)
     fig = structure_figure(atoms, Threshold(300.0))

@@ -21,9 +21,37 @@ from matplotlib.patches import Circle, Polygon
 
 from .trajectory import column_name
 
-SYMBOLS = {"kbar": "k̄", "sigmabar": "σ̄", "rhobar": "ρ̄", "inverse_kbar": "1/k̄",
-           "conductance_x": "G_x", "conductance_y": "G_y", "conductance_z": "G_z",
-           "n_components": "components", "largest_component": "largest cluster"}
+# mathtext, so that the bars of k̄, σ̄, ρ̄ render in every font
+SYMBOLS = {"kbar": r"$\bar{k}$", "sigmabar": r"$\bar{\sigma}$", "rhobar": r"$\bar{\rho}$",
+           "inverse_kbar": r"$1/\bar{k}$", "conductance_x": "$G_x$", "conductance_y": "$G_y$",
+           "conductance_z": "$G_z$", "n_components": "components",
+           "largest_component": "largest cluster"}
+#: What the shaded bands of :func:`shade_protocol` mean (legend entries).
+PHASE_NAMES = ("stretching (strain rising)", "releasing (strain falling)")
+
+
+def model_title(label):
+    """A panel title for a conduction-model label: ``threshold_3nm`` → "tunnelling threshold
+    3 nm", ``simmons_1eV`` → "Simmons tunnelling, ΔE = 1 eV" (other labels as they are)."""
+    if label.startswith("threshold_") and label.endswith("nm"):
+        return f"tunnelling threshold {label[len('threshold_'):-2]} nm"
+    if label.startswith("simmons_") and label.endswith("eV"):
+        return f"Simmons tunnelling, ΔE = {label[len('simmons_'):-2]} eV"
+    return label
+
+
+def label_unit(label, measure):
+    """Unit of ``measure`` for the model ``label``: conductances are counts ("1") for
+    thresholds, S for Simmons; None when unknown."""
+    from .measures import measure_units
+
+    g = "S" if label and label.startswith("simmons_") else "1" if label else None
+    if g is None or measure not in measure_units() and measure != "inverse_kbar":
+        return None
+    if measure == "inverse_kbar":
+        return f"1/{g}" if g != "1" else "1"
+    unit = measure_units(g)[measure]
+    return unit.replace("1/(1·Å)", "1/Å").replace("1·Å", "Å")
 LOADING, UNLOADING = "#f4d6b0", "#c9dff2"
 
 
@@ -39,8 +67,9 @@ def save_figure(fig, path, dpi=150):
     return out
 
 
-def shade_protocol(ax, t, strain, rtol=1e-9):
-    """Shade the intervals where ``strain`` rises (loading) and falls (unloading)."""
+def shade_protocol(ax, t, strain, rtol=1e-9, legend=True):
+    """Shade the intervals where ``strain`` rises (loading) and falls (unloading); with
+    ``legend``, the first band of each kind carries its :data:`PHASE_NAMES` entry."""
     t = np.asarray(t, dtype=float)
     strain = np.asarray(strain, dtype=float)
     if t.size < 2 or not np.isfinite(strain).any():
@@ -49,11 +78,15 @@ def shade_protocol(ax, t, strain, rtol=1e-9):
     tol = rtol * max(np.nanmax(np.abs(strain)), 1e-300)
     sign = np.where(step > tol, 1, np.where(step < -tol, -1, 0))
     start = 0
+    named = set()
     for k in range(1, sign.size + 1):
         if k == sign.size or sign[k] != sign[start]:
             if sign[start] != 0:
-                ax.axvspan(t[start], t[k], color=LOADING if sign[start] > 0 else UNLOADING,
-                           lw=0, zorder=0)
+                kind = 0 if sign[start] > 0 else 1
+                label = PHASE_NAMES[kind] if legend and kind not in named else None
+                named.add(kind)
+                ax.axvspan(t[start], t[k], color=(LOADING, UNLOADING)[kind], lw=0, zorder=0,
+                           label=label)
             start = k
 
 
@@ -117,6 +150,8 @@ def measure_figure(tables, measure="rhobar", labels=None, titles=None, logy=None
         panels = [(lab, tables, lab) for lab in chosen]
     if titles is not None:
         panels = [(name, t, lab) for name, (_, t, lab) in zip(titles, panels)]
+    else:
+        panels = [(model_title(name), t, lab) for name, t, lab in panels]
     n = len(panels)
     ncols = ncols or min(n, 3)
     nrows = -(-n // ncols)
@@ -124,8 +159,9 @@ def measure_figure(tables, measure="rhobar", labels=None, titles=None, logy=None
     axes = fig.subplots(nrows, ncols, squeeze=False)
     if logy is None:
         logy = measure in ("rhobar", "sigmabar") or measure.startswith("conductance")
-    ylab = SYMBOLS.get(measure, measure) + (f" ({unit})" if unit else "")
-    for ax, (name, table, lab) in zip(axes.flat, panels):
+    for k, (ax, (name, table, lab)) in enumerate(zip(axes.flat, panels)):
+        u = unit if unit is not None else label_unit(lab, measure)
+        ylab = SYMBOLS.get(measure, measure) + (f" ({u})" if u and u != "1" else "")
         tcol = time if time in table else "frame"
         if strain in table:
             shade_protocol(ax, table[tcol], table[strain])
@@ -135,6 +171,8 @@ def measure_figure(tables, measure="rhobar", labels=None, titles=None, logy=None
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("time (s)" if tcol == "time" else "frame")
         ax.set_ylabel(ylab)
+        if k == 0 and strain in table:
+            ax.legend(fontsize=7)
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     if title:

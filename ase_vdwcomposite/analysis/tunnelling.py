@@ -51,7 +51,8 @@ class Threshold:
         Tunnelling threshold, Å (the paper: 6, 30, 100 and 1000 Å; 30 Å = 3 nm by default).
 
     Conductances are dimensionless (unit ``"1"``: a count of contacts), so k̄ counts contacts
-    per aggregate and σ̄ is in Å.  Overlapping pairs (d ≤ 0) count as contacts.
+    per aggregate and σ̄ is in Å.  (Frames with overlapping particles never get here: the
+    analysis refuses them, :class:`~ase_vdwcomposite.OverlapError`.)
     """
 
     unit = "1"
@@ -64,6 +65,11 @@ class Threshold:
     @property
     def label(self):
         return f"threshold_{self.threshold / _u.nm:g}nm"
+
+    @property
+    def title(self):
+        """For figures: ``"tunnelling threshold 3 nm"``."""
+        return f"tunnelling threshold {self.threshold / _u.nm:g} nm"
 
     def __call__(self, gap_p):
         """g_k (dimensionless) for surface gaps ``gap_p`` (Å)."""
@@ -114,6 +120,11 @@ class Simmons:
     @property
     def label(self):
         return f"simmons_{self.barrier:g}eV"
+
+    @property
+    def title(self):
+        """For figures: ``"Simmons tunnelling, ΔE = 1 eV"``."""
+        return f"Simmons tunnelling, ΔE = {self.barrier:g} eV"
 
     def __call__(self, gap_p):
         """g (S) for surface gaps ``gap_p`` (Å); 0 at and beyond ``threshold``."""

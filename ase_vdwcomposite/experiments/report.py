@@ -5,10 +5,11 @@ Figures are ``matplotlib.figure.Figure`` objects (no pyplot state), written as s
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..analysis.plots import shade_protocol
+from ..analysis.plots import SYMBOLS, model_title, shade_protocol
 from .phenomena import Phases, fit_holds
 
-DPI = 90
+#: PNG resolution: 10-inch figures are 1500 px wide, what a paper or a slide needs.
+DPI = 150
 
 
 def _save(fig, path):
@@ -55,12 +56,12 @@ def strain_figure(cases, label):
     for ax in (ax1, ax2):
         shade_protocol(ax, s["time"], s["strain"])
         ax.set_xlabel("time (s)")
-    ax1.set_ylabel("1 / k̄")
-    ax2.set_ylabel("ρ̄ ((g·Å)⁻¹), geometric mean")
+    ax1.set_ylabel(SYMBOLS["inverse_kbar"] + ", mean ± SEM over seeds")
+    ax2.set_ylabel(SYMBOLS["rhobar"] + " (Å⁻¹), geometric mean ± SEM")
     ax2.set_yscale("log")
     ax1.legend(fontsize=8)
-    ax1.set_title(f"connectivity ({label})", fontsize=10)
-    ax2.set_title("resistivity measure", fontsize=10)
+    ax1.set_title(f"connectivity ({model_title(label)})", fontsize=10)
+    ax2.set_title(f"resistivity measure ({model_title(label)})", fontsize=10)
     return fig
 
 
@@ -76,7 +77,8 @@ def stress_figure(case, label, phases, fits):
     fig = Figure(figsize=(10, 3.8), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
     _band(ax1, t, s["stress"], s["stress_sem"], label="Σ|σ_b| (mean ± SEM)", color="C0")
-    _band(ax2, t, s["rhobar"], s["rhobar_sem"], label="ρ̄ (mean ± SEM)", color="C3")
+    _band(ax2, t, s["rhobar"], s["rhobar_sem"], label=SYMBOLS["rhobar"] + " (mean ± SEM)",
+          color="C3")
     for ax, key in ((ax1, "stress"), (ax2, "rhobar")):
         f = fits[key].get(1)
         if f is not None:
@@ -87,9 +89,10 @@ def stress_figure(case, label, phases, fits):
         shade_protocol(ax, t, s["strain"])
         ax.set_xlabel("time (s)")
         ax.legend(fontsize=8)
-    ax1.set_ylabel("total bond stress (MPa)")
-    ax2.set_ylabel("ρ̄ ((g·Å)⁻¹)")
-    fig.suptitle(f"{case['case'].fraction:.0%}, {len(case['runs'])} seeds", fontsize=10)
+    ax1.set_ylabel("total bond stress Σ|σ_b| (MPa)")
+    ax2.set_ylabel(SYMBOLS["rhobar"] + " (Å⁻¹)")
+    fig.suptitle(f"{case['case'].fraction:.0%} area fraction, {len(case['runs'])} seeds, "
+                 f"{model_title(label)}", fontsize=10)
     return fig
 
 
@@ -99,17 +102,19 @@ def models_figure(case, models):
     ax1, ax2 = fig.subplots(1, 2)
     for label in models:
         s = case["summaries"][label]
-        _geo_band(ax1, s["time"], s, relative=True, alpha=0.15, label=label)
+        _geo_band(ax1, s["time"], s, relative=True, alpha=0.15, label=model_title(label))
         ik = s["inverse_kbar"]
-        ax2.plot(s["time"], ik / ik[0], label=label)
+        ax2.plot(s["time"], ik / ik[0], label=model_title(label))
     s = case["summaries"][next(iter(models))]
     for ax in (ax1, ax2):
         shade_protocol(ax, s["time"], s["strain"])
         ax.set_xlabel("time (s)")
         ax.set_yscale("log")
-    ax1.set_ylabel("ρ̄ / ρ̄(0), geometric mean")
-    ax2.set_ylabel("(1/k̄) / (1/k̄)(0)")
+    ax1.set_ylabel(r"$\bar{\rho}/\bar{\rho}(0)$, geometric mean")
+    ax2.set_ylabel(r"$(1/\bar{k})\,/\,(1/\bar{k})(0)$")
     ax1.legend(fontsize=7)
+    fig.suptitle(f"{case['case'].fraction:.0%} area fraction, {len(case['runs'])} seeds",
+                 fontsize=10)
     return fig
 
 
@@ -131,16 +136,16 @@ def system1_figures(result):
     f3 = Figure(figsize=(10, 3.8), layout="constrained")
     axes = f3.subplots(1, 2)
     gt, k, r = _system1_columns(result)
-    for ax, vals, name in ((axes[0], k, "k̄ (mean weighted degree, 3 nm)"),
-                           (axes[1], r, "ρ̄ ((contacts·Å)⁻¹)")):
+    for ax, vals, name in ((axes[0], k, SYMBOLS["kbar"] + " (mean weighted degree, 3 nm)"),
+                           (axes[1], r, SYMBOLS["rhobar"] + " (Å⁻¹, 3 nm)")):
         ax.plot(gt, vals.T, color="0.7", lw=0.8)
-        if name.startswith("ρ"):
+        if vals is r:
             with np.errstate(divide="ignore"):
                 m = 10 ** np.nanmean(np.log10(vals), axis=0)
         else:
             m = np.nanmean(vals, axis=0)
         ax.plot(gt[:-1], m[:-1], "o-", color="C3",
-                label="mean" + (" (geometric)" if name[0] == "ρ" else "") + ", first state "
+                label="mean" + (" (geometric)" if vals is r else "") + ", first state "
                 "below gtol")
         ax.plot(gt[-1:], m[-1:], "*", ms=12, color="C3", label="verified minimum")
         ax.set_xscale("log")
