@@ -93,7 +93,7 @@ def view(filenames, radius=None):
         if "display" not in str(exc).lower():
             raise
         raise NoDisplayError(f"cannot open a window: {exc}.  On a machine without a screen, "
-                             "`vdwcomposite build --png` or `ase_vdwcomposite.plot` draws "
+                             "`vdwcomposite build --png` or `ase_vdwcomposite.plotting` draws "
                              "pictures") from exc
     images.notify_new_images = gui.obs.new_images.notify
     tags = first.get_tags()

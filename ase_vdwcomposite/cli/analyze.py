@@ -85,7 +85,7 @@ def run(args):
             if not args.quiet:
                 print(f"ensemble of {len(tables)} runs → {args.ensemble}")
     if args.plot is not None:
-        from ..analysis.plots import measure_figure, save_figure
+        from ..plotting import measure_figure, save_figure
 
         paths = save_figure(measure_figure(plot_table, args.measure), args.plot)
         if not args.quiet:

@@ -61,7 +61,7 @@ def run(args):
     print(summary(atoms))
     print(f"wrote {args.output}")
     if args.png:
-        from ..plot import save_structure
+        from ..plotting import save_structure
         save_structure(atoms, args.png, title=f"{atoms.info['fraction']:.0%}, seed {args.seed}")
         print(f"wrote {args.png}")
 

@@ -1,176 +1,15 @@
-"""Figures and the Markdown report of an experiment (``<out>/<experiment>/report.md``).
-
-Figures are ``matplotlib.figure.Figure`` objects (no pyplot state), written as small PNGs.
-"""
+"""The Markdown report of an experiment (``<out>/<experiment>/report.md``), with its figures
+(drawn by :mod:`ase_vdwcomposite.plotting`)."""
 import numpy as np
-from matplotlib.figure import Figure
 
-from ..analysis.plots import SYMBOLS, model_title, shade_protocol
+from ..plotting import (models_figure, save_png, strain_figure, stress_figure, system1_columns,
+                        system1_figures)
 from .phenomena import Phases, fit_holds
-
-#: PNG resolution: 10-inch figures are 1500 px wide, what a paper or a slide needs.
-DPI = 150
-
-
-def _save(fig, path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path
-
-
-def _band(ax, t, y, e, **kw):
-    line, = ax.plot(t, y, **kw)
-    if e is not None and np.isfinite(e).any():
-        ax.fill_between(t, y - e, y + e, color=line.get_color(), alpha=0.2, lw=0)
-    return line
-
-
-def _geo(summary):
-    """Geometric mean of ρ̄ over runs and its ±1 SEM band (from the mean of log10 ρ̄)."""
-    m, e = summary["log10_rhobar"], summary["log10_rhobar_sem"]
-    e = np.where(np.isfinite(e), e, 0.0)
-    return 10.0 ** m, 10.0 ** (m - e), 10.0 ** (m + e)
-
-
-def _geo_band(ax, t, summary, relative=False, alpha=0.2, **kw):
-    """The geometric-mean ρ̄ and its band; ``relative`` divides both by the first value."""
-    y, lo, hi = _geo(summary)
-    scale = y[0] if relative else 1.0
-    line, = ax.plot(t, y / scale, **kw)
-    ax.fill_between(t, lo / scale, hi / scale, color=line.get_color(), alpha=alpha, lw=0)
-    return line
-
-
-# --- strain ------------------------------------------------------------------------------------
-def strain_figure(cases, label):
-    """The paper's Figure 4: 1/k̄ and ρ̄ against time per density (mean ± SEM over seeds;
-    ρ̄ as the geometric mean)."""
-    fig = Figure(figsize=(10, 3.8), layout="constrained")
-    ax1, ax2 = fig.subplots(1, 2)
-    for c in cases:
-        s = c["summaries"][label]
-        name = f"{c['case'].fraction:.0%} ({len(c['runs'])} seeds)"
-        _band(ax1, s["time"], s["inverse_kbar"], s["inverse_kbar_sem"], label=name)
-        _geo_band(ax2, s["time"], s, label=name)
-    s = cases[0]["summaries"][label]
-    for ax in (ax1, ax2):
-        shade_protocol(ax, s["time"], s["strain"])
-        ax.set_xlabel("time (s)")
-    ax1.set_ylabel(SYMBOLS["inverse_kbar"] + ", mean ± SEM over seeds")
-    ax2.set_ylabel(SYMBOLS["rhobar"] + " (Å⁻¹), geometric mean ± SEM")
-    ax2.set_yscale("log")
-    ax1.legend(fontsize=8)
-    ax1.set_title(f"connectivity ({model_title(label)})", fontsize=10)
-    ax2.set_title(f"resistivity measure ({model_title(label)})", fontsize=10)
-    return fig
 
 
 def prony_fits(t, y, phases, terms=(1, 2)):
     """{n: PronyFit or None} over the holds of the ensemble mean ``y``."""
     return {n: fit_holds(t, y, phases, n) for n in terms}
-
-
-def stress_figure(case, label, phases, fits):
-    """The paper's Figure 6: total bond stress and ρ̄ against time with their Prony fits."""
-    s = case["summaries"][label]
-    t = s["time"]
-    fig = Figure(figsize=(10, 3.8), layout="constrained")
-    ax1, ax2 = fig.subplots(1, 2)
-    _band(ax1, t, s["stress"], s["stress_sem"], label="Σ|σ_b| (mean ± SEM)", color="C0")
-    _band(ax2, t, s["rhobar"], s["rhobar_sem"], label=SYMBOLS["rhobar"] + " (mean ± SEM)",
-          color="C3")
-    for ax, key in ((ax1, "stress"), (ax2, "rhobar")):
-        f = fits[key].get(1)
-        if f is not None:
-            for k, (a, b) in enumerate(f.segments):
-                tt = np.linspace(a, b, 200)
-                ax.plot(tt, f.predict(tt, k), "k--", lw=1,
-                        label="Prony fit, 1 term" if k == 0 else None)
-        shade_protocol(ax, t, s["strain"])
-        ax.set_xlabel("time (s)")
-        ax.legend(fontsize=8)
-    ax1.set_ylabel("total bond stress Σ|σ_b| (MPa)")
-    ax2.set_ylabel(SYMBOLS["rhobar"] + " (Å⁻¹)")
-    fig.suptitle(f"{case['case'].fraction:.0%} area fraction, {len(case['runs'])} seeds, "
-                 f"{model_title(label)}", fontsize=10)
-    return fig
-
-
-def models_figure(case, models):
-    """The paper's Figure 7: ρ̄/ρ̄(0) and (1/k̄)/(1/k̄)(0) against time for each model."""
-    fig = Figure(figsize=(10, 3.8), layout="constrained")
-    ax1, ax2 = fig.subplots(1, 2)
-    for label in models:
-        s = case["summaries"][label]
-        _geo_band(ax1, s["time"], s, relative=True, alpha=0.15, label=model_title(label))
-        ik = s["inverse_kbar"]
-        ax2.plot(s["time"], ik / ik[0], label=model_title(label))
-    s = case["summaries"][next(iter(models))]
-    for ax in (ax1, ax2):
-        shade_protocol(ax, s["time"], s["strain"])
-        ax.set_xlabel("time (s)")
-        ax.set_yscale("log")
-    ax1.set_ylabel(r"$\bar{\rho}/\bar{\rho}(0)$, geometric mean")
-    ax2.set_ylabel(r"$(1/\bar{k})\,/\,(1/\bar{k})(0)$")
-    ax1.legend(fontsize=7)
-    fig.suptitle(f"{case['case'].fraction:.0%} area fraction, {len(case['runs'])} seeds",
-                 fontsize=10)
-    return fig
-
-
-def system1_figures(result):
-    """Figure 2 (structure before and after minimisation, first seed) and Figure 3 (k̄ and ρ̄
-    against gtol — the first state below each — down to the verified minimum, every seed and
-    the mean)."""
-    from ase.io import read
-
-    from ..plot import plot_structure
-    seed = min(result["tables"])
-    frames = read(result["paths"][seed], ":")
-    f2 = Figure(figsize=(10, 5), layout="constrained")
-    a, b = f2.subplots(1, 2)
-    plot_structure(frames[0], ax=a, title="random sequential adsorption")
-    last = frames[-1].info
-    what = "verified minimum" if last.get("verified") else "end of the run"
-    plot_structure(frames[-1], ax=b, title=f"{what} (‖g‖ = {last['gradient_norm']:.2g} eV/Å)")
-    f3 = Figure(figsize=(10, 3.8), layout="constrained")
-    axes = f3.subplots(1, 2)
-    gt, k, r = _system1_columns(result)
-    for ax, vals, name in ((axes[0], k, SYMBOLS["kbar"] + " (mean weighted degree, 3 nm)"),
-                           (axes[1], r, SYMBOLS["rhobar"] + " (Å⁻¹, 3 nm)")):
-        ax.plot(gt, vals.T, color="0.7", lw=0.8)
-        if vals is r:
-            with np.errstate(divide="ignore"):
-                m = 10 ** np.nanmean(np.log10(vals), axis=0)
-        else:
-            m = np.nanmean(vals, axis=0)
-        ax.plot(gt[:-1], m[:-1], "o-", color="C3",
-                label="mean" + (" (geometric)" if vals is r else "") + ", first state "
-                "below gtol")
-        ax.plot(gt[-1:], m[-1:], "*", ms=12, color="C3", label="verified minimum")
-        ax.set_xscale("log")
-        ax.invert_xaxis()
-        ax.set_xticks(gt, ["start"] + [f"{g:g}" for g in gt[1:-1]] + ["min"], minor=False)
-        ax.minorticks_off()
-        ax.set_xlabel("gtol, eV/Å (0.01 eV/nm = 1e-3 eV/Å)")
-        ax.set_ylabel(name)
-        ax.legend(fontsize=7)
-    axes[1].set_yscale("log")
-    return f2, f3
-
-
-def _system1_columns(result):
-    """x positions (start one decade above the first checkpoint, the minimum one below the
-    last), k̄ and ρ̄ per seed (rows) and frame (columns)."""
-    label = result["label"]
-    seeds = sorted(result["tables"])
-    stages = result["stages"][seeds[0]]
-    gt = np.array([np.nan] + [s["gtol"] for s in stages[:-1]] + [np.nan])
-    gt[0] = gt[1] * 10
-    gt[-1] = gt[-2] / 10
-    k = np.array([result["tables"][s][f"{label}:kbar"] for s in seeds])
-    r = np.array([result["tables"][s][f"{label}:rhobar"] for s in seeds])
-    return gt, k, r
 
 
 # --- Markdown ----------------------------------------------------------------------------------
@@ -310,7 +149,7 @@ def _strain_report(exp, result):
     cases = result["cases"]
     if not cases:
         return ["No finished runs."]
-    _save(strain_figure(cases, label), exp.folder / "strain.png")
+    save_png(strain_figure(cases, label), exp.folder / "strain.png")
     out = _settings(exp, result) + ["![1/k̄ and ρ̄ against time](strain.png)", "",
                                     "Tables: " + ", ".join(f"`ensemble_f{c['case'].fraction:.2f}"
                                                            ".csv`" for c in cases) +
@@ -337,7 +176,7 @@ def _stress_report(exp, result):
     phases = Phases.from_steps(exp.steps)
     fits = {"stress": prony_fits(s["time"], s["stress"], phases),
             "rhobar": prony_fits(s["time"], s["rhobar"], phases)}
-    _save(stress_figure(case, label, phases, fits), exp.folder / "stress_vs_resistivity.png")
+    save_png(stress_figure(case, label, phases, fits), exp.folder / "stress_vs_resistivity.png")
     rows = ["| quantity | terms | hold | αᵢ | τᵢ (s) | rms |", "|---|---|---|---|---|---|"]
     for key, name in (("stress", "Σ|σ_b| (MPa)"), ("rhobar", "ρ̄")):
         for n, f in fits[key].items():
@@ -363,7 +202,7 @@ def _models_report(exp, result):
     if not result["cases"]:
         return ["No finished runs."]
     case = result["cases"][0]
-    _save(models_figure(case, result["models"]), exp.folder / "conduction_models.png")
+    save_png(models_figure(case, result["models"]), exp.folder / "conduction_models.png")
     rows = ["| model | rise of ρ̄ (peak in the ramp) | ρ̄(ramp end)/ρ̄(0) | decay in hold 1 | "
             "τ ρ̄ (s) | secondary peak |", "|---|---|---|---|---|---|"]
     for label in result["models"]:
@@ -383,9 +222,9 @@ def _system1_report(exp, result):
     if not result["tables"]:
         return ["No finished runs."]
     f2, f3 = system1_figures(result)
-    _save(f2, exp.folder / "system1_structure.png")
-    _save(f3, exp.folder / "system1_gtol.png")
-    gt, k, r = _system1_columns(result)
+    save_png(f2, exp.folder / "system1_structure.png")
+    save_png(f3, exp.folder / "system1_gtol.png")
+    gt, k, r = system1_columns(result)
     seeds = sorted(result["tables"])
     rows = ["| state | gtol (eV/Å) | k̄ (mean ± SEM) | ρ̄ geometric mean | ρ̄/ρ̄(start) | "
             "‖g‖ (max) | iterations (mean) | E (eV, mean) |",
