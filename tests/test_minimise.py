@@ -247,3 +247,27 @@ def test_pair_hessian_outlives_a_neighbour_list_rebuild():
     assert np.array_equal(system.hessian(hess, f, system.arms()), before)
     sparse = system.hessian(hess, f, system.arms(), dense=False).toarray()
     assert np.allclose(sparse, before, rtol=1e-12, atol=1e-12 * np.abs(before).max())
+
+
+def test_any_ase_calculator_with_forces_and_a_hessian_minimises():
+    """Through the calculator's public properties only (an ASE SumCalculator around ours):
+    a verified minimum by the Newton method, checked with the calculator itself; one without
+    a Hessian is told what to use instead."""
+    from ase.calculators.lj import LennardJones
+    from ase.calculators.mixing import SumCalculator
+
+    from ase_vdwcomposite.rigid import RigidBodyFilter
+
+    atoms = random_composite([4] * 4, radius=500.0, area_fraction=0.3, dim=2, seed=3)
+    work = atoms.copy()
+    work.calc = SumCalculator([CompositeCalculator(cutoff=4000.0)])
+    res = minimise(work, gtol=1e-5)
+    assert res.converged and res.verified and res.min_eigenvalue >= -1e-10
+    check = work.copy()
+    check.calc = CompositeCalculator(cutoff=4000.0)
+    assert np.linalg.norm(RigidBodyFilter(check).get_forces()) <= 1e-5
+    assert check.get_potential_energy() == pytest.approx(res.energy, rel=1e-12)
+    plain = atoms.copy()
+    plain.calc = LennardJones(sigma=900.0, epsilon=1e-3, rc=3000.0)
+    with pytest.raises(TypeError, match="gives no Hessian.*RigidBodyFilter"):
+        minimise(plain, method="newton")

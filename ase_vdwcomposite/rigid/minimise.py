@@ -122,8 +122,11 @@ def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=N
     Parameters
     ----------
     atoms : ase.Atoms
-        With a :class:`~ase_vdwcomposite.CompositeCalculator`; aggregates from the attached
-        :class:`~ase_vdwcomposite.RigidAggregates` or the tags.  Updated in place.
+        With a :class:`~ase_vdwcomposite.CompositeCalculator` (whose pair list bounds every
+        step: no overlap, contacts followed), or any ASE calculator with forces and the
+        property ``hessian`` (e.g. an ASE ``SumCalculator``; steps are then bounded by the trust
+        radius only).  Aggregates from the attached :class:`~ase_vdwcomposite.RigidAggregates`
+        or the tags.  Updated in place.
     gtol : float
         ‖g‖₂ ≤ gtol, eV/Å (torques divided by ``length``), is the first half of the test
         (default :data:`DEFAULT_GTOL`); the second is the curvature test.

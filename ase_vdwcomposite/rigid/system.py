@@ -132,15 +132,50 @@ def _close_pairs(w_nc, indptr, j_p, sid_p, shift_sc, below):
     return out[:count]
 
 
+class CalculatorTerm:
+    """Any ASE calculator as the one term of a :class:`RigidSystem`: energy and forces from
+    ``get_potential_energy`` / ``get_forces``, the particle Hessian from
+    ``get_property('hessian')`` ((3N, 3N), eV/Å², e.g. scipy BSR as matscipy's and ours; an
+    ASE ``SumCalculator`` adds its members').  It has no pair list, so steps are bounded by
+    the trust radius only and an overlap shows as a rejected step (the calculator must raise
+    or return an infinite energy there)."""
+
+    name = "calculator"
+
+    def __init__(self, atoms, calc):
+        self.calc = calc
+        self.atoms = atoms.copy()
+        self.atoms.set_constraint()
+        self.atoms.calc = calc
+
+    def compute(self, scene, forces=True, virial=False, hessian=False):
+        a = self.atoms
+        a.positions[:, :scene.dim] = scene.positions
+        out = {"energy": float(a.get_potential_energy()),
+               "forces": a.get_forces(apply_constraint=False)[:, :scene.dim]}
+        if hessian:
+            try:
+                h = self.calc.get_property("hessian", a)
+            except Exception as err:  # PropertyNotImplementedError and friends
+                raise TypeError(f"{type(self.calc).__name__} gives no Hessian (property "
+                                "'hessian'), which the Newton method and the minimum test "
+                                "need: use an ASE optimiser on RigidBodyFilter(atoms) "
+                                "instead") from err
+            out["hessian"] = scipy.sparse.bsr_matrix(h, blocksize=(3, 3))
+        return out
+
+
 class RigidSystem:
     """Rigid aggregates of ``atoms`` and the energy of the attached calculator.
 
     Parameters
     ----------
     atoms : ase.Atoms
-        With a :class:`~ase_vdwcomposite.CompositeCalculator` (or any calculator exposing
-        ``terms`` with ``compute(scene, forces, virial, hessian)``).  Aggregates come from the
-        attached :class:`RigidAggregates`, or from the tags when none is attached.
+        With a :class:`~ase_vdwcomposite.CompositeCalculator` (its terms: the pair list bounds
+        every step so that no particles overlap), or any ASE calculator with forces and, for
+        the Newton method and the minimum test, the property ``hessian``
+        (:class:`CalculatorTerm`).  Aggregates come from the attached
+        :class:`RigidAggregates`, or from the tags when none is attached.
     length : float, optional
         Rotation length scale L, Å (default: the particle radius, 500 Å for the paper): the
         coordinate of a rotation by θ is L·θ, and its gradient component is torque / L.
@@ -148,11 +183,16 @@ class RigidSystem:
 
     def __init__(self, atoms, length=None):
         calc = atoms.calc
-        if calc is None or not hasattr(calc, "terms"):
-            raise TypeError("minimise needs atoms with a CompositeCalculator attached "
-                            f"(got {type(calc).__name__})")
+        if calc is None:
+            raise TypeError("minimise needs atoms with a calculator attached (a "
+                            "CompositeCalculator, or any ASE calculator with forces)")
         self.calc = calc
-        self.terms = calc.terms_for(atoms) if hasattr(calc, "terms_for") else calc.terms
+        if hasattr(calc, "terms_for"):
+            self.terms = calc.terms_for(atoms)
+        elif hasattr(calc, "terms"):
+            self.terms = calc.terms
+        else:  # any ASE calculator, through its public properties
+            self.terms = [CalculatorTerm(atoms, calc)]
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
         if con is None:
             radius = atoms.info.get("radius") if "radius" in atoms.info else \
