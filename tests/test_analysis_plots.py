@@ -67,7 +67,7 @@ def test_structure_and_convergence(tmp_path):
 
 def test_no_global_matplotlib_state():
     before = dict(matplotlib.rcParams)
-    fig = measure_figure(protocol_table(1), "kbar")
+    measure_figure(protocol_table(1), "kbar")
     assert dict(matplotlib.rcParams) == before
     code = ("import sys, ase_vdwcomposite.analysis.plots, ase_vdwcomposite.analysis; "
             "print('matplotlib.pyplot' in sys.modules)")

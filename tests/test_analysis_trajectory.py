@@ -4,7 +4,7 @@ import pytest
 from ase.calculators.singlepoint import SinglePointCalculator
 from ase.io import Trajectory
 
-from ase_vdwcomposite.analysis import (Table, Threshold, analyze_ensemble,
+from ase_vdwcomposite.analysis import (Simmons, Table, Threshold, analyze_ensemble,
                                        analyze_trajectory, ensemble_table, network_measures)
 from ase_vdwcomposite.build import random_composite
 
@@ -62,6 +62,29 @@ def test_table_matches_frame_by_frame_measures(tmp_path):
     assert back.names == table.names
     for name in table.names:
         np.testing.assert_array_equal(back[name], table[name])  # full precision, nan, inf
+    with open(tmp_path / "run.csv", encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+    # every column with a unit carries it in the header; the names in code stay bare
+    for col in ("time [s]", "energy [eV]", "stress_xx [eV/Å³]", "threshold_3nm:rhobar [1/Å]",
+                "threshold_3nm:sigmabar [Å]", "threshold_3nm:kbar", "strain", "frame"):
+        assert col in header, col
+    assert [back.unit(n) for n in back.names] == [table.unit(n) for n in table.names]
+
+
+def test_units_follow_the_conduction_model_and_the_ensemble(tmp_path):
+    paths = [tmp_path / f"seed{s}.traj" for s in range(2)]
+    for s, p in enumerate(paths):
+        write_run(p, seed=20 + s, n_frames=2)
+    simmons = Simmons(1.0)
+    ens, runs = analyze_ensemble(paths, simmons, csv=tmp_path / "ens.csv")
+    lab = simmons.label
+    assert runs[0].unit(f"{lab}:kbar") == "S" and runs[0].unit(f"{lab}:rhobar") == "1/(S·Å)"
+    assert ens.unit(f"{lab}:sigmabar:mean") == ens.unit(f"{lab}:sigmabar:sem") == "S·Å"
+    assert ens.unit("time") == "s" and ens.unit("n_runs") == ""
+    back = Table.read_csv(tmp_path / "ens.csv")
+    assert back.names == ens.names and back.unit(f"{lab}:kbar:mean") == "S"
+    with pytest.raises(KeyError, match="no column"):
+        back.unit("nope")
 
 
 def test_missing_protocol_gives_nan_columns(tmp_path):

@@ -2,6 +2,7 @@
 tiny ensembles (local processes, a Dask LocalCluster, reruns, failures)."""
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from ase_vdwcomposite.experiments.phenomena import (
     time_constant,
 )
 from ase_vdwcomposite.experiments.runs import StrainCase
+from ase_vdwcomposite.testing import find_row
 
 STEPS = (10, 60, 10, 60)
 
@@ -144,9 +146,13 @@ def test_strain_case_validates_and_keys_by_every_setting():
         StrainCase(0.3, steps=(1, 2, 3))
 
 
-def read_csv(path):
-    with open(path) as fh:
-        return list(csv.DictReader(fh))
+def read_csv(path, headers=None):
+    """Rows keyed by bare column name (the header's ``[unit]`` split off)."""
+    with open(path, encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        if headers is not None:
+            headers.extend(reader.fieldnames)
+        return [{k.split(" [")[0]: v for k, v in row.items()} for row in reader]
 
 
 TINY = ["--fractions", "0.30", "--seeds", "2", "--steps", "1,3,1,3", "-q"]
@@ -163,8 +169,11 @@ def tiny(tmp_path_factory):
 @pytest.mark.slow
 def test_strain_preset_writes_report_tables_figure_and_runs(tiny):
     folder = tiny / "strain"
-    rows = read_csv(folder / "ensemble_f0.30.csv")
+    headers = []
+    rows = read_csv(folder / "ensemble_f0.30.csv", headers)
     assert len(rows) == 9  # frames 0..8
+    for col in ("time [s]", "stress [MPa]", "rhobar [1/Å]", "sigmabar [Å]", "kbar"):
+        assert col in headers  # units in the header; k̄ counts contacts
     for col in ("time", "strain", "kbar", "rhobar", "stress", "kbar_sem", "rhobar_sem",
                 "stress_sem"):
         assert col in rows[0]
@@ -176,7 +185,7 @@ def test_strain_preset_writes_report_tables_figure_and_runs(tiny):
     assert stress[0] == 0.0 and stress[ph.ramp] > stress[ph.hold] > 0
     assert float(rows[-1]["n_runs"]) == 2
     report = (folder / "report.md").read_text()
-    assert "| 0.30 | 2 |" in report and "strain.png" in report
+    assert find_row(report, "0.30", "2") and "strain.png" in report  # the phenomena row
     assert "vdwcomposite paper strain" in report
     assert (folder / "strain.png").stat().st_size > 10_000
     runs = sorted((tiny / "runs").glob("*/seed*.traj"))
@@ -198,11 +207,16 @@ def test_rerun_skips_finished_members_and_other_presets_reuse_the_runs(tiny, cap
     assert "report.md" in last and "stress_vs_resistivity.png" in last and "runs" in last
     assert [p.stat().st_mtime_ns for p in runs] == stamp
     report = (tiny / "stress-vs-resistivity" / "report.md").read_text()
-    assert "Prony fits" in report and "| Σ|σ_b| (MPa) | 1 | 1 |" in report
+    assert "Prony fits" in report
+    header = find_row(report, "quantity")
+    row = find_row(report, "Σ|σ_b| (MPa)", "1", "1")  # the stress, one term, first hold
+    assert row is not None and len(row) == len(header)  # the | in Σ|σ_b| is escaped
+    tau = row[header.index("τᵢ (s)")]
+    assert re.fullmatch(r"[0-9.e+-]+ ± [0-9.e+-]+", tau), tau
     assert main(["paper", "conduction-models", "--out", str(tiny), *TINY]) == 0
     report = (tiny / "conduction-models" / "report.md").read_text()
     for label in ("threshold_0.6nm", "threshold_100nm", "simmons_1eV", "simmons_4eV"):
-        assert f"| {label} |" in report
+        assert find_row(report, label), label
 
 
 @pytest.mark.slow
@@ -231,8 +245,8 @@ def test_system1_quick_minimisation_lowers_rhobar(tmp_path):
                  "-q"]) == 0
     folder = tmp_path / "system1"
     report = (folder / "report.md").read_text()
-    assert "| start |" in report and "| first below gtol | 0.1 |" in report
-    assert "| verified minimum (1/1) |" in report
+    assert find_row(report, "start") and find_row(report, "first below gtol", "0.1")
+    assert find_row(report, "verified minimum (1/1)")
     assert (folder / "system1_structure.png").exists() and (folder / "system1_gtol.png").exists()
     from ase.io import read
     frames = read(next((folder / "runs").glob("*/seed01.traj")), ":")  # runs/<settings>/

@@ -3,6 +3,8 @@ from pathlib import Path
 
 import pytest
 
+from ase_vdwcomposite.testing import find_row
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -43,7 +45,7 @@ def test_main_command_runs_and_writes_the_figure_and_report_it_names(tmp_path):
         assert (tmp_path / name).stat().st_size > 1000
     report = (tmp_path / "paper-results/strain/report.md").read_text()
     for fraction in ("0.22", "0.26", "0.30", "0.38"):
-        assert f"| {fraction} | 2 |" in report  # every density, 2 seeds each
+        assert find_row(report, fraction, "2")  # every density, 2 seeds each
 
 
 @pytest.mark.slow

@@ -3,6 +3,7 @@ runner (frames, a bond chain against the closed form), bit-identical resume afte
 after a truncated frame, the CLI."""
 import io
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -230,7 +231,7 @@ def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
     res = run_strain(chain(), tmp_path / "chain.traj", prot, horizon=3000.5, prony=prony,
                      calculator=dict(cutoff=2500.0), progress=out, gtol=1e-12)
     assert res.complete and res.frames == 21 and not res.unconverged
-    assert out.getvalue().count("\n") >= 21 and "step   20/20" in out.getvalue()
+    assert out.getvalue().count("\n") >= 21 and re.search(r"step\s+20/20", out.getvalue())
     assert out.getvalue().count("'pushed N'") == 1  # the log explains its columns once
     frames = [read_frame(tmp_path / "chain.traj", k) for k in range(21)]
     t = np.array([f.info["time"] for f in frames])
@@ -409,7 +410,7 @@ def test_cli_builds_runs_and_resumes(tmp_path, capsys):
             "1,1,1,1", "-o", str(path), "--cutoff", "4000", "--horizon", "2500"]
     assert main(args + ["--stop-after", "2"]) == 0
     err = capsys.readouterr().err
-    assert "step    2/4" in err and "partial" in err
+    assert re.search(r"step\s+2/4", err) and "partial" in err
     assert main(["strain", "-o", str(path), "--resume"]) == 0
     assert "complete" in capsys.readouterr().err
     with Trajectory(path) as t:

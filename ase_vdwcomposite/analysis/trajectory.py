@@ -9,16 +9,23 @@ Column names: protocol and frame values by their own names (``frame``, ``time``,
 ``stretch``, …, ``energy``, ``stress_xx`` …); measures as ``"<model label>:<measure>"``, e.g.
 ``"threshold_3nm:rhobar"`` (:func:`column_name`); ensemble statistics append ``":mean"`` and
 ``":sem"``.  Booleans (percolation) are 1.0 / 0.0, NaN for non-periodic axes.
+
+Units: a table knows the unit of each column (:meth:`Table.unit`; frame fields from
+:data:`ase_vdwcomposite.frames.FIELDS`, measures from the conduction model's unit); a CSV header
+carries it as ``name [unit]`` (``time [s]``, ``threshold_3nm:rhobar [1/Å]``, UTF-8), nothing
+for a dimensionless column.  :meth:`Table.read_csv` splits it off again, so column names stay
+the bare names in code.
 """
 import csv
 import math
+import re
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from ..frames import RENAMED as FRAME_RENAMES
-from .measures import compute_measures, measure_names
+from ..frames import FIELDS as FRAME_FIELDS, RENAMED as FRAME_RENAMES
+from .measures import compute_measures, measure_names, measure_units
 from ..geometry import particle_radius
 from .network import Contacts, electrical_network
 from .tunnelling import as_conduction
@@ -34,6 +41,20 @@ SHARED = ("frame", "time", "strain", "stretch")
 #: info keys and columns renamed since (old → new, :data:`ase_vdwcomposite.frames.RENAMED`):
 #: older trajectories and cached tables read with today's names.
 RENAMED = FRAME_RENAMES
+#: Units of the frame columns (ASE units; "" dimensionless).
+FRAME_UNITS = {**{k: unit for k, (unit, _) in FRAME_FIELDS.items()}, "energy": "eV",
+               **{k: "eV/Å³" for k in STRESS}}
+_HEADER = re.compile(r"^(.*\S) \[([^\[\]]+)\]$")
+
+
+def model_units(unit):
+    """Units of the measures for conductances in ``unit`` (``"1"`` for a count of contacts:
+    k̄ dimensionless, σ̄ in Å, ρ̄ in 1/Å)."""
+    out = {}
+    for measure, u in measure_units(unit).items():
+        u = u.replace("1/(1·Å)", "1/Å").replace("1·Å", "Å")
+        out[measure] = "" if u == "1" else u
+    return out
 
 
 def column_name(measure, label=None, stat=None):
@@ -45,20 +66,38 @@ def column_name(measure, label=None, stat=None):
 class Table:
     """Named columns of equal length (1-D float arrays), in insertion order.
 
-    ``table[name]`` is a column; ``table.names`` the names; :meth:`write_csv` and
-    :meth:`read_csv` store it as CSV (full float precision; ``nan`` and ``inf`` as words).
+    ``table[name]`` is a column; ``table.names`` the names; ``table.unit(name)`` its unit
+    (``""`` dimensionless or unknown); :meth:`write_csv` and :meth:`read_csv` store it as CSV
+    (header ``name [unit]``, full float precision; ``nan`` and ``inf`` as words).
     """
 
-    def __init__(self, columns=None):
+    def __init__(self, columns=None, units=None):
         self._cols = {}
+        self._units = {}
+        units = units or {}
         for name, values in (columns or {}).items():
-            self.add(name, values)
+            self.add(name, values, units.get(name, ""))
 
-    def add(self, name, values):
+    def add(self, name, values, unit=""):
+        """Add (or replace) column ``name``; ``unit`` e.g. ``"s"``, ``"eV/Å³"``."""
         values = np.asarray(values, dtype=float).reshape(-1)
         if self._cols and values.size != len(self):
             raise ValueError(f"column {name!r} has {values.size} rows, the table {len(self)}")
         self._cols[str(name)] = values
+        if unit:
+            self._units[str(name)] = str(unit)
+        else:
+            self._units.pop(str(name), None)
+
+    def unit(self, name):
+        """The unit of column ``name`` (``""`` when dimensionless or unknown)."""
+        self[name]
+        return self._units.get(name, "")
+
+    def header(self, name):
+        """``name [unit]`` as in a CSV header (the bare name for a dimensionless column)."""
+        unit = self.unit(name)
+        return f"{name} [{unit}]" if unit else name
 
     @property
     def names(self):
@@ -91,9 +130,9 @@ class Table:
 
     def write_csv(self, path):
         path = Path(path)
-        with path.open("w", newline="") as fh:
+        with path.open("w", newline="", encoding="utf-8") as fh:
             writer = csv.writer(fh)
-            writer.writerow(self.names)
+            writer.writerow([self.header(n) for n in self.names])
             cols = [self._cols[n] for n in self.names]
             for row in zip(*cols):
                 writer.writerow([_fmt(x) for x in row])
@@ -101,18 +140,26 @@ class Table:
 
     @classmethod
     def read_csv(cls, path):
-        with Path(path).open(newline="") as fh:
+        with Path(path).open(newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
         if not rows:
             raise ValueError(f"{path}: empty file, expected a header row")
-        names, data = rows[0], rows[1:]
+        header, data = rows[0], rows[1:]
+        names, units = [], {}
+        for text in header:
+            m = _HEADER.match(text)
+            name = m.group(1) if m else text
+            names.append(name)
+            if m:
+                units[name] = m.group(2)
         bad = [k for k, r in enumerate(data) if len(r) != len(names)]
         if bad:
             raise ValueError(f"{path}: row {bad[0] + 2} has {len(data[bad[0]])} fields, the "
                              f"header {len(names)}")
         values = np.array([[float(x) for x in r] for r in data]).reshape(len(data), len(names))
-        names = [RENAMED.get(n, n) if RENAMED.get(n) not in names else n for n in names]
-        return cls({n: values[:, k] for k, n in enumerate(names)})
+        new = [RENAMED.get(n, n) if RENAMED.get(n) not in names else n for n in names]
+        units = {b: units[a] for a, b in zip(names, new) if a in units}
+        return cls({n: values[:, k] for k, n in enumerate(new)}, units)
 
 
 def _fmt(x):
@@ -200,10 +247,12 @@ def analyze_frames(frames, conduction=None, radius=None):
     for rec in records:
         keys += [x for x in rec if x not in keys and x not in STRESS and x != "energy"]
     keys += ["energy", *STRESS]
-    table = Table({key: [rec.get(key, np.nan) for rec in records] for key in keys})
-    for label in models:
+    table = Table({key: [rec.get(key, np.nan) for rec in records] for key in keys}, FRAME_UNITS)
+    for label, model in models.items():
+        units = model_units(getattr(model, "unit", "g"))
         for measure in measure_names(dim or 2):
-            table.add(column_name(measure, label), [float(row[label][measure]) for row in rows])
+            table.add(column_name(measure, label), [float(row[label][measure]) for row in rows],
+                      units.get(measure, ""))
     return table
 
 
@@ -285,7 +334,7 @@ def ensemble_table(tables, names=None):
     out = Table()
     for name in common:
         if name in SHARED:
-            out.add(name, tables[0][name])
+            out.add(name, tables[0][name], tables[0].unit(name))
     for name in common:
         if name in SHARED:
             continue
@@ -296,8 +345,8 @@ def ensemble_table(tables, names=None):
             mean = np.nanmean(stack, axis=0)
             sd = np.nanstd(np.where(np.isfinite(stack), stack, np.nan), axis=0, ddof=1)
         sem = np.where((n >= 2) & np.isfinite(mean), sd / np.sqrt(np.maximum(n, 1)), np.nan)
-        out.add(column_name(name, stat="mean"), mean)
-        out.add(column_name(name, stat="sem"), sem)
+        out.add(column_name(name, stat="mean"), mean, tables[0].unit(name))
+        out.add(column_name(name, stat="sem"), sem, tables[0].unit(name))
     out.add("n_runs", np.full(n_rows, float(len(tables))))
     return out
 

@@ -64,6 +64,13 @@ class VdWTerm:
         self.neighbours = NeighbourList(cutoff.cutoff, skin, potential.contact, contact_tolerance)
         self._pattern = None
 
+    def pair_list(self):
+        """The neighbour list of the last :meth:`compute` (inter-aggregate pairs within cutoff +
+        skin): what a minimiser bounds its steps by so that no pair overlaps.  A term with this
+        method and a ``potential`` (its pair potential) is a pair term to
+        :class:`~ase_vdwcomposite.rigid.system.RigidSystem`."""
+        return self.neighbours
+
     def compute(self, scene, forces=False, virial=False, hessian=False):
         """Energy (eV) and, on request, forces (N, d) eV/Å, virial (d, d) eV and Hessian (BSR;
         ``hessian="pairs"``: a :class:`PairHessian`)."""

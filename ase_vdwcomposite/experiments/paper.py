@@ -198,10 +198,14 @@ def summary_table(tables, label):
                                       sigmabar=t[f"{label}:sigmabar"],
                                       stress=t["bond_stress_sum"] / units.MPa)))
     ens = ensemble_table(derived)
-    out = Table(dict(time=ens["time"], strain=ens["strain"]))
+    out = Table(dict(time=ens["time"], strain=ens["strain"]), {"time": "s"})
+    g = tables[0].unit(f"{label}:kbar") if tables else ""
+    unit = {"kbar": g, "inverse_kbar": f"1/{g}" if g else "", "log10_rhobar": "",
+            "rhobar": tables[0].unit(f"{label}:rhobar") if tables else "",
+            "sigmabar": tables[0].unit(f"{label}:sigmabar") if tables else "", "stress": "MPa"}
     for name in ("kbar", "inverse_kbar", "rhobar", "log10_rhobar", "sigmabar", "stress"):
-        out.add(name, ens[f"{name}:mean"])
-        out.add(f"{name}_sem", ens[f"{name}:sem"])
+        out.add(name, ens[f"{name}:mean"], unit[name])
+        out.add(f"{name}_sem", ens[f"{name}:sem"], unit[name])
     out.add("n_runs", ens["n_runs"])
     return out
 

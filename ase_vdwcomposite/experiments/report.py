@@ -178,7 +178,7 @@ def _stress_report(exp, result):
             "rhobar": prony_fits(s["time"], s["rhobar"], phases)}
     save_png(stress_figure(case, label, phases, fits), exp.folder / "stress_vs_resistivity.png")
     rows = ["| quantity | terms | hold | αᵢ | τᵢ (s) | rms |", "|---|---|---|---|---|---|"]
-    for key, name in (("stress", "Σ|σ_b| (MPa)"), ("rhobar", "ρ̄")):
+    for key, name in (("stress", r"Σ\|σ_b\| (MPa)"), ("rhobar", "ρ̄")):  # \| in a cell
         for n, f in fits[key].items():
             if f is None:
                 rows.append(f"| {name} | {n} | – | fit failed | | |")

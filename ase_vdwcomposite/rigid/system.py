@@ -222,7 +222,9 @@ class RigidSystem:
         self.nevaluations = 0
         self.nhessians = 0
         self._positions = []
-        self._vdw = next((t for t in self.terms if t.name == "vdw"), None)
+        # the pair term (public pair_list() and potential) bounds steps; none: trust radius only
+        self._vdw = next((t for t in self.terms if callable(getattr(t, "pair_list", None))),
+                         None)
         #: Pivot of every aggregate's rotation in a step, as an offset from its centre (A, d),
         #: Å: a step rotates each aggregate about its pivot (first order: the same motion).
         self.pivots = np.zeros((self.bodies.naggregates, self.dim))
@@ -339,7 +341,7 @@ class RigidSystem:
         """Listed pairs of the van der Waals neighbour list (of its last update) at a pose:
         ``(i_p, j_p, x_pd)`` with x = r_j − r_i the minimum-image vector, Å; ``sel`` picks
         pairs by their index in the list.  Empty without a vdW term."""
-        nl = self._vdw.neighbours if self._vdw is not None else None
+        nl = self._vdw.pair_list() if self._vdw is not None else None
         if nl is None or getattr(nl, "i_p", None) is None:
             e = np.zeros(0, dtype=np.int64)
             return e, e, np.zeros((0, self.dim))
@@ -352,7 +354,7 @@ class RigidSystem:
     def close_pairs(self, gap, centres=None, rotations=None):
         """Indices (into :meth:`pair_vectors`) of the listed pairs with a surface gap below
         ``gap`` Å at a pose."""
-        nl = self._vdw.neighbours if self._vdw is not None else None
+        nl = self._vdw.pair_list() if self._vdw is not None else None
         if nl is None or getattr(nl, "i_p", None) is None:
             return np.zeros(0, dtype=np.int64)
         w = self.positions(centres, rotations) - nl.wrap_nc
@@ -462,7 +464,7 @@ class RigidSystem:
             tang = np.cross(k, levers)
         th = ang[agg]
         c = (0.5 * th**2 + th**3 / 6.0) * np.linalg.norm(levers, axis=1)
-        nl = self._vdw.neighbours if self._vdw is not None else None
+        nl = self._vdw.pair_list() if self._vdw is not None else None
         alpha, gmin, limit = 1.0, np.inf, -1
         if nl is not None and getattr(nl, "i_p", None) is not None and nl.npairs:
             w = self.positions() - nl.wrap_nc

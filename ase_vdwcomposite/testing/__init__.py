@@ -1,7 +1,8 @@
 """Test helpers that ship with the package (as matscipy's ``numerical.py``), for this package's
 tests and for users checking their own terms: finite-difference forces, stress and Hessian
 (``numerical.py``), and LAMMPS ``pair_style colloid`` as an independent reference of the pair sum
-(``lammps.py``; needs the ``lammps`` extra)."""
+(``lammps.py``; needs the ``lammps`` extra), and Markdown tables as rows (``markdown.py``)."""
+from .markdown import find_row, table_rows
 from .numerical import numerical_forces, numerical_hessian, numerical_stress
 
-__all__ = ["numerical_forces", "numerical_hessian", "numerical_stress"]
+__all__ = ["find_row", "numerical_forces", "numerical_hessian", "numerical_stress", "table_rows"]
