@@ -72,8 +72,10 @@ def frame(atoms, info, results):
     ``info``) with the step's ``info`` added and calculator ``results``."""
     out = _bare(atoms)
     out.info.update({k: v for k, v in atoms.info.items() if k not in info})
-    out.info.update(info)
+    # the calculator's copy of the atoms before the step's info is added (ASE compares no info;
+    # the copy would deep-copy the bond state)
     out.calc = SinglePointCalculator(out, **results)
+    out.info.update(info)
     return out
 
 
@@ -95,12 +97,10 @@ def write(traj, atoms):
     (:data:`STATE_KEYS` in ``info``) as binary arrays beside the atoms, the rest as ASE writes
     it."""
     state = {k: atoms.info[k] for k in STATE_KEYS if k in atoms.info}
-    plain = atoms
+    info = atoms.info
     if state:
-        plain = atoms.copy()
-        plain.calc = atoms.calc
-        for k in state:
-            del plain.info[k]
+        # the frame without its state, written as it is (a copy would deep-copy the state)
+        atoms.info = {k: v for k, v in info.items() if k not in state}
         child = traj.backend.child("strain")
         if "bonds" in state:
             _write_dict(child.child("bonds"), state["bonds"])
@@ -109,7 +109,10 @@ def write(traj, atoms):
     # the results handed over: ASE would otherwise compare the atoms with the calculator's
     # (np.allclose over every array) once per stored property, 1 ms of a 20 ms strain step
     results = dict(atoms.calc.results) if isinstance(atoms.calc, SinglePointCalculator) else {}
-    traj.write(plain, **results)
+    try:
+        traj.write(atoms, **results)
+    finally:
+        atoms.info = info
 
 
 def _write_dict(writer, d):

@@ -6,6 +6,7 @@ protocol's scalar strain s becomes a deformation gradient F(s); default the pape
 uniaxial stretch λ = 1 + s).  :meth:`Protocol.paper` is the paper's: 50 % (λ = 1.5) in 20 steps,
 hold 120, back to 0 in 20, hold 120, Δt = 1 s.
 """
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,8 +97,8 @@ class Protocol:
     def nsteps(self):
         return sum(s.steps for s in self.segments)
 
-    def strains(self):
-        """Strain after every step, (nsteps + 1,) with 0 at step 0."""
+    @functools.cached_property
+    def _strains(self):
         out = [0.0]
         for seg in self.segments:
             start = out[-1]
@@ -105,8 +106,12 @@ class Protocol:
                 out.append(start if seg.to is None else start + (seg.to - start) * k / seg.steps)
         return np.array(out)
 
+    def strains(self):
+        """Strain after every step, (nsteps + 1,) with 0 at step 0."""
+        return self._strains.copy()
+
     def strain(self, step):
-        return float(self.strains()[step])
+        return float(self._strains[step])
 
     def time(self, step):
         """t_k = k Δt, s."""

@@ -31,7 +31,9 @@ def rotation_matrices(angles, dim):
     angles = np.asarray(angles, dtype=float)
     if dim == 2:
         c, s = np.cos(angles), np.sin(angles)
-        return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+        out = np.empty(c.shape + (2, 2))
+        out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+        return out
     phi = angles.reshape(-1, 3)
     t2 = np.einsum("ak,ak->a", phi, phi)
     t = np.sqrt(t2)

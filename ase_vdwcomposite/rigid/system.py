@@ -222,6 +222,7 @@ class RigidSystem:
         self.nevaluations = 0
         self.nhessians = 0
         self._positions = []
+        self._arms = []
         # the pair term (public pair_list() and potential) bounds steps; none: trust radius only
         self._vdw = next((t for t in self.terms if callable(getattr(t, "pair_list", None))),
                          None)
@@ -255,7 +256,15 @@ class RigidSystem:
         return pos
 
     def arms(self, rotations=None):
-        return self.bodies.arms(self.rotations if rotations is None else rotations)
+        """Arms R_a b_n (N, d), Å, at ``rotations`` (default the current ones; the last two
+        are remembered by identity, as :meth:`positions`)."""
+        r = self.rotations if rotations is None else rotations
+        for rr, arms in self._arms:
+            if rr is r:
+                return arms
+        arms = self.bodies.arms(r)
+        self._arms = [(r, arms)] + self._arms[:1]
+        return arms
 
     def split(self, q):
         """Reduced vector (ndof,) → (δc (A, d) Å, rotation angles (A,) or vectors (A, 3) rad)."""
