@@ -26,7 +26,7 @@ from ase_vdwcomposite.experiments.paper import (DEFAULT_MODEL, Experiment, ensur
                                                 ensure_tables, summary_table)
 from ase_vdwcomposite.experiments.phenomena import Phases, phenomena, stress_time_constant
 
-CURVES = (("kbar", "k̄"), ("log10_rhobar", "log10 ρ̄"), ("stress", "Σ|σ_b| MPa"))
+CURVES = (("kbar", "k̄"), ("log10_rhobar", "log10 ρ̄"), ("stress", r"Σ\|σ_b\| MPa"))
 PHEN = (("rise", "rise"), ("ramp_end", "ramp end"), ("decay", "decay"), ("peak", "peak"))
 
 

@@ -76,3 +76,22 @@ def test_the_code_cites_sections_of_docs_model_that_exist():
         for n in re.findall(r"model\.md[\]\)]* §(\d+)", text):
             cited.setdefault(n, path)
     assert cited and set(cited) <= heads, {n: str(p) for n, p in cited.items() if n not in heads}
+
+
+def test_every_markdown_table_in_the_docs_has_one_width():
+    """A cell with an unescaped | (Σ|σ_b|) splits its row: every table of README and docs has
+    as many cells in each row as in its header."""
+    from ase_vdwcomposite.testing.markdown import table_rows
+    checked = 0
+    for path in [ROOT / "README.md", *ROOT.glob("docs/**/*.md")]:
+        block = []
+        for line in [*path.read_text(encoding="utf-8").splitlines(), ""]:
+            if line.strip().startswith("|"):
+                block.append(line)
+                continue
+            if block:
+                widths = [len(r) for r in table_rows("\n".join(block))]
+                assert len(set(widths)) == 1, (str(path), block[0][:80], widths)
+                checked += 1
+            block = []
+    assert checked > 10
