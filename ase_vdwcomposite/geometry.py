@@ -10,11 +10,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import jit
 from .errors import GeometryError
 
 #: Relative tolerance on the contact distance 2R that joins particles of one aggregate (the
 #: builders place them at 2R to rounding; beyond it a contact is broken, docs/model.md §5).
 CONTACT_TOLERANCE = 1e-4
+
+
+@jit
+def _scan_positions(pos):
+    """(first atom with a non-finite position or −1, how many, whether any z ≠ 0): one pass."""
+    first, nbad, z_any = -1, 0, False
+    for i in range(pos.shape[0]):
+        ok = True
+        for k in range(pos.shape[1]):
+            x = pos[i, k]
+            if not (x - x == 0.0):  # inf or NaN
+                ok = False
+        if not ok:
+            nbad += 1
+            if first < 0:
+                first = i
+        elif pos[i, 2] != 0.0:
+            z_any = True
+    return first, nbad, z_any
 
 
 @dataclass(frozen=True)
@@ -28,24 +48,24 @@ class Scene:
 
     @classmethod
     def from_atoms(cls, atoms):
-        pos = atoms.get_positions()
-        bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
-        if bad.size:
-            raise GeometryError(f"atom {bad[0]} has a non-finite position {pos[bad[0]].tolist()}"
-                                + (f" ({bad.size} atoms in all)" if bad.size > 1 else ""))
+        pos = atoms.positions
+        first, nbad, z_any = _scan_positions(pos)
+        if nbad:
+            raise GeometryError(f"atom {first} has a non-finite position {pos[first].tolist()}"
+                                + (f" ({nbad} atoms in all)" if nbad > 1 else ""))
         cell = np.array(atoms.get_cell())
         if not np.isfinite(cell).all():
             raise GeometryError(f"the cell has non-finite entries: {cell.tolist()}")
         pbc = np.array(atoms.get_pbc(), dtype=bool)
         tags = np.asarray(atoms.get_tags(), dtype=np.int64)
-        two_d = (not pbc[2] and not pos[:, 2].any() and not cell[:2, 2].any())
+        two_d = (not pbc[2] and not z_any and not cell[:2, 2].any())
         if two_d:
             area = abs(np.linalg.det(cell[:2, :2]))
             volume = area * np.linalg.norm(cell[2])
             return cls(2, np.ascontiguousarray(pos[:, :2]), cell[:2, :2].copy(), pbc[:2].copy(),
                        tags, volume if volume > 0 else np.nan)
         volume = abs(np.linalg.det(cell))
-        return cls(3, pos, cell, pbc, tags, volume if volume > 0 else np.nan)
+        return cls(3, np.array(pos, dtype=float), cell, pbc, tags, volume if volume > 0 else np.nan)
 
     @property
     def natoms(self):

@@ -6,7 +6,11 @@ thread (min over repeats, neighbour list built once beforehand):
 
 * ours: energy+forces (E+F), and E+F+Hessian (as a ratio to E+F);
 * LAMMPS ``pair_style colloid`` (plain cutoff) on the same configuration, in the same run;
-* the neighbour-list build (cell lists, aggregate unwrapping and validation).
+* the neighbour-list build (cell lists, aggregate unwrapping and validation);
+* what a user sees: ``atoms.get_forces()`` after ``atoms.set_positions`` (one particle moved by
+  1e-3 Å, so the calculator recomputes), bare (``ASE``) and with
+  :class:`~ase_vdwcomposite.RigidAggregates` attached (``rigid``: the rigid fit, the force
+  projection and the copies ASE makes), as ratios to LAMMPS.
 
 Both codes use the same neighbour skin (``--skin``, default LAMMPS's 2 Å).
 
@@ -23,7 +27,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from ase_vdwcomposite import CompositeCalculator  # noqa: E402
+from ase_vdwcomposite import CompositeCalculator, RigidAggregates  # noqa: E402
 from ase_vdwcomposite.build import random_composite  # noqa: E402
 from ase_vdwcomposite.geometry import Scene  # noqa: E402
 
@@ -87,18 +91,44 @@ def run(sizes, cutoffs, repeat, lammps=True, skin=2.0):
                 nl.update(scene.positions, scene.cell, scene.pbc, scene.tags)
 
             t_nl = best_time(rebuild, max(1, repeat // 2))
+            t_ase = ase_path(atoms, rc, skin, rigid=False, repeat=repeat)
+            t_rig = ase_path(atoms, rc, skin, rigid=True, repeat=repeat)
             rows.append(dict(n=len(atoms), rc=rc, pairs=npair, ef=t_ef, efh=t_efh, nl=t_nl,
-                             lmp=t_lmp))
+                             lmp=t_lmp, ase=t_ase, rigid=t_rig))
             r = rows[-1]
             print(f"{r['n']:>6d} {rc:>7.0f} {npair:>9d} {1e3 * t_ef:>9.3f} "
                   f"{1e9 * t_ef / npair:>7.1f} {1e9 * t_lmp / npair:>7.1f} "
                   f"{t_ef / t_lmp:>6.2f} {1e3 * t_efh:>9.3f} {t_efh / t_ef:>6.2f} "
-                  f"{1e3 * t_nl:>8.2f}", flush=True)
+                  f"{1e3 * t_nl:>8.2f} {t_ase / t_lmp:>6.2f} {t_rig / t_lmp:>6.2f}", flush=True)
     return rows
 
 
+def ase_path(atoms, rc, skin, rigid, repeat):
+    """Best time of ``atoms.get_forces()`` after a move through ``set_positions``, s."""
+    a = atoms.copy()
+    if rigid:
+        RigidAggregates.attach(a)
+    a.calc = CompositeCalculator(cutoff=rc, cutoff_mode="truncate", skin=skin)
+    a.get_forces()
+    sign = [1.0]
+
+    def move():
+        sign[0] = -sign[0]
+        p = a.get_positions()
+        p[0, 0] += sign[0] * 1e-3
+        a.set_positions(p)
+
+    best = np.inf
+    for _ in range(max(repeat, 1) * 4):
+        move()
+        t0 = time.perf_counter()
+        a.get_forces()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 HEADER = (f"{'N':>6} {'rc/Å':>7} {'pairs':>9} {'EF/ms':>9} {'ns/pr':>7} {'LMP':>7} "
-          f"{'EF/LMP':>6} {'EFH/ms':>9} {'EFH/EF':>6} {'NL/ms':>8}")
+          f"{'EF/LMP':>6} {'EFH/ms':>9} {'EFH/EF':>6} {'NL/ms':>8} {'ASE/L':>6} {'rig/L':>6}")
 
 
 def main(argv=None):

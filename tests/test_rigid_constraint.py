@@ -169,3 +169,48 @@ def test_needs_a_radius_and_contacts():
     atoms.positions[0] += [0, 30, 0]
     with pytest.raises(AggregateError, match="not in contact"):
         RigidAggregates(atoms)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_compiled_fit_and_projection_match_the_array_forms(dim):
+    """The constraint's compiled paths (what atoms.get_forces() and set_positions() spend on
+    it) give the array forms' fit, rigid positions and projection to rounding: single particles,
+    linear bodies (a 2-particle aggregate in 3D turns about two axes only) and unequal masses."""
+    atoms = scene(dim, seed=4, sizes=(6, 4, 2, 1, 1, 5))
+    con = RigidAggregates.attach(atoms)
+    b = con.bodies
+    rng = np.random.default_rng(5)
+    u = con._unwrapped(atoms) + rng.normal(0.0, 3.0, (len(atoms), dim))  # off-rigid
+    centres, rot, rms = b.fit(u)
+    np.testing.assert_allclose(b.fit_residual(u), rms, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.rigid_positions(u), b.positions(centres, rot), rtol=0,
+                               atol=1e-9)
+    rigid = b.positions(centres, rot)
+    v = rng.standard_normal((len(atoms), dim))
+    m = rng.uniform(1.0, 20.0, len(atoms))
+    for masses in (None, m):
+        want = b.project(v, b.arms(b.fit(rigid)[1]), masses)
+        got = b.project_at(rigid, v, masses)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    # and the projection keeps each aggregate's force and torque (the invariant itself)
+    got = b.project_at(rigid, v)
+    f0, t0 = b.generalised_forces(v, b.arms(b.fit(rigid)[1]))
+    f1, t1 = b.generalised_forces(got, b.arms(b.fit(rigid)[1]))
+    np.testing.assert_allclose(f1, f0, atol=1e-12)
+    turns = b.rank_a > 0
+    np.testing.assert_allclose(np.asarray(t1)[turns], np.asarray(t0)[turns], atol=1e-9)
+
+
+def test_copies_share_the_bodies_and_keep_their_own_images():
+    import copy
+    atoms = scene(2)
+    con = RigidAggregates.attach(atoms)
+    twin = copy.deepcopy(con)  # what atoms.copy() and every ASE calculation do
+    assert twin.bodies is con.bodies and twin.images_n is not con.images_n
+    np.testing.assert_array_equal(twin.images_n, con.images_n)
+    other = atoms.copy()
+    f = np.random.default_rng(6).standard_normal((len(atoms), 3))
+    g = f.copy()
+    con.adjust_forces(atoms, f)
+    other.constraints[0].adjust_forces(other, g)
+    np.testing.assert_array_equal(f, g)

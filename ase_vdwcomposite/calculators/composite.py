@@ -12,6 +12,7 @@ import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
 
 from .. import units
+from .._jit import jit
 from ..geometry import CONTACT_TOLERANCE, Scene
 from ..potentials.cutoff import DEFAULT_MODE, Cutoff
 from ..potentials.everaers import Everaers
@@ -289,4 +290,17 @@ def _same(a, b):
     """Exact equality of two optional arrays (shape, dtype and bytes)."""
     if a is None or b is None:
         return a is None and b is None
-    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    if a.shape != b.shape or a.dtype != b.dtype:
+        return False
+    if a.nbytes > 4096 and a.flags.c_contiguous and b.flags.c_contiguous:
+        return _bytes_equal(a.reshape(-1).view(np.uint8), b.reshape(-1).view(np.uint8))
+    return a.tobytes() == b.tobytes()
+
+
+@jit
+def _bytes_equal(a, b):
+    """a == b bytewise (two copies of a large array cost more than the comparison)."""
+    for i in range(a.shape[0]):
+        if a[i] != b[i]:
+            return False
+    return True

@@ -16,6 +16,8 @@ Array names carry their index: ``_n`` particles, ``_a`` aggregates.
 """
 import numpy as np
 
+from .._jit import jit
+
 
 def group(tags):
     """Aggregates from tags: ``(agg_n, tags_a)``, aggregate index 0…A−1 of every particle (in
@@ -100,6 +102,150 @@ def cross(a, f):
     if a.shape[1] == 2:
         return a[:, 0] * f[:, 1] - a[:, 1] * f[:, 0]
     return np.cross(a, f)
+
+
+@jit
+def _fit(u_n, agg_n, body_n, rank_a, m_n):
+    """(mass_a, centres_a, rotations_a) of the closest rigid poses to the unwrapped positions
+    ``u_n``, as :meth:`RigidBodies.fit` (compiled: a few passes over the particles)."""
+    n, d = u_n.shape
+    na = rank_a.shape[0]
+    mass = np.zeros(na)
+    c = np.zeros((na, d))
+    for i in range(n):
+        a = agg_n[i]
+        mass[a] += m_n[i]
+        for k in range(d):
+            c[a, k] += m_n[i] * u_n[i, k]
+    for a in range(na):
+        for k in range(d):
+            c[a, k] /= mass[a]
+    mm = np.zeros((na, d, d))  # Σ m (u − c) bᵀ
+    for i in range(n):
+        a = agg_n[i]
+        for k in range(d):
+            x = (u_n[i, k] - c[a, k]) * m_n[i]
+            for q in range(d):
+                mm[a, k, q] += x * body_n[i, q]
+    rot = np.zeros((na, d, d))
+    for a in range(na):
+        if d == 2:
+            t = np.arctan2(mm[a, 1, 0] - mm[a, 0, 1], mm[a, 0, 0] + mm[a, 1, 1])
+            rot[a, 0, 0], rot[a, 0, 1] = np.cos(t), -np.sin(t)
+            rot[a, 1, 0], rot[a, 1, 1] = np.sin(t), np.cos(t)
+        elif rank_a[a] == 0:
+            for k in range(3):
+                rot[a, k, k] = 1.0
+        else:
+            uu, _, vt = np.linalg.svd(mm[a])
+            r = uu @ vt
+            if np.linalg.det(r) < 0:
+                for k in range(3):
+                    uu[k, 2] = -uu[k, 2]
+                r = uu @ vt
+            rot[a] = r
+    return mass, c, rot
+
+
+@jit
+def _fit_residual(u_n, agg_n, body_n, rank_a, m_n):
+    """rms residual (A,) Å of every aggregate's closest rigid pose to ``u_n``."""
+    n, d = u_n.shape
+    na = rank_a.shape[0]
+    _, c, rot = _fit(u_n, agg_n, body_n, rank_a, m_n)
+    res = np.zeros(na)
+    count = np.zeros(na)
+    for i in range(n):
+        a = agg_n[i]
+        count[a] += 1.0
+        for k in range(d):
+            x = c[a, k] - u_n[i, k]
+            for q in range(d):
+                x += rot[a, k, q] * body_n[i, q]
+            res[a] += x * x
+    for a in range(na):
+        res[a] = np.sqrt(res[a] / max(count[a], 1.0))
+    return res
+
+
+@jit
+def _fit_positions(u_n, agg_n, body_n, rank_a, m_n, out_n):
+    """The closest rigid positions to ``u_n`` (the fitted poses applied to the bodies), into
+    ``out_n``."""
+    n, d = u_n.shape
+    _, c, rot = _fit(u_n, agg_n, body_n, rank_a, m_n)
+    for i in range(n):
+        a = agg_n[i]
+        for k in range(d):
+            x = c[a, k]
+            for q in range(d):
+                x += rot[a, k, q] * body_n[i, q]
+            out_n[i, k] = x
+
+
+@jit
+def _project_at(u_n, agg_n, body_n, rank_a, fit_m_n, m_n, vec_n, out_n):
+    """The rigid-body part of ``vec_n`` (N, d) with masses ``m_n`` at the pose fitted (with
+    masses ``fit_m_n``) to the unwrapped positions ``u_n`` — :meth:`RigidBodies.fit` then
+    :meth:`RigidBodies.project` in a few passes over the particles instead of ~60 array
+    operations — written into ``out_n``."""
+    n, d = u_n.shape
+    na = rank_a.shape[0]
+    _, c, rot = _fit(u_n, agg_n, body_n, rank_a, fit_m_n)
+    mass = np.zeros(na)
+    for i in range(n):
+        mass[agg_n[i]] += m_n[i]
+    # arms, then force, torque and inertia per aggregate
+    arm = np.empty((n, d))
+    force = np.zeros((na, d))
+    tq = np.zeros((na, 3))
+    inertia = np.zeros((na, 3, 3))
+    for i in range(n):
+        a = agg_n[i]
+        for k in range(d):
+            s = 0.0
+            for q in range(d):
+                s += rot[a, k, q] * body_n[i, q]
+            arm[i, k] = s
+        for k in range(d):
+            force[a, k] += vec_n[i, k]
+        if d == 2:
+            tq[a, 2] += arm[i, 0] * vec_n[i, 1] - arm[i, 1] * vec_n[i, 0]
+            inertia[a, 2, 2] += m_n[i] * (arm[i, 0] ** 2 + arm[i, 1] ** 2)
+        else:
+            tq[a, 0] += arm[i, 1] * vec_n[i, 2] - arm[i, 2] * vec_n[i, 1]
+            tq[a, 1] += arm[i, 2] * vec_n[i, 0] - arm[i, 0] * vec_n[i, 2]
+            tq[a, 2] += arm[i, 0] * vec_n[i, 1] - arm[i, 1] * vec_n[i, 0]
+            a2 = arm[i, 0] ** 2 + arm[i, 1] ** 2 + arm[i, 2] ** 2
+            for k in range(3):
+                for q in range(3):
+                    inertia[a, k, q] += m_n[i] * ((a2 if k == q else 0.0) - arm[i, k] * arm[i, q])
+    alpha = np.zeros((na, 3))
+    for a in range(na):
+        if rank_a[a] == 0:
+            continue
+        if d == 2:
+            alpha[a, 2] = tq[a, 2] / inertia[a, 2, 2]
+        else:  # the pseudo-inverse of the inertia (a linear body has a zero moment)
+            w, v = np.linalg.eigh(inertia[a])
+            cut = 1e-10 * np.abs(w).max()
+            for k in range(3):
+                if abs(w[k]) > cut:
+                    proj = v[0, k] * tq[a, 0] + v[1, k] * tq[a, 1] + v[2, k] * tq[a, 2]
+                    for q in range(3):
+                        alpha[a, q] += v[q, k] * proj / w[k]
+    for i in range(n):
+        a = agg_n[i]
+        if d == 2:
+            out_n[i, 0] = m_n[i] * (force[a, 0] / mass[a] - alpha[a, 2] * arm[i, 1])
+            out_n[i, 1] = m_n[i] * (force[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0])
+        else:
+            out_n[i, 0] = m_n[i] * (force[a, 0] / mass[a] + alpha[a, 1] * arm[i, 2]
+                                    - alpha[a, 2] * arm[i, 1])
+            out_n[i, 1] = m_n[i] * (force[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0]
+                                    - alpha[a, 0] * arm[i, 2])
+            out_n[i, 2] = m_n[i] * (force[a, 2] / mass[a] + alpha[a, 0] * arm[i, 1]
+                                    - alpha[a, 1] * arm[i, 0])
 
 
 class RigidBodies:
@@ -226,6 +372,36 @@ class RigidBodies:
                               moment) * turns[:, None]
             ang = np.cross(alpha[self.agg_n], arms_n)
         return m[:, None] * (lin[self.agg_n] + ang)
+
+    def project_at(self, positions_n, vectors_n, masses_n=None):
+        """:meth:`project` at the pose :meth:`fit` finds for the unwrapped positions (N, d), in
+        one compiled pass (what ``atoms.get_forces()`` spends on the constraint)."""
+        vec = np.ascontiguousarray(vectors_n, dtype=float)
+        out = np.empty_like(vec)
+        m = self.masses_n if masses_n is None else np.asarray(masses_n, dtype=float)
+        # (the fit with the bodies' own masses, as fit(); ``masses_n`` weights the projection)
+        _project_at(*self._kernel_args(positions_n), self.masses_n, m, vec, out)
+        return out
+
+    def rigid_positions(self, positions_n):
+        """The closest rigid positions (N, d) to unwrapped ``positions_n``: :meth:`fit`'s poses
+        applied to the bodies, compiled (the constraint's ``adjust_positions``)."""
+        args = self._kernel_args(positions_n)
+        out = np.empty_like(args[0])
+        _fit_positions(*args, self.masses_n, out)
+        return out
+
+    def fit_residual(self, positions_n):
+        """rms residual (A,) Å of :meth:`fit` (compiled; what the constraint checks rigidity
+        with)."""
+        return _fit_residual(*self._kernel_args(positions_n), self.masses_n)
+
+    def _kernel_args(self, positions_n):
+        if getattr(self, "_kargs", None) is None:
+            self._kargs = (self.agg_n.astype(np.int64), np.ascontiguousarray(self.body_n),
+                           self.rank_a.astype(np.int64))
+        agg, body, rank = self._kargs
+        return np.ascontiguousarray(positions_n, dtype=float), agg, body, rank
 
     def subset(self, indices):
         """Bodies of the particles ``indices`` (in that order); body vectors re-centred."""

@@ -52,6 +52,7 @@ class RigidAggregates:
         u = scene.positions + self.images_n @ scene.cell
         self.bodies, _ = RigidBodies.from_positions(u, scene.tags, atoms.get_masses())
         self._last = None
+        self._shift_key = None
 
     @classmethod
     def attach(cls, atoms, radius=None, tolerance=CONTACT_TOLERANCE):
@@ -83,20 +84,30 @@ class RigidAggregates:
         d = self.dim
         return atoms.cell.array[:d, :d]
 
+    def _shift(self, cell):
+        """images_n @ cell (N, d), Å, remembered for the last images and cell (an integer
+        matrix product over every particle on each call otherwise)."""
+        key = getattr(self, "_shift_key", None)
+        if key is not None and key[0] is self.images_n and np.array_equal(key[1], cell):
+            return key[2]
+        shift = self.images_n @ cell
+        self._shift_key = (self.images_n, np.array(cell), shift)
+        return shift
+
     def _unwrapped(self, atoms):
         """Unwrapped current positions (N, d) and the images used; re-derives the images when
         the positions were wrapped (or otherwise re-imaged) since the last call."""
         d = self.dim
         pos = atoms.positions[:, :d]
         cell = self._cell(atoms)
-        u = pos + self.images_n @ cell
+        u = pos + self._shift(cell)
         if self._last is not None and np.array_equal(self._last[0], atoms.positions) \
                 and np.array_equal(self._last[1], cell):
             return u
-        if self.bodies.fit(u)[2].max(initial=0.0) > 1e-6 * self.radius:
+        if self.bodies.fit_residual(u).max(initial=0.0) > 1e-6 * self.radius:
             self.images_n = self._unwrap(Scene.from_atoms(atoms))
-            u = pos + self.images_n @ cell
-            worst = self.bodies.fit(u)[2]
+            u = pos + self._shift(cell)
+            worst = self.bodies.fit_residual(u)
             if worst.max(initial=0.0) > 1e-6 * self.radius:
                 a = int(np.argmax(worst))
                 members = np.flatnonzero(self.bodies.agg_n == a)[:10].tolist()
@@ -127,7 +138,7 @@ class RigidAggregates:
         pos = atoms.positions.copy()
         pos[:, :d] = self.bodies.positions(np.asarray(centres, dtype=float),
                                            np.asarray(rotations, dtype=float)) \
-            - self.images_n @ cell
+            - self._shift(cell)
         atoms.positions[:] = pos
         self._last = (atoms.positions.copy(), cell.copy())
 
@@ -137,9 +148,8 @@ class RigidAggregates:
         self._check(atoms)
         d = self.dim
         self._unwrapped(atoms)  # refresh the images if the positions were re-imaged
-        shift = self.images_n @ self._cell(atoms)
-        centres, rot, _ = self.bodies.fit(new[:, :d] + shift)
-        new[:, :d] = self.bodies.positions(centres, rot) - shift
+        shift = self._shift(self._cell(atoms))
+        new[:, :d] = self.bodies.rigid_positions(new[:, :d] + shift) - shift
         if d == 2:
             new[:, 2] = atoms.positions[:, 2]
         self._last = (new.copy(), self._cell(atoms).copy())
@@ -155,7 +165,7 @@ class RigidAggregates:
     def _project(self, atoms, vectors):
         self._check(atoms)
         d = self.dim
-        vectors[:, :d] = self.bodies.project(vectors[:, :d], self.arms(atoms))
+        vectors[:, :d] = self.bodies.project_at(self._unwrapped(atoms), vectors[:, :d])
         if d == 2:
             vectors[:, 2] = 0.0
 
@@ -185,6 +195,11 @@ class RigidAggregates:
         new.images_n = self.images_n.copy()
         new.bodies = self.bodies  # never modified in place (index_shuffle replaces it)
         return new
+
+    def __deepcopy__(self, memo):
+        # atoms.copy() deep-copies constraints, and ASE copies the atoms on every calculation:
+        # the bodies are never changed in place, so a copy shares them (N-sized arrays)
+        return self.copy()
 
     def __repr__(self):
         return (f"RigidAggregates({self.bodies.naggregates} aggregates, {self.bodies.natoms} "
