@@ -211,7 +211,12 @@ def components(n, edge_a, edge_b):
     smallest node."""
     a = np.asarray(edge_a, dtype=np.int64).reshape(-1)
     b = np.asarray(edge_b, dtype=np.int64).reshape(-1)
-    graph = coo_matrix((np.ones(a.size), (a, b)), shape=(n, n))
+    # CSR built directly (half the cost of a COO conversion on the ~50-node graphs of a frame)
+    order = np.argsort(a, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
+    graph = scipy.sparse.csr_matrix((np.ones(a.size), b[order].astype(np.int32), indptr),
+                                    shape=(n, n))
     count, label = scipy.sparse.csgraph.connected_components(graph, directed=False)
     return int(count), label.astype(np.int64)
 
