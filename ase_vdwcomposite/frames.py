@@ -98,21 +98,22 @@ def write(traj, atoms):
     it."""
     state = {k: atoms.info[k] for k in STATE_KEYS if k in atoms.info}
     info = atoms.info
-    if state:
-        # the frame without its state, written as it is (a copy would deep-copy the state)
-        atoms.info = {k: v for k, v in info.items() if k not in state}
-        child = traj.backend.child("strain")
-        if "bonds" in state:
-            _write_dict(child.child("bonds"), state["bonds"])
-        if "strain_run" in state:
-            _write_dict(child.child("run"), state["strain_run"])
-    # the results handed over: ASE would otherwise compare the atoms with the calculator's
-    # (np.allclose over every array) once per stored property, 1 ms of a 20 ms strain step
-    results = dict(atoms.calc.results) if isinstance(atoms.calc, SinglePointCalculator) else {}
     try:
+        if state:
+            # the frame without its state, written as it is (a copy would deep-copy the state)
+            atoms.info = {k: v for k, v in info.items() if k not in state}
+            child = traj.backend.child("strain")
+            if "bonds" in state:
+                _write_dict(child.child("bonds"), state["bonds"])
+            if "strain_run" in state:
+                _write_dict(child.child("run"), state["strain_run"])
+        # the results handed over: ASE would otherwise compare the atoms with the calculator's
+        # (np.allclose over every array) once per stored property, 1 ms of a 20 ms strain step
+        results = dict(atoms.calc.results) if isinstance(atoms.calc, SinglePointCalculator) \
+            else {}
         traj.write(atoms, **results)
     finally:
-        atoms.info = info
+        atoms.info = info  # the caller's frame keeps its state, whatever happened
 
 
 def _write_dict(writer, d):

@@ -167,3 +167,13 @@ def test_periodic_matches_mpmath_with_wide_spread(seed):
     ref = mp_periodic_power(n, a, b, g, s)
     got = periodic_conductance(n, a, b, g, s)
     assert abs(float((got - ref) / ref)) < 1e-12
+
+
+def test_components_refuse_edges_outside_the_graph():
+    from ase_vdwcomposite.analysis.resistance import components
+    assert components(0, [], []) == (0, pytest.approx([]))
+    count, label = components(4, [2, 1, 3], [1, 1, 3])  # a self-loop and edges either way
+    assert count == 3 and list(label) == [0, 1, 1, 2]
+    for a, b, bad in (([0], [5], "5"), ([0], [-1], "-1"), ([7], [0], "7")):
+        with pytest.raises(ValueError, match=f"edge 0 joins nodes .*{bad}"):
+            components(2, a, b)

@@ -140,3 +140,15 @@ def test_ensemble_handles_inf_and_rejects_mismatched_runs():
         ensemble_table([a, Table({"time": [0, 1, 2]})])
     with pytest.raises(ValueError, match="time 2.0 at row 1"):
         ensemble_table([a, Table({"time": [0, 2], "x:rhobar": [1, 1]})])
+
+
+def test_old_names_are_read_only_from_files_without_units(tmp_path):
+    """``stress`` was the frames' bond-stress sum before it was renamed; a file with units is
+    today's, where a ``stress [MPa]`` column (the summary tables') keeps its name."""
+    (tmp_path / "old.csv").write_text("time,stress\n0,1e-6\n")
+    old = Table.read_csv(tmp_path / "old.csv")
+    assert old.names == ["time", "bond_stress_sum"]
+    Table({"time": [0.0], "stress": [1.0]}, {"time": "s", "stress": "MPa"}).write_csv(
+        tmp_path / "new.csv")
+    new = Table.read_csv(tmp_path / "new.csv")
+    assert new.names == ["time", "stress"] and new.unit("stress") == "MPa"

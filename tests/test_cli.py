@@ -23,10 +23,11 @@ def test_build_writes_structure_picture_and_summary(tmp_path, capsys):
                  "--png", str(png)]) == 0
     text = capsys.readouterr().out
     # the summary names the counts, the mixture, the fraction, the seed and the cell in nm
-    numbers = re.findall(r"\d+(?:\.\d+)?", text)
-    for value in ("500", "50", "25", "15", "5", "0.300", "1", "3618.0", "100"):
-        assert value in numbers, value
-    assert "2D" in text and "nm" in text
+    # (content, whatever the punctuation around it)
+    for pattern in (r"\b500 particles\b", r"\b50 aggregates\b", r"25\s*×\s*15", r"25\s*×\s*5\b",
+                    r"fraction\s*0\.300\b", r"seed\s*1\b", r"3618\.0\s*×\s*3618\.0\s*nm",
+                    r"\b2D\b", r"lz\s*=\s*100\s*nm", r"radius\s*50\s*nm"):
+        assert re.search(pattern, text), pattern
     atoms = read(out)
     assert len(atoms) == 500 and atoms.info["seed"] == 1
     assert png.stat().st_size > 10000

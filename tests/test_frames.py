@@ -115,3 +115,14 @@ def test_format_1_frames_read_with_todays_names(run, tmp_path):
     assert RunSettings.fromdict(back.info["strain_run"]).gtol == \
         RunSettings.fromdict(new.info["strain_run"]).gtol
     assert frames.read_frames(path)[0].info["bond_stress_sum"] == new.info["bond_stress_sum"]
+
+
+def test_a_failed_write_leaves_the_frame_with_its_state(run, tmp_path):
+    frame = read_frame(run, 1)
+    keys = list(frame.info)
+    frame.info["strain_run"] = dict(frame.info["strain_run"], broken=object())  # not storable
+    with Trajectory(str(tmp_path / "x.traj"), "w") as traj:
+        with pytest.raises(Exception):
+            frames.write(traj, frame)
+    assert list(frame.info) == keys and "broken" in frame.info["strain_run"]
+    assert isinstance(frame.info["bonds"], dict)

@@ -189,9 +189,10 @@ def test_compiled_fit_and_projection_match_the_array_forms(dim):
     v = rng.standard_normal((len(atoms), dim))
     m = rng.uniform(1.0, 20.0, len(atoms))
     for masses in (None, m):
-        want = b.project(v, b.arms(b.fit(rigid)[1]), masses)
-        got = b.project_at(rigid, v, masses)
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+        for at in (rigid, u):  # off-rigid too: the pose is fitted with the bodies' own masses
+            want = b.project(v, b.arms(b.fit(at)[1]), masses)
+            got = b.project_at(at, v, masses)
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
     # and the projection keeps each aggregate's force and torque (the invariant itself)
     got = b.project_at(rigid, v)
     f0, t0 = b.generalised_forces(v, b.arms(b.fit(rigid)[1]))

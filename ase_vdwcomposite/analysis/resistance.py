@@ -211,6 +211,12 @@ def components(n, edge_a, edge_b):
     smallest node."""
     a = np.asarray(edge_a, dtype=np.int64).reshape(-1)
     b = np.asarray(edge_b, dtype=np.int64).reshape(-1)
+    if a.size != b.size:
+        raise ValueError(f"edge_a has {a.size} entries, edge_b {b.size}")
+    if a.size and (min(a.min(), b.min()) < 0 or max(a.max(), b.max()) >= n):
+        k = int(np.flatnonzero((a < 0) | (a >= n) | (b < 0) | (b >= n))[0])
+        raise ValueError(f"edge {k} joins nodes {int(a[k])} and {int(b[k])}; the graph has "
+                         f"nodes 0 … {n - 1}")
     # CSR built directly (half the cost of a COO conversion on the ~50-node graphs of a frame)
     order = np.argsort(a, kind="stable")
     indptr = np.zeros(n + 1, dtype=np.int32)

@@ -157,7 +157,10 @@ class Table:
             raise ValueError(f"{path}: row {bad[0] + 2} has {len(data[bad[0]])} fields, the "
                              f"header {len(names)}")
         values = np.array([[float(x) for x in r] for r in data]).reshape(len(data), len(names))
-        new = [RENAMED.get(n, n) if RENAMED.get(n) not in names else n for n in names]
+        # old names come from files written before units (format-1 frames): a file with units
+        # uses today's names (there ``stress [MPa]`` is the summary's stress, not a rename)
+        new = names if units else [RENAMED.get(n, n) if RENAMED.get(n) not in names else n
+                                   for n in names]
         units = {b: units[a] for a, b in zip(names, new) if a in units}
         return cls({n: values[:, k] for k, n in enumerate(new)}, units)
 

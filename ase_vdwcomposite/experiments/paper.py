@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import units
 from ..analysis import Simmons, Table, Threshold, ensemble_table
+from ..analysis.trajectory import model_units
 from .ensemble import Member, run_members
 from .phenomena import Phases, growth_with_density, phenomena, stress_time_constant
 from .runs import (
@@ -182,11 +183,12 @@ def ensure_tables(exp, runs, models, tag, log=None):
 
 
 # --- ensemble tables ------------------------------------------------------------------------
-def summary_table(tables, label):
+def summary_table(tables, label, unit=None):
     """The ensemble mean and standard error over runs of the columns the report uses:
     ``time`` (s), ``strain``, ``kbar``, ``inverse_kbar``, ``rhobar`` ((g·Å)⁻¹; inf when a run
     has no conducting network), ``log10_rhobar``, ``sigmabar`` (g·Å) and ``stress`` (total
-    bond stress Σ|σ_b|, MPa), each with ``<name>_sem``; ``n_runs``."""
+    bond stress Σ|σ_b|, MPa), each with ``<name>_sem``; ``n_runs``.  ``unit`` is the model's
+    conductance unit g (default: as the run tables say; ``"1"`` for a threshold)."""
     derived = []
     for t in tables:
         kbar = t[f"{label}:kbar"]
@@ -199,10 +201,14 @@ def summary_table(tables, label):
                                       stress=t["bond_stress_sum"] / units.MPa)))
     ens = ensemble_table(derived)
     out = Table(dict(time=ens["time"], strain=ens["strain"]), {"time": "s"})
-    g = tables[0].unit(f"{label}:kbar") if tables else ""
+    if unit is not None:
+        u = model_units(unit)
+        g, rho, sig = u["kbar"], u["rhobar"], u["sigmabar"]
+    else:
+        g, rho, sig = ((tables[0].unit(f"{label}:{m}") for m in ("kbar", "rhobar", "sigmabar"))
+                       if tables else ("", "", ""))
     unit = {"kbar": g, "inverse_kbar": f"1/{g}" if g else "", "log10_rhobar": "",
-            "rhobar": tables[0].unit(f"{label}:rhobar") if tables else "",
-            "sigmabar": tables[0].unit(f"{label}:sigmabar") if tables else "", "stress": "MPa"}
+            "rhobar": rho, "sigmabar": sig, "stress": "MPa"}
     for name in ("kbar", "inverse_kbar", "rhobar", "log10_rhobar", "sigmabar", "stress"):
         out.add(name, ens[f"{name}:mean"], unit[name])
         out.add(f"{name}_sem", ens[f"{name}:sem"], unit[name])
@@ -249,7 +255,7 @@ def _strain_results(exp, tables, models):
         ensemble_table(runs).write_csv(exp.folder / "full" / f"ensemble_f{case.fraction:.2f}.csv")
         tau_stress = stress_time_constant(runs, phases)  # one stress for every model
         for label in models:
-            summ = summary_table(runs, label)
+            summ = summary_table(runs, label, getattr(models[label], "unit", None))
             name = f"ensemble_f{case.fraction:.2f}" + ("" if len(models) == 1 else f"_{label}")
             summ.write_csv(exp.folder / f"{name}.csv")
             entry["summaries"][label] = summ
