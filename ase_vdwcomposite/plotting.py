@@ -147,15 +147,15 @@ def model_title(label):
 def label_unit(label, measure):
     """Unit of ``measure`` for the model ``label``: conductances are counts ("1") for
     thresholds, S for Simmons; None when unknown."""
-    from .analysis.measures import measure_units
+    from .analysis.trajectory import model_units
 
     g = "S" if label and label.startswith("simmons_") else "1" if label else None
-    if g is None or measure not in measure_units() and measure != "inverse_kbar":
+    if g is None:
         return None
     if measure == "inverse_kbar":
         return f"1/{g}" if g != "1" else "1"
-    unit = measure_units(g)[measure]
-    return unit.replace("1/(1·Å)", "1/Å").replace("1·Å", "Å")
+    units = model_units(g)  # the CSV columns' units ("" dimensionless)
+    return (units[measure] or "1") if measure in units else None
 LOADING, UNLOADING = "#f4d6b0", "#c9dff2"
 
 

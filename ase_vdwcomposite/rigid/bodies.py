@@ -13,6 +13,13 @@ particle forces f_n with arms ``a_n = R_a b_n``: force F_a = Σ f_n and torque �
 −∂E/∂φ = J_l(φ)ᵀ τ with :func:`left_jacobian`, which is the identity at φ = 0.
 
 Array names carry their index: ``_n`` particles, ``_a`` aggregates.
+
+The compiled kernels (``_fit``, ``_fit_residual``, ``_fit_positions``, ``_project_at``) compute
+what :meth:`RigidBodies.fit`, :meth:`~RigidBodies.positions` and :meth:`~RigidBodies.project`
+do, in a few passes instead of ~60 array operations: they serve the constraint's per-call path
+(``atoms.get_forces()``, ``set_positions``).  The array forms are the reference the tests
+compare the kernels with, and what the minimiser uses, so that its trajectories (and the
+committed results) keep their rounding.
 """
 import numpy as np
 
