@@ -207,11 +207,11 @@ def summary_table(tables, label, unit=None):
     else:
         g, rho, sig = ((tables[0].unit(f"{label}:{m}") for m in ("kbar", "rhobar", "sigmabar"))
                        if tables else ("", "", ""))
-    unit = {"kbar": g, "inverse_kbar": f"1/{g}" if g else "", "log10_rhobar": "",
-            "rhobar": rho, "sigmabar": sig, "stress": "MPa"}
-    for name in ("kbar", "inverse_kbar", "rhobar", "log10_rhobar", "sigmabar", "stress"):
-        out.add(name, ens[f"{name}:mean"], unit[name])
-        out.add(f"{name}_sem", ens[f"{name}:sem"], unit[name])
+    unit_of = {"kbar": g, "inverse_kbar": f"1/{g}" if g else "", "rhobar": rho,
+               "log10_rhobar": "", "sigmabar": sig, "stress": "MPa"}  # (the columns' order)
+    for name, u in unit_of.items():
+        out.add(name, ens[f"{name}:mean"], u)
+        out.add(f"{name}_sem", ens[f"{name}:sem"], u)
     out.add("n_runs", ens["n_runs"])
     return out
 
