@@ -7,6 +7,7 @@ import re
 import numpy as np
 import pytest
 
+from ase_vdwcomposite import units
 from ase_vdwcomposite.analysis import Table
 from ase_vdwcomposite.cli import main
 from ase_vdwcomposite.experiments.phenomena import (
@@ -285,3 +286,19 @@ def test_the_report_flags_fits_that_mean_nothing_instead_of_printing_them():
     assert "no rise" in _change(Estimate(0.4, 0.05, 20), rise=True)
     assert "a fall" in _change(Estimate(0.4, 0.05, 20)) and "a rise" in _change(
         Estimate(3.0, 0.05, 20))
+
+
+def test_summary_columns_with_their_units_in_order():
+    from ase_vdwcomposite.experiments.paper import summary_table
+    run = Table({"time": [0.0, 1.0], "strain": [0.0, 0.1], "m:kbar": [1.0, 2.0],
+                 "m:rhobar": [1.0, 2.0], "m:sigmabar": [1.0, 0.5],
+                 "bond_stress_sum": [0.0, 1e-6]})
+    for unit, g in (("1", ""), ("S", "S")):
+        s = summary_table([run, run], "m", unit)
+        rho, sig = ("1/Å", "Å") if unit == "1" else ("1/(S·Å)", "S·Å")
+        want = ["time [s]", "strain"]
+        for name, u in (("kbar", g), ("inverse_kbar", f"1/{g}" if g else ""), ("rhobar", rho),
+                        ("log10_rhobar", ""), ("sigmabar", sig), ("stress", "MPa")):
+            want += [f"{name} [{u}]" if u else name, f"{name}_sem [{u}]" if u else f"{name}_sem"]
+        assert [s.header(n) for n in s.names] == want + ["n_runs"]
+        assert s["stress"][1] == pytest.approx(1e-6 / units.MPa)
