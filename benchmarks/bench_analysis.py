@@ -2,12 +2,12 @@
 
 1. A 280-frame System-1-sized trajectory (500 particles, 50 aggregates, 3900 nm cell): the
    paper's strain protocol (20 s ramp to 50 %, 120 s hold, 20 s release, 120 s hold) applied
-   affinely to the aggregate centres of a random structure, orientations kept, *without*
-   re-minimisation (the minimiser is another issue): frames are written with ``ase.io``, then
-   ``analyze_trajectory`` is timed for the paper's default model and for its four thresholds.
-   Affine compression makes some particles overlap, which Threshold models count as contacts
-   but Simmons rejects; the Simmons models are timed on a second 280-frame trajectory in which
-   every aggregate oscillates by at most 10 Å about a structure with gaps of at least 25 Å.
+   affinely to the aggregate centres of a random structure, orientations kept, pairs pushed
+   apart where the compression would overlap them (``deform``), *without* minimisation:
+   frames are written with ``ase.io``, then ``analyze_trajectory`` is timed for the paper's
+   default model and for its four thresholds.  The Simmons models are timed on a second
+   280-frame trajectory in which every aggregate oscillates by at most 10 Å about a
+   structure with gaps of at least 25 Å.
 2. Scaling with the number of aggregates: random composites of 250 … 2000 aggregates (half of
    15, half of 5 particles, 26 % area fraction) at the 3 and 100 nm thresholds, and at 200 nm —
    unphysically long, used only because random (unminimised) structures form one connected,
@@ -58,22 +58,23 @@ def rigid_frames(atoms, cells, centre_moves):
 
 
 def affine_trajectory(path, seed=1):
-    """The strain protocol applied to aggregate centres (2D isochoric diag(λ, 1/λ))."""
+    """The strain protocol (2D isochoric diag(λ, 1/λ)) applied to the aggregate centres frame
+    by frame, with the strain runner's separation pushes (``deform``) so that no pair
+    overlaps (the analysis refuses overlapping frames), and no minimisation."""
+    from ase_vdwcomposite import RigidAggregates
+    from ase_vdwcomposite.protocols.deformation import deform
+
     atoms = random_composite(SYSTEM1, area_fraction=0.26, seed=seed)
-    tags = atoms.get_tags()
-    n_a = tags.max() + 1
-    centre = np.array([atoms.positions[tags == a].mean(axis=0) for a in range(n_a)])
+    RigidAggregates.attach(atoms)
+    cell0 = atoms.cell.array.copy()
     t, strain = protocol()
-    cells, moves = [], []
-    for e in strain:
-        lam = 1.0 + e
-        F = np.diag([lam, 1.0 / lam, 1.0])
-        cells.append(atoms.cell.array @ F)
-        moves.append(centre @ F - centre)
     with Trajectory(str(path), "w") as traj:
-        for k, frame in enumerate(rigid_frames(atoms, cells, moves)):
-            frame.info.update(time=float(t[k]), strain=float(strain[k]),
-                              stretch=1.0 + float(strain[k]))
+        for k, e in enumerate(strain):
+            lam = 1.0 + e
+            deform(atoms, cell0 @ np.diag([lam, 1.0 / lam, 1.0]))
+            frame = atoms.copy()
+            frame.set_constraint()
+            frame.info.update(time=float(t[k]), strain=float(e), stretch=lam)
             traj.write(frame)
     return len(t)
 

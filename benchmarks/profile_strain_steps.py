@@ -9,8 +9,12 @@
    trust radius, or nothing (the full Newton step).
 3. The hold steps that follow: 40 timed, 40 more by piece with cProfile (the minimisation,
    the frame's record, reading the last frame back and writing the new one).
+4. ``--slacks 0.2,0.5,0.8,0.95``: the same 20 ramp steps with other values of the predictor's
+   slack (``deformation.PREDICTED_SLACK``: pairs end at ≥ slack × min(gap before, well gap)
+   after the predicted move): iterations, and the gradient after each step's first trial (a
+   bounded trial barely changes it: a measure of how deep in the wall a step starts).
 
-    python benchmarks/profile_strain_steps.py [--compile]
+    python benchmarks/profile_strain_steps.py [--compile] [--slacks S,S,...]
 """
 import argparse
 import collections
@@ -61,9 +65,45 @@ def compile_table():
     print()
 
 
+def slack_table(strain, path, slacks):
+    """The 20 ramp steps from frame 0 of ``path`` at each predictor slack."""
+    import numpy as np
+
+    from ase_vdwcomposite.protocols import deformation
+    from ase_vdwcomposite.protocols.strain import read_frame
+
+    first = []
+    plain = strain.minimise
+
+    def first_gradient(newton):  # ‖g‖ after the step's first trial
+        if not first or first[-1] is None:
+            first[-1:] = [newton.gradient_norm]
+
+    keep = deformation.PREDICTED_SLACK
+    print("\n### the 20 ramp steps at other predictor slacks\n")
+    print("| slack | iterations (sum) | median | max | ‖g‖ after a step's first trial (median, "
+          "eV/Å) |\n|---|---|---|---|---|")
+    try:
+        for slack in slacks:
+            deformation.PREDICTED_SLACK = slack
+            strain.minimise = lambda at, **kw: plain(at, trial_callback=first_gradient, **kw)
+            frame, nit, g0 = read_frame(path, 0), [], []
+            for k in range(1, 21):
+                first.append(None)
+                frame = strain.step_frame(frame, k)
+                nit.append(frame.info["nit"])
+                g0.append(first[-1] if first[-1] is not None else np.nan)
+            print(f"| {slack:g} | {sum(nit)} | {np.median(nit):.0f} | {max(nit)} | "
+                  f"{np.nanmedian(g0):.2g} |")
+    finally:
+        deformation.PREDICTED_SLACK = keep
+        strain.minimise = plain
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--compile", action="store_true", help="also the cold/warm stage table")
+    ap.add_argument("--slacks", default="", help="also the ramp at these predictor slacks")
     a = ap.parse_args(argv)
     if a.compile:
         compile_table()
@@ -105,6 +145,9 @@ def main(argv=None):
     print("| limit | trial steps | share |\n|---|---|---|")
     for name, n in counts.most_common():
         print(f"| {name} | {n} | {100 * n / total:.0f} % |")
+
+    if a.slacks:
+        slack_table(strain, path, [float(x) for x in a.slacks.split(",")])
 
     t0 = time.perf_counter()
     resume_strain(path, stop_after=60, progress=False)
