@@ -112,6 +112,51 @@ def cross(a, f):
 
 
 @jit
+def _cofactor3(x, out):
+    """Cofactor matrix of a 3 × 3 ``x`` into ``out``; returns det x (x⁻ᵀ = cof / det)."""
+    out[0, 0] = x[1, 1] * x[2, 2] - x[1, 2] * x[2, 1]
+    out[0, 1] = x[1, 2] * x[2, 0] - x[1, 0] * x[2, 2]
+    out[0, 2] = x[1, 0] * x[2, 1] - x[1, 1] * x[2, 0]
+    out[1, 0] = x[0, 2] * x[2, 1] - x[0, 1] * x[2, 2]
+    out[1, 1] = x[0, 0] * x[2, 2] - x[0, 2] * x[2, 0]
+    out[1, 2] = x[0, 1] * x[2, 0] - x[0, 0] * x[2, 1]
+    out[2, 0] = x[0, 1] * x[1, 2] - x[0, 2] * x[1, 1]
+    out[2, 1] = x[0, 2] * x[1, 0] - x[0, 0] * x[1, 2]
+    out[2, 2] = x[0, 0] * x[1, 1] - x[0, 1] * x[1, 0]
+    return x[0, 0] * out[0, 0] + x[0, 1] * out[0, 1] + x[0, 2] * out[0, 2]
+
+
+@jit
+def _polar3(m, out):
+    """The rotation of the polar decomposition of a 3 × 3 ``m`` with det m > 0 (then the Kabsch
+    rotation) by the scaled Newton iteration X ← (ζX + X⁻ᵀ/ζ)/2, into ``out``.  Returns False
+    when m is too close to singular (planar or linear bodies) or has det ≤ 0: use the SVD."""
+    x = m.copy()
+    cof = np.empty((3, 3))
+    norm = np.sqrt((m * m).sum())
+    if norm == 0.0:
+        return False
+    det = _cofactor3(x, cof)
+    if not det > 1e-9 * norm ** 3:
+        return False
+    for _ in range(40):
+        nx = np.sqrt((x * x).sum())
+        ninv = np.sqrt((cof * cof).sum()) / abs(det)
+        zeta = np.sqrt(ninv / nx) if _ < 6 else 1.0
+        change = 0.0
+        for k in range(3):
+            for q in range(3):
+                y = 0.5 * (zeta * x[k, q] + cof[k, q] / (det * zeta))
+                change += (y - x[k, q]) ** 2
+                x[k, q] = y
+        det = _cofactor3(x, cof)
+        if change < 1e-30 and _ >= 6:
+            break
+    out[:, :] = x
+    return True
+
+
+@jit
 def _fit(u_n, agg_n, body_n, rank_a, m_n):
     """(mass_a, centres_a, rotations_a) of the closest rigid poses to the unwrapped positions
     ``u_n``, as :meth:`RigidBodies.fit` (compiled: a few passes over the particles)."""
@@ -143,6 +188,8 @@ def _fit(u_n, agg_n, body_n, rank_a, m_n):
         elif rank_a[a] == 0:
             for k in range(3):
                 rot[a, k, k] = 1.0
+        elif rank_a[a] == 3 and _polar3(mm[a], rot[a]):
+            pass  # a general body: no LAPACK call per aggregate
         else:
             uu, _, vt = np.linalg.svd(mm[a])
             r = uu @ vt
@@ -233,6 +280,12 @@ def _project_at(u_n, agg_n, body_n, rank_a, fit_m_n, m_n, vec_n, out_n):
             continue
         if d == 2:
             alpha[a, 2] = tq[a, 2] / inertia[a, 2, 2]
+        elif rank_a[a] == 3:  # a general body: its inertia is positive definite
+            cof = np.empty((3, 3))
+            det = _cofactor3(inertia[a], cof)
+            for q in range(3):  # I⁻¹ τ = cofᵀ τ / det (I symmetric: cof = cofᵀ)
+                alpha[a, q] = (cof[q, 0] * tq[a, 0] + cof[q, 1] * tq[a, 1]
+                               + cof[q, 2] * tq[a, 2]) / det
         else:  # the pseudo-inverse of the inertia (a linear body has a zero moment)
             w, v = np.linalg.eigh(inertia[a])
             cut = 1e-10 * np.abs(w).max()
