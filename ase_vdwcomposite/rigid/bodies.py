@@ -14,7 +14,8 @@ particle forces f_n with arms ``a_n = R_a b_n``: force F_a = Σ f_n and torque �
 
 Array names carry their index: ``_n`` particles, ``_a`` aggregates.
 
-The compiled kernels (``_fit``, ``_fit_residual``, ``_fit_positions``, ``_project_at``) compute
+The compiled kernels (``_moments``, ``_rotations2``/``_rotations3``, ``_residual``, ``_posed``,
+``_rigid_sums``, ``_angular2``/``_angular3``, ``_rigid_field``) compute
 what :meth:`RigidBodies.fit`, :meth:`~RigidBodies.positions` and :meth:`~RigidBodies.project`
 do, in a few passes instead of ~60 array operations: they serve the constraint's per-call path
 (``atoms.get_forces()``, ``set_positions``).  The array forms are the reference the tests
@@ -157,11 +158,9 @@ def _polar3(m, out):
 
 
 @jit
-def _fit(u_n, agg_n, body_n, rank_a, m_n):
-    """(mass_a, centres_a, rotations_a) of the closest rigid poses to the unwrapped positions
-    ``u_n``, as :meth:`RigidBodies.fit` (compiled: a few passes over the particles)."""
+def _moments(u_n, agg_n, body_n, m_n, na):
+    """(mass_a, centres_a, M_a = Σ m (u − c) bᵀ) of unwrapped positions: the sums of the fit."""
     n, d = u_n.shape
-    na = rank_a.shape[0]
     mass = np.zeros(na)
     c = np.zeros((na, d))
     for i in range(n):
@@ -172,24 +171,38 @@ def _fit(u_n, agg_n, body_n, rank_a, m_n):
     for a in range(na):
         for k in range(d):
             c[a, k] /= mass[a]
-    mm = np.zeros((na, d, d))  # Σ m (u − c) bᵀ
+    mm = np.zeros((na, d, d))
     for i in range(n):
         a = agg_n[i]
         for k in range(d):
             x = (u_n[i, k] - c[a, k]) * m_n[i]
             for q in range(d):
                 mm[a, k, q] += x * body_n[i, q]
-    rot = np.zeros((na, d, d))
-    for a in range(na):
-        if d == 2:
-            t = np.arctan2(mm[a, 1, 0] - mm[a, 0, 1], mm[a, 0, 0] + mm[a, 1, 1])
-            rot[a, 0, 0], rot[a, 0, 1] = np.cos(t), -np.sin(t)
-            rot[a, 1, 0], rot[a, 1, 1] = np.sin(t), np.cos(t)
-        elif rank_a[a] == 0:
+    return mass, c, mm
+
+
+@jit
+def _rotations2(mm):
+    """2D fitted rotations (A, 2, 2) from the moments (the angle of the antisymmetric part)."""
+    rot = np.zeros(mm.shape)
+    for a in range(mm.shape[0]):
+        t = np.arctan2(mm[a, 1, 0] - mm[a, 0, 1], mm[a, 0, 0] + mm[a, 1, 1])
+        rot[a, 0, 0], rot[a, 0, 1] = np.cos(t), -np.sin(t)
+        rot[a, 1, 0], rot[a, 1, 1] = np.sin(t), np.cos(t)
+    return rot
+
+
+@jit
+def _rotations3(mm, rank_a):
+    """3D fitted (Kabsch) rotations (A, 3, 3): the polar iteration for general bodies, the SVD
+    for planar and linear ones, the identity for single particles."""
+    rot = np.zeros(mm.shape)
+    for a in range(mm.shape[0]):
+        if rank_a[a] == 0:
             for k in range(3):
                 rot[a, k, k] = 1.0
         elif rank_a[a] == 3 and _polar3(mm[a], rot[a]):
-            pass  # a general body: no LAPACK call per aggregate
+            pass  # a general body: no LAPACK call
         else:
             uu, _, vt = np.linalg.svd(mm[a])
             r = uu @ vt
@@ -198,15 +211,14 @@ def _fit(u_n, agg_n, body_n, rank_a, m_n):
                     uu[k, 2] = -uu[k, 2]
                 r = uu @ vt
             rot[a] = r
-    return mass, c, rot
+    return rot
 
 
 @jit
-def _fit_residual(u_n, agg_n, body_n, rank_a, m_n):
-    """rms residual (A,) Å of every aggregate's closest rigid pose to ``u_n``."""
+def _residual(u_n, agg_n, body_n, c, rot):
+    """rms residual (A,) Å of the rigid poses (c, rot) against ``u_n``."""
     n, d = u_n.shape
-    na = rank_a.shape[0]
-    _, c, rot = _fit(u_n, agg_n, body_n, rank_a, m_n)
+    na = c.shape[0]
     res = np.zeros(na)
     count = np.zeros(na)
     for i in range(n):
@@ -223,11 +235,9 @@ def _fit_residual(u_n, agg_n, body_n, rank_a, m_n):
 
 
 @jit
-def _fit_positions(u_n, agg_n, body_n, rank_a, m_n, out_n):
-    """The closest rigid positions to ``u_n`` (the fitted poses applied to the bodies), into
-    ``out_n``."""
-    n, d = u_n.shape
-    _, c, rot = _fit(u_n, agg_n, body_n, rank_a, m_n)
+def _posed(agg_n, body_n, c, rot, out_n):
+    """Particle positions c_a + R_a b_n into ``out_n``."""
+    n, d = body_n.shape
     for i in range(n):
         a = agg_n[i]
         for k in range(d):
@@ -238,31 +248,26 @@ def _fit_positions(u_n, agg_n, body_n, rank_a, m_n, out_n):
 
 
 @jit
-def _project_at(u_n, agg_n, body_n, rank_a, fit_m_n, m_n, vec_n, out_n):
-    """The rigid-body part of ``vec_n`` (N, d) with masses ``m_n`` at the pose fitted (with
-    masses ``fit_m_n``) to the unwrapped positions ``u_n`` — :meth:`RigidBodies.fit` then
-    :meth:`RigidBodies.project` in a few passes over the particles instead of ~60 array
-    operations — written into ``out_n``."""
-    n, d = u_n.shape
-    na = rank_a.shape[0]
-    _, c, rot = _fit(u_n, agg_n, body_n, rank_a, fit_m_n)
-    mass = np.zeros(na)
-    for i in range(n):
-        mass[agg_n[i]] += m_n[i]
-    # arms, then force, torque and inertia per aggregate
+def _rigid_sums(agg_n, body_n, rot, m_n, vec_n):
+    """Arms (N, d), and per aggregate the mass, total, torque (A, 3) and inertia (A, 3, 3; 2D:
+    the zz entry) of vectors ``vec_n`` with masses ``m_n`` at the rotations ``rot``."""
+    n, d = body_n.shape
+    na = rot.shape[0]
     arm = np.empty((n, d))
-    force = np.zeros((na, d))
+    mass = np.zeros(na)
+    total = np.zeros((na, d))
     tq = np.zeros((na, 3))
     inertia = np.zeros((na, 3, 3))
     for i in range(n):
         a = agg_n[i]
+        mass[a] += m_n[i]
         for k in range(d):
             s = 0.0
             for q in range(d):
                 s += rot[a, k, q] * body_n[i, q]
             arm[i, k] = s
         for k in range(d):
-            force[a, k] += vec_n[i, k]
+            total[a, k] += vec_n[i, k]
         if d == 2:
             tq[a, 2] += arm[i, 0] * vec_n[i, 1] - arm[i, 1] * vec_n[i, 0]
             inertia[a, 2, 2] += m_n[i] * (arm[i, 0] ** 2 + arm[i, 1] ** 2)
@@ -273,38 +278,61 @@ def _project_at(u_n, agg_n, body_n, rank_a, fit_m_n, m_n, vec_n, out_n):
             a2 = arm[i, 0] ** 2 + arm[i, 1] ** 2 + arm[i, 2] ** 2
             for k in range(3):
                 for q in range(3):
-                    inertia[a, k, q] += m_n[i] * ((a2 if k == q else 0.0) - arm[i, k] * arm[i, q])
-    alpha = np.zeros((na, 3))
-    for a in range(na):
+                    inertia[a, k, q] += m_n[i] * ((a2 if k == q else 0.0)
+                                                  - arm[i, k] * arm[i, q])
+    return arm, mass, total, tq, inertia
+
+
+@jit
+def _angular2(tq, inertia, rank_a):
+    """2D angular accelerations τ/I (A, 3; z entry), 0 for single particles."""
+    alpha = np.zeros(tq.shape)
+    for a in range(tq.shape[0]):
+        if rank_a[a] > 0:
+            alpha[a, 2] = tq[a, 2] / inertia[a, 2, 2]
+    return alpha
+
+
+@jit
+def _angular3(tq, inertia, rank_a):
+    """3D angular accelerations I⁺τ (A, 3): cofactors for a general body (I positive
+    definite), the eigen pseudo-inverse for a linear one (a zero moment about its axis)."""
+    alpha = np.zeros(tq.shape)
+    cof = np.empty((3, 3))
+    for a in range(tq.shape[0]):
         if rank_a[a] == 0:
             continue
-        if d == 2:
-            alpha[a, 2] = tq[a, 2] / inertia[a, 2, 2]
-        elif rank_a[a] == 3:  # a general body: its inertia is positive definite
-            cof = np.empty((3, 3))
+        if rank_a[a] == 3:
             det = _cofactor3(inertia[a], cof)
-            for q in range(3):  # I⁻¹ τ = cofᵀ τ / det (I symmetric: cof = cofᵀ)
+            for q in range(3):  # I⁻¹ τ = cof τ / det (I symmetric)
                 alpha[a, q] = (cof[q, 0] * tq[a, 0] + cof[q, 1] * tq[a, 1]
                                + cof[q, 2] * tq[a, 2]) / det
-        else:  # the pseudo-inverse of the inertia (a linear body has a zero moment)
-            w, v = np.linalg.eigh(inertia[a])
-            cut = 1e-10 * np.abs(w).max()
-            for k in range(3):
-                if abs(w[k]) > cut:
-                    proj = v[0, k] * tq[a, 0] + v[1, k] * tq[a, 1] + v[2, k] * tq[a, 2]
-                    for q in range(3):
-                        alpha[a, q] += v[q, k] * proj / w[k]
+            continue
+        w, v = np.linalg.eigh(inertia[a])
+        cut = 1e-10 * np.abs(w).max()
+        for k in range(3):
+            if abs(w[k]) > cut:
+                proj = v[0, k] * tq[a, 0] + v[1, k] * tq[a, 1] + v[2, k] * tq[a, 2]
+                for q in range(3):
+                    alpha[a, q] += v[q, k] * proj / w[k]
+    return alpha
+
+
+@jit
+def _rigid_field(agg_n, m_n, arm, mass, total, alpha, out_n):
+    """m_n (F_a / M_a + α_a × a_n) into ``out_n`` (2D: α along z)."""
+    n, d = arm.shape
     for i in range(n):
         a = agg_n[i]
         if d == 2:
-            out_n[i, 0] = m_n[i] * (force[a, 0] / mass[a] - alpha[a, 2] * arm[i, 1])
-            out_n[i, 1] = m_n[i] * (force[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0])
+            out_n[i, 0] = m_n[i] * (total[a, 0] / mass[a] - alpha[a, 2] * arm[i, 1])
+            out_n[i, 1] = m_n[i] * (total[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0])
         else:
-            out_n[i, 0] = m_n[i] * (force[a, 0] / mass[a] + alpha[a, 1] * arm[i, 2]
+            out_n[i, 0] = m_n[i] * (total[a, 0] / mass[a] + alpha[a, 1] * arm[i, 2]
                                     - alpha[a, 2] * arm[i, 1])
-            out_n[i, 1] = m_n[i] * (force[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0]
+            out_n[i, 1] = m_n[i] * (total[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0]
                                     - alpha[a, 0] * arm[i, 2])
-            out_n[i, 2] = m_n[i] * (force[a, 2] / mass[a] + alpha[a, 0] * arm[i, 1]
+            out_n[i, 2] = m_n[i] * (total[a, 2] / mass[a] + alpha[a, 0] * arm[i, 1]
                                     - alpha[a, 1] * arm[i, 0])
 
 
@@ -435,33 +463,47 @@ class RigidBodies:
 
     def project_at(self, positions_n, vectors_n, masses_n=None):
         """:meth:`project` at the pose :meth:`fit` finds for the unwrapped positions (N, d), in
-        one compiled pass (what ``atoms.get_forces()`` spends on the constraint)."""
-        vec = np.ascontiguousarray(vectors_n, dtype=float)
-        out = np.empty_like(vec)
+        compiled passes (what ``atoms.get_forces()`` spends on the constraint)."""
+        c, rot = self._fitted(positions_n)
+        agg, body, rank = self._kernel_args()
         m = self.masses_n if masses_n is None else np.asarray(masses_n, dtype=float)
-        # (the fit with the bodies' own masses, as fit(); ``masses_n`` weights the projection)
-        _project_at(*self._kernel_args(positions_n), self.masses_n, m, vec, out)
+        arm, mass, total, tq, inertia = _rigid_sums(agg, body, rot, m,
+                                                    np.ascontiguousarray(vectors_n, dtype=float))
+        alpha = (_angular2 if self.dim == 2 else _angular3)(tq, inertia, rank)
+        out = np.empty_like(arm)
+        _rigid_field(agg, m, arm, mass, total, alpha, out)
         return out
 
     def rigid_positions(self, positions_n):
         """The closest rigid positions (N, d) to unwrapped ``positions_n``: :meth:`fit`'s poses
         applied to the bodies, compiled (the constraint's ``adjust_positions``)."""
-        args = self._kernel_args(positions_n)
-        out = np.empty_like(args[0])
-        _fit_positions(*args, self.masses_n, out)
+        c, rot = self._fitted(positions_n)
+        agg, body, _ = self._kernel_args()
+        out = np.empty((self.natoms, self.dim))
+        _posed(agg, body, c, rot, out)
         return out
 
     def fit_residual(self, positions_n):
         """rms residual (A,) Å of :meth:`fit` (compiled; what the constraint checks rigidity
         with)."""
-        return _fit_residual(*self._kernel_args(positions_n), self.masses_n)
+        u = np.ascontiguousarray(positions_n, dtype=float)
+        c, rot = self._fitted(u)
+        agg, body, _ = self._kernel_args()
+        return _residual(u, agg, body, c, rot)
 
-    def _kernel_args(self, positions_n):
+    def _fitted(self, positions_n):
+        """(centres, rotations) of :meth:`fit`, compiled; the dimension picks the kernels, so
+        that a 2D scene never compiles the 3D linear algebra."""
+        agg, body, rank = self._kernel_args()
+        u = np.ascontiguousarray(positions_n, dtype=float)
+        _, c, mm = _moments(u, agg, body, self.masses_n, self.naggregates)
+        return c, (_rotations2(mm) if self.dim == 2 else _rotations3(mm, rank))
+
+    def _kernel_args(self):
         if getattr(self, "_kargs", None) is None:
             self._kargs = (self.agg_n.astype(np.int64), np.ascontiguousarray(self.body_n),
                            self.rank_a.astype(np.int64))
-        agg, body, rank = self._kargs
-        return np.ascontiguousarray(positions_n, dtype=float), agg, body, rank
+        return self._kargs
 
     def subset(self, indices):
         """Bodies of the particles ``indices`` (in that order); body vectors re-centred."""
