@@ -187,12 +187,17 @@ def _checked_edges(n, edge_a, edge_b, edge_g):
         k = int(bad[0])
         raise ValueError(f"edge {k} ({edge_a[k]}–{edge_b[k]}) has conductance "
                          f"{float(edge_g[k])!r}; conductances must be finite and >= 0")
+    _check_nodes(n, edge_a, edge_b)
+    return edge_a, edge_b, edge_g
+
+
+def _check_nodes(n, edge_a, edge_b):
+    """ValueError naming the first edge with an end outside the nodes 0 … n−1."""
     out = np.flatnonzero((edge_a < 0) | (edge_a >= n) | (edge_b < 0) | (edge_b >= n))
     if out.size:
         k = int(out[0])
         raise ValueError(f"edge {k} joins nodes {edge_a[k]} and {edge_b[k]}; nodes are 0 … "
                          f"{n - 1}")
-    return edge_a, edge_b, edge_g
 
 
 def _merged(n, edge_a, edge_b, edge_g):
@@ -213,10 +218,7 @@ def components(n, edge_a, edge_b):
     b = np.asarray(edge_b, dtype=np.int64).reshape(-1)
     if a.size != b.size:
         raise ValueError(f"edge_a has {a.size} entries, edge_b {b.size}")
-    if a.size and (min(a.min(), b.min()) < 0 or max(a.max(), b.max()) >= n):
-        k = int(np.flatnonzero((a < 0) | (a >= n) | (b < 0) | (b >= n))[0])
-        raise ValueError(f"edge {k} joins nodes {int(a[k])} and {int(b[k])}; the graph has "
-                         f"nodes 0 … {n - 1}")
+    _check_nodes(n, a, b)
     # CSR built directly (half the cost of a COO conversion on the ~50-node graphs of a frame)
     order = np.argsort(a, kind="stable")
     indptr = np.zeros(n + 1, dtype=np.int32)

@@ -14,7 +14,7 @@ particle forces f_n with arms ``a_n = R_a b_n``: force F_a = Σ f_n and torque �
 
 Array names carry their index: ``_n`` particles, ``_a`` aggregates.
 
-The compiled kernels (``_moments``, ``_rotations2``/``_rotations3``, ``_residual``, ``_posed``,
+The compiled kernels (``_moments``, ``_rotations2``/``_rotations3``, ``_posed``, ``_residual``,
 ``_rigid_sums``, ``_angular2``/``_angular3``, ``_rigid_field``) compute
 what :meth:`RigidBodies.fit`, :meth:`~RigidBodies.positions` and :meth:`~RigidBodies.project`
 do, in a few passes instead of ~60 array operations: they serve the constraint's per-call path
@@ -140,10 +140,10 @@ def _polar3(m, out):
     det = _cofactor3(x, cof)
     if not det > 1e-9 * norm ** 3:
         return False
-    for _ in range(40):
+    for it in range(40):
         nx = np.sqrt((x * x).sum())
         ninv = np.sqrt((cof * cof).sum()) / abs(det)
-        zeta = np.sqrt(ninv / nx) if _ < 6 else 1.0
+        zeta = np.sqrt(ninv / nx) if it < 6 else 1.0
         change = 0.0
         for k in range(3):
             for q in range(3):
@@ -151,7 +151,7 @@ def _polar3(m, out):
                 change += (y - x[k, q]) ** 2
                 x[k, q] = y
         det = _cofactor3(x, cof)
-        if change < 1e-30 and _ >= 6:
+        if change < 1e-30 and it >= 6:
             break
     out[:, :] = x
     return True
@@ -159,7 +159,7 @@ def _polar3(m, out):
 
 @jit
 def _moments(u_n, agg_n, body_n, m_n, na):
-    """(mass_a, centres_a, M_a = Σ m (u − c) bᵀ) of unwrapped positions: the sums of the fit."""
+    """(centres_a, M_a = Σ m (u − c) bᵀ) of unwrapped positions: the sums of the fit."""
     n, d = u_n.shape
     mass = np.zeros(na)
     c = np.zeros((na, d))
@@ -178,7 +178,7 @@ def _moments(u_n, agg_n, body_n, m_n, na):
             x = (u_n[i, k] - c[a, k]) * m_n[i]
             for q in range(d):
                 mm[a, k, q] += x * body_n[i, q]
-    return mass, c, mm
+    return c, mm
 
 
 @jit
@@ -215,20 +215,16 @@ def _rotations3(mm, rank_a):
 
 
 @jit
-def _residual(u_n, agg_n, body_n, c, rot):
-    """rms residual (A,) Å of the rigid poses (c, rot) against ``u_n``."""
+def _residual(u_n, agg_n, posed_n, na):
+    """rms residual (A,) Å of the rigid positions ``posed_n`` against ``u_n``."""
     n, d = u_n.shape
-    na = c.shape[0]
     res = np.zeros(na)
     count = np.zeros(na)
     for i in range(n):
         a = agg_n[i]
         count[a] += 1.0
         for k in range(d):
-            x = c[a, k] - u_n[i, k]
-            for q in range(d):
-                x += rot[a, k, q] * body_n[i, q]
-            res[a] += x * x
+            res[a] += (posed_n[i, k] - u_n[i, k]) ** 2
     for a in range(na):
         res[a] = np.sqrt(res[a] / max(count[a], 1.0))
     return res
@@ -487,16 +483,14 @@ class RigidBodies:
         """rms residual (A,) Å of :meth:`fit` (compiled; what the constraint checks rigidity
         with)."""
         u = np.ascontiguousarray(positions_n, dtype=float)
-        c, rot = self._fitted(u)
-        agg, body, _ = self._kernel_args()
-        return _residual(u, agg, body, c, rot)
+        return _residual(u, self._kernel_args()[0], self.rigid_positions(u), self.naggregates)
 
     def _fitted(self, positions_n):
         """(centres, rotations) of :meth:`fit`, compiled; the dimension picks the kernels, so
         that a 2D scene never compiles the 3D linear algebra."""
         agg, body, rank = self._kernel_args()
         u = np.ascontiguousarray(positions_n, dtype=float)
-        _, c, mm = _moments(u, agg, body, self.masses_n, self.naggregates)
+        c, mm = _moments(u, agg, body, self.masses_n, self.naggregates)
         return c, (_rotations2(mm) if self.dim == 2 else _rotations3(mm, rank))
 
     def _kernel_args(self):
