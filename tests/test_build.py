@@ -104,3 +104,76 @@ def test_an_aggregate_never_meets_its_own_image():
 def test_bad_input_is_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
         composite(**kwargs)
+
+
+# ------------------------------------------------------------------ compression (dense packings)
+def _recording_dla():
+    """A DLA aggregate maker that keeps every shape it made (body frame, growth order)."""
+    from ase_vdwcomposite.build import dla_aggregate
+    made = []
+
+    def aggregate(n, radius, dim, rng):
+        made.append(dla_aggregate(n, radius, dim, rng))
+        return made[-1]
+    return aggregate, made
+
+
+def _unwrapped_aggregates(atoms):
+    """Each aggregate's positions in one piece (the images that join it, by contacts)."""
+    tags = atoms.get_tags()
+    img = aggregate_images(atoms.positions, atoms.cell.array, atoms.pbc, tags, 2 * R)
+    pos = atoms.positions + img @ atoms.cell.array
+    return [pos[tags == t, :atoms.info["dimension"]] for t in np.unique(tags)]
+
+
+@pytest.mark.parametrize("placement", ["compress", "auto"])
+def test_compression_reaches_a_3d_fraction_rsa_cannot(placement):
+    # RSA jams near 7 % for 50-particle DLA aggregates in 3D
+    with pytest.raises(PlacementError, match="random sequential adsorption placed"):
+        composite([(20, 50)], radius=R, fraction=0.12, dim=3, seed=5, placement="rsa",
+                  max_attempts=300, restarts=0)
+    make, made = _recording_dla()
+    atoms = composite([(20, 50)], radius=R, fraction=0.12, dim=3, seed=5, placement=placement,
+                      aggregate=make, max_attempts=300, restarts=0, rigid=False)
+    assert atoms.info["builder"]["placement"] == "compress"
+    assert atoms.info["fraction"] == pytest.approx(0.12, rel=1e-9)
+    side = (1000 * 4 / 3 * np.pi * R**3 / 0.12) ** (1 / 3)
+    assert np.allclose(atoms.cell.array, side * np.eye(3), rtol=1e-9)
+    assert smallest_gap_between_aggregates(atoms) >= 5.0 * (1 - 1e-9)
+    # rigid: every aggregate is one of the grown shapes, moved and turned only — the same
+    # distances, so the same fractal dimension
+    from ase_vdwcomposite.build import fractal_dimension
+    shapes = made
+    for got in _unwrapped_aggregates(atoms):
+        dist = np.linalg.norm(got[:, None] - got[None], axis=-1)
+        match = [s for s in shapes if len(s) == len(got) and np.allclose(
+            np.linalg.norm(s[:, None] - s[None], axis=-1), dist, atol=1e-6)]
+        assert len(match) == 1
+        assert fractal_dimension(got, R) == pytest.approx(fractal_dimension(match[0], R),
+                                                          abs=1e-9)
+
+
+def test_compression_in_2d_beyond_the_rsa_jam():
+    atoms = composite([(12, 15), (12, 5)], radius=R, fraction=0.46, seed=2,
+                      placement="compress")
+    assert atoms.info["fraction"] == pytest.approx(0.46, rel=1e-9)
+    assert smallest_gap_between_aggregates(atoms) >= 5.0 * (1 - 1e-9)
+    assert tuple(atoms.pbc) == (True, True, False) and not atoms.positions[:, 2].any()
+
+
+def test_compression_refuses_a_jammed_fraction_and_says_how_far_it_got():
+    with pytest.raises(PlacementError, match=r"compression reached fraction 0\.\d+ of the "
+                       r"requested 0\.6000.*jammed.*Lower the fraction"):
+        composite([(8, 10)], radius=R, fraction=0.6, dim=3, seed=1, placement="compress")
+    with pytest.raises(ValueError, match="placement must be one of"):
+        composite([(8, 10)], radius=R, fraction=0.1, dim=3, placement="squeeze")
+
+
+def test_the_compression_kernel_sees_an_aggregate_meet_its_own_image():
+    # an aggregate longer than the cell is wide: the cell cannot shrink below its length
+    from ase_vdwcomposite.build.compress import _Packing
+    rod = np.column_stack([np.arange(6) * 2 * R * 1.01, np.zeros(6)])
+    rod -= rod.mean(axis=0)
+    pack = _Packing(rod, np.zeros(6, int), np.eye(2) * 7000.0, 2 * R + 5.0, 0.5)
+    assert pack.clear()
+    assert pack.set_lattice(np.eye(2) * 6000.0) and not pack.clear()

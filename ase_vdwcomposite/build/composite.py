@@ -12,6 +12,7 @@ from .. import __version__, units
 from .rsa import PlacementError, cell_for_fraction, particle_measure, place, spatial_order
 
 ORDERS = ("largest-first", "given", "shuffled")
+PLACEMENTS = ("auto", "rsa", "compress")
 
 
 def _dla(n, radius, dim, rng):
@@ -21,7 +22,7 @@ def _dla(n, radius, dim, rng):
 
 def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=2, seed=None,
               *, min_gap=None, max_attempts=10000, restarts=5, order="largest-first", lz=None,
-              rigid=True, aggregate=None):
+              rigid=True, aggregate=None, placement="auto"):
     """Rigid aggregates grown by DLA and placed by random sequential adsorption, as ``ase.Atoms``.
 
     Parameters
@@ -57,6 +58,16 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         Attach the :class:`~ase_vdwcomposite.RigidAggregates` constraint (default True).
     aggregate : callable, optional
         ``aggregate(n, radius, dim, rng) -> (n, dim)`` body-frame shapes instead of DLA.
+    placement : {"auto", "rsa", "compress"}
+        ``"rsa"``: random sequential adsorption only (the paper's; it jams near 7 % volume
+        fraction for 50-particle DLA aggregates in 3D, near 40 % area fraction for System 1's
+        mixture in 2D).  ``"compress"``: RSA at a quarter of the fraction in a larger cell, then the
+        cell is compressed to the requested one (:func:`~.compress.compress`: rigid shapes
+        kept, no pair closer than ``min_gap``; it reaches ~15 % for 200 × 50 in 3D and
+        refuses beyond where the packing jams).  ``"auto"`` (default): RSA, and compression
+        when RSA fails — so every structure RSA can place is RSA's, unchanged, at the price
+        of the failed attempts (~20 s for 200 × 50 at 10 % in 3D; pass ``"compress"`` to skip
+        them).
 
     Returns
     -------
@@ -72,6 +83,8 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
     sizes = _sizes(mixture)
     if order not in ORDERS:
         raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
+    if placement not in PLACEMENTS:
+        raise ValueError(f"placement must be one of {PLACEMENTS}, got {placement!r}")
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % 2**63)
     rng = np.random.default_rng(seed)
@@ -82,7 +95,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         sizes = [sizes[i] for i in rng.permutation(len(sizes))]
     atoms = build(sizes, radius, fraction, cell, dim, rng,
                   min_gap=min_gap, max_attempts=max_attempts, lz=lz, restarts=restarts,
-                  aggregate=_dla if aggregate is None else aggregate)
+                  aggregate=_dla if aggregate is None else aggregate, placement=placement)
     atoms.info["seed"] = int(seed)
     atoms.info["builder"] = {
         "name": "ase_vdwcomposite.build.composite", "version": __version__,
@@ -91,6 +104,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         "min_gap": min_gap, "max_attempts": int(max_attempts),
         "restarts": int(restarts),
         "aggregate": "dla" if aggregate is None else getattr(aggregate, "__name__", "custom"),
+        "placement": atoms.info.pop("placement"),
     }
     if rigid:
         from ..rigid.constraint import RigidAggregates
@@ -99,30 +113,45 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
 
 
 def build(sizes, radius, fraction, cell, dim, rng, *, min_gap=None, max_attempts=10000, lz=None,
-          aggregate, wrap=True, restarts=0):
-    """Aggregates of ``sizes`` (placement order) shaped by ``aggregate`` and placed by RSA;
-    ``ase.Atoms`` without constraint (see :func:`composite` for the parameters).  With
-    ``wrap=False`` every aggregate stays in one piece (centre in the cell, particles may lie
-    outside it)."""
+          aggregate, wrap=True, restarts=0, placement="rsa"):
+    """Aggregates of ``sizes`` (placement order) shaped by ``aggregate`` and placed by RSA (and
+    compression, see :func:`composite`'s ``placement``); ``ase.Atoms`` without constraint (see
+    :func:`composite` for the parameters).  With ``wrap=False`` every aggregate stays in one
+    piece (centre in the cell, particles may lie outside it).  ``atoms.info['placement']`` says
+    how it was placed (``"rsa"`` or ``"compress"``)."""
     min_gap = 0.01 * radius if min_gap is None else float(min_gap)
     if lz is None:
         lz = 2 * radius
     lz = _positive("lz", lz)
     lattice = _cell(cell, fraction, sum(sizes), radius, dim)
-    for trial in range(int(restarts) + 1):
-        shapes = [np.asarray(aggregate(k, radius, dim, rng), dtype=float) for k in sizes]
-        for k, s in zip(sizes, shapes):
-            if s.shape != (k, dim):
-                raise ValueError(f"aggregate shape for {k} particles has shape {s.shape}, "
-                                 f"expected {(k, dim)}")
+    failed = None
+    if placement != "compress":
         try:
-            pos, index = place(shapes, lattice, min_gap, rng, max_attempts, radius=radius,
-                               regrow=lambda k: aggregate(k, radius, dim, rng))
-            break
+            pos, index = _adsorb(sizes, radius, dim, rng, lattice, min_gap, max_attempts,
+                                 restarts, aggregate)
+            used = "rsa"
         except PlacementError as err:
-            if trial == int(restarts):
-                raise PlacementError(f"{err} (after {restarts} restarts from scratch)") \
-                    from None
+            if placement == "rsa":
+                raise
+            failed = err
+    if placement == "compress" or failed is not None:
+        from .compress import compress
+        target = sum(sizes) * particle_measure(radius, dim) / abs(np.linalg.det(lattice))
+        for dilution in (4.0, 16.0, 64.0):  # RSA at a quarter of the fraction, or less
+            start = lattice * dilution ** (1.0 / dim)
+            try:
+                pos, index = _adsorb(sizes, radius, dim, rng, start, min_gap, max_attempts, 0,
+                                     aggregate)
+                break
+            except PlacementError:
+                if dilution == 64.0:
+                    raise
+        try:
+            pos, lattice = compress(pos, index, start, target, radius, min_gap)
+        except PlacementError as err:
+            before = "" if failed is None else f"{failed}; then "
+            raise PlacementError(f"{before}{err}") from None
+        used = "compress"
     if wrap:
         frac = pos @ np.linalg.inv(lattice)
         pos = (frac - np.floor(frac)) @ lattice
@@ -138,8 +167,26 @@ def build(sizes, radius, fraction, cell, dim, rng, *, min_gap=None, max_attempts
     atoms = Atoms(f"C{len(pos)}", positions=pos, cell=full, pbc=pbc, tags=tags)
     covered = len(pos) * particle_measure(radius, dim) / abs(np.linalg.det(lattice))
     atoms.info.update(radius=float(radius), dimension=int(dim), fraction=float(covered),
-                      units="Å, eV")
+                      units="Å, eV", placement=used)
     return atoms
+
+
+def _adsorb(sizes, radius, dim, rng, lattice, min_gap, max_attempts, restarts, aggregate):
+    """RSA of fresh aggregates of ``sizes`` in ``lattice``, from scratch up to ``restarts``
+    more times; ``(positions, index)`` as :func:`~.rsa.place`."""
+    for trial in range(int(restarts) + 1):
+        shapes = [np.asarray(aggregate(k, radius, dim, rng), dtype=float) for k in sizes]
+        for k, s in zip(sizes, shapes):
+            if s.shape != (k, dim):
+                raise ValueError(f"aggregate shape for {k} particles has shape {s.shape}, "
+                                 f"expected {(k, dim)}")
+        try:
+            return place(shapes, lattice, min_gap, rng, max_attempts, radius=radius,
+                         regrow=lambda k: aggregate(k, radius, dim, rng))
+        except PlacementError as err:
+            if trial == int(restarts):
+                raise PlacementError(f"{err} (after {restarts} restarts from scratch)") \
+                    from None
 
 
 def _check_dim(dim):

@@ -75,17 +75,20 @@ def _image_clash(df, lattice, reach2):
 
 
 @jit
-def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2):
+def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2, own=True,
+          owner=None, skip=-1):
     """Whether an aggregate at fractional positions ``frac_new`` (k, d; wrapped into [0, 1))
-    clears every placed particle (cell list ``head``/``nxt`` over ``frac_all``) and its own
-    periodic images (from its unwrapped fractional positions ``unwrapped``)."""
+    clears every placed particle (cell list ``head``/``nxt`` over ``frac_all``) — apart from
+    those with ``owner[j] == skip`` (the aggregate itself, when it is in the list) — and, with
+    ``own``, its own periodic images (from its unwrapped fractional positions ``unwrapped``;
+    the caller may skip them when the aggregate is smaller than the cell)."""
     k, d = frac_new.shape
     df = np.empty(d)
     base = np.empty(d)
     shift = np.empty(d)
     nimg = 3**d
     # own images: pairs p, q (p == q included) at every non-zero lattice shift near −df
-    for p in range(k):
+    for p in range(k if own else 0):
         for q in range(k):
             for c in range(d):
                 df[c] = unwrapped[q, c] - unwrapped[p, c]
@@ -132,6 +135,9 @@ def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2):
                 b = b * nbin[c] + i
             j = head[b]
             while j >= 0:
+                if owner is not None and owner[j] == skip:
+                    j = nxt[j]
+                    continue
                 for c in range(d):
                     x = frac_all[j, c] - frac_new[p, c]
                     df[c] = x - np.floor(x + 0.5)
@@ -139,6 +145,16 @@ def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2):
                     return False
                 j = nxt[j]
     return True
+
+
+def needs_own_images(body, perp, reach):
+    """Whether an aggregate of body-frame positions ``body`` (k, d; Å) can meet its own
+    periodic image in a cell of perpendicular widths ``perp`` (Å): only when its diameter
+    plus ``reach`` exceeds the narrowest width (an image is at least that far, minus the
+    diameter, from any particle)."""
+    body = np.asarray(body, dtype=float)
+    extent = float(np.sqrt(((body - body.mean(axis=0)) ** 2).sum(axis=1)).max(initial=0.0))
+    return 2.0 * extent + reach >= float(np.min(perp))
 
 
 def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None, regrow=None,
@@ -194,10 +210,12 @@ def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None, regrow=No
         for attempt in range(int(max_attempts)):
             if regrow is not None and attempt and attempt % reshape_every == 0:
                 body = np.asarray(regrow(len(body)), dtype=float)
+            if attempt == 0 or (regrow is not None and attempt % reshape_every == 0):
+                own = needs_own_images(body, perp, reach)
             pos = body @ random_rotation(d, rng).T + rng.uniform(0, 1, d) @ lattice
             unwrapped = pos @ inv
             frac = unwrapped - np.floor(unwrapped)
-            if _fits(unwrapped, frac, frac_all, head, nxt, nbin, lattice, reach2):
+            if _fits(unwrapped, frac, frac_all, head, nxt, nbin, lattice, reach2, own):
                 break
         else:
             done = sum(len(s) for s in shapes[:a])
