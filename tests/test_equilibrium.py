@@ -126,6 +126,32 @@ def test_sparse_test_agrees_with_the_dense_one(lowest):
         assert abs(abs(dense[1] @ v) - 1) < 1e-6
 
 
+@pytest.mark.parametrize("minimised", [False, True])
+def test_pinned_sparse_test_of_a_periodic_scene_agrees_with_the_dense_one(minimised):
+    # 3D periodic scene of small aggregates: the sparse test without the dense κ Z Zᵀ (the
+    # translation of aggregate 0 pinned) finds the same sign of the lowest curvature
+    from ase_vdwcomposite.build import composite
+    atoms = composite([(6, 4)], radius=R, fraction=0.04, dim=3, seed=3)
+    atoms.calc = CompositeCalculator(cutoff=4000.0)
+    if minimised:
+        assert minimise(atoms, gtol=1e-6).converged
+    system = RigidSystem(atoms)
+    _, f, hess = system.evaluate(hessian=True)
+    arms = system.arms()
+    zero, keep = system.zero_modes(), system.pinned()
+    assert keep is not None and (~keep).sum() == 3
+    dense = lowest_mode(system.hessian(hess, f, arms), zero)
+    h = system.hessian(hess, f, arms, dense=False)
+    lam, v = lowest_mode(h, zero, keep=keep)
+    assert (lam < -CURVATURE_TOL) == (dense[0] < -CURVATURE_TOL) == (not minimised)
+    assert np.linalg.norm(zero.T @ v) < 1e-12 and np.linalg.norm(v) == pytest.approx(1.0)
+    if minimised:  # no negative curvature: λ of the pinned matrix, a lower bound
+        assert lam <= dense[0] * (1 + 1e-9) + 1e-15 and lam <= v @ (h @ v)
+    else:  # a direction of negative curvature: its own, never below the lowest
+        assert v @ (h @ v) == pytest.approx(lam, rel=1e-9)
+        assert lam >= dense[0] * (1 + 1e-6) - 1e-12
+
+
 def test_beyond_the_dense_limit_the_gradient_method_uses_the_sparse_test(monkeypatch):
     minimise_module = __import__("sys").modules["ase_vdwcomposite.rigid.minimise"]
     monkeypatch.setattr(minimise_module, "DENSE_LIMIT", 2)

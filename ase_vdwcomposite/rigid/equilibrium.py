@@ -59,10 +59,27 @@ def newton_step(h, g, zero_modes):
     return -scipy.linalg.cho_solve(c, gz, check_finite=False)
 
 
-def lowest_mode(h, zero_modes, curvature_tol=CURVATURE_TOL):
+def lowest_mode(h, zero_modes, curvature_tol=CURVATURE_TOL, keep=None):
     """Lowest eigenpair ``(λ, v)`` of the reduced Hessian ``h`` (dense array, or sparse for
     the sparse test) outside its exact zero modes.  The sparse test is exact about whether
-    λ < −``curvature_tol``; below it, it returns an eigenvalue there, not always the lowest."""
+    λ < −``curvature_tol``; below it, it returns an eigenvalue there, not always the lowest.
+    ``keep`` (:meth:`RigidSystem.pinned`): for a sparse ``h``, test the matrix with the
+    pinned coordinates removed instead of lifting the zero modes (which fills it); ``v`` is
+    then expanded and made orthogonal to the zero modes.  A negative λ is then v's own
+    curvature (at or above the lowest); a positive one the pinned matrix's lowest, a lower
+    bound of the true one.  (The test is exact about the sign; the pinned norm can make a
+    negative curvature look up to a few times weaker.)"""
+    if keep is not None and scipy.sparse.issparse(h):
+        lam, v_k = lowest_mode(h.tocsr()[keep][:, keep], np.zeros((int(keep.sum()), 0)),
+                               curvature_tol)
+        v = np.zeros(len(keep))
+        v[keep] = v_k
+        v -= zero_modes @ (zero_modes.T @ v)
+        norm = float(np.linalg.norm(v))
+        if norm > 0:
+            v /= norm
+            lam = min(float(lam), float(v @ (h @ v)))
+        return lam, v
     a = lifted(h, zero_modes)
     n = a.shape[0]
     if n == 0:

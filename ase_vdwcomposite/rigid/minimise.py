@@ -416,7 +416,7 @@ class NewtonTrustRegion:
             pivots, s.pivots = s.pivots, np.zeros_like(s.pivots)
             h = s.hessian(self.hess, self.forces, s.arms(), dense=s.ndof <= DENSE_LIMIT)
             s.pivots = pivots
-            self._lowest = lowest_mode(h, self.zero, curvature_tol)
+            self._lowest = lowest_mode(h, self.zero, curvature_tol, keep=s.pinned())
         return self._lowest
 
     def uncertainty(self):
@@ -615,7 +615,7 @@ def _gradient_method(system, method, gtol, maxiter, fraction, callback, curvatur
         arms = system.arms()
         g = system.gradient(forces, arms)
         lam, vec = lowest_mode(system.hessian(hess, forces, arms, dense=False),
-                               system.zero_modes(), curvature_tol)
+                               system.zero_modes(), curvature_tol, keep=system.pinned())
         res.min_eigenvalue = lam
         if lam >= -curvature_tol:
             _stop(res, "converged", f"verified minimum: ‖g‖ = {res.gradient_norm:.3g} ≤ gtol "

@@ -346,6 +346,19 @@ class RigidSystem:
         q, _ = np.linalg.qr(np.array(modes).T)
         return q
 
+    def pinned(self):
+        """Mask (ndof,) of the coordinates left when the translation of aggregate 0 is
+        fixed, or None when the zero modes include rotations (a cell not periodic in two
+        directions).  Fixing it removes the translational zero modes of a periodic system
+        without the dense κ Z Zᵀ term that lifting them adds to a sparse matrix: any step
+        moved by a uniform translation has the same model value, and a direction of negative
+        curvature outside the zero modes keeps its sign there."""
+        if self.zero_modes().shape[1] != self.dim or (self.dof_ak[0, :self.dim] < 0).any():
+            return None
+        keep = np.ones(self.ndof, bool)
+        keep[self.dof_ak[0, :self.dim]] = False
+        return keep
+
     def pair_vectors(self, centres=None, rotations=None, sel=None):
         """Listed pairs of the van der Waals neighbour list (of its last update) at a pose:
         ``(i_p, j_p, x_pd)`` with x = r_j − r_i the minimum-image vector, Å; ``sel`` picks
