@@ -17,6 +17,7 @@ process, for its peak memory (ru_maxrss) and a warm numba cache. The columns:
   (``--budget``, s); ``>n`` means not reached within the budget, after n iterations.
 
     python benchmarks/bench_scaling.py [--sizes 1000 10000 100000] [--dims 2 3] [--budget 120]
+    python benchmarks/bench_scaling.py --sizes 10000 --dims 3 --fraction3d 0.10  # issue 15's target
 
 (10⁵ particles take minutes per case; ``--sizes 1000 10000`` is the quick table.)
 """
@@ -35,6 +36,7 @@ from ase_vdwcomposite.build import composite
 from ase_vdwcomposite.geometry import Scene
 
 n, dim, budget = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+fraction3d = float(sys.argv[4])
 cutoff = 4000.0
 t0 = time.perf_counter()
 if dim == 2:
@@ -42,8 +44,8 @@ if dim == 2:
     atoms = composite([(na // 2, 15), (na - na // 2, 5)], radius=units.PAPER_RADIUS,
                       fraction=0.26, seed=1)
 else:
-    atoms = composite([(max(2, n // 50), 50)], radius=units.PAPER_RADIUS, fraction=0.05,
-                      dim=3, seed=1)
+    atoms = composite([(max(2, n // 50), 50)], radius=units.PAPER_RADIUS, fraction=fraction3d,
+                      dim=3, seed=1, placement="compress" if fraction3d > 0.06 else "rsa")
 t_build = time.perf_counter() - t0
 RigidAggregates.attach(atoms)
 atoms.calc = CompositeCalculator(cutoff=cutoff, skin=2.0)
@@ -97,8 +99,9 @@ print(json.dumps(out))
 '''
 
 
-def run_case(n, dim, budget):
-    proc = subprocess.run([sys.executable, "-c", CASE, str(n), str(dim), str(budget)],
+def run_case(n, dim, budget, fraction3d=0.05):
+    proc = subprocess.run([sys.executable, "-c", CASE, str(n), str(dim), str(budget),
+                           str(fraction3d)],
                           capture_output=True, text=True, env=dict(os.environ))
     if proc.returncode != 0:
         return dict(n=n, dim=dim, error=proc.stderr.strip().splitlines()[-1][:120])
@@ -124,6 +127,9 @@ def main(argv=None):
     ap.add_argument("--dims", type=int, nargs="+", default=[2, 3])
     ap.add_argument("--budget", type=float, default=120.0,
                     help="wall-time budget of the minimisation per case, s (default 120)")
+    ap.add_argument("--fraction3d", type=float, default=0.05,
+                    help="volume fraction of the 3D scenes (default 0.05; above 0.06 they are "
+                         "compressed: issue 15's target scene is --fraction3d 0.10)")
     a = ap.parse_args(argv)
     print(f"one thread; cutoff 400 nm; minimisation budget {a.budget:g} s per case\n")
     print("| dim | N | build s | E+F ms (/ LAMMPS) | get_forces ms | LAMMPS E+F ms | "
@@ -132,7 +138,7 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for dim in a.dims:
         for n in a.sizes:
-            print(row(run_case(n, dim, a.budget)), flush=True)
+            print(row(run_case(n, dim, a.budget, a.fraction3d)), flush=True)
 
 
 if __name__ == "__main__":

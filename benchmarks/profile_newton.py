@@ -20,6 +20,7 @@ modes lifted) on the same starts, for comparison.
 
     python benchmarks/profile_newton.py                       # 30 %, seed 1, both methods
     python benchmarks/profile_newton.py --fractions 0.22,0.30 --seeds 1,2
+    python benchmarks/profile_newton.py --dim 3 --fractions 0.10 --cutoff 4000 --only curved
 """
 import argparse
 import os
@@ -41,10 +42,10 @@ CAUSES = ("rejected", "bound: contact", "bound: approach", "bound: reach", "trus
 PHASES = ("approach", "first contacts", "zipping", "settling")
 
 
-def start(fraction, seed):
+def start(fraction, seed, dim=2, cutoff=None):
     atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=fraction,
-                      seed=seed)
-    atoms.calc = CompositeCalculator()
+                      seed=seed, dim=dim)
+    atoms.calc = CompositeCalculator() if cutoff is None else CompositeCalculator(cutoff=cutoff)
     return atoms
 
 
@@ -68,8 +69,8 @@ def classify(opt):
     return cause, bool(last["indefinite"])
 
 
-def profile(fraction, seed, straight, gtol, maxiter):
-    atoms = start(fraction, seed)
+def profile(fraction, seed, straight, gtol, maxiter, dim=2, cutoff=None):
+    atoms = start(fraction, seed, dim, cutoff)
     system = RigidSystem(atoms)
     rows = []
 
@@ -131,6 +132,9 @@ def main():
     ap.add_argument("--gtol", type=float, default=1e-5, help="eV/Å")
     ap.add_argument("--maxiter", type=int, default=30000)
     ap.add_argument("--only", choices=("curved", "straight"), help="profile one method only")
+    ap.add_argument("--dim", type=int, choices=(2, 3), default=2,
+                    help="3: the paper's mixture in a cube (the 3D strain study's starts)")
+    ap.add_argument("--cutoff", type=float, help="vdW cutoff, Å (default the calculator's)")
     a = ap.parse_args()
     starts = [(float(f), int(s)) for f in a.fractions.split(",") for s in a.seeds.split(",")]
     warm = start(0.30, 1000)
@@ -139,7 +143,8 @@ def main():
     for method in methods:
         results = []
         for f, s in starts:
-            res, wall, rows, final = profile(f, s, method == "straight", a.gtol, a.maxiter)
+            res, wall, rows, final = profile(f, s, method == "straight", a.gtol, a.maxiter,
+                                             a.dim, a.cutoff)
             results.append((res, wall, rows, final))
             print(f"{method} {f:.2f} seed {s}: {res.status}, {res.nit} iterations, {wall:.1f} s,"
                   f" {final} contacts, E = {res.energy:.2f} eV, λ_min = "

@@ -302,3 +302,41 @@ def test_summary_columns_with_their_units_in_order():
             want += [f"{name} [{u}]" if u else name, f"{name}_sem [{u}]" if u else f"{name}_sem"]
         assert [s.header(n) for n in s.names] == want + ["n_runs"]
         assert s["stress"][1] == pytest.approx(1e-6 / units.MPa)
+
+
+def test_dim_3_selects_the_3d_strain_study_and_refuses_the_2d_experiments():
+    from ase_vdwcomposite.cli import parser
+    from ase_vdwcomposite.cli.paper import experiment_from_args
+    from ase_vdwcomposite.experiments import Experiment
+    from ase_vdwcomposite.experiments.runs import FRACTIONS_3D
+    args = parser().parse_args(["paper", "strain", "--dim", "3", "--quick", "-o", "x"])
+    exp = experiment_from_args(args, "strain")
+    assert exp.dim == 3 and exp.fractions == FRACTIONS_3D
+    assert exp.folder.name == "strain-3d" and all(c.dim == 3 for c in exp.cases())
+    assert Experiment("strain").folder.name == "strain" and Experiment("strain").dim == 2
+    with pytest.raises(ValueError, match="2D experiment"):
+        Experiment("system1", case={"dim": 3})
+    with pytest.raises(ValueError, match="dim must be 2 or 3"):
+        Experiment("strain", case={"dim": 4})
+
+
+@pytest.mark.slow
+def test_strain_study_in_3d_writes_its_own_report_with_volume_fractions(tmp_path):
+    from ase.io import read
+    from ase_vdwcomposite.experiments import Experiment
+    from ase_vdwcomposite.experiments.paper import run_experiment
+    exp = Experiment("strain", out=tmp_path, fractions=(0.12,), seeds=(1,), steps=(1, 2, 1, 2),
+                     progress=False, case={"dim": 3, "mixture": ((6, 8), (6, 4))})
+    path, failed = run_experiment(exp)
+    assert not failed and path == tmp_path / "strain-3d" / "report.md"
+    report = path.read_text()
+    assert "3D" in report and "volume fraction" in report and find_row(report, "0.12", "1")
+    rows = read_csv(tmp_path / "strain-3d" / "ensemble_f0.12.csv")
+    assert len(rows) == 7 and float(rows[1]["strain"]) == pytest.approx(0.5)
+    assert float(rows[1]["stress"]) > 0.0 and float(rows[0]["kbar"]) > 0
+    frames = read(next((tmp_path / "runs").glob("*/seed01.traj")), ":")
+    assert len(frames) == 7 and all(tuple(f.pbc) == (True, True, True) for f in frames)
+    # isochoric uniaxial in 3D: λ, 1/√λ, 1/√λ at the peak, the volume kept
+    c0, c1 = frames[0].cell.lengths(), frames[1].cell.lengths()
+    assert c1 / c0 == pytest.approx([1.5, 1.5**-0.5, 1.5**-0.5], rel=1e-9)
+    assert np.ptp(frames[1].positions[:, 2]) > 1000.0  # a 3D scene, not a flat one

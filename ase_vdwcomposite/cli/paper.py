@@ -20,6 +20,7 @@ interrupted ones.  Members run in parallel on the local cores, or on a Dask clus
 
 examples:
   vdwcomposite paper strain --quick                 # 4 densities × 2 seeds, short protocol
+  vdwcomposite paper strain --dim 3 --quick         # the same in 3D (5–20 vol %)
   vdwcomposite paper strain                         # the full experiment (80 runs)
   vdwcomposite paper conduction-models --out results --scheduler tcp://10.0.0.5:8786
 """
@@ -72,6 +73,9 @@ def register(subparsers):
                    help="‖g‖ tolerance of every strain step, eV/Å (1e-3, the paper's 0.01 "
                         "eV/nm); each step ends at a verified minimum")
     g.add_argument("--method", help="minimiser method (newton)")
+    g.add_argument("--dim", type=int, choices=(2, 3), default=2,
+                   help="2 (the paper) or 3: the strain study in 3D at volume fractions "
+                        "0.05,0.10,0.15,0.20, reported in <out>/strain-3d/")
     g.add_argument("--start-gtol", type=float,
                    help="‖g‖ of the verified minimum each structure starts from, before the "
                         "bonds are made, eV/Å (1e-5)")
@@ -94,6 +98,8 @@ def experiment_from_args(args, name, argv=None):
     seeds = args.seed_list or (tuple(range(1, args.seeds + 1)) if args.seeds else None)
     case = {k: getattr(args, k) for k in ("cutoff", "area", "horizon", "gtol", "method",
                                           "start_gtol") if getattr(args, k) is not None}
+    if getattr(args, "dim", 2) == 3:
+        case["dim"] = 3
     command = None
     if argv is not None:
         words = list(argv)

@@ -27,6 +27,7 @@ from .ensemble import Member, run_members
 from .phenomena import Phases, growth_with_density, phenomena, stress_time_constant
 from .runs import (
     FRACTIONS,
+    FRACTIONS_3D,
     PAPER_STEPS,
     StrainCase,
     analysis_member,
@@ -55,7 +56,8 @@ class Experiment:
 
     name : one of :data:`EXPERIMENTS`
     out : output folder (runs in ``out/runs``, results in ``out/<name>``)
-    fractions : area fractions (strain; the others use 0.30)
+    fractions : area fractions (strain; the others use 0.30); volume fractions in 3D
+        (default :data:`~.runs.FRACTIONS_3D`)
     seeds : seeds of every ensemble (default 1–20, the paper's count; system1: 1–5)
     steps : ramp, hold, release, hold step counts
     gtols : gtol checkpoints of ``system1``, eV/Å, decreasing: the states where ‖g‖ first
@@ -64,7 +66,8 @@ class Experiment:
     scheduler : Dask scheduler address (``tcp://host:port``); None for local processes
     workers : local worker processes (default: the machine's cores)
     retries : retries of a failed member
-    case : further :class:`~.runs.StrainCase` settings (cutoff, area, horizon, gtol, method)
+    case : further :class:`~.runs.StrainCase` settings (cutoff, area, horizon, gtol, method,
+        dim: 3 for the strain study in 3D)
     command : the command line that made it (for the report)
     """
     name: str
@@ -94,6 +97,13 @@ class Experiment:
         for what, values in (("seed", self.seeds), ("fraction", self.fractions)):
             if len(set(values)) != len(values):
                 raise ValueError(f"a {what} is given twice: {values!r}")
+        if self.dim not in (2, 3):
+            raise ValueError(f"dim must be 2 or 3, got {self.dim!r}")
+        if self.dim == 3 and self.name != "strain":
+            raise ValueError(f"{self.name} is a 2D experiment of the paper; only strain runs "
+                             "in 3D (dim=3)")
+        if self.dim == 3 and self.fractions == FRACTIONS:
+            object.__setattr__(self, "fractions", FRACTIONS_3D)
         if self.name != "strain" and self.fractions == FRACTIONS:
             object.__setattr__(self, "fractions", (0.30,))
         if self.name in ("stress-vs-resistivity", "conduction-models") and \
@@ -110,8 +120,14 @@ class Experiment:
         return cls(name, **(base | kw))
 
     @property
+    def dim(self):
+        """2 (the paper) or 3: the dimension of the strain cases (``case["dim"]``)."""
+        return int(self.case.get("dim", 2))
+
+    @property
     def folder(self):
-        return self.out / self.name
+        """``out/<name>``; ``out/<name>-3d`` for 3D (so the 2D report stays)."""
+        return self.out / (self.name if self.dim == 2 else f"{self.name}-3d")
 
     def cases(self):
         return [StrainCase(f, steps=self.steps, **self.case) for f in self.fractions]

@@ -19,6 +19,10 @@ from ..calculators.bonds import DEFAULT_BOND_AREA, DEFAULT_HORIZON
 PAPER_MIXTURE = ((25, 15), (25, 5))
 #: The paper's area fractions of the strain experiment.
 FRACTIONS = (0.22, 0.26, 0.30, 0.38)
+#: Volume fractions of the 3D strain experiment (``--dim 3``): the 5–20 vol % of carbon-black
+#: composites of interest.  The paper's mixture places by RSA up to 15 %; 20 % is compressed
+#: (:func:`~ase_vdwcomposite.build.composite`'s ``placement="auto"``).
+FRACTIONS_3D = (0.05, 0.10, 0.15, 0.20)
 #: van der Waals cutoff of the strain experiments, Å (400 nm = 8R; the paper's is 800 nm).
 #: Beyond it a pair pulls with < 7.3e-9 eV/Å; summed (without cancellation) over a
 #: 15-particle aggregate's surroundings at 38 % the force left out is ~1e-6 eV/Å, 10⁴ below
