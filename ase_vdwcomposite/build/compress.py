@@ -1,22 +1,23 @@
-"""Dense packings of rigid aggregates: hard-core Monte Carlo compression of a periodic cell.
+"""Dense packings of rigid aggregates: compression of a periodic cell with collective
+rearrangement.
 
 Random sequential adsorption jams early for open fractal aggregates (about 7 % volume fraction
 for 50-particle DLA aggregates in 3D): a new aggregate finds no hole, although the aggregates
-already placed could make room by moving a little.  :func:`compress` lets them: it alternates
+already placed could make room by moving.  :func:`compress` lets them.  Each step
 
-* Monte Carlo sweeps — every aggregate in random order tries a random translation and rotation
-  (Rodrigues, about its centroid), accepted when every particle keeps the minimum surface gap to
-  every particle of other aggregates and to its own periodic images (the RSA overlap kernel);
-  the step sizes adapt towards an acceptance of 1/3 —, and
-* affine shrinks of the cell (aggregate centres at fixed fractional coordinates, shapes and
-  orientations unchanged), accepted only when no pair comes closer than the gap; a refused
-  shrink is halved, an accepted one grows.
+* shrinks the cell affinely (aggregate centres at fixed fractional coordinates, shapes and
+  orientations unchanged) by a linear factor 1 − δ, which makes pairs overlap, then
+* removes the overlaps by L-BFGS (scipy) over the rigid-body coordinates of all aggregates
+  (centres, rotation vectors with the SO(3) left Jacobian) on the penalty ½ Σ (reach − r)² of
+  the particle pairs closer than the hard-core reach 2R + min_gap (plus a margin; a numba
+  cell-list kernel, images and an aggregate's own images included),
+* and accepts the step when the RSA overlap kernel finds every pair at least ``min_gap`` apart.
 
-The aggregates stay rigid (their shapes, hence their fractal dimension, are exactly those of
-the start) and no pair is ever closer than ``min_gap`` (hard cores only: the van der Waals
-energy plays no part, so the structure is a random packing, as RSA's, not a relaxed one).  When
-the fraction stops rising (jamming) before the target, :class:`~.rsa.PlacementError` says how
-far it got.
+δ starts at 2 %, grows by half after an accepted step (at most 5 %) and halves after a refused
+one; below :data:`MIN_SHRINK` the packing has jammed and :class:`~.rsa.PlacementError` says
+the fraction reached.  The aggregates stay rigid (their shapes, hence their fractal dimension,
+are those of the start) and the van der Waals energy plays no part: the structure is a random
+hard-core packing, as RSA's is, not a relaxed one.
 """
 import numpy as np
 import scipy.optimize
@@ -24,7 +25,8 @@ import scipy.optimize
 from .._jit import jit
 from ..rigid.bodies import left_jacobian, rotation_matrices
 from ..neighbours import lattice_geometry
-from .rsa import PlacementError, _fits, needs_own_images, particle_measure
+from .rsa import (PlacementError, _fits, bin_block, block_bin, needs_own_images,
+                  particle_measure)
 
 #: Jamming: compression stops when a linear shrink this small cannot be relaxed.
 MIN_SHRINK = 1e-3
@@ -80,23 +82,9 @@ def _overlaps(x, frac, agg, own, lattice, nbin, head, nxt, reach, forces):
     reach2 = reach * reach
     nimg = 3**d
     for i in range(n):
-        for c in range(d):
-            nb[c] = min(max(int(np.floor(frac[i, c] * nbin[c])), 0), nbin[c] - 1)
-            if nbin[c] < 3:
-                lo[c], hi[c] = 0, nbin[c] - 1
-            else:
-                lo[c], hi[c] = nb[c] - 1, nb[c] + 1
-        total = 1
-        for c in range(d):
-            total *= hi[c] - lo[c] + 1
+        total = bin_block(frac[i], nbin, nb, lo, hi)
         for m in range(total):
-            mm = m
-            b = 0
-            for c in range(d):
-                span = hi[c] - lo[c] + 1
-                b = b * nbin[c] + (lo[c] + mm % span) % nbin[c]
-                mm //= span
-            j = head[b]
+            j = head[block_bin(m, nbin, lo, hi)]
             while j >= 0:
                 same = agg[i] == agg[j]
                 if j <= i or (same and not own[agg[i]]):
@@ -189,7 +177,8 @@ class _Packing:
             np.int64)
         self.head = np.empty(int(np.prod(self.nbin)), np.int64)
         self.inv = np.linalg.inv(self.lattice)
-        self.own = np.array([needs_own_images(self.body[lo:hi], perp, self.reach + 2 * self.margin)
+        reach = self.reach + 2 * self.margin
+        self.own = np.array([needs_own_images(self.body[lo:hi], perp, reach)
                              for lo, hi in zip(self.starts[:-1], self.starts[1:])])
         return True
 

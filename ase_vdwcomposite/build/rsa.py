@@ -53,6 +53,33 @@ def _bin_of(f, nbin):
 
 
 @jit
+def bin_block(f, nbin, nb, lo, hi):
+    """The block of bins around the fractional position ``f`` (its bin ± 1 per direction,
+    every bin of a direction with fewer than 3): fills ``nb`` (its bin), ``lo``, ``hi``;
+    returns the number of bins in the block (each visited once by :func:`block_bin`)."""
+    total = 1
+    for c in range(f.shape[0]):
+        nb[c] = min(max(int(np.floor(f[c] * nbin[c])), 0), nbin[c] - 1)
+        if nbin[c] < 3:
+            lo[c], hi[c] = 0, nbin[c] - 1
+        else:
+            lo[c], hi[c] = nb[c] - 1, nb[c] + 1
+        total *= hi[c] - lo[c] + 1
+    return total
+
+
+@jit
+def block_bin(m, nbin, lo, hi):
+    """Flat index of the ``m``-th bin of the block from :func:`bin_block`."""
+    b = 0
+    for c in range(nbin.shape[0]):
+        span = hi[c] - lo[c] + 1
+        b = b * nbin[c] + (lo[c] + m % span) % nbin[c]
+        m //= span
+    return b
+
+
+@jit
 def _image_clash(df, lattice, reach2):
     """Whether some image of the fractional displacement ``df`` (wrapped to [−½, ½)) is
     shorter than the reach."""
@@ -116,24 +143,9 @@ def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2, own=T
     lo = np.empty(d, dtype=np.int64)
     hi = np.empty(d, dtype=np.int64)
     for p in range(k):
-        for c in range(d):
-            nb[c] = min(max(int(np.floor(frac_new[p, c] * nbin[c])), 0), nbin[c] - 1)
-            if nbin[c] < 3:
-                lo[c], hi[c] = 0, nbin[c] - 1
-            else:
-                lo[c], hi[c] = nb[c] - 1, nb[c] + 1
-        total = 1
-        for c in range(d):
-            total *= hi[c] - lo[c] + 1
+        total = bin_block(frac_new[p], nbin, nb, lo, hi)
         for m in range(total):
-            mm = m
-            b = 0
-            for c in range(d):
-                span = hi[c] - lo[c] + 1
-                i = (lo[c] + mm % span) % nbin[c]
-                mm //= span
-                b = b * nbin[c] + i
-            j = head[b]
+            j = head[block_bin(m, nbin, lo, hi)]
             while j >= 0:
                 if owner is not None and owner[j] == skip:
                     j = nxt[j]
