@@ -397,10 +397,6 @@ def _geo_band(ax, t, summary, relative=False, alpha=0.2, **kw):
 
 
 # --- strain ------------------------------------------------------------------------------------
-def _fraction_name(case):
-    return "volume fraction" if case["case"].dim == 3 else "area fraction"
-
-
 def strain_figure(cases, label):
     """The paper's Figure 4: 1/k̄ and ρ̄ against time per density (mean ± SEM over seeds;
     ρ̄ as the geometric mean)."""
@@ -422,7 +418,7 @@ def strain_figure(cases, label):
     ax1.set_title(f"connectivity ({model_title(label)})", fontsize=10)
     ax2.set_title(f"resistivity measure ({model_title(label)})", fontsize=10)
     if cases[0]["case"].dim == 3:
-        fig.suptitle(f"3D, {_fraction_name(cases[0])}s as labelled", fontsize=10)
+        fig.suptitle(f"3D, {cases[0]['case'].fraction_name}s as labelled", fontsize=10)
     return fig
 
 
@@ -447,8 +443,8 @@ def stress_figure(case, label, phases, fits):
         ax.legend(fontsize=8)
     ax1.set_ylabel("total bond stress Σ|σ_b| (MPa)")
     ax2.set_ylabel(SYMBOLS["rhobar"] + " (Å⁻¹)")
-    fig.suptitle(f"{case['case'].fraction:.0%} {_fraction_name(case)}, {len(case['runs'])} "
-                 "seeds, "
+    c = case["case"]
+    fig.suptitle(f"{c.fraction:.0%} {c.fraction_name}, {len(case['runs'])} seeds, "
                  f"{model_title(label)}", fontsize=10)
     return fig
 
@@ -470,7 +466,7 @@ def models_figure(case, models):
     ax1.set_ylabel(r"$\bar{\rho}/\bar{\rho}(0)$, geometric mean")
     ax2.set_ylabel(r"$(1/\bar{k})\,/\,(1/\bar{k})(0)$")
     ax1.legend(fontsize=7)
-    fig.suptitle(f"{case['case'].fraction:.0%} {_fraction_name(case)}, "
+    fig.suptitle(f"{case['case'].fraction:.0%} {case['case'].fraction_name}, "
                  f"{len(case['runs'])} seeds",
                  fontsize=10)
     return fig

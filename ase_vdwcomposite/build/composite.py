@@ -9,6 +9,7 @@ import numpy as np
 from ase import Atoms
 
 from .. import __version__, units
+from .compress import compress
 from .rsa import PlacementError, cell_for_fraction, particle_measure, place, spatial_order
 
 ORDERS = ("largest-first", "given", "shuffled")
@@ -135,7 +136,6 @@ def build(sizes, radius, fraction, cell, dim, rng, *, min_gap=None, max_attempts
                 raise
             failed = err
     if placement == "compress" or failed is not None:
-        from .compress import compress
         target = sum(sizes) * particle_measure(radius, dim) / abs(np.linalg.det(lattice))
         for dilution in (4.0, 16.0, 64.0):  # RSA at a quarter of the fraction, or less
             start = lattice * dilution ** (1.0 / dim)

@@ -25,7 +25,7 @@ import scipy.optimize
 from .._jit import jit
 from ..rigid.bodies import left_jacobian, rotation_matrices
 from ..neighbours import lattice_geometry
-from .rsa import (PlacementError, _fits, bin_block, block_bin, needs_own_images,
+from .rsa import (PlacementError, _bin_of, _fits, bin_block, block_bin, needs_own_images,
                   particle_measure)
 
 #: Jamming: compression stops when a linear shrink this small cannot be relaxed.
@@ -48,19 +48,11 @@ def _pose(centre, rot, body, inv):
 
 
 @jit
-def _bin(f, nbin):
-    b = 0
-    for c in range(f.shape[0]):
-        b = b * nbin[c] + min(max(int(np.floor(f[c] * nbin[c])), 0), nbin[c] - 1)
-    return b
-
-
-@jit
 def _link(frac, nbin, head, nxt):
     """Cell list of the wrapped fractional positions ``frac``."""
     head[:] = -1
     for i in range(frac.shape[0]):
-        b = _bin(frac[i], nbin)
+        b = _bin_of(frac[i], nbin)
         nxt[i] = head[b]
         head[b] = i
 
@@ -130,14 +122,15 @@ def _clear(centres, rots, body, starts, own, lattice, inv, nbin, frac, owner, he
     """Whether every aggregate clears all others and its own images in ``lattice`` (centres
     in Å) by the RSA test; fills ``frac`` and the cell list for that lattice."""
     na = centres.shape[0]
+    unwrapped = np.empty_like(frac)
     for a in range(na):
         lo, hi = starts[a], starts[a + 1]
-        frac[lo:hi] = _pose(centres[a], rots[a], body[lo:hi], inv)[1]
+        unwrapped[lo:hi], frac[lo:hi] = _pose(centres[a], rots[a], body[lo:hi], inv)
     _link(frac, nbin, head, nxt)
     for a in range(na):
         lo, hi = starts[a], starts[a + 1]
-        unwrapped, fa = _pose(centres[a], rots[a], body[lo:hi], inv)
-        if not _fits(unwrapped, fa, frac, head, nxt, nbin, lattice, reach2, own[a], owner, a):
+        if not _fits(unwrapped[lo:hi], frac[lo:hi], frac, head, nxt, nbin, lattice, reach2,
+                     own[a], owner, a):
             return False
     return True
 
@@ -171,13 +164,12 @@ class _Packing:
         flags."""
         self.lattice = np.asarray(lattice, dtype=float)
         _, perp = lattice_geometry(self.lattice, np.ones(self.dim, bool))
-        if float(np.min(perp)) < self.reach + 2 * self.margin:
+        reach = self.reach + 2 * self.margin
+        if float(np.min(perp)) < reach:
             return False
-        self.nbin = np.maximum(1, np.floor(perp / (self.reach + 2 * self.margin))).astype(
-            np.int64)
+        self.nbin = np.maximum(1, np.floor(perp / reach)).astype(np.int64)
         self.head = np.empty(int(np.prod(self.nbin)), np.int64)
         self.inv = np.linalg.inv(self.lattice)
-        reach = self.reach + 2 * self.margin
         self.own = np.array([needs_own_images(self.body[lo:hi], perp, reach)
                              for lo, hi in zip(self.starts[:-1], self.starts[1:])])
         return True

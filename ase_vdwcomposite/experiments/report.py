@@ -49,13 +49,8 @@ def _change(e, rise=False):
     return f"{text}, {'a rise' if e.value > 1 else 'a fall'}"
 
 
-def fraction_name(case):
-    """"area fraction" (2D) or "volume fraction" (3D) for a :class:`~.runs.StrainCase`."""
-    return "volume fraction" if case.dim == 3 else "area fraction"
-
-
 def _phenomena_table(cases, label, hold):
-    rows = [f"| {fraction_name(cases[0]['case'])} | seeds | 1. peak ρ̄ in the ramp / ρ̄(0) | 1. ρ̄(ramp end) / ρ̄(0) | "
+    rows = [f"| {cases[0]['case'].fraction_name} | seeds | 1. peak ρ̄ in the ramp / ρ̄(0) | 1. ρ̄(ramp end) / ρ̄(0) | "
             "2. decay of ρ̄ in hold 1 | 5. τ ρ̄ (s) | 5. τ stress (s) | 3. secondary peak of "
             "ρ̄ | 1. peak 1/k̄ in the ramp / 1/k̄(0) | 3. secondary peak of 1/k̄ |",
             "|---|---|---|---|---|---|---|---|---|---|"]
@@ -147,7 +142,7 @@ def _settings(exp, result):
     text = result["cases"][0]["case"].describe().split(", ", 1)[1]
     case = result["cases"][0]["case"]
     dim = "3D (the paper's mixture in a cube), " if case.dim == 3 else ""
-    return [f"Settings: {dim}{fraction_name(case)} {fractions}; {text}; seeds "
+    return [f"Settings: {dim}{case.fraction_name} {fractions}; {text}; seeds "
             f"{', '.join(map(str, exp.seeds))}.", ""]
 
 
@@ -169,7 +164,7 @@ def _strain_report(exp, result):
     slope = result["growth"].get(label)
     if slope is not None:
         out += [f"4. Growth of the secondary peak of ρ̄ with density: d(peak)/d(fraction) = "
-                f"{_pm(*slope)} per unit {fraction_name(cases[0]['case'])} (weighted least "
+                f"{_pm(*slope)} per unit {cases[0]['case'].fraction_name} (weighted least "
                 "squares over the "
                 "densities).", ""]
     return out + [DEFINITIONS, ""]

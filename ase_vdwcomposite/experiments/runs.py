@@ -105,6 +105,11 @@ class StrainCase:
     def todict(self):
         return asdict(self)
 
+    @property
+    def fraction_name(self):
+        """"area fraction" (2D) or "volume fraction" (3D), for reports and figures."""
+        return "volume fraction" if self.dim == 3 else "area fraction"
+
     def describe(self):
         start = "" if self.start_gtol is None else \
             f", start a verified minimum to {self.start_gtol:g} eV/Å"
