@@ -64,7 +64,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         fraction for 50-particle DLA aggregates in 3D, near 40 % area fraction for System 1's
         mixture in 2D).  ``"compress"``: RSA at a quarter of the fraction in a larger cell, then the
         cell is compressed to the requested one (:func:`~.compress.compress`: rigid shapes
-        kept, no pair closer than ``min_gap``; it reaches ~15 % for 200 × 50 in 3D and
+        kept, no pair closer than ``min_gap``; it jams at 14–15 % for 200 × 50 in 3D and
         refuses beyond where the packing jams).  ``"auto"`` (default): RSA, and compression
         when RSA fails — so every structure RSA can place is RSA's, unchanged, at the price
         of the failed attempts (~20 s for 200 × 50 at 10 % in 3D; pass ``"compress"`` to skip
