@@ -177,3 +177,21 @@ def test_the_compression_kernel_sees_an_aggregate_meet_its_own_image():
     pack = _Packing(rod, np.zeros(6, int), np.eye(2) * 7000.0, 2 * R + 5.0, 0.5)
     assert pack.clear()
     assert pack.set_lattice(np.eye(2) * 6000.0) and not pack.clear()
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(cell=np.eye(3) * 8000.0), "positions must be finite"),
+    (dict(index=np.zeros(3, int)), "index must be one"),
+    (dict(fraction=1.5), "fraction must lie"),
+    (dict(radius=-1.0), "radius must be"),
+    (dict(min_gap=np.nan), "min_gap must be"),
+    (dict(shrink=0.0), "shrink must lie"),
+    (dict(cell=np.zeros((2, 2))), "cell must be"),
+])
+def test_compress_names_its_bad_input(change, match):
+    from ase_vdwcomposite.build import compress
+    args = dict(positions=np.array([[0.0, 0.0], [5000.0, 0.0]]), index=np.array([0, 1]),
+                cell=np.eye(2) * 10000.0, fraction=0.1, radius=R, min_gap=5.0)
+    shrink = change.pop("shrink", 0.02)
+    with pytest.raises(ValueError, match=match):
+        compress(**(args | change), shrink=shrink)

@@ -271,9 +271,26 @@ def compress(positions, index, cell, fraction, radius, min_gap, *, shrink=0.02, 
     reached.
     """
     lattice = np.asarray(cell, dtype=float)
+    positions = np.asarray(positions, dtype=float)
+    index = np.asarray(index)
     d = len(lattice)
+    if lattice.shape != (d, d) or not (np.isfinite(lattice).all() and np.linalg.det(lattice)):
+        raise ValueError(f"cell must be a non-degenerate (d, d) lattice, Å; got {cell!r}")
+    if positions.ndim != 2 or positions.shape[1] != d or not np.isfinite(positions).all():
+        raise ValueError(f"positions must be finite (N, {d}) Å for a {d}D cell; got shape "
+                         f"{positions.shape}")
+    if index.shape != (len(positions),) or not np.issubdtype(index.dtype, np.integer) or \
+            (index < 0).any():
+        raise ValueError(f"index must be one non-negative aggregate number per particle "
+                         f"({len(positions)}); got shape {index.shape}, dtype {index.dtype}")
     if not 0 < fraction < 1:
         raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
+    if not (np.isfinite(min_gap) and min_gap >= 0):
+        raise ValueError(f"min_gap must be a non-negative length in Å, got {min_gap!r}")
+    if not 0 < shrink < 1:
+        raise ValueError(f"shrink must lie in (0, 1), got {shrink!r}")
     measure = len(positions) * particle_measure(radius, d)
     current = measure / abs(np.linalg.det(lattice))
     pack = _Packing(positions, index, lattice, 2.0 * radius + min_gap, 1e-3 * radius)
