@@ -153,3 +153,70 @@ def test_an_approaching_pair_may_close_onto_the_well_but_not_beyond(dim):
     # from the well, only a fraction of the gap more
     alpha, _ = system.step_bound(q, 0.1, landing)
     assert alpha * 1000 == pytest.approx(0.1 * landing, rel=1e-6)
+
+
+def redundant_rows():
+    """Two rows of four particles, the upper one at gaps of 1.7–2.6 Å straight above the
+    lower one: four contacts across the well with parallel normals on three relative
+    coordinates — a singular J Jᵀ, with a self-stress of the contact forces U' that no motion
+    relieves."""
+    gap = np.linspace(1.7, 2.6, 4)
+    x = 2 * R * np.arange(4)
+    pos = np.concatenate([np.stack([x, np.zeros(4), np.zeros(4)], 1),
+                          np.stack([x, 2 * R + gap, np.zeros(4)], 1)]) + 5000.0
+    atoms = Atoms("C8", positions=pos, cell=[30000, 30000, 1000], pbc=(1, 1, 0),
+                  tags=[0] * 4 + [1] * 4)
+    atoms.info["radius"] = R
+    atoms.calc = CompositeCalculator(cutoff=3000.0)
+    return RigidSystem(atoms)
+
+
+def test_contact_weights_are_the_least_squares_multipliers_with_redundant_contacts():
+    # w = (J Jᵀ)⁺ J g: Jᵀw is g's part that contact forces can carry, and w has no part along
+    # the self-stresses (null space of Jᵀ), which no motion relieves.  The earlier weights,
+    # U' + (J Jᵀ + εI)⁻¹ J (g − Jᵀ U'), kept U''s self-stress part.
+    system = redundant_rows()
+    _, f, _ = system.evaluate()
+    g = system.gradient(f, system.arms())
+    contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+    assert len(contacts) == 4
+    w = contacts.forces(g)
+    jac = contacts.jacobian(system.centres, system.rotations)[1].toarray()
+    u, sv, vt = np.linalg.svd(jac)
+    rank = int((sv > 1e-8 * sv[0]).sum())
+    assert rank == 2  # four contacts, two independent: a two-dimensional self-stress
+    self_stress = u[:, rank:]
+    # (rounding of J g along the null space, amplified by the 1e-10 regularisation: ~1e-6)
+    assert np.abs(self_stress.T @ w).max() < 1e-4 * np.abs(w).max()
+    lstsq = np.linalg.lstsq(jac.T, g, rcond=1e-10)[0]
+    assert np.allclose(w, lstsq, rtol=0, atol=1e-4 * np.abs(w).max())
+    du = system.contact_derivative(contacts.jacobian(system.centres, system.rotations)[0])
+    assert np.abs(self_stress.T @ du).max() > 0.1  # the contact forces do carry one
+
+
+def test_the_path_model_is_exact_to_second_order_with_redundant_contacts():
+    # The model gᵀp + ½ pᵀ(H − Σ w ∇²r)p must match the energy along the projected path to
+    # second order, also where contacts are redundant: sliding the upper row sideways opens
+    # every contact at second order and the projection closes them again; the model's error
+    # is of third order (×8 per halving; the earlier weights left a second-order one, ×4).
+    system = redundant_rows()
+    energy0, f, hess = system.evaluate(hessian=True)
+    contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+    system.set_pivots(np.concatenate([contacts.i_c, contacts.j_c]))
+    arms = system.arms()
+    g = system.gradient(f, arms)
+    model = contacts.curvature(-contacts.forces(g), out=system.hessian(hess, f, arms))
+    start = (system.centres, system.rotations)
+    slide = np.zeros(system.ndof)
+    slide[system.dof_ak[1, 0]] = 1.0  # the upper row along x, Å
+    err, change = [], []
+    for t in (5.0, 2.5):
+        q = t * slide
+        pose = contacts.project(start, q, system.moved(q))
+        assert pose[2] < 1e-8
+        e = system.evaluate(*pose[:2])[0] - energy0
+        change.append(e)
+        err.append(abs(e - (g @ q + 0.5 * q @ model @ q)))
+    assert abs(change[1]) > 1e-6  # (straight, the same slide costs 2e-2 eV)
+    assert err[1] < 1e-3 * abs(change[1]), (err, change)
+    assert err[0] / err[1] > 6.0, err

@@ -13,9 +13,9 @@ molecular dynamics):
 * :meth:`Contacts.project` moves the end point of a step back so that every contact distance
   has exactly its linearly predicted value r_c + J_c p (Gauss–Newton, minimum-norm corrections);
 * :meth:`Contacts.curvature` gives the term that makes the quadratic model exact to second
-  order along that curved path: H_path = H − Σ_c w_c ∇²r_c, with w = U' + (J Jᵀ)⁻¹ J (g − JᵀU')
-  (:meth:`Contacts.forces`).  At an equilibrium w_c = U'(r_c) and H_path is the Hessian of the
-  energy restricted to the contact manifold.
+  order along that curved path: H_path = H − Σ_c w_c ∇²r_c, with w = (J Jᵀ)⁻¹ J g the
+  least-squares multipliers of the gradient (:meth:`Contacts.forces`; the Hessian of the
+  Lagrangian of SQP methods).
 
 Array names: ``_c`` contacts, ``_n`` particles, ``_a`` aggregates, ``_q`` reduced coordinates.
 """
@@ -296,15 +296,21 @@ class Contacts:
 
     def forces(self, gradient):
         """w (nc,), eV/Å: the weights of the model's curvature term at the pose the contacts
-        were found at, w = U' + (J Jᵀ)⁻¹ J (g − Jᵀ U') — the contacts' own forces U'(r_c),
-        corrected by the least-squares fit of what they leave of the gradient.  (Where loops
-        of contacts overconstrain them, J Jᵀ is singular and U' keeps its self-stress part,
-        which the projected path feels too.)"""
+        were found at — the least-squares multipliers w = (J Jᵀ + εI)⁻¹ J g of the gradient,
+        with the same regularised normal matrix as :meth:`project`.
+
+        Why this form: the projection removes the part of the straight step's second-order
+        length change e that J can reach, P e (P the projector onto J's range); the energy it
+        changes by is gᵀδ = −wᵀ e, so H_path = H − Σ w_c ∇²r_c with exactly these w.  What it
+        cannot reach — combinations of nearly redundant contacts (J Jᵀ near-singular) — stays
+        on the path, and its energy U'ᵀ(I − P) e is already in H.  (The earlier form
+        U' + (J Jᵀ + εI)⁻¹ J (g − Jᵀ U') equals this one for an invertible J Jᵀ but kept U''s
+        component along those near-redundant combinations: the model then missed up to 40 %
+        of the energy change of a 1 Å step on a 3D start with 275 contacts, and the trust
+        region crept along slides at 0.5 Å for thousands of steps.)"""
         s = self.system
         r0, cols, vals, factor = self._start_state((s.centres, s.rotations))
-        du = s.contact_derivative(r0)
-        rest = np.asarray(gradient, float) - _rows_tdot(cols, vals, du, s.ndof)
-        return du + self._solve(factor, _rows_dot(cols, vals, rest))
+        return self._solve(factor, _rows_dot(cols, vals, np.asarray(gradient, float)))
 
     def curvature(self, weights, out=None):
         """Σ_c w_c ∇²r_c at the current pose of the system, eV/Å²: added into the dense
