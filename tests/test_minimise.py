@@ -75,6 +75,28 @@ def test_reduced_gradient_and_hessian_by_finite_differences(dim):
         assert fd == pytest.approx(v @ h @ w, rel=1e-4, abs=1e-6 * np.abs(h).max())
 
 
+def test_reduced_hessian_from_pairs_with_own_images_in_3d():
+    # the 3D pair kernel sums per particle and per run of partners in one aggregate: a rod
+    # that sees its own periodic image (pairs within one aggregate's images), a bent body
+    # and a single particle, against the reduction of the particle Hessian
+    rod = [[x, 0.0, 0.0] for x in (0.0, 1000.0, 2000.0, 3000.0)]
+    bent = [[1000.0, 1002.5, 0.0], [1000.0, 1002.5, 1000.0], [2000.0, 1002.5, 1000.0]]
+    single = [[3000.0, -1002.2, 0.0]]  # contacts in the well: U'' ~ 20 eV/Å²
+    atoms = Atoms("C8", positions=np.array(rod + bent + single) + 3000.0,
+                  cell=[4500.0, 9000.0, 9000.0], pbc=True, tags=[0] * 4 + [1] * 3 + [2])
+    atoms.info["radius"] = R
+    atoms.calc = CompositeCalculator(cutoff=3000.0)
+    system = RigidSystem(atoms)
+    rng = np.random.default_rng(5)
+    _, f, hess = system.evaluate(hessian=True)
+    arms = system.arms()
+    system.pivots = rng.normal(size=system.pivots.shape) * 300.0
+    dense = system.hessian(hess, f, arms)
+    sparse = system.hessian(hess, f, arms, dense=False).toarray()
+    assert np.abs(dense).max() > 1.0
+    assert np.allclose(dense, sparse, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+
+
 def test_trust_region_subproblem_is_exact_including_the_hard_case():
     rng = np.random.default_rng(3)
     a = rng.normal(size=(6, 6))

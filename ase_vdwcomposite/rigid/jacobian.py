@@ -312,7 +312,13 @@ def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_
     and the image of j_p[q] at w_j + shift_sc[sid_p[q]] − w_i, with ``values[q, 0]`` = U'/r
     and ``values[q, 1]`` = U'' (both 0: beyond the cutoff).  The pair block
     K = (U'' − U'/r) n⊗n + U'/r I enters as +J_iᵀKJ_i, +J_jᵀKJ_j, −J_iᵀKJ_j and its transpose
-    — the same sum as the particle Hessian's reduction, without building it."""
+    — the same sum as the particle Hessian's reduction, without building it.
+
+    3D: the diagonal terms are summed per particle first (S_n = Σ K over its pairs, then one
+    J_nᵀ S_n J_n per particle), and the cross terms per run of partners in one aggregate
+    (J_iᵀ Σ_j K J_j, with K J_j = [K | K B_j] for J = [I | B]): ~40 multiply-adds a pair
+    instead of ~500; 63 → 21 ms for 10 000 particles at 10 % (188 000 pairs, 1 200
+    coordinates)."""
     n, d = w_nc.shape
     if d == 2:
         _rigid_hessian_pairs_2d(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n,
@@ -320,16 +326,18 @@ def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_
         return
     k = dof_ak.shape[1]
     inv_l = 1.0 / length
+    jac = np.empty((n, d, k))
+    for i in range(n):
+        _jacobian(arms_n[i], inv_l, d, jac[i])
+    s_n = np.zeros((n, d, d))
     x = np.empty(d)
     blk = np.empty((d, d))
-    ji = np.empty((d, k))
-    jj = np.empty((d, k))
+    m_run = np.zeros((d, k))
     kj = np.empty((d, k))
     hk = np.empty((k, k))
     for i in range(n):
-        ai = agg_n[i]
-        qa = dof_ak[ai]
-        _jacobian(arms_n[i], inv_l, d, ji)
+        qa = dof_ak[agg_n[i]]
+        run = -1
         for q in range(indptr[i], indptr[i + 1]):
             g = values[q, 0, 0]
             h = values[q, 0, 1]
@@ -345,14 +353,44 @@ def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_
                 for e in range(d):
                     blk[c, e] = a * x[c] * x[e]
                 blk[c, c] += g
-            qb = dof_ak[agg_n[j]]
-            _jacobian(arms_n[j], inv_l, d, jj)
-            _block(ji, blk, ji, kj, hk)
-            _scatter_block(out, qa, qa, hk, 1.0, False)
-            _block(jj, blk, jj, kj, hk)
-            _scatter_block(out, qb, qb, hk, 1.0, False)
-            _block(ji, blk, jj, kj, hk)
-            _scatter_block(out, qa, qb, hk, -1.0, True)
+            for c in range(d):
+                for e in range(d):
+                    s_n[i, c, e] += blk[c, e]
+                    s_n[j, c, e] += blk[c, e]
+            b = agg_n[j]
+            if b != run:
+                if run >= 0:
+                    _left(jac[i], m_run, hk)
+                    _scatter_block(out, qa, dof_ak[run], hk, -1.0, True)
+                run = b
+                m_run[:] = 0.0
+            jj = jac[j]
+            for c in range(d):
+                for e in range(d):
+                    m_run[c, e] += blk[c, e]
+                for e in range(d, k):
+                    t = 0.0
+                    for f in range(d):
+                        t += blk[c, f] * jj[f, e]
+                    m_run[c, e] += t
+        if run >= 0:
+            _left(jac[i], m_run, hk)
+            _scatter_block(out, qa, dof_ak[run], hk, -1.0, True)
+    for i in range(n):
+        _block(jac[i], s_n[i], jac[i], kj, hk)
+        _scatter_block(out, dof_ak[agg_n[i]], dof_ak[agg_n[i]], hk, 1.0, False)
+
+
+@jit(inline="always")
+def _left(ji, m, out):
+    """out (k × k) = J_iᵀ m for m (d × k)."""
+    d, k = ji.shape
+    for p in range(k):
+        for c in range(k):
+            s = 0.0
+            for r in range(d):
+                s += ji[r, p] * m[r, c]
+            out[p, c] = s
 
 
 @jit

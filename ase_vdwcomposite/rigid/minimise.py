@@ -280,8 +280,11 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     diag = np.diag_indices(n)
     info = {} if info is None else info
 
+    # Fortran order once: a transposing copy per factorisation cost a third of each (n = 1200)
+    h_f = np.array(h, dtype=float, order="F")
+
     def solve(mu):  # LAPACK directly: scipy.linalg's wrappers cost more than n = 150 work
-        a = np.array(h, dtype=float, order="F")
+        a = h_f.copy(order="F")
         a[diag] += mu + shift * scale
         factor, status = _POTRF(a, lower=1, clean=0, overwrite_a=1)
         if status != 0:
