@@ -5,6 +5,11 @@
   assumptions: inf marks overlaps and NaN must propagate);
 * ``error_model="numpy"``: division by zero gives inf/NaN instead of raising, which removes the
   checks that stop loops from vectorising (kernels test their inputs themselves).
+
+``jit_nogil`` is the same configuration with ``nogil=True``: the compiled kernel releases the
+GIL while it runs, so Python threads can run it on several cores at once (the all-pairs
+resistances of ``analysis/resistance.py`` use it).  Its numerics are those of ``jit``; a
+``jit_nogil`` kernel must not touch Python objects shared between threads.
 """
 from functools import partial
 
@@ -12,3 +17,4 @@ from numba import njit
 
 FASTMATH = {"contract"}
 jit = partial(njit, cache=True, fastmath=FASTMATH, error_model="numpy")
+jit_nogil = partial(jit, nogil=True)

@@ -177,3 +177,98 @@ def test_components_refuse_edges_outside_the_graph():
     for a, b, bad in (([0], [5], "5"), ([0], [-1], "-1"), ([7], [0], "7")):
         with pytest.raises(ValueError, match=f"edge 0 joins nodes .*{bad}"):
             components(2, a, b)
+
+
+def max_rel_error(R, ref, n):
+    iu = np.triu_indices(n, 1)
+    return max(abs(float((mp.mpf(R[i, j]) - ref[i][j]) / ref[i][j])) for i, j in zip(*iu))
+
+
+def one_block(rng, n, decades):
+    """A ring of n nodes with n chords: one biconnected block, log-uniform conductances."""
+    a = np.concatenate([np.arange(n), rng.integers(0, n, n)])
+    b = np.concatenate([(np.arange(n) + 1) % n, rng.integers(0, n, n)])
+    keep = a != b
+    a, b = a[keep], b[keep]
+    return a, b, 10.0 ** rng.uniform(-decades / 2, decades / 2, a.size)
+
+
+def periodic_lattice(side, rng, keep=0.8, decades=20):
+    """benchmarks/bench_analysis.py's worst case: a periodic square lattice, 80 % of its bonds."""
+    x, y = np.divmod(np.arange(side * side), side)
+    a = np.concatenate([x * side + y, x * side + y])
+    b = np.concatenate([((x + 1) % side) * side + y, x * side + (y + 1) % side])
+    use = rng.random(a.size) < keep
+    return a[use], b[use], 10.0 ** rng.uniform(-decades / 2, decades / 2, use.sum())
+
+
+def test_elimination_in_blocks_of_pivots_is_bit_for_bit_one_pivot_at_a_time():
+    """_eliminate applies up to four dense pivots in one pass over the rows; the result must
+    be the same numbers as eliminating one pivot at a time (numba, same flags)."""
+    from numba import njit
+
+    from ase_vdwcomposite._jit import FASTMATH
+    from ase_vdwcomposite.analysis.resistance import _reduce
+
+    @njit(fastmath=FASTMATH, error_model="numpy")
+    def one_at_a_time(A, keep, nkeep):
+        m = keep.shape[0]
+        B = np.zeros((m, m))
+        for i in range(m):
+            for j in range(i):
+                B[i, j] = A[max(keep[i], keep[j]), min(keep[i], keep[j])]
+        for k in range(m - 1, nkeep - 1, -1):
+            d = 0.0
+            for j in range(k):
+                d += B[k, j]
+            if d == 0.0:
+                continue
+            for i in range(k):
+                f = B[k, i] * (1.0 / d)
+                if f != 0.0:
+                    for j in range(i):
+                        B[i, j] += f * B[k, j]
+        return B[:nkeep, :nkeep]
+
+    rng = np.random.default_rng(1)
+    n_blocked = 0
+    for n, density in ((60, 1.0), (61, 0.5), (200, 0.03), (90, 0.1)):
+        A = np.tril(10.0 ** rng.uniform(-12, 12, (n, n)) * (rng.random((n, n)) < density), -1)
+        A[np.arange(1, n), np.arange(n - 1)] += 1.0
+        keep = rng.permutation(n)
+        for nkeep in (1, 6, n // 2, n - 3):
+            got = np.tril(_reduce(A, keep, nkeep), -1)
+            want = np.tril(one_at_a_time(A, keep, nkeep), -1)
+            assert np.array_equal(got, want), (n, density, nkeep)
+            n_blocked += density >= 0.5 and n - nkeep >= 4
+    assert n_blocked >= 4
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_one_large_block_matches_mpmath_over_24_decades(seed):
+    """64 nodes in one block: the divide and conquer runs six levels deep (32 × 32 pairs down
+    to 1 × 1), with its eliminations shared between children, on 24 decades."""
+    rng = np.random.default_rng(20 + seed)
+    n = 64
+    a, b, g = one_block(rng, n, decades=24)
+    assert g.max() / g.min() > 1e20
+    ref = mp_resistances(n, a, b, g, dps=60)
+    R = effective_resistances(n, a, b, g)
+    assert max_rel_error(R, ref, n) < 1e-12
+
+
+def test_tree_like_network_with_cut_vertices_matches_mpmath():
+    """A random tree plus 25 edges (60 nodes, 24 decades): blocks of several sizes joined at
+    cut vertices, each block through the divide and conquer, with and without the split."""
+    import networkx as nx
+
+    rng = np.random.default_rng(8)
+    n = 60
+    a, b, g = random_network(rng, n, extra=25, decades=24)
+    graph = nx.Graph(zip(a.tolist(), b.tolist()))
+    sizes = sorted(len(c) for c in nx.biconnected_components(graph))
+    assert len(sizes) > 5 and sizes[-1] >= 16 and nx.number_of_nodes(graph) == n
+    ref = mp_resistances(n, a, b, g, dps=60)
+    for blocks in (None, False):
+        R = effective_resistances(n, a, b, g, blocks=blocks)
+        assert max_rel_error(R, ref, n) < 1e-12

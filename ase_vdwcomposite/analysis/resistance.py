@@ -11,9 +11,12 @@ non-negative numbers, so each entry keeps a relative error of a few eps per elim
 through, whatever the spread of the conductances.  The effective conductance between i and j is
 the single off-diagonal entry of the Schur complement onto {i, j}.
 
-All pairs: a divide-and-conquer over node sets (:func:`_allpairs`) produces
-the Schur complement onto every pair with O(m³) work in all for a block of m nodes (about 4 m³
-multiply-adds when dense; sparse rows are updated pair by pair).  Components are first split at
+All pairs: a divide-and-conquer over node sets (:func:`_allpairs`, :func:`_cross`) produces
+the Schur complement onto every pair with O(m³) work in all for a block of m nodes: about
+1.4 m³ multiply-adds when dense (a cross task eliminates each half of one side once and shares
+the result between two of its children; 1.9 m³ without that), sparse pivot rows update only
+the pairs of their neighbours, dense ones are applied four at a time.  The tasks write their
+pairs straight into the caller's matrix.  Components are first split at
 their cut vertices (biconnected blocks): resistances across a cut vertex add, a sum of positive
 terms, so a tree-like network costs O(Σ b³) for its blocks of b nodes plus O(m²) to assemble.
 Measured timings: ``benchmarks/bench_analysis.py``.
@@ -30,13 +33,109 @@ import scipy.sparse.csgraph
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from .._jit import jit
+from .._jit import jit, jit_nogil
 
 #: Components up to this many nodes are solved as one block (no cut-vertex split).
 DIRECT_MAX = 48
 
 
-@jit
+@jit_nogil
+def _gather(S, order, n, B):
+    """B[:n, :n] = the conductances of the network S among its nodes order[:n] (strict lower
+    triangles)."""
+    for i in range(n):
+        oi = order[i]
+        for j in range(i):
+            oj = order[j]
+            B[i, j] = S[oi, oj] if oi > oj else S[oj, oi]
+
+
+@jit_nogil
+def _eliminate(B, s, nkeep, nz):
+    """Eliminate nodes s−1, s−2, … nkeep of the network B[:s, :s] (strict lower triangle) in
+    place, leaving the Schur complement onto its first ``nkeep`` nodes in B[:nkeep, :nkeep].
+
+    Each step w_ij += f_i w_kj with f_i = w_ik / d_k and the pivot d_k = Σ_j w_kj: adds,
+    multiplies and a divide of non-negative numbers.  A sparse pivot row (≤ a quarter of its
+    entries non-zero) updates only the pairs of its neighbours.  Up to four consecutive dense
+    pivots are applied together: they first update each other (in order), then every other row
+    in one pass, entry by entry in the same order as one pivot at a time — the same numbers,
+    bit for bit, with a quarter of the memory traffic.  ``nz``: scratch of ≥ s ints.
+    """
+    k = s - 1
+    while k >= nkeep:
+        low = max(k - 3, nkeep)  # rows k … low: pivots of one block
+        inv0 = inv1 = inv2 = inv3 = 0.0
+        q = 0
+        while k - q >= low:
+            r = k - q
+            d = 0.0
+            p = 0
+            for j in range(r):
+                w = B[r, j]
+                if w != 0.0:
+                    d += w
+                    nz[p] = j
+                    p += 1
+            if 4 * p <= r:  # sparse row
+                if q > 0:
+                    break
+                if d != 0.0:  # (d == 0: cut off by underflow, spreads beyond ~1e300)
+                    inv = 1.0 / d
+                    for a in range(p):
+                        i = nz[a]
+                        f = B[r, i] * inv
+                        for b in range(a):
+                            j = nz[b]
+                            B[i, j] += f * B[r, j]
+                q = -1
+                break
+            inv = 1.0 / d
+            if q == 0:
+                inv0 = inv
+            elif q == 1:
+                inv1 = inv
+            elif q == 2:
+                inv2 = inv
+            else:
+                inv3 = inv
+            for rr in range(r - 1, low - 1, -1):  # the block's later pivots
+                f = B[r, rr] * inv
+                if f != 0.0:
+                    for j in range(rr):
+                        B[rr, j] += f * B[r, j]
+            q += 1
+        if q == -1:  # one sparse pivot done
+            k -= 1
+            continue
+        # rows below the block (those between low and the block's end are done)
+        if q == 4:
+            for i in range(low):
+                f0 = B[k, i] * inv0
+                f1 = B[k - 1, i] * inv1
+                f2 = B[k - 2, i] * inv2
+                f3 = B[k - 3, i] * inv3
+                if f0 != 0.0 or f1 != 0.0 or f2 != 0.0 or f3 != 0.0:
+                    for j in range(i):
+                        v = B[i, j]
+                        v += f0 * B[k, j]
+                        v += f1 * B[k - 1, j]
+                        v += f2 * B[k - 2, j]
+                        v += f3 * B[k - 3, j]
+                        B[i, j] = v
+        else:
+            for t in range(q):
+                r = k - t
+                inv = inv0 if t == 0 else (inv1 if t == 1 else inv2)
+                for i in range(low):
+                    f = B[r, i] * inv
+                    if f != 0.0:
+                        for j in range(i):
+                            B[i, j] += f * B[r, j]
+        k -= q
+
+
+@jit_nogil
 def _reduce(A, keep, nkeep):
     """Schur complement of a Laplacian onto nodes ``keep[:nkeep]``, eliminating the rest.
 
@@ -46,133 +145,209 @@ def _reduce(A, keep, nkeep):
     """
     m = keep.shape[0]
     B = np.empty((m, m))
-    for i in range(m):
-        oi = keep[i]
-        for j in range(i):
-            oj = keep[j]
-            B[i, j] = A[oi, oj] if oi > oj else A[oj, oi]
-    nz = np.empty(m, dtype=np.int64)
-    for k in range(m - 1, nkeep - 1, -1):
-        d = 0.0
-        p = 0
-        for j in range(k):
-            w = B[k, j]
-            if w != 0.0:
-                d += w
-                nz[p] = j
-                p += 1
-        if d == 0.0:  # cut off by underflow (spreads beyond ~1e300): leave it out
-            continue
-        inv = 1.0 / d
-        if 4 * p > k:  # dense row: contiguous loops vectorise
-            for i in range(k):
-                f = B[k, i] * inv
-                if f != 0.0:
-                    for j in range(i):
-                        B[i, j] += f * B[k, j]
-        else:
-            for a in range(p):
-                i = nz[a]
-                f = B[k, i] * inv
-                for b in range(a):
-                    j = nz[b]
-                    B[i, j] += f * B[k, j]
+    _gather(A, keep, m, B)
+    _eliminate(B, m, nkeep, np.empty(m, dtype=np.int64))
     return B[:nkeep, :nkeep].copy()
 
 
-@jit
+@jit_nogil
 def _pair3(w_pq, w_pr, w_qr):
     """Resistance between p and q of a triangle (conductances w), subtraction-free."""
     return 1.0 / (w_pq + w_pr * w_qr / (w_pr + w_qr))
 
 
-@jit
-def _pairs_direct(A, nx, idx, R):
-    """Pairs of a network of two or three nodes (lower-triangular conductances ``A``): those
-    across the split at ``nx`` (nx > 0), or all of them (nx == 0)."""
-    m = idx.shape[0]
-    if m == 2:
-        r = 1.0 / A[1, 0]
-        R[idx[0], idx[1]] = r
-        R[idx[1], idx[0]] = r
+@jit_nogil
+def _pairs_direct(B, s, nx, ids, R, scale):
+    """Pairs of a network of two or three nodes (lower-triangular conductances ``B`` in units of
+    ``scale``, node ids ``ids`` in R): those across the split at ``nx`` (nx > 0), or all of them
+    (nx == 0).  R gets the resistances in 1/(units of the conductances)."""
+    if s == 2:
+        r = (1.0 / B[1, 0]) / scale
+        p, q = ids[0], ids[1]
+        R[p, q] = r
+        R[q, p] = r
         return
-    w10, w20, w21 = A[1, 0], A[2, 0], A[2, 1]
-    for p, q in ((0, 1), (0, 2), (1, 2)):
-        if nx == 0 or (p < nx) != (q < nx):
-            if q == 1:
-                r = _pair3(w10, w20, w21)
-            elif p == 0:
-                r = _pair3(w20, w10, w21)
-            else:
-                r = _pair3(w21, w10, w20)
-            R[idx[p], idx[q]] = r
-            R[idx[q], idx[p]] = r
+    w10, w20, w21 = B[1, 0], B[2, 0], B[2, 1]
+    i0, i1, i2 = ids[0], ids[1], ids[2]
+    if nx != 1:  # 0–2 and 1–2 (nx = 0, 2)
+        r = _pair3(w20, w10, w21) / scale
+        R[i0, i2] = r
+        R[i2, i0] = r
+        r = _pair3(w21, w10, w20) / scale
+        R[i1, i2] = r
+        R[i2, i1] = r
+    if nx != 2:  # 0–1 (nx = 0, 1)
+        r = _pair3(w10, w20, w21) / scale
+        R[i0, i1] = r
+        R[i1, i0] = r
+    if nx == 1:
+        r = _pair3(w20, w10, w21) / scale
+        R[i0, i2] = r
+        R[i2, i0] = r
 
 
-@jit
-def _allpairs(A, idx, R):
+@jit_nogil
+def _halves(nx, s):
+    """Split points of a cross task on s nodes, X = [0, nx), Y = [nx, s): X0 = [0, hx),
+    X1 = [hx, nx), Y0 = [nx, hy), Y1 = [hy, s); a side of one node is not split (X1 or Y1
+    empty)."""
+    hx = nx // 2 if nx > 1 else nx
+    ny = s - nx
+    hy = nx + (ny // 2 if ny > 1 else ny)
+    return hx, hy
+
+
+@jit_nogil
+def _x_side(B, s, nx, a, order, T, nz):
+    """First half of a cross task's child: from the task (X, Y) in B keep X_a (a = 0, 1) and
+    all of Y, eliminating the other half of X.  Writes T (nodes [X_a, Y]) and order[:t] (their
+    nodes in B); returns t.  X0 is eliminated from its far end (node 0) towards X1, X1 from
+    its end next to Y towards X0."""
+    hx, _ = _halves(nx, s)
+    t = 0
+    for i in range(hx if a == 1 else 0, nx if a == 1 else hx):
+        order[t] = i
+        t += 1
+    for i in range(nx, s):
+        order[t] = i
+        t += 1
+    keep = t
+    if a == 0:
+        for i in range(hx, nx):
+            order[t] = i
+            t += 1
+    else:
+        for i in range(hx - 1, -1, -1):
+            order[t] = i
+            t += 1
+    _gather(B, order, s, T)
+    _eliminate(T, s, keep, nz)
+    return keep
+
+
+@jit_nogil
+def _y_side(T, t, na, ny, b, order, C, nz):
+    """Second half: from T (nodes [X_a (na), Y0, Y1]) keep X_a and Y_b, eliminating the other
+    half of Y (Y1 from its far end, Y0 from its end next to Y1).  Writes C and order[:c] (their
+    nodes in T); returns c."""
+    hy = na + (ny // 2 if ny > 1 else ny)
+    c = 0
+    for i in range(na):
+        order[c] = i
+        c += 1
+    for i in range(na if b == 0 else hy, hy if b == 0 else t):
+        order[c] = i
+        c += 1
+    keep = c
+    for i in range(hy if b == 0 else na, t if b == 0 else hy):
+        order[c] = i
+        c += 1
+    _gather(T, order, t, C)
+    _eliminate(C, t, keep, nz)
+    return keep
+
+
+@jit_nogil
+def _cross(M, nx0, ids0, R, scale):
+    """R[x, y] for the pairs x ∈ X = ids0[:nx0], y ∈ Y = ids0[nx0:] of the network ``M``
+    (strict lower triangle).
+
+    Depth first: a task (X, Y) splits both sides in halves; for each half X_a the other half of
+    X is eliminated once (T: X_a ∪ Y), and from T each half of Y in turn (child X_a ∪ Y_b).
+    Dense cost ≈ 0.39 s³ per task of s nodes (four separate eliminations onto s/2 nodes cost
+    0.58 s³), ≈ 0.78 s³ over the tree below it.  One T and one child matrix per depth,
+    allocated at the start (≈ 2 s0² numbers in all).
+    """
+    s0 = ids0.shape[0]
+    if s0 <= 3:
+        _pairs_direct(M, s0, nx0, ids0, R, scale)
+        return
+    Ms = [M]  # matrix of depth d (d > 0: T's nodes of depth d − 1 before their elimination)
+    Ts = []  # T of depth d: a task's nodes before elimination
+    ids = [ids0]
+    tids = []
+    cx, cy = nx0, s0 - nx0  # the largest X and Y at a depth
+    while True:
+        tc = (cx + 1) // 2 + cy if cx > 1 else cx + cy  # nodes of T after its elimination
+        Ts.append(np.empty((cx + cy, cx + cy)))
+        tids.append(np.empty(tc, dtype=np.int64))
+        if cx + cy <= 3:
+            break
+        Ms.append(np.empty((tc, tc)))
+        cx, cy = (cx + 1) // 2, (cy + 1) // 2
+        ids.append(np.empty(cx + cy, dtype=np.int64))
+    depth = len(Ts)
+    size = np.empty(depth, dtype=np.int64)
+    nxs = np.empty(depth, dtype=np.int64)
+    phase = np.zeros(depth, dtype=np.int64)
+    tsize = np.empty(depth, dtype=np.int64)
+    order = np.empty(s0, dtype=np.int64)
+    nz = np.empty(s0, dtype=np.int64)
+    size[0], nxs[0] = s0, nx0
+    d = 0
+    while d >= 0:
+        s, nx, ph = size[d], nxs[d], phase[d]
+        if ph == 4 or (s <= 3 and ph > 0):
+            d -= 1
+            continue
+        phase[d] = ph + 1
+        B = Ms[d]
+        idd = ids[d]
+        if s <= 3:
+            _pairs_direct(B, s, nx, idd, R, scale)
+            continue
+        a, b = ph >> 1, ph & 1
+        hx, hy = _halves(nx, s)
+        if (a == 1 and hx == nx) or (b == 1 and hy == s):
+            continue
+        na = hx if a == 0 else nx - hx
+        T = Ts[d]
+        tid = tids[d]
+        if b == 0:
+            t = _x_side(B, s, nx, a, order, T, nz)
+            for i in range(t):
+                tid[i] = idd[order[i]]
+            tsize[d] = t
+        t = tsize[d]
+        if t <= 3:  # T itself is a leaf: its pairs X_a × Y at once
+            if b == 0:
+                _pairs_direct(T, t, na, tid, R, scale)
+            continue
+        c = _y_side(T, t, na, s - nx, b, order, Ms[d + 1], nz)
+        idc = ids[d + 1]
+        for i in range(c):
+            idc[i] = tid[order[i]]
+        d += 1
+        size[d], nxs[d], phase[d] = c, na, 0
+
+
+@jit_nogil
+def _allpairs(A, idx, R, scale):
     """R[idx[i], idx[j]] for every pair of the connected network with conductances ``A``
     (strict lower triangle), by divide and conquer over node sets.
 
-    Tasks on a stack (numba's cache cannot hold recursive functions): ``(A, idx, 0)`` — all
-    pairs of the network A on nodes idx; ``(A, idx, nx)`` — the pairs (x, y) with x < nx ≤ y.
-    An all-pairs task splits its nodes in halves: all pairs of each half (the Schur complement
-    onto it) and the pairs across.  A cross task splits both sides in halves and passes each
-    of the four combinations its Schur complement.  O(m³) work in all.
+    An all-pairs task on m nodes splits them in halves: all pairs of each half (the Schur
+    complement onto it; a stack of tasks, as numba's cache cannot hold recursive functions)
+    and the pairs across, :func:`_cross`.  O(m³) work in all.
     """
     mats = [A]
     ids = [idx]
-    nxs = [0]
-    keep = np.empty(A.shape[0], dtype=np.int64)
     while len(mats) > 0:
         A = mats.pop()
         idx = ids.pop()
-        nx = nxs.pop()
         m = idx.shape[0]
         if m < 2:
             continue
         if m <= 3:
-            _pairs_direct(A, nx, idx, R)
+            _pairs_direct(A, m, 0, idx, R, scale)
             continue
-        if nx == 0:
-            h = m // 2
-            mats.append(_reduce(A, np.arange(m), h))
-            ids.append(idx[:h].copy())
-            nxs.append(0)
-            far_first = np.concatenate((np.arange(h, m), np.arange(h - 1, -1, -1)))
-            mats.append(_reduce(A, far_first, m - h))
-            ids.append(idx[h:].copy())
-            nxs.append(0)
-            mats.append(A)
-            ids.append(idx)
-            nxs.append(h)
-            continue
-        ny = m - nx
-        hx = nx // 2 if nx > 1 else nx
-        hy = ny // 2 if ny > 1 else ny
-        for a in range(2):
-            x0, x1 = (0, hx) if a == 0 else (hx, nx)
-            if x1 == x0:
-                continue
-            for b in range(2):
-                y0, y1 = (nx, nx + hy) if b == 0 else (nx + hy, m)
-                if y1 == y0:
-                    continue
-                t = 0
-                for i in range(x0, x1):
-                    keep[t] = i
-                    t += 1
-                for i in range(y0, y1):
-                    keep[t] = i
-                    t += 1
-                nk = t
-                for i in range(m):
-                    if not ((x0 <= i < x1) or (y0 <= i < y1)):
-                        keep[t] = i
-                        t += 1
-                mats.append(_reduce(A, keep[:m], nk))
-                ids.append(idx[keep[:nk]])
-                nxs.append(x1 - x0)
+        h = m // 2
+        mats.append(_reduce(A, np.arange(m), h))
+        ids.append(idx[:h].copy())
+        far_first = np.concatenate((np.arange(h, m), np.arange(h - 1, -1, -1)))
+        mats.append(_reduce(A, far_first, m - h))
+        ids.append(idx[h:].copy())
+        _cross(A, h, idx, R, scale)
 
 
 def _checked_edges(n, edge_a, edge_b, edge_g):
@@ -236,12 +411,26 @@ def _groups(label, n_groups):
     return [order[bounds[c]:bounds[c + 1]] for c in range(n_groups)]
 
 
-def _block_resistances(m, a, b, g):
-    """All-pairs resistances (m, m) of one connected block; merged edges a < b (local ids)."""
-    R = np.zeros((m, m))
+@jit
+def _join(R, new, v, old):
+    """Across the cut vertex v resistances add: R[u, w] = R[u, v] + R[v, w] for u in ``new``,
+    w in ``old`` (and R[w, u])."""
+    for u in new:
+        ruv = R[u, v]
+        for w in old:
+            r = ruv + R[v, w]
+            R[u, w] = r
+            R[w, u] = r
+
+
+def _block_resistances(ids, a, b, g, R):
+    """All-pairs resistances of one connected block into R[ids][:, ids]; merged edges a < b
+    (between block-local nodes, ``ids`` their rows in R)."""
+    m = ids.size
     if m == 2:
-        R[0, 1] = R[1, 0] = 1.0 / g.sum()
-        return R
+        with np.errstate(over="ignore"):  # beyond the float64 range: inf, as its σ underflows
+            R[ids[0], ids[1]] = R[ids[1], ids[0]] = 1.0 / g.sum()
+        return
     scale = g.max()
     if m > DIRECT_MAX:  # band ordering: each half of the split touches the other half narrowly
         graph = coo_matrix((g, (a, b)), shape=(m, m)).tocsr()
@@ -253,21 +442,21 @@ def _block_resistances(m, a, b, g):
     A = np.zeros((m, m))
     ra, rb = rank[a], rank[b]
     np.add.at(A, (np.maximum(ra, rb), np.minimum(ra, rb)), g / scale)
-    _allpairs(A, order, R)
-    with np.errstate(over="ignore"):  # beyond the float64 range: inf, as its σ underflows
-        return R / scale
+    _allpairs(A, ids[order], R, scale)
 
 
-def _component_resistances(m, a, b, g, blocks=None):
-    """All-pairs resistances (m, m) of one connected network of m ≥ 2 nodes (edges a < b).
+def _component_resistances(ids, a, b, g, R, blocks=None):
+    """All-pairs resistances of one connected network of m ≥ 2 nodes (edges a < b between
+    local nodes, ``ids`` their rows in R) into R[ids][:, ids].
 
     ``blocks``: split at cut vertices (True), solve as one block (False), or decide by size
     (None: split above :data:`DIRECT_MAX` nodes).
     """
+    m = ids.size
     if blocks is None:
         blocks = m > DIRECT_MAX
     if not blocks or a.size == m * (m - 1) // 2:
-        return _block_resistances(m, a, b, g)
+        return _block_resistances(ids, a, b, g, R)
     import networkx as nx
 
     graph = nx.Graph()
@@ -276,7 +465,7 @@ def _component_resistances(m, a, b, g, blocks=None):
     block_nodes = [np.sort(np.fromiter(c, dtype=np.int64)) for c in
                    nx.biconnected_components(graph)]
     if len(block_nodes) == 1:
-        return _block_resistances(m, a, b, g)
+        return _block_resistances(ids, a, b, g, R)
     local = np.full(m, -1, dtype=np.int64)
     blocks_of = [[] for _ in range(m)]
     for k, nodes in enumerate(block_nodes):
@@ -286,15 +475,13 @@ def _component_resistances(m, a, b, g, blocks=None):
     def solve(nodes):
         local[nodes] = np.arange(nodes.size)
         sel = (local[a] >= 0) & (local[b] >= 0)
-        Rb = _block_resistances(nodes.size, local[a[sel]], local[b[sel]], g[sel])
+        _block_resistances(ids[nodes], local[a[sel]], local[b[sel]], g[sel], R)
         local[nodes] = -1
-        return Rb
 
-    R = np.zeros((m, m))
     nodes0 = block_nodes[0]
-    R[np.ix_(nodes0, nodes0)] = solve(nodes0)
-    placed = np.empty(m, dtype=np.int64)
-    placed[:nodes0.size] = nodes0
+    solve(nodes0)
+    placed = np.empty(m, dtype=np.int64)  # rows in R of the nodes done
+    placed[:nodes0.size] = ids[nodes0]
     n_placed = nodes0.size
     done = np.zeros(len(block_nodes), dtype=bool)
     done[0] = True
@@ -308,18 +495,11 @@ def _component_resistances(m, a, b, g, blocks=None):
                 done[kk] = True
                 stack.append(kk)
                 nodes = block_nodes[kk]
-                Rb = solve(nodes)
-                at = int(np.flatnonzero(nodes == v)[0])
-                new = np.flatnonzero(nodes != v)
-                old = placed[:n_placed]
-                # across the cut vertex v resistances add: R(u, w) = R_block(u, v) + R(v, w)
-                cross = Rb[new, at][:, None] + R[v, old][None, :]
-                R[np.ix_(nodes[new], old)] = cross
-                R[np.ix_(old, nodes[new])] = cross.T
-                R[np.ix_(nodes[new], nodes[new])] = Rb[np.ix_(new, new)]
-                placed[n_placed:n_placed + new.size] = nodes[new]
+                solve(nodes)
+                new = ids[nodes[nodes != v]]
+                _join(R, new, ids[v], placed[:n_placed])
+                placed[n_placed:n_placed + new.size] = new
                 n_placed += new.size
-    return R
 
 
 def effective_resistances(n, edge_a, edge_b, edge_g, blocks=None):
@@ -360,8 +540,7 @@ def effective_resistances(n, edge_a, edge_b, edge_g, blocks=None):
             continue
         local[nodes] = np.arange(nodes.size)
         sel = comp_e == c
-        R[np.ix_(nodes, nodes)] = _component_resistances(nodes.size, local[a[sel]],
-                                                         local[b[sel]], g[sel], blocks)
+        _component_resistances(nodes, local[a[sel]], local[b[sel]], g[sel], R, blocks)
     return R
 
 
