@@ -272,3 +272,54 @@ def test_tree_like_network_with_cut_vertices_matches_mpmath():
     for blocks in (None, False):
         R = effective_resistances(n, a, b, g, blocks=blocks)
         assert max_rel_error(R, ref, n) < 1e-12
+
+
+def spy_on_threads(monkeypatch, resistance):
+    """Record the worker count of every threaded all-pairs call."""
+    calls = []
+    threaded = resistance._allpairs_threaded
+
+    def spy(*args):
+        calls.append(args[-1])
+        return threaded(*args)
+
+    monkeypatch.setattr(resistance, "_allpairs_threaded", spy)
+    return calls
+
+
+def test_threads_match_mpmath_and_one_thread(monkeypatch):
+    """The threaded divide and conquer (forced on for 64 nodes, tasks of 8 nodes) runs the same
+    tasks: R equals the one-thread R bit for bit and mpmath to 1e-12."""
+    from ase_vdwcomposite.analysis import resistance
+
+    rng = np.random.default_rng(30)
+    n = 64
+    a, b, g = one_block(rng, n, decades=24)
+    calls = spy_on_threads(monkeypatch, resistance)
+    monkeypatch.setattr(resistance, "_workers", lambda: 2)
+    monkeypatch.setattr(resistance, "THREAD_MIN", 0)
+    monkeypatch.setattr(resistance, "THREAD_GRAIN", 8)
+    R = effective_resistances(n, a, b, g)
+    assert calls == [2]
+    monkeypatch.setattr(resistance, "_workers", lambda: 1)
+    assert np.array_equal(R, effective_resistances(n, a, b, g)) and calls == [2]
+    assert max_rel_error(R, mp_resistances(n, a, b, g, dps=60), n) < 1e-12
+
+
+def test_threads_on_a_large_lattice_block_match_one_thread(monkeypatch):
+    """A 557-node block (above THREAD_MIN) of a periodic lattice: threads (default grain)
+    against one thread, bit for bit; symmetric, positive, zero on the diagonal."""
+    from ase_vdwcomposite.analysis import resistance
+
+    n = 24 * 24
+    a, b, g = periodic_lattice(24, np.random.default_rng(0))
+    calls = spy_on_threads(monkeypatch, resistance)
+    monkeypatch.setattr(resistance, "_workers", lambda: 2)
+    R = effective_resistances(n, a, b, g)
+    assert calls == [2]
+    monkeypatch.setattr(resistance, "_workers", lambda: 1)
+    R1 = effective_resistances(n, a, b, g)
+    assert np.array_equal(R, R1) and calls == [2]
+    finite = np.isfinite(R)
+    assert finite.sum() > 0.8 * n * n and np.array_equal(R, R.T) and np.all(np.diag(R) == 0)
+    assert np.all(R[finite & ~np.eye(n, dtype=bool)] > 0)

@@ -16,9 +16,11 @@ the Schur complement onto every pair with O(m³) work in all for a block of m no
 1.4 m³ multiply-adds when dense (a cross task eliminates each half of one side once and shares
 the result between two of its children; 1.9 m³ without that), sparse pivot rows update only
 the pairs of their neighbours, dense ones are applied four at a time.  The tasks write their
-pairs straight into the caller's matrix.  Components are first split at
-their cut vertices (biconnected blocks): resistances across a cut vertex add, a sum of positive
-terms, so a tree-like network costs O(Σ b³) for its blocks of b nodes plus O(m²) to assemble.
+pairs straight into the caller's matrix.  Blocks of at least :data:`THREAD_MIN` nodes run the
+independent tasks on ``NUMBA_NUM_THREADS`` threads (the kernels release the GIL), with the same
+result bit for bit.  Components are first split at their cut vertices (biconnected blocks):
+resistances across a cut vertex add, a sum of positive terms, so a tree-like network costs
+O(Σ b³) for its blocks of b nodes plus O(m²) to assemble.
 Measured timings: ``benchmarks/bench_analysis.py``.
 
 Periodic conductance (:func:`periodic_conductance`): star–mesh elimination of the network on the
@@ -37,6 +39,10 @@ from .._jit import jit, jit_nogil
 
 #: Components up to this many nodes are solved as one block (no cut-vertex split).
 DIRECT_MAX = 48
+#: Blocks of at least this many nodes are solved on several threads (:func:`_workers`).
+THREAD_MIN = 512
+#: Smallest task of the threaded divide and conquer (tasks below it run in one kernel call).
+THREAD_GRAIN = 128
 
 
 @jit_nogil
@@ -322,6 +328,28 @@ def _cross(M, nx0, ids0, R, scale):
 
 
 @jit_nogil
+def _cross_children(M, nx, ids, a):
+    """The children (X_a, Y_0) and (X_a, Y_1) of a cross task of ≥ 4 nodes, computed as in
+    :func:`_cross` (the same numbers): their matrices, node ids and |X_a|."""
+    s = ids.shape[0]
+    T = np.empty((s, s))
+    C = np.empty((s, s))
+    order = np.empty(s, dtype=np.int64)
+    nz = np.empty(s, dtype=np.int64)
+    t = _x_side(M, s, nx, a, order, T, nz)
+    tid = ids[order[:t]]
+    hx, hy = _halves(nx, s)
+    na = hx if a == 0 else nx - hx
+    mats = []
+    idl = []
+    for b in range(2 if hy < s else 1):
+        c = _y_side(T, t, na, s - nx, b, order, C, nz)
+        mats.append(C[:c, :c].copy())
+        idl.append(tid[order[:c]])
+    return mats, idl, na
+
+
+@jit_nogil
 def _allpairs(A, idx, R, scale):
     """R[idx[i], idx[j]] for every pair of the connected network with conductances ``A``
     (strict lower triangle), by divide and conquer over node sets.
@@ -348,6 +376,62 @@ def _allpairs(A, idx, R, scale):
         mats.append(_reduce(A, far_first, m - h))
         ids.append(idx[h:].copy())
         _cross(A, h, idx, R, scale)
+
+
+def _workers():
+    """Threads for the all-pairs resistances of one block: ``NUMBA_NUM_THREADS`` (numba's
+    setting, the number of cores by default; 1 runs everything in the calling thread)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def _allpairs_threaded(A, idx, R, scale, workers):
+    """:func:`_allpairs` with its independent tasks run on ``workers`` threads (the kernels
+    release the GIL).  The same tasks compute the same numbers as in one thread: R is
+    identical bit for bit.
+
+    The top of the divide and conquer is expanded here: all-pairs tasks into their two halves
+    (each Schur complement a task of its own) and their cross task, cross tasks into their
+    four children (one task per half of X, which eliminates that half's complement once);
+    tasks of at most max(:data:`THREAD_GRAIN`, m/8) nodes run whole in one kernel call.
+    Every task writes its own pairs of R.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    grain = max(THREAD_GRAIN, idx.size // 8)
+    pending = []
+
+    def all_pairs(A, idx):
+        m = idx.size
+        if m <= grain:
+            _allpairs(A, idx, R, scale)
+            return
+        h = m // 2
+        far_first = np.concatenate((np.arange(h, m), np.arange(h - 1, -1, -1)))
+        pending.append(pool.submit(half, A, np.arange(m), h, idx[:h].copy()))
+        pending.append(pool.submit(half, A, far_first, m - h, idx[h:].copy()))
+        cross(A, h, idx)
+
+    def half(A, keep, nkeep, idx):
+        all_pairs(_reduce(A, keep, nkeep), idx)
+
+    def cross(M, nx, ids):
+        if ids.size <= grain:
+            _cross(M, nx, ids, R, scale)
+            return
+        for a in range(2 if nx > 1 else 1):
+            pending.append(pool.submit(cross_half, M, nx, ids, a))
+
+    def cross_half(M, nx, ids, a):
+        mats, idl, na = _cross_children(M, nx, ids, a)
+        for C, cid in zip(mats, idl):
+            pending.append(pool.submit(cross, C, na, cid))
+
+    with ThreadPoolExecutor(workers) as pool:
+        pending.append(pool.submit(all_pairs, A, idx))
+        while pending:  # a task adds its subtasks before it ends: empty once all are done
+            pending.pop().result()
 
 
 def _checked_edges(n, edge_a, edge_b, edge_g):
@@ -442,7 +526,11 @@ def _block_resistances(ids, a, b, g, R):
     A = np.zeros((m, m))
     ra, rb = rank[a], rank[b]
     np.add.at(A, (np.maximum(ra, rb), np.minimum(ra, rb)), g / scale)
-    _allpairs(A, ids[order], R, scale)
+    workers = _workers() if m >= THREAD_MIN else 1
+    if workers > 1:
+        _allpairs_threaded(A, ids[order], R, scale, workers)
+    else:
+        _allpairs(A, ids[order], R, scale)
 
 
 def _component_resistances(ids, a, b, g, R, blocks=None):
