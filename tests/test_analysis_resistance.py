@@ -244,6 +244,31 @@ def test_elimination_in_blocks_of_pivots_is_bit_for_bit_one_pivot_at_a_time():
     assert n_blocked >= 4
 
 
+def test_two_by_two_tasks_match_mpmath():
+    """The written-out 2 × 2 cross task (most tasks of a large block) on four-node networks
+    over 30 decades, one of them without the edge 0–1 and one whose node 1 hangs by one edge."""
+    from ase_vdwcomposite.analysis.resistance import _cross22
+
+    rng = np.random.default_rng(40)
+    pairs = [(1, 0), (2, 0), (3, 0), (2, 1), (3, 1), (3, 2)]
+    for case in range(6):
+        g = 10.0 ** rng.uniform(-15, 15, 6)
+        if case == 4:
+            g[0] = 0.0
+        if case == 5:
+            g[[0, 4]] = 0.0
+        B = np.zeros((4, 4))
+        for (i, j), w in zip(pairs, g):
+            B[i, j] = w
+        R = np.full((4, 4), np.nan)
+        _cross22(B, np.arange(4), R, 1.0)
+        ref = mp_resistances(4, [i for i, _ in pairs], [j for _, j in pairs], g)
+        for x in (0, 1):
+            for y in (2, 3):
+                assert R[x, y] == R[y, x]
+                assert abs(float((mp.mpf(R[x, y]) - ref[x][y]) / ref[x][y])) < 1e-14
+
+
 @pytest.mark.parametrize("seed", range(2))
 def test_one_large_block_matches_mpmath_over_24_decades(seed):
     """64 nodes in one block: the divide and conquer runs six levels deep (32 × 32 pairs down

@@ -193,6 +193,36 @@ def _pairs_direct(B, s, nx, ids, R, scale):
 
 
 @jit_nogil
+def _half22(t10, t20, t21, t30, t31, t32, x, y0, y1, R, scale):
+    """Pairs x–y0, x–y1 of the network [x, y0, y1, k] (conductances t_ij) with k eliminated:
+    the steps of :func:`_eliminate` and :func:`_pairs_direct`, written out."""
+    d = t30 + t31 + t32
+    if d != 0.0:
+        inv = 1.0 / d
+        f1 = t31 * inv
+        t10 += f1 * t30
+        f2 = t32 * inv
+        t20 += f2 * t30
+        t21 += f2 * t31
+    r = _pair3(t10, t20, t21) / scale
+    R[x, y0] = r
+    R[y0, x] = r
+    r = _pair3(t20, t10, t21) / scale
+    R[x, y1] = r
+    R[y1, x] = r
+
+
+@jit_nogil
+def _cross22(B, ids, R, scale):
+    """The four pairs of a cross task X = {0, 1}, Y = {2, 3}: the same operations as the general
+    task (:func:`_x_side` eliminating node 1, then node 0, each followed by the triangle's
+    pairs), without its bookkeeping — most tasks are these."""
+    i0, i1, i2, i3 = ids[0], ids[1], ids[2], ids[3]
+    _half22(B[2, 0], B[3, 0], B[3, 2], B[1, 0], B[2, 1], B[3, 1], i0, i2, i3, R, scale)
+    _half22(B[2, 1], B[3, 1], B[3, 2], B[1, 0], B[2, 0], B[3, 0], i1, i2, i3, R, scale)
+
+
+@jit_nogil
 def _halves(nx, s):
     """Split points of a cross task on s nodes, X = [0, nx), Y = [nx, s): X0 = [0, hx),
     X1 = [hx, nx), Y0 = [nx, hy), Y1 = [hy, s); a side of one node is not split (X1 or Y1
@@ -268,6 +298,9 @@ def _cross(M, nx0, ids0, R, scale):
     if s0 <= 3:
         _pairs_direct(M, s0, nx0, ids0, R, scale)
         return
+    if s0 == 4 and nx0 == 2:
+        _cross22(M, ids0, R, scale)
+        return
     Ms = [M]  # matrix of depth d (d > 0: T's nodes of depth d − 1 before their elimination)
     Ts = []  # T of depth d: a task's nodes before elimination
     ids = [ids0]
@@ -301,6 +334,10 @@ def _cross(M, nx0, ids0, R, scale):
         idd = ids[d]
         if s <= 3:
             _pairs_direct(B, s, nx, idd, R, scale)
+            continue
+        if s == 4 and nx == 2:
+            _cross22(B, idd, R, scale)
+            phase[d] = 4
             continue
         a, b = ph >> 1, ph & 1
         hx, hy = _halves(nx, s)
