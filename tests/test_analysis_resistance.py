@@ -129,6 +129,32 @@ def test_block_split_matches_direct_on_a_larger_tree_like_network():
     np.testing.assert_allclose(R1, R2, rtol=1e-12)
 
 
+def test_biconnected_blocks_match_networkx():
+    """The cut-vertex split's blocks (numba DFS): the node sets of networkx's
+    biconnected_components, in its order (the assembly across cut vertices follows it)."""
+    import networkx as nx
+
+    from ase_vdwcomposite.analysis.resistance import _biconnected_blocks, _merged
+
+    rng = np.random.default_rng(9)
+    graphs = [(2, [0], [1]), (5, [0, 0, 0, 0], [1, 2, 3, 4]), (4, [0, 1, 2], [1, 2, 3]),
+              (5, [0, 1, 2, 3, 0], [1, 2, 3, 4, 4]), (5, [0, 1, 0, 2, 3], [1, 2, 2, 3, 4])]
+    for n in (10, 40, 150, 150):
+        a, b, _ = random_network(rng, n, extra=int(rng.integers(1, n // 3)), decades=1)
+        graphs.append((n, a, b))
+    n_split = 0
+    for n, a, b in graphs:
+        a, b, _ = _merged(n, np.array(a), np.array(b), np.ones(len(a)))
+        graph = nx.Graph()
+        graph.add_nodes_from(range(n))
+        graph.add_edges_from(zip(a.tolist(), b.tolist()))
+        want = [sorted(c) for c in nx.biconnected_components(graph)]
+        got = _biconnected_blocks(n, a, b)
+        assert [list(c) for c in got] == want
+        n_split += len(want) > 2
+    assert n_split >= 5
+
+
 def test_periodic_square_lattice():
     """L_x × L_y periodic lattice of unit conductances: G_x = L_y / L_x, G_y = L_x / L_y."""
     lx, ly = 5, 3

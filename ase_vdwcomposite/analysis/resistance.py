@@ -533,6 +533,82 @@ def _groups(label, n_groups):
 
 
 @jit
+def _blocks_dfs(m, indptr, nbr):
+    """Biconnected components of the connected graph on nodes 0 … m−1 (CSR ``indptr``,
+    ``nbr``: both directions, neighbours ascending): Hopcroft–Tarjan with the depth-first
+    order and output order of networkx's ``biconnected_components`` (from node 0).  Returns
+    (nodes, bounds): block k is nodes[bounds[k]:bounds[k + 1]], sorted."""
+    disc = np.full(m, -1, dtype=np.int64)
+    low = np.zeros(m, dtype=np.int64)
+    tree_at = np.zeros(m, dtype=np.int64)  # where the tree edge into a node sits on the stack
+    st_gp = np.empty(m, dtype=np.int64)
+    st_p = np.empty(m, dtype=np.int64)
+    st_it = np.empty(m, dtype=np.int64)
+    n_edges = nbr.shape[0] // 2
+    es_a = np.empty(n_edges, dtype=np.int64)
+    es_b = np.empty(n_edges, dtype=np.int64)
+    mark = np.full(m, -1, dtype=np.int64)
+    nodes = np.empty(2 * m, dtype=np.int64)
+    bounds = [0]
+    disc[0] = 0
+    n_disc = 1
+    ne = 0
+    sp = 0
+    st_gp[0], st_p[0], st_it[0] = 0, 0, indptr[0]
+    while sp >= 0:
+        gp, p = st_gp[sp], st_p[sp]
+        if st_it[sp] < indptr[p + 1]:
+            c = nbr[st_it[sp]]
+            st_it[sp] += 1
+            if c == gp:
+                continue
+            if disc[c] >= 0:
+                if disc[c] <= disc[p]:  # back edge
+                    low[p] = min(low[p], disc[c])
+                    es_a[ne], es_b[ne] = p, c
+                    ne += 1
+            else:
+                disc[c] = low[c] = n_disc
+                n_disc += 1
+                sp += 1
+                st_gp[sp], st_p[sp], st_it[sp] = p, c, indptr[c]
+                tree_at[c] = ne
+                es_a[ne], es_b[ne] = p, c
+                ne += 1
+            continue
+        sp -= 1
+        if sp < 0:
+            break
+        if sp == 0 or low[p] >= disc[gp]:  # the edges from p's tree edge on: one block
+            k = len(bounds) - 1
+            at = bounds[-1]
+            for e in range(tree_at[p], ne):
+                for v in (es_a[e], es_b[e]):
+                    if mark[v] != k:
+                        mark[v] = k
+                        nodes[at] = v
+                        at += 1
+            nodes[bounds[-1]:at].sort()
+            bounds.append(at)
+            ne = tree_at[p]
+        if sp > 0:
+            low[gp] = min(low[p], low[gp])
+    return nodes, np.array(bounds)
+
+
+def _biconnected_blocks(m, a, b):
+    """Node arrays (sorted) of the biconnected blocks of a connected graph with edges a < b,
+    in the order networkx's ``biconnected_components`` gives them."""
+    rows = np.concatenate((a, b))
+    cols = np.concatenate((b, a))
+    order = np.lexsort((cols, rows))  # neighbours ascending
+    indptr = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=m), out=indptr[1:])
+    nodes, bounds = _blocks_dfs(m, indptr, cols[order])
+    return [nodes[bounds[k]:bounds[k + 1]] for k in range(bounds.size - 1)]
+
+
+@jit
 def _join(R, new, v, old):
     """Across the cut vertex v resistances add: R[u, w] = R[u, v] + R[v, w] for u in ``new``,
     w in ``old`` (and R[w, u])."""
@@ -582,13 +658,7 @@ def _component_resistances(ids, a, b, g, R, blocks=None):
         blocks = m > DIRECT_MAX
     if not blocks or a.size == m * (m - 1) // 2:
         return _block_resistances(ids, a, b, g, R)
-    import networkx as nx
-
-    graph = nx.Graph()
-    graph.add_nodes_from(range(m))
-    graph.add_edges_from(zip(a.tolist(), b.tolist()))
-    block_nodes = [np.sort(np.fromiter(c, dtype=np.int64)) for c in
-                   nx.biconnected_components(graph)]
+    block_nodes = _biconnected_blocks(m, a, b)
     if len(block_nodes) == 1:
         return _block_resistances(ids, a, b, g, R)
     local = np.full(m, -1, dtype=np.int64)
