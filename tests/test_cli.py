@@ -44,6 +44,20 @@ def test_build_errors_are_clear(tmp_path, capsys):
         main(["build"])
 
 
+def test_build_compresses_on_request_and_shows_its_progress(tmp_path, capsys):
+    out = tmp_path / "dense.traj"
+    assert main(["build", "--mixture", "12x15,12x5", "--fraction", "0.46", "--seed", "2",
+                 "--placement", "compress", "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    steps = re.findall(r"compressing, step (\d+): area fraction (0\.\d+)", captured.err)
+    assert len(steps) >= 3
+    fractions = [float(f) for _, f in steps]
+    assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(0.46, abs=1e-4)
+    atoms = read(out)
+    assert atoms.info["builder"]["placement"] == "compress"
+    assert re.search(r"fraction\s*0\.460\b", captured.out)
+
+
 def test_view_prints_the_gui_config(tmp_path):
     out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view",
                           "--print-config"], capture_output=True, text=True)

@@ -23,7 +23,7 @@ def _dla(n, radius, dim, rng):
 
 def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=2, seed=None,
               *, min_gap=None, max_attempts=10000, restarts=5, order="largest-first", lz=None,
-              rigid=True, aggregate=None, placement="auto"):
+              rigid=True, aggregate=None, placement="auto", progress=None):
     """Rigid aggregates grown by DLA and placed by random sequential adsorption, as ``ase.Atoms``.
 
     Parameters
@@ -69,6 +69,9 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         when RSA fails — so every structure RSA can place is RSA's, unchanged, at the price
         of the failed attempts (~20 s for 200 × 50 at 10 % in 3D; pass ``"compress"`` to skip
         them).
+    progress : callable, optional
+        ``progress(step, fraction)`` after every accepted shrink of a compression (a long one
+        — minutes for 10⁴ particles near where they jam — shows how far it got).
 
     Returns
     -------
@@ -96,7 +99,8 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
         sizes = [sizes[i] for i in rng.permutation(len(sizes))]
     atoms = build(sizes, radius, fraction, cell, dim, rng,
                   min_gap=min_gap, max_attempts=max_attempts, lz=lz, restarts=restarts,
-                  aggregate=_dla if aggregate is None else aggregate, placement=placement)
+                  aggregate=_dla if aggregate is None else aggregate, placement=placement,
+                  progress=progress)
     atoms.info["seed"] = int(seed)
     atoms.info["builder"] = {
         "name": "ase_vdwcomposite.build.composite", "version": __version__,
@@ -114,7 +118,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
 
 
 def build(sizes, radius, fraction, cell, dim, rng, *, min_gap=None, max_attempts=10000, lz=None,
-          aggregate, wrap=True, restarts=0, placement="rsa"):
+          aggregate, wrap=True, restarts=0, placement="rsa", progress=None):
     """Aggregates of ``sizes`` (placement order) shaped by ``aggregate`` and placed by RSA (and
     compression, see :func:`composite`'s ``placement``); ``ase.Atoms`` without constraint (see
     :func:`composite` for the parameters).  With ``wrap=False`` every aggregate stays in one
@@ -147,7 +151,8 @@ def build(sizes, radius, fraction, cell, dim, rng, *, min_gap=None, max_attempts
                 if dilution == 64.0:
                     raise
         try:
-            pos, lattice = compress(pos, index, start, target, radius, min_gap)
+            pos, lattice = compress(pos, index, start, target, radius, min_gap,
+                                    progress=progress)
         except PlacementError as err:
             before = "" if failed is None else f"{failed}; then "
             raise PlacementError(f"{before}{err}") from None

@@ -39,6 +39,9 @@ def register(sub):
                    help="placement tries per aggregate (10000)")
     b.add_argument("--order", default="largest-first",
                    choices=("largest-first", "given", "shuffled"))
+    b.add_argument("--placement", default="auto", choices=("auto", "rsa", "compress"),
+                   help="RSA only, RSA at a quarter of the fraction then compression, or "
+                        "compression where RSA fails (auto, the default)")
     b.add_argument("-o", "--output", default="structure.traj",
                    help="output file, any ASE format by extension (structure.traj)")
     b.add_argument("--png", help="also draw the structure to this picture (2D)")
@@ -48,15 +51,23 @@ def register(sub):
 
 
 def run(args):
+    import sys
+
     from ase.io import write
 
     from ..build import composite
 
     if (args.fraction is None) == (args.cell is None):
         raise SystemExit("vdwcomposite build: give exactly one of --fraction and --cell")
+    def progress(step, fraction):
+        print(f"vdwcomposite build: compressing, step {step}: {what} fraction {fraction:.4f}",
+              file=sys.stderr, flush=True)
+
+    what = "area" if args.dim == 2 else "volume"
     atoms = composite(args.mixture, radius=args.radius, fraction=args.fraction, cell=args.cell,
                       dim=args.dim, seed=args.seed, min_gap=args.min_gap,
-                      max_attempts=args.max_attempts, order=args.order)
+                      max_attempts=args.max_attempts, order=args.order,
+                      placement=args.placement, progress=progress)
     write(args.output, atoms)
     print(summary(atoms))
     print(f"wrote {args.output}")
