@@ -291,7 +291,7 @@ def test_two_by_two_tasks_match_mpmath():
         ref = mp_resistances(4, [i for i, _ in pairs], [j for _, j in pairs], g)
         for x in (0, 1):
             for y in (2, 3):
-                assert R[x, y] == R[y, x]
+                assert np.isnan(R[y, x])  # only the upper triangle is written
                 assert abs(float((mp.mpf(R[x, y]) - ref[x][y]) / ref[x][y])) < 1e-14
 
 

@@ -163,37 +163,27 @@ def _pair3(w_pq, w_pr, w_qr):
 
 
 @jit_nogil
-def _pairs_direct(B, s, nx, ids, R, scale):
+def _pairs_direct(B, s, nx, ids, out, scale):
     """Pairs of a network of two or three nodes (lower-triangular conductances ``B`` in units of
-    ``scale``, node ids ``ids`` in R): those across the split at ``nx`` (nx > 0), or all of them
-    (nx == 0).  R gets the resistances in 1/(units of the conductances)."""
+    ``scale``, positions ``ids``, ascending): those across the split at ``nx`` (nx > 0), or all
+    of them (nx == 0).  out[p, q] (p < q) gets the resistances, in 1/(units of the
+    conductances)."""
     if s == 2:
-        r = (1.0 / B[1, 0]) / scale
-        p, q = ids[0], ids[1]
-        R[p, q] = r
-        R[q, p] = r
+        out[ids[0], ids[1]] = (1.0 / B[1, 0]) / scale
         return
     w10, w20, w21 = B[1, 0], B[2, 0], B[2, 1]
     i0, i1, i2 = ids[0], ids[1], ids[2]
     if nx != 1:  # 0–2 and 1–2 (nx = 0, 2)
-        r = _pair3(w20, w10, w21) / scale
-        R[i0, i2] = r
-        R[i2, i0] = r
-        r = _pair3(w21, w10, w20) / scale
-        R[i1, i2] = r
-        R[i2, i1] = r
+        out[i0, i2] = _pair3(w20, w10, w21) / scale
+        out[i1, i2] = _pair3(w21, w10, w20) / scale
     if nx != 2:  # 0–1 (nx = 0, 1)
-        r = _pair3(w10, w20, w21) / scale
-        R[i0, i1] = r
-        R[i1, i0] = r
+        out[i0, i1] = _pair3(w10, w20, w21) / scale
     if nx == 1:
-        r = _pair3(w20, w10, w21) / scale
-        R[i0, i2] = r
-        R[i2, i0] = r
+        out[i0, i2] = _pair3(w20, w10, w21) / scale
 
 
 @jit_nogil
-def _half22(t10, t20, t21, t30, t31, t32, x, y0, y1, R, scale):
+def _half22(t10, t20, t21, t30, t31, t32, x, y0, y1, out, scale):
     """Pairs x–y0, x–y1 of the network [x, y0, y1, k] (conductances t_ij) with k eliminated:
     the steps of :func:`_eliminate` and :func:`_pairs_direct`, written out."""
     d = t30 + t31 + t32
@@ -204,22 +194,18 @@ def _half22(t10, t20, t21, t30, t31, t32, x, y0, y1, R, scale):
         f2 = t32 * inv
         t20 += f2 * t30
         t21 += f2 * t31
-    r = _pair3(t10, t20, t21) / scale
-    R[x, y0] = r
-    R[y0, x] = r
-    r = _pair3(t20, t10, t21) / scale
-    R[x, y1] = r
-    R[y1, x] = r
+    out[x, y0] = _pair3(t10, t20, t21) / scale
+    out[x, y1] = _pair3(t20, t10, t21) / scale
 
 
 @jit_nogil
-def _cross22(B, ids, R, scale):
+def _cross22(B, ids, out, scale):
     """The four pairs of a cross task X = {0, 1}, Y = {2, 3}: the same operations as the general
     task (:func:`_x_side` eliminating node 1, then node 0, each followed by the triangle's
     pairs), without its bookkeeping — most tasks are these."""
     i0, i1, i2, i3 = ids[0], ids[1], ids[2], ids[3]
-    _half22(B[2, 0], B[3, 0], B[3, 2], B[1, 0], B[2, 1], B[3, 1], i0, i2, i3, R, scale)
-    _half22(B[2, 1], B[3, 1], B[3, 2], B[1, 0], B[2, 0], B[3, 0], i1, i2, i3, R, scale)
+    _half22(B[2, 0], B[3, 0], B[3, 2], B[1, 0], B[2, 1], B[3, 1], i0, i2, i3, out, scale)
+    _half22(B[2, 1], B[3, 1], B[3, 2], B[1, 0], B[2, 0], B[3, 0], i1, i2, i3, out, scale)
 
 
 @jit_nogil
@@ -284,9 +270,9 @@ def _y_side(T, t, na, ny, b, order, C, nz):
 
 
 @jit_nogil
-def _cross(M, nx0, ids0, R, scale):
-    """R[x, y] for the pairs x ∈ X = ids0[:nx0], y ∈ Y = ids0[nx0:] of the network ``M``
-    (strict lower triangle).
+def _cross(M, nx0, ids0, out, scale):
+    """out[x, y] = the resistance of the pairs x ∈ X = ids0[:nx0], y ∈ Y = ids0[nx0:] (positions,
+    those of X below those of Y) of the network ``M`` (strict lower triangle).
 
     Depth first: a task (X, Y) splits both sides in halves; for each half X_a the other half of
     X is eliminated once (T: X_a ∪ Y), and from T each half of Y in turn (child X_a ∪ Y_b).
@@ -296,10 +282,10 @@ def _cross(M, nx0, ids0, R, scale):
     """
     s0 = ids0.shape[0]
     if s0 <= 3:
-        _pairs_direct(M, s0, nx0, ids0, R, scale)
+        _pairs_direct(M, s0, nx0, ids0, out, scale)
         return
     if s0 == 4 and nx0 == 2:
-        _cross22(M, ids0, R, scale)
+        _cross22(M, ids0, out, scale)
         return
     Ms = [M]  # matrix of depth d (d > 0: T's nodes of depth d − 1 before their elimination)
     Ts = []  # T of depth d: a task's nodes before elimination
@@ -333,10 +319,10 @@ def _cross(M, nx0, ids0, R, scale):
         B = Ms[d]
         idd = ids[d]
         if s <= 3:
-            _pairs_direct(B, s, nx, idd, R, scale)
+            _pairs_direct(B, s, nx, idd, out, scale)
             continue
         if s == 4 and nx == 2:
-            _cross22(B, idd, R, scale)
+            _cross22(B, idd, out, scale)
             phase[d] = 4
             continue
         a, b = ph >> 1, ph & 1
@@ -354,7 +340,7 @@ def _cross(M, nx0, ids0, R, scale):
         t = tsize[d]
         if t <= 3:  # T itself is a leaf: its pairs X_a × Y at once
             if b == 0:
-                _pairs_direct(T, t, na, tid, R, scale)
+                _pairs_direct(T, t, na, tid, out, scale)
             continue
         c = _y_side(T, t, na, s - nx, b, order, Ms[d + 1], nz)
         idc = ids[d + 1]
@@ -387,13 +373,15 @@ def _cross_children(M, nx, ids, a):
 
 
 @jit_nogil
-def _allpairs(A, idx, R, scale):
-    """R[idx[i], idx[j]] for every pair of the connected network with conductances ``A``
-    (strict lower triangle), by divide and conquer over node sets.
+def _allpairs(A, idx, out, scale):
+    """out[p, q] (p < q) = the resistance between the nodes at positions p, q of idx for every
+    pair of the connected network with conductances ``A`` (strict lower triangle), by divide
+    and conquer over node sets.
 
     An all-pairs task on m nodes splits them in halves: all pairs of each half (the Schur
     complement onto it; a stack of tasks, as numba's cache cannot hold recursive functions)
-    and the pairs across, :func:`_cross`.  O(m³) work in all.
+    and the pairs across, :func:`_cross`.  O(m³) work in all.  ``out`` may be the block's own
+    matrix: its upper triangle is written, only its lower one read.
     """
     mats = [A]
     ids = [idx]
@@ -404,7 +392,7 @@ def _allpairs(A, idx, R, scale):
         if m < 2:
             continue
         if m <= 3:
-            _pairs_direct(A, m, 0, idx, R, scale)
+            _pairs_direct(A, m, 0, idx, out, scale)
             continue
         h = m // 2
         mats.append(_reduce(A, np.arange(m), h))
@@ -412,7 +400,27 @@ def _allpairs(A, idx, R, scale):
         far_first = np.concatenate((np.arange(h, m), np.arange(h - 1, -1, -1)))
         mats.append(_reduce(A, far_first, m - h))
         ids.append(idx[h:].copy())
-        _cross(A, h, idx, R, scale)
+        _cross(A, h, idx, out, scale)
+
+
+@jit_nogil
+def _spread(A, ids, R):
+    """R[ids[p], ids[q]] = R[ids[q], ids[p]] = A[p, q] (p < q): the resistances the tasks left
+    in the upper triangle of A, mirrored into its lower one (in tiles), then copied row by row
+    (the tasks' writes stay within the block's matrix, in the order they were made, instead
+    of scattering over R)."""
+    m = ids.shape[0]
+    tile = 64
+    for i0 in range(0, m, tile):
+        for j0 in range(0, i0 + 1, tile):
+            for i in range(i0, min(i0 + tile, m)):
+                for j in range(j0, min(j0 + tile, i)):
+                    A[i, j] = A[j, i]
+    for p in range(m):
+        row = ids[p]
+        for q in range(m):
+            if q != p:
+                R[row, ids[q]] = A[p, q]
 
 
 def _workers():
@@ -423,16 +431,16 @@ def _workers():
     return int(numba.config.NUMBA_NUM_THREADS)
 
 
-def _allpairs_threaded(A, idx, R, scale, workers):
+def _allpairs_threaded(A, idx, out, scale, workers):
     """:func:`_allpairs` with its independent tasks run on ``workers`` threads (the kernels
-    release the GIL).  The same tasks compute the same numbers as in one thread: R is
+    release the GIL).  The same tasks compute the same numbers as in one thread: ``out`` is
     identical bit for bit.
 
     The top of the divide and conquer is expanded here: all-pairs tasks into their two halves
     (each Schur complement a task of its own) and their cross task, cross tasks into their
     four children (one task per half of X, which eliminates that half's complement once);
     tasks of at most max(:data:`THREAD_GRAIN`, m/8) nodes run whole in one kernel call.
-    Every task writes its own pairs of R.
+    Every task writes its own pairs of ``out``.
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -442,7 +450,7 @@ def _allpairs_threaded(A, idx, R, scale, workers):
     def all_pairs(A, idx):
         m = idx.size
         if m <= grain:
-            _allpairs(A, idx, R, scale)
+            _allpairs(A, idx, out, scale)
             return
         h = m // 2
         far_first = np.concatenate((np.arange(h, m), np.arange(h - 1, -1, -1)))
@@ -455,7 +463,7 @@ def _allpairs_threaded(A, idx, R, scale, workers):
 
     def cross(M, nx, ids):
         if ids.size <= grain:
-            _cross(M, nx, ids, R, scale)
+            _cross(M, nx, ids, out, scale)
             return
         for a in range(2 if nx > 1 else 1):
             pending.append(pool.submit(cross_half, M, nx, ids, a))
@@ -641,9 +649,10 @@ def _block_resistances(ids, a, b, g, R):
     np.add.at(A, (np.maximum(ra, rb), np.minimum(ra, rb)), g / scale)
     workers = _workers() if m >= THREAD_MIN else 1
     if workers > 1:
-        _allpairs_threaded(A, ids[order], R, scale, workers)
+        _allpairs_threaded(A, np.arange(m), A, scale, workers)
     else:
-        _allpairs(A, ids[order], R, scale)
+        _allpairs(A, np.arange(m), A, scale)
+    _spread(A, ids[order], R)
 
 
 def _component_resistances(ids, a, b, g, R, blocks=None):
