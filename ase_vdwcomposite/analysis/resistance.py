@@ -277,8 +277,10 @@ def _cross(M, nx0, ids0, out, scale):
     Depth first: a task (X, Y) splits both sides in halves; for each half X_a the other half of
     X is eliminated once (T: X_a ∪ Y), and from T each half of Y in turn (child X_a ∪ Y_b).
     Dense cost ≈ 0.39 s³ per task of s nodes (four separate eliminations onto s/2 nodes cost
-    0.58 s³), ≈ 0.78 s³ over the tree below it.  One T and one child matrix per depth,
-    allocated at the start (≈ 2 s0² numbers in all).
+    0.58 s³), ≈ 0.78 s³ over the tree below it.  Y_1 is done first (gathered into the next
+    depth's matrix), then Y_0 in T itself (its nodes are T's first ones: Y_1 is eliminated in
+    place, no copy).  One T and one child matrix per depth, allocated at the start (≈ 2 s0²
+    numbers in all).
     """
     s0 = ids0.shape[0]
     if s0 <= 3:
@@ -306,6 +308,7 @@ def _cross(M, nx0, ids0, out, scale):
     nxs = np.empty(depth, dtype=np.int64)
     phase = np.zeros(depth, dtype=np.int64)
     tsize = np.empty(depth, dtype=np.int64)
+    in_t = np.zeros(depth, dtype=np.bool_)  # the matrix of depth d is T of depth d − 1
     order = np.empty(s0, dtype=np.int64)
     nz = np.empty(s0, dtype=np.int64)
     size[0], nxs[0] = s0, nx0
@@ -316,7 +319,7 @@ def _cross(M, nx0, ids0, out, scale):
             d -= 1
             continue
         phase[d] = ph + 1
-        B = Ms[d]
+        B = Ts[d - 1] if in_t[d] else Ms[d]
         idd = ids[d]
         if s <= 3:
             _pairs_direct(B, s, nx, idd, out, scale)
@@ -325,30 +328,34 @@ def _cross(M, nx0, ids0, out, scale):
             _cross22(B, idd, out, scale)
             phase[d] = 4
             continue
-        a, b = ph >> 1, ph & 1
+        a, b = ph >> 1, 1 - (ph & 1)  # children (X_a, Y_1) before (X_a, Y_0)
         hx, hy = _halves(nx, s)
         if (a == 1 and hx == nx) or (b == 1 and hy == s):
             continue
         na = hx if a == 0 else nx - hx
         T = Ts[d]
         tid = tids[d]
-        if b == 0:
+        if b == 1 or hy == s:  # the first child of X_a
             t = _x_side(B, s, nx, a, order, T, nz)
             for i in range(t):
                 tid[i] = idd[order[i]]
             tsize[d] = t
-        t = tsize[d]
-        if t <= 3:  # T itself is a leaf: its pairs X_a × Y at once
-            if b == 0:
+            if t <= 3:  # T itself is a leaf: its pairs X_a × Y at once
                 _pairs_direct(T, t, na, tid, out, scale)
-            continue
-        c = _y_side(T, t, na, s - nx, b, order, Ms[d + 1], nz)
+                phase[d] = 2 * a + 2
+                continue
+        t = tsize[d]
         idc = ids[d + 1]
-        for i in range(c):
-            idc[i] = tid[order[i]]
+        if b == 1:
+            c = _y_side(T, t, na, s - nx, 1, order, Ms[d + 1], nz)
+            for i in range(c):
+                idc[i] = tid[order[i]]
+        else:  # T's nodes [X_a, Y_0, Y_1]: eliminate Y_1 in place (what _y_side does for b = 0)
+            c = na + hy - nx
+            _eliminate(T, t, c, nz)
+            idc[:c] = tid[:c]
         d += 1
-        size[d], nxs[d], phase[d] = c, na, 0
-
+        size[d], nxs[d], phase[d], in_t[d] = c, na, 0, b == 0
 
 @jit_nogil
 def _cross_children(M, nx, ids, a):
