@@ -13,17 +13,24 @@
    unphysically long, used only because random (unminimised) structures form one connected,
    percolating network of thousands of aggregates only then — with the network's largest
    component and largest biconnected block (the cost of σ̄ grows as the block size cubed).
+   ``compute_measures`` is timed as configured (blocks of ≥ ``resistance.THREAD_MIN`` nodes
+   on ``NUMBA_NUM_THREADS`` threads) and in one thread.
 3. The worst case for σ̄: one biconnected block of m nodes (a periodic square lattice with 20 %
    of its bonds removed, conductances spanning 20 decades): all-pairs resistances cost O(m³)
-   at most; the periodic conductance (min-degree star–mesh elimination) much less.
+   at most (in one thread and on the default threads); the periodic conductance (min-degree
+   star–mesh elimination) much less.
 4. Accuracy: σ̄ of random networks with conductance ratios up to 1e30 against 100-digit mpmath,
    beside a float64 Laplacian pseudo-inverse.
+
+Times are the best of ``--repeat`` runs (default 2); the machine may be shared, so compare old
+and new code side by side in one run.
 
     python benchmarks/bench_analysis.py [--quick] [--big]
 """
 import argparse
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +39,7 @@ from ase.io import Trajectory, read
 from ase_vdwcomposite.analysis import (Simmons, Threshold, analyze_trajectory,
                                        effective_resistances, network_measures,
                                        periodic_conductance)
+from ase_vdwcomposite.analysis import resistance
 from ase_vdwcomposite.analysis.measures import compute_measures
 from ase_vdwcomposite.analysis.network import Contacts, electrical_network
 from ase_vdwcomposite.build import random_composite
@@ -98,6 +106,7 @@ def jitter_trajectory(path, n_frames=280, seed=2, amplitude=10.0, min_gap=25.0):
 
 
 def timed(func, *args, repeat=1, **kw):
+    """(best wall time of ``repeat`` calls, the last result)."""
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -131,26 +140,48 @@ def trajectory_table(tmp, repeat):
     print()
 
 
-def scaling_table(sizes):
+@contextmanager
+def one_thread():
+    """The all-pairs resistances in the calling thread only, within the context."""
+    saved = resistance.THREAD_MIN
+    resistance.THREAD_MIN = np.iinfo(np.int64).max
+    try:
+        yield
+    finally:
+        resistance.THREAD_MIN = saved
+
+
+def warm_up():
+    """Load every kernel of the resistances (threaded path included) once."""
+    a, b, g, _ = lattice_network(24, np.random.default_rng(1))
+    effective_resistances(24 * 24, a, b, g)
+    with one_thread():
+        effective_resistances(24 * 24, a, b, g)
+
+
+def scaling_table(sizes, repeat=2):
     print("## Scaling with the number of aggregates (random composites, 26 %)\n")
     print("| aggregates | particles | threshold | edges | largest component | largest block "
-          "| percolates x | contacts (s) | measures (s) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| percolates x | contacts (s) | measures (s) | measures, one thread (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     import networkx as nx
 
+    warm_up()
     for n_a in sizes:
         atoms = random_composite([15] * (n_a // 2) + [5] * (n_a // 2), area_fraction=0.26,
                                  seed=3)
         for thr in (30.0, 1000.0, 2000.0):
-            t_c, contacts = timed(Contacts.from_atoms, atoms, reach=thr)
+            t_c, contacts = timed(Contacts.from_atoms, atoms, reach=thr, repeat=repeat)
             net = electrical_network(None, Threshold(thr), contacts=contacts)
-            t_m, m = timed(compute_measures, net)
+            t_m, m = timed(compute_measures, net, repeat=repeat)
+            with one_thread():
+                t_1, _ = timed(compute_measures, net, repeat=repeat)
             a, b, _ = net.aggregate_conductances()
             graph = nx.Graph(zip(a.tolist(), b.tolist()))
             block = max((len(c) for c in nx.biconnected_components(graph)), default=1)
             print(f"| {n_a} | {len(atoms)} | {thr / 10:g} nm | {m['n_edges']} | "
                   f"{m['largest_component']} | {block} | {m['percolates_x']} | {t_c:.3f} | "
-                  f"{t_m:.3f} |")
+                  f"{t_m:.3f} | {t_1:.3f} |")
     print()
 
 
@@ -170,19 +201,22 @@ def lattice_network(side, rng, keep=0.8, decades=20):
     return a[use], b[use], g[use], s[use]
 
 
-def block_table(sides):
+def block_table(sides, repeat=2):
     print("## One biconnected block of m nodes (periodic lattice, 80 % of bonds, g over 20 "
           "decades)\n")
-    print("| m | all-pairs resistances (s) | periodic conductance (s) | t / m³ (ns) |")
-    print("|---|---|---|---|")
+    print("| m | all-pairs resistances (s) | one thread (s) | periodic conductance (s) "
+          "| t / m³, one thread (ns) |")
+    print("|---|---|---|---|---|")
     rng = np.random.default_rng(0)
-    effective_resistances(9, *lattice_network(3, rng)[:3])
+    warm_up()
     for side in sides:
         a, b, g, s = lattice_network(side, rng)
         m = side * side
-        t_r, _ = timed(effective_resistances, m, a, b, g)
-        t_p, _ = timed(periodic_conductance, m, a, b, g, s)
-        print(f"| {m} | {t_r:.3f} | {t_p:.3f} | {1e9 * t_r / m**3:.2f} |")
+        t_r, _ = timed(effective_resistances, m, a, b, g, repeat=repeat)
+        with one_thread():
+            t_1, _ = timed(effective_resistances, m, a, b, g, repeat=repeat)
+        t_p, _ = timed(periodic_conductance, m, a, b, g, s, repeat=repeat)
+        print(f"| {m} | {t_r:.3f} | {t_1:.3f} | {t_p:.3f} | {1e9 * t_1 / m**3:.2f} |")
     print()
 
 
@@ -238,14 +272,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="smaller scaling runs")
     ap.add_argument("--big", action="store_true", help="add 4000 aggregates and m = 4096")
-    ap.add_argument("--repeat", type=int, default=2, help="repeats of the trajectory timing")
+    ap.add_argument("--repeat", type=int, default=2, help="repeats of every timing (best taken)")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         trajectory_table(Path(tmp), a.repeat)
     sizes = [250, 500] if a.quick else [250, 500, 1000, 2000] + ([4000] if a.big else [])
-    scaling_table(sizes)
+    scaling_table(sizes, a.repeat)
     sides = [16, 23] if a.quick else [16, 23, 32, 45] + ([64] if a.big else [])
-    block_table(sides)
+    block_table(sides, a.repeat)
     accuracy_table()
 
 

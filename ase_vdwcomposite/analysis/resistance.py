@@ -15,13 +15,14 @@ All pairs: a divide-and-conquer over node sets (:func:`_allpairs`, :func:`_cross
 the Schur complement onto every pair with O(m³) work in all for a block of m nodes: about
 1.4 m³ multiply-adds when dense (a cross task eliminates each half of one side once and shares
 the result between two of its children; 1.9 m³ without that), sparse pivot rows update only
-the pairs of their neighbours, dense ones are applied four at a time.  The tasks write their
-pairs straight into the caller's matrix.  Blocks of at least :data:`THREAD_MIN` nodes run the
-independent tasks on ``NUMBA_NUM_THREADS`` threads (the kernels release the GIL), with the same
-result bit for bit.  Components are first split at their cut vertices (biconnected blocks):
-resistances across a cut vertex add, a sum of positive terms, so a tree-like network costs
-O(Σ b³) for its blocks of b nodes plus O(m²) to assemble.
-Measured timings: ``benchmarks/bench_analysis.py``.
+the pairs of their neighbours, dense ones are applied four at a time.  The tasks write each
+pair once, by position, into the unused upper triangle of the block's conductance matrix,
+which is spread into R at the end (:func:`_spread`).  Blocks of at least :data:`THREAD_MIN`
+nodes run the independent tasks on ``NUMBA_NUM_THREADS`` threads (the kernels release the
+GIL), with the same result bit for bit.  Components are first split at their cut vertices
+(biconnected blocks): resistances across a cut vertex add, a sum of positive terms, so a
+tree-like network costs O(Σ b³) for its blocks of b nodes plus O(m²) to assemble.  Measured
+timings: ``benchmarks/bench_analysis.py``.
 
 Periodic conductance (:func:`periodic_conductance`): star–mesh elimination of the network on the
 torus with a unit potential drop per period; each edge carries a winding (the potential jump it
