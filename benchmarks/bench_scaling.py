@@ -11,10 +11,12 @@ process, for its peak memory (ru_maxrss) and a warm numba cache. The columns:
 - **LAMMPS**: LAMMPS ``pair_style colloid`` E+F, plain cutoff, same skin, in the same process;
 - **Hessian**: E+F+Hessian (BSR);
 - **iteration**: wall time per iteration of ``minimise(method="auto")``: Newton up to
-  ``DENSE_LIMIT`` coordinates, L-BFGS beyond;
+  ``DENSE_LIMIT`` coordinates, L-BFGS beyond; with the calculator's default skin (0.05 ×
+  cutoff), while the E+F columns use LAMMPS's 2 Å;
 - **to gtol 1e-3**: accepted steps until ‖g‖ first fell below 1e-3 eV/Å; **to a verified
-  minimum**: the iterations of the whole run. Both are within a wall-time budget per case
-  (``--budget``, s); ``>n`` means not reached within the budget, after n iterations.
+  minimum**: the iterations (and wall time) of the whole run. Both are within a wall-time
+  budget per case (``--budget``, s); ``>n`` means not reached within the budget, after n
+  iterations.
 
     python benchmarks/bench_scaling.py [--sizes 1000 10000 100000] [--dims 2 3] [--budget 120]
     python benchmarks/bench_scaling.py --sizes 10000 --dims 3 --fraction3d 0.10  # issue 15's target
@@ -77,14 +79,16 @@ try:
 except Exception as err:  # no LAMMPS installed: the column stays empty
     print(f"LAMMPS: {err}", file=sys.stderr)
 
-# the minimiser: a short run for the cost per iteration, then the budget
+# the minimiser, with the calculator's default skin (what a user gets; 2 Å, LAMMPS's, would
+# rebuild the neighbour list at nearly every step): a short run for the cost per iteration,
+# then the budget
 start = atoms.copy()
-start.calc = CompositeCalculator(cutoff=cutoff, skin=2.0)
+start.calc = CompositeCalculator(cutoff=cutoff)
 RigidAggregates.attach(start)
 probe = minimise(start, gtol=1e-3, maxiter=3)
 t_it = probe.wall_time / max(probe.nit, 1)
 work = atoms.copy()
-work.calc = CompositeCalculator(cutoff=cutoff, skin=2.0)
+work.calc = CompositeCalculator(cutoff=cutoff)
 RigidAggregates.attach(work)
 maxiter = int(max(10, budget / max(t_it, 1e-6)))
 res = minimise(work, gtol=1e-3, maxiter=maxiter)
@@ -113,7 +117,8 @@ def row(r):
         return f"| {r['dim']}D | ~{r['n']} | – | failed: {r['error']} | | | | | | | |"
     ms = lambda t: f"{1e3 * t:.3g}"  # noqa: E731
     to_gtol = str(r["gtol_at"]) if r["gtol_at"] is not None else f">{r['nit']}"
-    verified = str(r["nit"]) if r["verified"] else f">{r['nit']} ({r['status']})"
+    verified = (f"{r['nit']} ({r['wall']:.0f} s)" if r["verified"]
+                else f">{r['nit']} ({r['status']}, {r['wall']:.0f} s)")
     ratio = r["ef"] / r["lmp"] if r["lmp"] == r["lmp"] else float("nan")
     return (f"| {r['dim']}D | {r['n']} ({r['aggregates']} agg.) | {r['build']:.1f} | "
             f"{ms(r['ef'])} ({ratio:.2f}×) | {ms(r['ase'])} | {ms(r['lmp'])} | "
