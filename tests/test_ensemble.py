@@ -14,6 +14,7 @@ from ase_vdwcomposite.experiments._demo import (
     die,
     exists,
     fail_until,
+    numba_threads,
     seeded,
     square,
     touch,
@@ -52,6 +53,18 @@ def test_local_processes(tmp_path):
         assert marker["result"] == report.results[m.key]
         assert marker["pid"] != os.getpid()          # ran in a worker process
         assert not m.done.with_suffix(".json.tmp").exists()
+
+
+def test_local_workers_run_numba_on_one_thread_each(tmp_path, monkeypatch):
+    # one member per core: numba threads inside a member would oversubscribe the cores
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    members = [Member(f"t{k}", numba_threads, {}, tmp_path / f"t{k}.json") for k in range(2)]
+    report = run_members(members, workers=2, progress=False)
+    assert report.results == {"t0": {"numba_threads": 1}, "t1": {"numba_threads": 1}}
+    assert "NUMBA_NUM_THREADS" not in os.environ  # the parent's own setting is left alone
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "2")  # a user's choice is kept
+    members = [Member(f"u{k}", numba_threads, {}, tmp_path / f"u{k}.json") for k in range(2)]
+    assert run_members(members, workers=2, progress=False).results["u0"] == {"numba_threads": 2}
 
 
 def test_warmups_run_once_each_in_parallel_before_the_members(tmp_path):

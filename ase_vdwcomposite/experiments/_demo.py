@@ -58,3 +58,10 @@ def touch(path):
 def exists(path):
     """``{"exists": whether path exists, "pid": this process}``."""
     return {"exists": Path(path).exists(), "pid": os.getpid()}
+
+
+def numba_threads():
+    """The numba thread count the member's process runs with."""
+    import numba
+
+    return {"numba_threads": int(numba.config.NUMBA_NUM_THREADS)}

@@ -157,9 +157,18 @@ def _run_serial(book):
 def _start_pool(nworkers):
     """A spawn-context pool with every worker started: CPython 3.11 spawns workers on demand and
     can leave one off the list it watches, so a death went unnoticed until another result came."""
-    pool = ProcessPoolExecutor(nworkers, mp_context=get_context("spawn"))
-    ready = [pool.submit(os.getpid) for _ in range(nworkers)]
-    wait(ready)
+    # one member per core: a member's numba threads (the all-pairs resistances of large
+    # networks) would oversubscribe them, so workers get one unless the user chose otherwise
+    unset = "NUMBA_NUM_THREADS" not in os.environ
+    if unset:
+        os.environ["NUMBA_NUM_THREADS"] = "1"  # read by the spawned workers as they start
+    try:
+        pool = ProcessPoolExecutor(nworkers, mp_context=get_context("spawn"))
+        ready = [pool.submit(os.getpid) for _ in range(nworkers)]
+        wait(ready)
+    finally:
+        if unset:
+            del os.environ["NUMBA_NUM_THREADS"]
     if any(f.exception() for f in ready):
         pool.shutdown()
         raise RuntimeError("the worker processes failed to start; a script that runs members "
