@@ -316,3 +316,25 @@ def test_interaction_graph_matches_brute_force():
         assert data["distance"] == pytest.approx(r[i, j], rel=1e-12)
         assert data["gap"] == pytest.approx(r[i, j] - 2 * R, rel=1e-12) and data["images"] == 1
     assert nx.get_node_attributes(graph, "aggregate")[5] == tags[5]
+
+
+@pytest.mark.parametrize("pbc", [(True, True, False), (True, False, True)])
+def test_sigmabar_compiled_pass_equals_the_minimum_image_path(pbc):
+    # the compiled pass for diagonal cells against the general one (minimum_image by rows):
+    # centres across the boundaries, resistances with infinite entries (other components)
+    from ase_vdwcomposite.analysis.measures import _sigma_bar, _sigma_bar_chunked
+    rng = np.random.default_rng(7)
+    n = 300
+    cell = np.diag([5000.0, 7000.0, 3000.0])
+    centres = rng.uniform(-0.2, 1.2, size=(n, 3)) * np.diag(cell)
+    R = rng.uniform(0.1, 10.0, size=(n, n)) * 10.0 ** rng.integers(-20, 20, size=(n, n))
+    R = np.minimum(R, R.T)
+    R[rng.random((n, n)) < 0.3] = np.inf
+    R = np.minimum(R, R.T)
+    np.fill_diagonal(R, 0.0)
+    got = _sigma_bar(centres, R, cell, np.array(pbc))
+    ref = _sigma_bar_chunked(centres, R, cell, np.array(pbc))
+    assert np.isfinite(got) and got > 0
+    assert got == pytest.approx(ref, rel=1e-12)
+    # a non-periodic axis is not wrapped: the same as the general path, not as all-periodic
+    assert _sigma_bar(centres, R, cell, np.ones(3, bool)) != pytest.approx(got, rel=1e-6)
