@@ -76,7 +76,8 @@ def test_reduced_gradient_and_hessian_by_finite_differences(dim):
 
 
 def test_reduced_hessian_from_pairs_with_own_images_in_3d():
-    # the 3D pair kernel sums per particle and per run of partners in one aggregate: a rod
+    # the pair kernels (dense, and COO for the sparse Hessian) sum per particle and per run of
+    # partners in one aggregate: a rod
     # that sees its own periodic image (pairs within one aggregate's images), a bent body
     # and a single particle, against the reduction of the particle Hessian
     rod = [[x, 0.0, 0.0] for x in (0.0, 1000.0, 2000.0, 3000.0)]
@@ -93,8 +94,19 @@ def test_reduced_hessian_from_pairs_with_own_images_in_3d():
     system.pivots = rng.normal(size=system.pivots.shape) * 300.0
     dense = system.hessian(hess, f, arms)
     sparse = system.hessian(hess, f, arms, dense=False).toarray()
+    # the independent route: the particle Hessian (BSR), reduced block by block
+    from ase_vdwcomposite.rigid.jacobian import rigid_hessian_coo
+    (pair,) = hess
+    bsr = pair.matrix(system.positions())
+    levers = arms - system.pivots[system.bodies.agg_n]
+    rows, cols, vals = rigid_hessian_coo(bsr.indptr, bsr.indices, bsr.data, arms,
+                                         system.bodies.agg_n, system.dof_ak, system.length, f,
+                                         True, levers)
+    ref = np.zeros_like(dense)
+    np.add.at(ref, (rows, cols), vals)
     assert np.abs(dense).max() > 1.0
-    assert np.allclose(dense, sparse, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+    assert np.allclose(dense, ref, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+    assert np.allclose(sparse, ref, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
 
 
 def test_trust_region_subproblem_is_exact_including_the_hard_case():

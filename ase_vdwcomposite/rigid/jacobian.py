@@ -381,6 +381,120 @@ def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_
         _scatter_block(out, dof_ak[agg_n[i]], dof_ak[agg_n[i]], hk, 1.0, False)
 
 
+@jit
+def rigid_hessian_pairs_coo(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_ak,
+                            length):
+    """:func:`rigid_hessian_pairs` as COO triplets (rows, cols, vals; duplicates to be
+    summed), for the sparse reduced Hessian: per particle one diagonal block J_nᵀ S_n J_n, per
+    run of partners in one aggregate one cross block and its transpose — O(pairs) work and
+    O(runs · k²) memory, without the particle Hessian."""
+    n, d = w_nc.shape
+    k = dof_ak.shape[1]
+    inv_l = 1.0 / length
+    runs = 0
+    for i in range(n):
+        run = -1
+        for q in range(indptr[i], indptr[i + 1]):
+            if values[q, 0, 0] == 0.0 and values[q, 0, 1] == 0.0:
+                continue
+            b = agg_n[j_p[q]]
+            if b != run:
+                runs += 1
+                run = b
+    size = (2 * runs + n) * k * k
+    rows = np.empty(size, dtype=np.int64)
+    cols = np.empty(size, dtype=np.int64)
+    vals = np.empty(size)
+    jac = np.empty((n, d, k))
+    for i in range(n):
+        _jacobian(arms_n[i], inv_l, d, jac[i])
+    s_n = np.zeros((n, d, d))
+    x = np.empty(d)
+    blk = np.empty((d, d))
+    m_run = np.zeros((d, k))
+    kj = np.empty((d, k))
+    hk = np.empty((k, k))
+    pos = 0
+    for i in range(n):
+        qa = dof_ak[agg_n[i]]
+        run = -1
+        for q in range(indptr[i], indptr[i + 1]):
+            g = values[q, 0, 0]
+            h = values[q, 0, 1]
+            if g == 0.0 and h == 0.0:
+                continue
+            j = j_p[q]
+            r2 = 0.0
+            for c in range(d):
+                x[c] = w_nc[j, c] + shift_sc[sid_p[q], c] - w_nc[i, c]
+                r2 += x[c] * x[c]
+            a = (h - g) / r2
+            for c in range(d):
+                for e in range(d):
+                    blk[c, e] = a * x[c] * x[e]
+                blk[c, c] += g
+            for c in range(d):
+                for e in range(d):
+                    s_n[i, c, e] += blk[c, e]
+                    s_n[j, c, e] += blk[c, e]
+            b = agg_n[j]
+            if b != run:
+                if run >= 0:
+                    _left(jac[i], m_run, hk)
+                    pos = _emit(rows, cols, vals, pos, qa, dof_ak[run], hk, -1.0, True)
+                run = b
+                m_run[:] = 0.0
+            jj = jac[j]
+            for c in range(d):
+                for e in range(k):
+                    t = 0.0
+                    for f in range(d):
+                        t += blk[c, f] * jj[f, e]
+                    m_run[c, e] += t
+        if run >= 0:
+            _left(jac[i], m_run, hk)
+            pos = _emit(rows, cols, vals, pos, qa, dof_ak[run], hk, -1.0, True)
+    for i in range(n):
+        _block(jac[i], s_n[i], jac[i], kj, hk)
+        qa = dof_ak[agg_n[i]]
+        pos = _emit(rows, cols, vals, pos, qa, qa, hk, 1.0, False)
+    return rows[:pos], cols[:pos], vals[:pos]
+
+
+@jit(inline="always")
+def _emit(rows, cols, vals, pos, qa, qb, blk, sign, mirror):
+    """COO form of :func:`_scatter_block`: appends from ``pos``, returns the new end."""
+    k = blk.shape[0]
+    for p in range(k):
+        r = qa[p]
+        if r < 0:
+            continue
+        for c in range(k):
+            col = qb[c]
+            if col >= 0:
+                rows[pos] = r
+                cols[pos] = col
+                vals[pos] = sign * blk[p, c]
+                pos += 1
+                if mirror:
+                    rows[pos] = col
+                    cols[pos] = r
+                    vals[pos] = sign * blk[p, c]
+                    pos += 1
+    return pos
+
+
+@jit
+def rigid_curvature_coo(forces_n, levers_n, agg_n, dof_ak, length):
+    """The rotation curvature alone (see :func:`rigid_hessian_dense`) as COO triplets."""
+    n = levers_n.shape[0]
+    rows = np.empty(n * 9, dtype=np.int64)
+    cols = np.empty(n * 9, dtype=np.int64)
+    vals = np.empty(n * 9)
+    end = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, 0)
+    return rows[:end], cols[:end], vals[:end]
+
+
 @jit(inline="always")
 def _left(ji, m, out):
     """out (k × k) = J_iᵀ m for m (d × k)."""

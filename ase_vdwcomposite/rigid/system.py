@@ -13,8 +13,9 @@ from ..geometry import Scene
 from .bodies import rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
 from ..calculators.vdw import PairHessian
-from .jacobian import (rigid_curvature_dense, rigid_gradient, rigid_hessian_coo,
-                       rigid_hessian_dense, rigid_hessian_pairs)
+from .jacobian import (rigid_curvature_coo, rigid_curvature_dense, rigid_gradient,
+                       rigid_hessian_coo, rigid_hessian_dense, rigid_hessian_pairs,
+                       rigid_hessian_pairs_coo)
 
 
 @jit
@@ -426,10 +427,7 @@ class RigidSystem:
         agg = self.bodies.agg_n
         levers = arms - self.pivots[agg]
         pairs = [h for h in hess if isinstance(h, PairHessian)]
-        if dense:
-            hess = [h for h in hess if not isinstance(h, PairHessian)]
-        else:
-            hess = [h.matrix(self.positions()) if isinstance(h, PairHessian) else h for h in hess]
+        hess = [h for h in hess if not isinstance(h, PairHessian)]
         if dense:
             out = np.zeros((self.ndof, self.ndof))
             for h in pairs:
@@ -445,9 +443,14 @@ class RigidSystem:
             if first:
                 rigid_curvature_dense(forces, levers, agg, self.dof_ak, self.length, out)
             return out
-        parts = [rigid_hessian_coo(h.indptr, h.indices, h.data, arms, agg, self.dof_ak,
-                                   self.length, forces, t == 0, levers)
-                 for t, h in enumerate(hess)]
+        parts = [rigid_hessian_pairs_coo(self.positions() - h.wrap_nc, h.indptr_n, h.j_p,
+                                         h.sid_p, h.shift_sc, h.values, arms, agg,
+                                         self.dof_ak, self.length) for h in pairs]
+        parts += [rigid_hessian_coo(h.indptr, h.indices, h.data, arms, agg, self.dof_ak,
+                                    self.length, forces, t == 0, levers)
+                  for t, h in enumerate(hess)]
+        if not hess:
+            parts.append(rigid_curvature_coo(forces, levers, agg, self.dof_ak, self.length))
         rows = np.concatenate([p[0] for p in parts])
         cols = np.concatenate([p[1] for p in parts])
         vals = np.concatenate([p[2] for p in parts])
