@@ -14,6 +14,7 @@ from ase_vdwcomposite import (
 from ase_vdwcomposite.build.simple import random_composite
 from ase_vdwcomposite.rigid.minimise import (METHODS, trust_region_step,
                                              trust_region_step_cholesky)
+from ase_vdwcomposite.rigid.contacts import Contacts
 from ase_vdwcomposite.rigid.system import RigidSystem
 
 R = 500.0
@@ -130,6 +131,37 @@ def test_trust_region_subproblem_is_exact_including_the_hard_case():
 
 
 @pytest.mark.parametrize("kind", ["definite", "indefinite", "hard", "near-hard"])
+def test_sparse_subproblem_matches_the_eigendecomposition(kind):
+    """The sparse Moré–Sorensen solver (SuperLU factorisations) gives the eigenbasis solver's
+    step on a sparse matrix (a banded random one, shifted to be indefinite where asked)."""
+    import scipy.sparse
+
+    from ase_vdwcomposite.rigid.minimise import trust_region_step_sparse
+    rng = np.random.default_rng(8)
+    n = 60
+    band = scipy.sparse.diags([rng.normal(size=n - k) for k in (1, 2, 7)], [1, 2, 7])
+    h = (band + band.T).toarray() + np.diag(rng.uniform(4.0, 40.0, n))
+    lam, vecs = np.linalg.eigh(h)
+    if kind != "definite":
+        h -= (lam[1] + 0.5 * (lam[2] - lam[1])) * np.eye(n)  # two negative eigenvalues
+        lam, vecs = np.linalg.eigh(h)
+        assert lam[1] < 0 < lam[2]
+    g = rng.normal(size=n)
+    if kind in ("hard", "near-hard"):
+        g -= vecs[:, 0] * (vecs[:, 0] @ g) * (1.0 if kind == "hard" else 1 - 1e-7)
+    hs = scipy.sparse.csc_matrix(h)
+    for radius, mu0 in [(r, m) for r in (1e-3, 0.05, 0.5, 5.0, 500.0) for m in (None, 7.0)]:
+        ref_p, ref_pred, ref_on = trust_region_step(lam, vecs, g, radius)
+        p, pred, on = trust_region_step_sparse(hs, g, radius, rtol=1e-6, mu0=mu0)
+        assert pred == pytest.approx(g @ p + 0.5 * p @ h @ p, rel=1e-12)
+        # (no eigenvalue brackets μ here: near the hard case ‖p(μ)‖ to 1e-6 leaves ~1e-6 in
+        # the model value)
+        assert pred == pytest.approx(ref_pred, rel=1e-5), (kind, radius)
+        assert np.linalg.norm(p) <= radius * (1 + 1e-6)
+        assert on == ref_on, (kind, radius)
+
+
+@pytest.mark.parametrize("kind", ["definite", "indefinite", "hard", "near-hard"])
 def test_cholesky_subproblem_matches_the_eigendecomposition(kind):
     """The Moré–Sorensen solver gives the exact step of the eigenbasis solver: same model
     value to 1e-6 relative, ‖p‖ on the boundary, in every case the Newton minimiser meets."""
@@ -170,6 +202,55 @@ def test_methods_converge_and_report_true_gradient_norm(method, dim):
     # the atoms stay rigid aggregates: the constraint still fits exactly
     con = atoms.constraints[0]
     assert con.bodies.fit(con._unwrapped(atoms))[2].max() < 1e-8
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_sparse_newton_reaches_verified_minima_and_keeps_the_dense_ones(dim, monkeypatch):
+    # sparse linear algebra (pinned translations, SuperLU) for the model, the subproblem and
+    # J Jᵀ of the contacts.  Its first trust-region step is the best in a smaller ball (the
+    # pinned coordinates' norm bounds the step's norm outside the translations), so it
+    # predicts at most the dense step's decrease, and nearly as much.  Both methods end in
+    # verified minima (not always the same one: the paths differ); started at the dense
+    # method's minimum, the sparse one stays there.
+    from ase_vdwcomposite.rigid import contacts as contacts_module
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", 0)
+    out = {}
+    for sparse in (False, True):
+        system = RigidSystem(scene(dim))
+        opt = NewtonTrustRegion(system, sparse=sparse)
+        assert opt.sparse == sparse
+        opt.step()
+        out[sparse, "pred"] = opt.last_step["pred"]
+        res = opt.run(1e-5, 3000)
+        assert res.converged and res.verified and res.min_eigenvalue > -1e-10, str(res)
+        out[sparse] = (system.centres.copy(), system.rotations.copy(), res.energy)
+    assert out[False, "pred"] <= out[True, "pred"] * (1 - 1e-9) <= 0.5 * out[False, "pred"]
+    system = RigidSystem(scene(dim))
+    system.accept(*out[False][:2])
+    res = NewtonTrustRegion(system, sparse=True).run(1e-5, 50)
+    assert res.converged and res.nit <= 5
+    assert res.energy == pytest.approx(out[False][2], rel=1e-10)
+
+
+def test_sparse_contact_factor_equals_the_dense_one(monkeypatch):
+    from ase_vdwcomposite.rigid import contacts as contacts_module
+    from test_contacts import redundant_rows, touching
+    for system in (RigidSystem(touching(3)), redundant_rows()):
+        _, f, _ = system.evaluate()
+        g = system.gradient(f, system.arms())
+        out = {}
+        for limit in (10**9, 0):
+            monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", limit)
+            contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+            w = contacts.forces(g)
+            p = np.random.default_rng(2).normal(size=system.ndof)
+            pose = contacts.project((system.centres, system.rotations), p, system.moved(p))
+            out[limit] = (w, pose[0], pose[2])
+        assert len(contacts) >= 2
+        # (redundant contacts: J Jᵀ + εI amplifies rounding along its null space to ~1e-6)
+        assert np.allclose(out[0][0], out[10**9][0], rtol=0, atol=1e-5 * np.abs(w).max())
+        assert np.allclose(out[0][1], out[10**9][1], rtol=0, atol=1e-7)
 
 
 def test_no_accepted_step_overlaps_or_passes_through():

@@ -22,10 +22,14 @@ Array names: ``_c`` contacts, ``_n`` particles, ``_a`` aggregates, ``_q`` reduce
 import numpy as np
 import scipy.linalg
 import scipy.sparse
+import scipy.sparse.linalg
 
 from .._jit import jit
+from .equilibrium import sparse_definite_factor
 from .jacobian import _block, _jacobian
 
+#: Contacts beyond which J Jᵀ is factorised as a sparse matrix.
+SPARSE_CONTACTS = 400
 #: Gauss–Newton iterations of :meth:`Contacts.project` at most.
 PROJECT_ITERATIONS = 8
 #: Residual of the projected contact distances that ends the iteration, Å.
@@ -271,12 +275,27 @@ class Contacts:
 
     def _normal_factor(self, cols, vals):
         """Cholesky factor of J Jᵀ + εI, ε a relative 1e-10 (redundant contacts make J Jᵀ
-        singular); a pseudo-inverse when that fails."""
+        singular); a pseudo-inverse when that fails.  Beyond :data:`SPARSE_CONTACTS`
+        contacts a sparse factorisation (two rows meet only on a shared aggregate)."""
         s = self.system
         agg = s.bodies.agg_n
-        a = _rows_normal(cols, vals, np.stack([agg[self.j_c], agg[self.i_c]], axis=1),
-                         s.bodies.naggregates)
-        a[np.diag_indices_from(a)] += 1e-10 * max(np.trace(a) / max(len(a), 1), 1e-300)
+        nc = len(cols)
+        if nc > SPARSE_CONTACTS:
+            keep = cols >= 0
+            rows = np.broadcast_to(np.arange(nc)[:, None], cols.shape)
+            jac = scipy.sparse.csr_matrix((vals[keep], (rows[keep], cols[keep])),
+                                          shape=(nc, s.ndof))
+            a = (jac @ jac.T).tocsc()
+            eps = 1e-10 * max(a.diagonal().sum() / nc, 1e-300)
+            lu = sparse_definite_factor((a + eps * scipy.sparse.identity(nc)).tocsc())
+            if lu is not None:
+                return lu
+            a = a.toarray()
+            a[np.diag_indices_from(a)] += eps
+        else:
+            a = _rows_normal(cols, vals, np.stack([agg[self.j_c], agg[self.i_c]], axis=1),
+                             s.bodies.naggregates)
+            a[np.diag_indices_from(a)] += 1e-10 * max(np.trace(a) / max(len(a), 1), 1e-300)
         try:
             return scipy.linalg.cho_factor(a, check_finite=False)
         except np.linalg.LinAlgError:
@@ -286,6 +305,8 @@ class Contacts:
     def _solve(factor, rhs):
         if isinstance(factor, tuple):
             return scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+        if isinstance(factor, scipy.sparse.linalg.SuperLU):
+            return factor.solve(np.asarray(rhs, dtype=float))
         return factor @ rhs
 
     def _start_state(self, start):

@@ -59,6 +59,20 @@ def newton_step(h, g, zero_modes):
     return -scipy.linalg.cho_solve(c, gz, check_finite=False)
 
 
+def sparse_definite_factor(a):
+    """SuperLU LDLᵀ-like factorisation of the sparse symmetric ``a`` with diagonal pivots, or
+    None when ``a`` is not positive definite (a pivot ≤ 0, or SuperLU had to pivot off the
+    diagonal, which leaves the inertia unknown)."""
+    try:
+        lu = scipy.sparse.linalg.splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                      options={"SymmetricMode": True})
+    except RuntimeError:  # exactly singular
+        return None
+    if not np.array_equal(lu.perm_r, lu.perm_c) or not (lu.U.diagonal() > 0).all():
+        return None
+    return lu
+
+
 def lowest_mode(h, zero_modes, curvature_tol=CURVATURE_TOL, keep=None):
     """Lowest eigenpair ``(λ, v)`` of the reduced Hessian ``h`` (dense array, or sparse for
     the sparse test) outside its exact zero modes.  The sparse test is exact about whether

@@ -40,13 +40,14 @@ import scipy.linalg
 import scipy.linalg.lapack
 import scipy.optimize
 import scipy.sparse
+import scipy.sparse.linalg
 from threadpoolctl import ThreadpoolController
 
 from ..errors import OverlapError
 from .bodies import left_jacobian, rotation_matrices
 from .contacts import Contacts
 from .equilibrium import (CURVATURE_TOL, DENSE_LIMIT, hessian_uncertainty, lifted, lowest_mode,
-                          newton_step)
+                          newton_step, sparse_definite_factor)
 from .system import RigidSystem
 
 _CONTROLLER = []
@@ -58,6 +59,12 @@ DEFAULT_GTOL = 1e-5
 DEFAULT_FRACTION = 0.1
 #: Default initial trust radius of the Newton method, Å.
 TRUST_RADIUS = 10.0
+#: Coordinates from which the Newton method may use sparse linear algebra, and the largest
+#: fraction of the reduced Hessian's entries that may be non-zero for it (2D, 10⁴ particles,
+#: 3 000 coordinates: 0.7 %, a sparse factorisation 15 ms against 210 ms dense; 3D at 10 %,
+#: 1 200 coordinates: 10 %, 43 ms against 13 ms).
+SPARSE_NEWTON = 2000
+SPARSE_DENSITY = 0.03
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 #: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
@@ -354,6 +361,77 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
                                                                info)
 
 
+def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0=None):
+    """:func:`trust_region_step_cholesky` for a sparse ``h`` (positive semi-definite or not,
+    no exact zero modes: pin them first): Moré–Sorensen with sparse factorisations of
+    H + μI, ‖L⁻¹p‖² = pᵀ(H + μI)⁻¹p taken from one more solve.  An indefinite H without a
+    usable ``mu0`` is bracketed by raising μ (×4 from ‖g‖/Δ) until H + μI is definite; the
+    hard case takes the lowest eigenvector (``eigsh``).  Returns ``(p, predicted change,
+    on_boundary)`` or None when the iteration fails; ``info`` as there."""
+    h = scipy.sparse.csc_matrix(h)
+    n = h.shape[0]
+    eye = scipy.sparse.identity(n, format="csc")
+    scale = max(float(np.abs(h.diagonal()).max(initial=0.0)), 1e-300)
+    info = {} if info is None else info
+    g = np.asarray(g, dtype=float)
+    gnorm = float(np.linalg.norm(g))
+
+    def solve(mu):
+        lu = sparse_definite_factor((h + mu * eye).tocsc() if mu else h)
+        if lu is None:
+            return None, None
+        p = -lu.solve(g)
+        return (lu, p) if np.isfinite(p).all() else (None, None)
+
+    def done(p, boundary, mu):
+        info["mu"] = mu
+        return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
+
+    lu, p = solve(0.0)
+    info["indefinite"] = lu is None
+    lo = mu = 0.0
+    if lu is not None and np.linalg.norm(p) <= radius:
+        return done(p, False, 0.0)
+    if lu is None:
+        start = float(mu0) if mu0 is not None and mu0 > 0 else gnorm / radius + 1e-12 * scale
+        for mu in start * 4.0 ** np.arange(40):
+            lu, p = solve(mu)
+            if lu is not None:
+                break
+            lo = mu
+        if lu is None:
+            return None
+    hi = max(lo, mu) + gnorm / radius + 1e-300
+    for _ in range(maxiter):
+        pn = np.linalg.norm(p)
+        if abs(pn - radius) <= rtol * radius:
+            return done(p, True, mu)
+        if pn > radius:
+            lo = mu
+        else:
+            hi = mu
+        if hi - lo <= 1e-13 * (hi + scale):  # the hard case: step along the lowest eigenvector
+            lam, v = scipy.sparse.linalg.eigsh(h, k=1, which="SA", tol=1e-10, maxiter=100 * n)
+            v = v[:, 0]
+            b, c = p @ v, pn**2 - radius**2
+            if b * b - c < 0:
+                return None
+            disc = np.sqrt(b * b - c)
+            cands = [p + (-b + disc) * v, p + (-b - disc) * v]
+            return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True, mu)
+        q2 = float(p @ lu.solve(p))  # ‖L⁻¹p‖²
+        mu_new = mu + pn**2 / q2 * (pn - radius) / radius
+        mu = mu_new if lo < mu_new < hi else 0.5 * (lo + hi)
+        lu, p = solve(mu)
+        while lu is None:  # μ ≤ −λ₁: raise the lower end
+            lo = mu
+            mu = 0.5 * (lo + hi)
+            if hi - lo <= 1e-13 * (hi + scale):
+                return None
+            lu, p = solve(mu)
+    return None
+
+
 class NewtonTrustRegion:
     """Trust-region Newton iterations with curved steps on a :class:`RigidSystem` (see the
     module docstring).
@@ -362,17 +440,30 @@ class NewtonTrustRegion:
     ``energy`` and :meth:`lowest` describe the current (accepted) state.  ``curved=False``
     gives plain straight steps (no pivots, projection or curvature term); ``landing`` (Å)
     overrides the gap approaching pairs may close onto (default the well's; ``np.inf`` with
-    ``fraction=0.5`` is the plain half-the-gap rule).
+    ``fraction=0.5`` is the plain half-the-gap rule).  ``sparse``: the model as a sparse
+    matrix and the subproblem by sparse factorisations (:func:`trust_region_step_sparse`, the
+    translations pinned); None (default) chooses it from :data:`SPARSE_NEWTON` coordinates on
+    when the reduced Hessian fills at most :data:`SPARSE_DENSITY` of its entries.
     """
 
     def __init__(self, system, fraction=DEFAULT_FRACTION, radius=TRUST_RADIUS, max_radius=1e4,
-                 curved=True, landing=None):
+                 curved=True, landing=None, sparse=None):
         self.system, self.fraction = system, float(fraction)
         self.max_radius = float(max_radius)
         self.curved = bool(curved) and np.isfinite(system.well_gap)
         self.landing = system.well_gap if landing is None else float(landing)
         self.zero = system.zero_modes()
+        self.keep = system.pinned()
         self.energy, forces, hess = system.evaluate(hessian=True)
+        if sparse is None:
+            sparse = system.ndof >= SPARSE_NEWTON and self.keep is not None
+            if sparse:
+                h = system.hessian(hess, forces, system.arms(), dense=False)
+                sparse = h.nnz <= SPARSE_DENSITY * system.ndof**2
+        elif sparse and self.keep is None:
+            raise ValueError("sparse Newton steps pin the translations: the cell must be "
+                             "periodic in all its in-plane (2D) or all (3D) directions")
+        self.sparse = bool(sparse)
         self._take(forces, hess)
         self.radius = self._newton_norm() if radius is None else float(radius)
         self.rejections = 0
@@ -388,18 +479,27 @@ class NewtonTrustRegion:
             s.set_pivots(np.concatenate([self.contacts.i_c, self.contacts.j_c]))
         arms = s.arms()
         self.g = s.gradient(forces, arms)
-        self.h = s.hessian(hess, forces, arms)
+        self.h = s.hessian(hess, forces, arms, dense=not self.sparse)
         self.model = self.h
         if self.contacts is not None and len(self.contacts):
             # the model of the projected path: H − Σ w_c ∇²r_c (contacts.py)
             w = self.contacts.forces(self.g)
-            self.model = self.contacts.curvature(-w, out=self.h.copy())
+            self.model = self.h + self.contacts.curvature(-w) if self.sparse else \
+                self.contacts.curvature(-w, out=self.h.copy())
         self.gradient_norm = float(np.linalg.norm(self.g))
         self._lowest = None
 
     def _newton_norm(self):
         """‖Newton step‖ (Å) when the model is positive definite — a start near a minimum,
         whose first trial is then the Newton step — else :data:`TRUST_RADIUS`."""
+        if self.sparse:
+            keep = self.keep
+            lu = sparse_definite_factor(self.model.tocsr()[keep][:, keep].tocsc())
+            if lu is None:
+                return TRUST_RADIUS
+            norm = float(np.linalg.norm(lu.solve(self.g[keep])))
+            return min(max(norm * (1.0 + 1e-9), 1e-3), self.max_radius) if np.isfinite(norm) \
+                else TRUST_RADIUS
         try:
             norm = float(np.linalg.norm(newton_step(self.model, self.g, self.zero)))
         except np.linalg.LinAlgError:
@@ -417,7 +517,8 @@ class NewtonTrustRegion:
         if self._lowest is None:
             s = self.system
             pivots, s.pivots = s.pivots, np.zeros_like(s.pivots)
-            h = s.hessian(self.hess, self.forces, s.arms(), dense=s.ndof <= DENSE_LIMIT)
+            h = s.hessian(self.hess, self.forces, s.arms(),
+                          dense=s.ndof <= DENSE_LIMIT and not self.sparse)
             s.pivots = pivots
             self._lowest = lowest_mode(h, self.zero, curvature_tol, keep=s.pinned())
         return self._lowest
@@ -446,6 +547,20 @@ class NewtonTrustRegion:
         s.pivots = pivots
         return (centres, rotations) if alpha >= 1.0 else None
 
+    def _sparse_step(self, gz, info):
+        """The trust-region step with the translations pinned (sparse factorisations), or —
+        should the iteration fail — a gradient step to the boundary.  Returns (p, boundary)."""
+        keep = self.keep
+        sol = trust_region_step_sparse(self.model.tocsr()[keep][:, keep], gz[keep],
+                                       self.radius, rtol=1e-3, info=info, mu0=self.mu)
+        self.mu = info.get("mu")
+        p = np.zeros(self.system.ndof)
+        if sol is None:
+            p[keep] = -self.radius * gz[keep] / max(np.linalg.norm(gz[keep]), 1e-300)
+            return p, True
+        p[keep] = sol[0]
+        return p, sol[2]
+
     def step(self, direction=None):
         """One trial step: the trust-region step of the model — which follows its negative
         curvature where it has some — or, when ``direction`` (a unit vector of negative
@@ -455,14 +570,17 @@ class NewtonTrustRegion:
         z = self.zero
         info = {"indefinite": True}
         gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
-        hz = lifted(self.model, z)
-        sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=1e-3, shift=0.0,
-                                         info=info, mu0=self.mu)
-        self.mu = info.get("mu")
-        if sol is None:  # the factorisations failed: the eigendecomposition always works
-            lam, vecs = np.linalg.eigh(hz)
-            sol = trust_region_step(lam, vecs, gz, self.radius)
-        p, _, boundary = sol
+        if self.sparse:
+            p, boundary = self._sparse_step(gz, info)
+        else:
+            hz = lifted(self.model, z)
+            sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=1e-3, shift=0.0,
+                                             info=info, mu0=self.mu)
+            self.mu = info.get("mu")
+            if sol is None:  # the factorisations failed: the eigendecomposition always works
+                lam, vecs = np.linalg.eigh(hz)
+                sol = trust_region_step(lam, vecs, gz, self.radius)
+            p, _, boundary = sol
         if direction is not None and not info["indefinite"]:
             p = (-1.0 if g @ direction > 0 else 1.0) * self.radius * direction
             boundary = True
