@@ -324,70 +324,21 @@ def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_
         _rigid_hessian_pairs_2d(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n,
                                 dof_ak, length, out)
         return
-    k = dof_ak.shape[1]
-    inv_l = 1.0 / length
-    jac = np.empty((n, d, k))
-    for i in range(n):
-        _jacobian(arms_n[i], inv_l, d, jac[i])
-    s_n = np.zeros((n, d, d))
-    x = np.empty(d)
-    blk = np.empty((d, d))
-    m_run = np.zeros((d, k))
-    kj = np.empty((d, k))
-    hk = np.empty((k, k))
-    for i in range(n):
-        qa = dof_ak[agg_n[i]]
-        run = -1
-        for q in range(indptr[i], indptr[i + 1]):
-            g = values[q, 0, 0]
-            h = values[q, 0, 1]
-            if g == 0.0 and h == 0.0:
-                continue
-            j = j_p[q]
-            r2 = 0.0
-            for c in range(d):
-                x[c] = w_nc[j, c] + shift_sc[sid_p[q], c] - w_nc[i, c]
-                r2 += x[c] * x[c]
-            a = (h - g) / r2
-            for c in range(d):
-                for e in range(d):
-                    blk[c, e] = a * x[c] * x[e]
-                blk[c, c] += g
-            for c in range(d):
-                for e in range(d):
-                    s_n[i, c, e] += blk[c, e]
-                    s_n[j, c, e] += blk[c, e]
-            b = agg_n[j]
-            if b != run:
-                if run >= 0:
-                    _left(jac[i], m_run, hk)
-                    _scatter_block(out, qa, dof_ak[run], hk, -1.0, True)
-                run = b
-                m_run[:] = 0.0
-            jj = jac[j]
-            for c in range(d):
-                for e in range(d):
-                    m_run[c, e] += blk[c, e]
-                for e in range(d, k):
-                    t = 0.0
-                    for f in range(d):
-                        t += blk[c, f] * jj[f, e]
-                    m_run[c, e] += t
-        if run >= 0:
-            _left(jac[i], m_run, hk)
-            _scatter_block(out, qa, dof_ak[run], hk, -1.0, True)
-    for i in range(n):
-        _block(jac[i], s_n[i], jac[i], kj, hk)
-        _scatter_block(out, dof_ak[agg_n[i]], dof_ak[agg_n[i]], hk, 1.0, False)
+    blocks, agg_b, ncross = _pair_blocks(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n,
+                                         agg_n, dof_ak, length)
+    for t in range(blocks.shape[0]):
+        cross = t < ncross
+        _scatter_block(out, dof_ak[agg_b[t, 0]], dof_ak[agg_b[t, 1]], blocks[t],
+                       -1.0 if cross else 1.0, cross)
 
 
 @jit
-def rigid_hessian_pairs_coo(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_ak,
-                            length):
-    """:func:`rigid_hessian_pairs` as COO triplets (rows, cols, vals; duplicates to be
-    summed), for the sparse reduced Hessian: per particle one diagonal block J_nᵀ S_n J_n, per
-    run of partners in one aggregate one cross block and its transpose — O(pairs) work and
-    O(runs · k²) memory, without the particle Hessian."""
+def _pair_blocks(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_ak, length):
+    """The k × k blocks of Jᵀ H J of a pair energy (see :func:`rigid_hessian_pairs`), summed
+    as far as the pairs allow: first one cross block J_iᵀ Σ_j K J_j per run of particle i's
+    partners in one aggregate (to be subtracted at (agg(i), agg(j)) and mirrored), then one
+    diagonal block J_nᵀ S_n J_n per particle (S_n = Σ K over its pairs, added at (agg(n),
+    agg(n))).  Returns (blocks (nb, k, k), their aggregates (nb, 2), number of cross blocks)."""
     n, d = w_nc.shape
     k = dof_ak.shape[1]
     inv_l = 1.0 / length
@@ -401,10 +352,8 @@ def rigid_hessian_pairs_coo(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, 
             if b != run:
                 runs += 1
                 run = b
-    size = (2 * runs + n) * k * k
-    rows = np.empty(size, dtype=np.int64)
-    cols = np.empty(size, dtype=np.int64)
-    vals = np.empty(size)
+    blocks = np.empty((runs + n, k, k))
+    agg_b = np.empty((runs + n, 2), dtype=np.int64)
     jac = np.empty((n, d, k))
     for i in range(n):
         _jacobian(arms_n[i], inv_l, d, jac[i])
@@ -413,10 +362,9 @@ def rigid_hessian_pairs_coo(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, 
     blk = np.empty((d, d))
     m_run = np.zeros((d, k))
     kj = np.empty((d, k))
-    hk = np.empty((k, k))
-    pos = 0
+    nb = 0
     for i in range(n):
-        qa = dof_ak[agg_n[i]]
+        ai = agg_n[i]
         run = -1
         for q in range(indptr[i], indptr[i + 1]):
             g = values[q, 0, 0]
@@ -440,24 +388,48 @@ def rigid_hessian_pairs_coo(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, 
             b = agg_n[j]
             if b != run:
                 if run >= 0:
-                    _left(jac[i], m_run, hk)
-                    pos = _emit(rows, cols, vals, pos, qa, dof_ak[run], hk, -1.0, True)
+                    _left(jac[i], m_run, blocks[nb])
+                    agg_b[nb, 0], agg_b[nb, 1] = ai, run
+                    nb += 1
                 run = b
                 m_run[:] = 0.0
             jj = jac[j]
             for c in range(d):
-                for e in range(k):
+                for e in range(d):
+                    m_run[c, e] += blk[c, e]
+                for e in range(d, k):
                     t = 0.0
                     for f in range(d):
                         t += blk[c, f] * jj[f, e]
                     m_run[c, e] += t
         if run >= 0:
-            _left(jac[i], m_run, hk)
-            pos = _emit(rows, cols, vals, pos, qa, dof_ak[run], hk, -1.0, True)
+            _left(jac[i], m_run, blocks[nb])
+            agg_b[nb, 0], agg_b[nb, 1] = ai, run
+            nb += 1
     for i in range(n):
-        _block(jac[i], s_n[i], jac[i], kj, hk)
-        qa = dof_ak[agg_n[i]]
-        pos = _emit(rows, cols, vals, pos, qa, qa, hk, 1.0, False)
+        _block(jac[i], s_n[i], jac[i], kj, blocks[runs + i])
+        agg_b[runs + i, 0] = agg_b[runs + i, 1] = agg_n[i]
+    return blocks, agg_b, runs
+
+
+@jit
+def rigid_hessian_pairs_coo(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_ak,
+                            length):
+    """:func:`rigid_hessian_pairs` as COO triplets (rows, cols, vals; duplicates to be
+    summed), for the sparse reduced Hessian: the blocks of :func:`_pair_blocks`, O(pairs)
+    work and O((runs + particles) · k²) memory, without the particle Hessian."""
+    blocks, agg_b, ncross = _pair_blocks(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n,
+                                         agg_n, dof_ak, length)
+    k = dof_ak.shape[1]
+    size = (2 * ncross + blocks.shape[0] - ncross) * k * k
+    rows = np.empty(size, dtype=np.int64)
+    cols = np.empty(size, dtype=np.int64)
+    vals = np.empty(size)
+    pos = 0
+    for t in range(blocks.shape[0]):
+        cross = t < ncross
+        pos = _emit(rows, cols, vals, pos, dof_ak[agg_b[t, 0]], dof_ak[agg_b[t, 1]], blocks[t],
+                    -1.0 if cross else 1.0, cross)
     return rows[:pos], cols[:pos], vals[:pos]
 
 

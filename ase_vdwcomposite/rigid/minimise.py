@@ -333,7 +333,22 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             disc = np.sqrt(b * b - c)
             cands = [p + (-b + disc) * v, p + (-b - disc) * v]
             return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True, mu)
-    hi = max(lo, mu) + gnorm / radius + 1e-300
+    def again(*_):  # the hard case met from above, or no convergence: without the warm start
+        return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol, maxiter,
+                                                                   shift, info)
+
+    return _secular_newton(solve, lambda f, p: np.linalg.norm(_TRTRS(f, p, lower=1)[0]),
+                           factor, p, mu, lo, max(lo, mu) + gnorm / radius + 1e-300, radius,
+                           rtol, maxiter, scale, done, again)
+
+
+def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, scale, done,
+                    hard):
+    """The Moré–Sorensen iteration shared by the dense and the sparse subproblem: Newton on
+    1/‖p(μ)‖ − 1/Δ within the bracket [lo, hi] from a definite ``factor`` of H + μI and its
+    step p; ``solve(μ)`` → (factor or None, p), ``qnorm(factor, p)`` = ‖L⁻¹p‖.  Returns
+    ``done(p, True, μ)`` once ‖p‖ = Δ to ``rtol``, else ``hard(p, μ)`` when the bracket
+    collapses (the hard case) or after ``maxiter`` steps."""
     for _ in range(maxiter):
         pn = np.linalg.norm(p)
         if abs(pn - radius) <= rtol * radius:
@@ -342,23 +357,19 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             lo = mu
         else:
             hi = mu
-        if hi - lo <= 1e-13 * (hi + scale):  # the hard case, met from above: eigenpairs needed
-            return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol,
-                                                                       maxiter, shift, info)
-        q = _TRTRS(factor, p, lower=1)[0]
-        mu_new = mu + (pn / np.linalg.norm(q)) ** 2 * (pn - radius) / radius
+        if hi - lo <= 1e-13 * (hi + scale):
+            return hard(p, mu)
+        mu_new = mu + (pn / qnorm(factor, p)) ** 2 * (pn - radius) / radius
         mu = mu_new if lo < mu_new < hi else 0.5 * (lo + hi)
+        last = p
         factor, p = solve(mu)
         while factor is None:  # μ ≤ −λ₁ (or rounding just above it): raise the lower end
             lo = mu
             mu = 0.5 * (lo + hi)
             if hi - lo <= 1e-13 * (hi + scale):
-                return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol,
-                                                                           maxiter, shift, info)
+                return hard(last, mu)
             factor, p = solve(mu)
-    # not converged: without the warm start
-    return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol, maxiter, shift,
-                                                               info)
+    return hard(p, mu)
 
 
 def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0=None):
@@ -366,7 +377,8 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
     no exact zero modes: pin them first): Moré–Sorensen with sparse factorisations of
     H + μI, ‖L⁻¹p‖² = pᵀ(H + μI)⁻¹p taken from one more solve.  An indefinite H without a
     usable ``mu0`` is bracketed by raising μ (×4 from ‖g‖/Δ) until H + μI is definite; the
-    hard case takes the lowest eigenvector (``eigsh``).  Returns ``(p, predicted change,
+    hard case (and an iteration that does not converge) takes the lowest eigenvector
+    (``eigsh``).  Returns ``(p, predicted change,
     on_boundary)`` or None when the iteration fails; ``info`` as there."""
     h = scipy.sparse.csc_matrix(h)
     n = h.shape[0]
@@ -401,35 +413,20 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
             lo = mu
         if lu is None:
             return None
-    hi = max(lo, mu) + gnorm / radius + 1e-300
-    for _ in range(maxiter):
+    def hard(p, mu):  # the bracket collapsed at −λ₁: along the lowest eigenvector
+        lam, v = scipy.sparse.linalg.eigsh(h, k=1, which="SA", tol=1e-10, maxiter=100 * n)
+        v = v[:, 0]
         pn = np.linalg.norm(p)
-        if abs(pn - radius) <= rtol * radius:
-            return done(p, True, mu)
-        if pn > radius:
-            lo = mu
-        else:
-            hi = mu
-        if hi - lo <= 1e-13 * (hi + scale):  # the hard case: step along the lowest eigenvector
-            lam, v = scipy.sparse.linalg.eigsh(h, k=1, which="SA", tol=1e-10, maxiter=100 * n)
-            v = v[:, 0]
-            b, c = p @ v, pn**2 - radius**2
-            if b * b - c < 0:
-                return None
-            disc = np.sqrt(b * b - c)
-            cands = [p + (-b + disc) * v, p + (-b - disc) * v]
-            return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True, mu)
-        q2 = float(p @ lu.solve(p))  # ‖L⁻¹p‖²
-        mu_new = mu + pn**2 / q2 * (pn - radius) / radius
-        mu = mu_new if lo < mu_new < hi else 0.5 * (lo + hi)
-        lu, p = solve(mu)
-        while lu is None:  # μ ≤ −λ₁: raise the lower end
-            lo = mu
-            mu = 0.5 * (lo + hi)
-            if hi - lo <= 1e-13 * (hi + scale):
-                return None
-            lu, p = solve(mu)
-    return None
+        b, c = p @ v, pn**2 - radius**2
+        if b * b - c < 0:
+            return None
+        disc = np.sqrt(b * b - c)
+        cands = [p + (-b + disc) * v, p + (-b - disc) * v]
+        return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True, mu)
+
+    return _secular_newton(solve, lambda lu, p: np.sqrt(p @ lu.solve(p)), lu, p, mu, lo,
+                           max(lo, mu) + gnorm / radius + 1e-300, radius, rtol, maxiter, scale,
+                           done, hard)
 
 
 class NewtonTrustRegion:
