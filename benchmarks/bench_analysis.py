@@ -38,7 +38,7 @@ from ase.io import Trajectory, read
 
 from ase_vdwcomposite.analysis import (Simmons, Threshold, analyze_trajectory,
                                        effective_resistances, network_measures,
-                                       periodic_conductance)
+                                       periodic_conductance, sigmabar_estimate)
 from ase_vdwcomposite.analysis import resistance
 from ase_vdwcomposite.analysis.measures import compute_measures
 from ase_vdwcomposite.analysis.network import Contacts, electrical_network
@@ -268,6 +268,32 @@ def accuracy_table(n_networks=10):
     print()
 
 
+def estimate_table(sizes, samples=(2000, 8000)):
+    """σ̄ exactly (all pairs) against ``sigmabar_estimate`` on the percolating random
+    networks of the scaling table (200 nm): time, the estimate's relative error bar and its
+    distance from the exact value in error bars."""
+    print("## σ̄ by sampled pairs (`sigmabar_estimate`, 40 pairs per grounded node) against "
+          "all pairs\n")
+    print("| aggregates | largest block | exact σ̄ (s) | samples | estimate (s) | error bar / σ̄ "
+          "| (estimate − exact) / error bar |")
+    print("|---|---|---|---|---|---|---|")
+    for n_a in sizes:
+        atoms = random_composite([15] * (n_a // 2) + [5] * (n_a // 2), area_fraction=0.26,
+                                 seed=3)
+        net = electrical_network(None, Threshold(2000.0),
+                                 contacts=Contacts.from_atoms(atoms, reach=2000.0))
+        t_x, m = timed(compute_measures, net)
+        a, b, _ = net.aggregate_conductances()
+        import networkx as nx
+        block = max(len(c) for c in nx.biconnected_components(nx.Graph(zip(a.tolist(),
+                                                                           b.tolist()))))
+        for k in samples:
+            t_e, (est, se) = timed(sigmabar_estimate, net, k, k // 40, seed=1)
+            print(f"| {n_a} | {block} | {t_x:.3f} | {k} | {t_e:.3f} | {se / m['sigmabar']:.3f} "
+                  f"| {(est - m['sigmabar']) / se:+.2f} |")
+    print()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="smaller scaling runs")
@@ -280,6 +306,7 @@ def main(argv=None):
     scaling_table(sizes, a.repeat)
     sides = [16, 23] if a.quick else [16, 23, 32, 45] + ([64] if a.big else [])
     block_table(sides, a.repeat)
+    estimate_table([1000, 2000] + ([4000] if a.big else []))
     accuracy_table()
 
 

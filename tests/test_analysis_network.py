@@ -338,3 +338,39 @@ def test_sigmabar_compiled_pass_equals_the_minimum_image_path(pbc):
     assert got == pytest.approx(ref, rel=1e-12)
     # a non-periodic axis is not wrapped: the same as the general path, not as all-periodic
     assert _sigma_bar(centres, R, cell, np.ones(3, bool)) != pytest.approx(got, rel=1e-6)
+
+
+def test_sigmabar_estimate_is_calibrated_against_the_exact_sum():
+    # a percolating random network of 300 aggregates with several components: the sampled
+    # estimate lies within its error bars of the exact σ̄, its error bar shrinks as 1/√samples
+    # and 95 % intervals cover the exact value about 95 % of the time
+    from ase_vdwcomposite.analysis import sigmabar_estimate
+    from ase_vdwcomposite.analysis.measures import compute_measures
+    from ase_vdwcomposite.analysis.network import Contacts
+    from ase_vdwcomposite.build import random_composite
+    atoms = random_composite([15] * 150 + [5] * 150, area_fraction=0.26, seed=3)
+    thr = 1500.0
+    net = electrical_network(None, Threshold(thr), contacts=Contacts.from_atoms(atoms, reach=thr))
+    m = compute_measures(net)
+    exact = m["sigmabar"]
+    assert m["n_components"] > 1 and exact > 0
+    z = []
+    for seed in range(20):
+        est, se = sigmabar_estimate(net, samples=400, grounds=20, seed=seed)
+        z.append((est - exact) / se)
+    z = np.abs(np.array(z))
+    assert z.max() < 4.0 and np.mean(z < 2.0) >= 0.8, z
+    _, se_small = sigmabar_estimate(net, samples=400, grounds=20, seed=1)
+    est, se_big = sigmabar_estimate(net, samples=6400, grounds=320, seed=1)
+    assert 2.0 < se_small / se_big < 8.0
+    assert est == pytest.approx(exact, rel=5 * se_big / exact)
+
+
+def test_sigmabar_estimate_of_networks_without_pairs():
+    from ase_vdwcomposite.analysis import sigmabar_estimate
+    net = electrical_network(frame([(1000, 1000), (9000, 9000)], [0, 1]), Threshold(30.0))
+    assert sigmabar_estimate(net) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="samples must be a positive integer"):
+        sigmabar_estimate(net, samples=0)
+    with pytest.raises(ValueError, match=r"grounds \(60\) must not exceed samples \(50\)"):
+        sigmabar_estimate(net, samples=50, grounds=60)

@@ -6,7 +6,8 @@
   (the particle interaction graph, particle contacts, aggregates).
 * :mod:`.resistance` — exact (subtraction-free) effective resistances and periodic conductance.
 * :mod:`.measures` — k̄, σ̄, ρ̄, components, percolation, two-terminal conductance:
-  :func:`network_measures`.
+  :func:`network_measures`; :func:`sigmabar_estimate` (σ̄ from sampled pairs, with its error
+  bar, for networks too large for all pairs).
 * :mod:`.trajectory` — :func:`analyze_trajectory`, ensembles, CSV tables.
 * :mod:`.fit` — Prony-series fits with uncertainties.
 * :mod:`.plots` — figures (matplotlib; PNG and PDF; not imported here).
@@ -15,7 +16,8 @@ Lengths in Å, barriers in eV, areas in Å²; conductances in the model's unit g
 Simmons: S), so σ̄ is in g·Å.
 """
 from .fit import PronyFit, constant_segments, fit_prony, prony_series
-from .measures import compute_measures, measure_names, measure_units, network_measures
+from .measures import (compute_measures, measure_names, measure_units, network_measures,
+                       sigmabar_estimate)
 from .network import (Contacts, ElectricalNetwork, electrical_graph, electrical_network,
                       interaction_graph, particle_graph)
 from .resistance import effective_resistances, periodic_conductance
@@ -24,6 +26,7 @@ from .trajectory import (Table, analyze_ensemble, analyze_frames, analyze_trajec
 from .tunnelling import Custom, GapError, Simmons, Threshold
 
 __all__ = ["network_measures", "compute_measures", "measure_names", "measure_units",
+           "sigmabar_estimate",
            "Threshold", "Simmons", "Custom", "GapError",
            "Contacts", "ElectricalNetwork", "electrical_network", "electrical_graph",
            "particle_graph", "interaction_graph", "effective_resistances", "periodic_conductance",

@@ -192,6 +192,67 @@ def compute_measures(net):
     return out
 
 
+def sigmabar_estimate(net, samples=2000, grounds=50, seed=0):
+    """Monte-Carlo estimate of σ̄ (g·Å) with its standard error, for networks whose exact
+    all-pairs resistances (O(b³) in the largest biconnected block b) cost too much.
+
+    Unordered pairs of aggregates in one component are drawn uniformly: ``grounds`` nodes j,
+    each with probability ∝ (its component's size − 1), and for each ``samples // grounds``
+    partners i uniformly among the rest of j's component.  One sparse factorisation of the
+    Laplacian with j grounded (SuperLU) gives R_ij = v_i of L_j v = e_i for all of j's
+    partners at once.  The estimate is P · mean(r_ij / R_ij), P the number of such pairs; its
+    standard error is P · the spread of the ``grounds`` group means / √grounds (pairs that
+    share j are correlated).
+
+    Accuracy: a float64 solve of the grounded Laplacian loses about eps · g_max/g_min
+    relative, unlike :func:`~.resistance.effective_resistances` — fine for the threshold
+    models (unit conductances) and spreads up to ~1e8; for Simmons networks with wider
+    spreads use the exact path.  Returns ``(estimate, standard error)``; (0, 0) without pairs.
+    """
+    import scipy.sparse
+    import scipy.sparse.linalg
+
+    for name, value in (("samples", samples), ("grounds", grounds)):
+        if int(value) != value or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if grounds > samples:
+        raise ValueError(f"grounds ({grounds}) must not exceed samples ({samples})")
+    n = net.n_aggregates
+    a, b, g = net.aggregate_conductances()
+    if n < 2 or a.size == 0:
+        return 0.0, 0.0
+    n_comp, label = components(n, a, b)
+    size = np.bincount(label, minlength=n_comp)
+    pairs = float((size * (size - 1) // 2).sum())
+    if pairs == 0:
+        return 0.0, 0.0
+    rng = np.random.default_rng(seed)
+    weight = (size[label] - 1).astype(float)
+    grounds = int(grounds)
+    per = int(samples) // grounds
+    lap = scipy.sparse.coo_matrix((np.concatenate([-g, -g, g, g]),
+                                   (np.concatenate([a, b, a, b]), np.concatenate([b, a, a, b]))),
+                                  shape=(n, n)).tocsr()
+    cell, pbc = net.contacts.cell, net.contacts.pbc
+    centre = net.contacts.centre_ad
+    means = np.empty(grounds)
+    for t, j in enumerate(rng.choice(n, size=grounds, p=weight / weight.sum())):
+        nodes = np.flatnonzero(label == label[j])
+        others = nodes[nodes != j]
+        i = rng.choice(others, size=per)
+        sub = lap[others][:, others].tocsc()  # the component with j grounded
+        local = np.searchsorted(others, i)
+        rhs = np.zeros((others.size, per))
+        rhs[local, np.arange(per)] = 1.0
+        lu = scipy.sparse.linalg.splu(sub, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                      options={"SymmetricMode": True})
+        r_ij = lu.solve(rhs)[local, np.arange(per)]
+        vec = minimum_image(centre[i] - centre[j], cell, pbc)
+        means[t] = np.mean(np.linalg.norm(vec, axis=1) / r_ij)
+    sem = pairs * float(np.std(means, ddof=1)) / np.sqrt(grounds) if grounds > 1 else np.inf
+    return pairs * float(means.mean()), sem
+
+
 def network_measures(atoms, conduction=None, radius=None):
     """Connectivity and conductivity measures of one frame.
 
