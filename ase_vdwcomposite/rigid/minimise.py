@@ -378,8 +378,8 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
     H + μI, ‖L⁻¹p‖² = pᵀ(H + μI)⁻¹p taken from one more solve.  An indefinite H without a
     usable ``mu0`` is bracketed by raising μ (×4 from ‖g‖/Δ) until H + μI is definite; the
     hard case (and an iteration that does not converge) takes the lowest eigenvector
-    (``eigsh``).  Returns ``(p, predicted change,
-    on_boundary)`` or None when the iteration fails; ``info`` as there."""
+    (``eigsh``).  Returns ``(p, predicted change, on_boundary)`` or None when the iteration
+    fails; ``info`` as there."""
     h = scipy.sparse.csc_matrix(h)
     n = h.shape[0]
     eye = scipy.sparse.identity(n, format="csc")
@@ -413,6 +413,7 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
             lo = mu
         if lu is None:
             return None
+
     def hard(p, mu):  # the bracket collapsed at −λ₁: along the lowest eigenvector
         lam, v = scipy.sparse.linalg.eigsh(h, k=1, which="SA", tol=1e-10, maxiter=100 * n)
         v = v[:, 0]
