@@ -202,7 +202,7 @@ def sigmabar_estimate(net, samples=2000, grounds=50, seed=0):
     Laplacian with j grounded (SuperLU) gives R_ij = v_i of L_j v = e_i for all of j's
     partners at once.  The estimate is P · mean(r_ij / R_ij), P the number of such pairs; its
     standard error is P · the spread of the ``grounds`` group means / √grounds (pairs that
-    share j are correlated).
+    share j are correlated; inf with one ground).
 
     Accuracy: a float64 solve of the grounded Laplacian loses about eps · g_max/g_min
     relative, unlike :func:`~.resistance.effective_resistances` — fine for the threshold
