@@ -107,6 +107,18 @@ def _curvature(forces_n, arms_n, agg_n, dof_ak, length, out_rows, out_cols, out_
     return pos
 
 
+@jit(inline="always")
+def _left(ji, m, out):
+    """out (k × k) = J_iᵀ m for m (d × k)."""
+    d, k = ji.shape
+    for p in range(k):
+        for c in range(k):
+            s = 0.0
+            for r in range(d):
+                s += ji[r, p] * m[r, c]
+            out[p, c] = s
+
+
 @jit
 def _block(ji, blk, jm, kj, out):
     """out (k × k) = J_iᵀ K J_m for one d × d particle block K."""
@@ -117,12 +129,7 @@ def _block(ji, blk, jm, kj, out):
             for t in range(d):
                 s += blk[r, t] * jm[t, c]
             kj[r, c] = s
-    for p in range(k):
-        for c in range(k):
-            s = 0.0
-            for r in range(d):
-                s += ji[r, p] * kj[r, c]
-            out[p, c] = s
+    _left(ji, kj, out)
 
 
 @jit
@@ -258,13 +265,7 @@ def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, 
                         if m != i:
                             out[qc, qp] += hk[p, c]
     if with_curvature:
-        n = arms_n.shape[0]
-        rows = np.empty(n * 9, dtype=np.int64)
-        cols = np.empty(n * 9, dtype=np.int64)
-        vals = np.empty(n * 9)
-        end = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, 0)
-        for t in range(end):
-            out[rows[t], cols[t]] += vals[t]
+        rigid_curvature_dense(forces_n, levers_n, agg_n, dof_ak, length, out)
 
 
 
@@ -467,25 +468,9 @@ def rigid_curvature_coo(forces_n, levers_n, agg_n, dof_ak, length):
     return rows[:end], cols[:end], vals[:end]
 
 
-@jit(inline="always")
-def _left(ji, m, out):
-    """out (k × k) = J_iᵀ m for m (d × k)."""
-    d, k = ji.shape
-    for p in range(k):
-        for c in range(k):
-            s = 0.0
-            for r in range(d):
-                s += ji[r, p] * m[r, c]
-            out[p, c] = s
-
-
 @jit
 def rigid_curvature_dense(forces_n, levers_n, agg_n, dof_ak, length, out):
     """The rotation curvature alone (see :func:`rigid_hessian_dense`) added into ``out``."""
-    n = levers_n.shape[0]
-    rows = np.empty(n * 9, dtype=np.int64)
-    cols = np.empty(n * 9, dtype=np.int64)
-    vals = np.empty(n * 9)
-    end = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, 0)
-    for t in range(end):
+    rows, cols, vals = rigid_curvature_coo(forces_n, levers_n, agg_n, dof_ak, length)
+    for t in range(rows.shape[0]):
         out[rows[t], cols[t]] += vals[t]
