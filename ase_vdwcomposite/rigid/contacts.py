@@ -26,7 +26,7 @@ import scipy.sparse.linalg
 
 from .._jit import jit
 from .equilibrium import sparse_definite_factor
-from .jacobian import _block, _jacobian
+from .jacobian import _block, _jacobian, scatter_add
 
 #: Contacts beyond which J Jᵀ is factorised as a sparse matrix.
 SPARSE_CONTACTS = 400
@@ -231,12 +231,6 @@ def _curvature_coo(x_cd, i_c, j_c, arms_n, levers_n, agg_n, dof_ak, length, w_c)
     return rows[:pos], cols[:pos], vals[:pos]
 
 
-@jit
-def _scatter_add(out, rows, cols, vals):
-    for t in range(rows.shape[0]):
-        out[rows[t], cols[t]] += vals[t]
-
-
 class Contacts:
     """The contacts of a pose: the listed pairs (``i_c``, ``j_c``, periodic offsets) of
     ``system`` with a gap below ``gap`` (Å) at the pose (centres, rotations)."""
@@ -343,7 +337,7 @@ class Contacts:
         rows, cols, vals = _curvature_coo(x, self.i_c, self.j_c, arms, levers, s.bodies.agg_n,
                                           s.dof_ak, s.length, np.asarray(weights, float))
         if out is not None:
-            _scatter_add(out, rows, cols, vals)
+            scatter_add(out, rows, cols, vals)
             return out
         return scipy.sparse.coo_matrix((vals, (rows, cols)), shape=(s.ndof, s.ndof)).tocsr()
 

@@ -471,6 +471,11 @@ def rigid_curvature_coo(forces_n, levers_n, agg_n, dof_ak, length):
 @jit
 def rigid_curvature_dense(forces_n, levers_n, agg_n, dof_ak, length, out):
     """The rotation curvature alone (see :func:`rigid_hessian_dense`) added into ``out``."""
-    rows, cols, vals = rigid_curvature_coo(forces_n, levers_n, agg_n, dof_ak, length)
+    scatter_add(out, *rigid_curvature_coo(forces_n, levers_n, agg_n, dof_ak, length))
+
+
+@jit
+def scatter_add(out, rows, cols, vals):
+    """out[rows[t], cols[t]] += vals[t] for COO triplets (duplicates add up)."""
     for t in range(rows.shape[0]):
         out[rows[t], cols[t]] += vals[t]
