@@ -453,15 +453,12 @@ class NewtonTrustRegion:
         self.zero = system.zero_modes()
         self.keep = system.pinned()
         self.energy, forces, hess = system.evaluate(hessian=True)
-        if sparse is None:
-            sparse = system.ndof >= SPARSE_NEWTON and self.keep is not None
-            if sparse:
-                h = system.hessian(hess, forces, system.arms(), dense=False)
-                sparse = h.nnz <= SPARSE_DENSITY * system.ndof**2
+        if sparse is None:  # decided by the first Hessian's fill (_take)
+            sparse = None if system.ndof >= SPARSE_NEWTON and self.keep is not None else False
         elif sparse and self.keep is None:
             raise ValueError("sparse Newton steps pin the translations: the cell must be "
                              "periodic in all its in-plane (2D) or all (3D) directions")
-        self.sparse = bool(sparse)
+        self.sparse = sparse
         self._take(forces, hess)
         self.radius = self._newton_norm() if radius is None else float(radius)
         self.rejections = 0
@@ -477,7 +474,12 @@ class NewtonTrustRegion:
             s.set_pivots(np.concatenate([self.contacts.i_c, self.contacts.j_c]))
         arms = s.arms()
         self.g = s.gradient(forces, arms)
-        self.h = s.hessian(hess, forces, arms, dense=not self.sparse)
+        self.h = s.hessian(hess, forces, arms, dense=self.sparse is False)
+        if self.sparse is None:
+            self.sparse = self.h.nnz <= SPARSE_DENSITY * s.ndof**2
+            if not self.sparse:
+                self.h = s.hessian(hess, forces, arms)
+        self.sparse = bool(self.sparse)
         self.model = self.h
         if self.contacts is not None and len(self.contacts):
             # the model of the projected path: H − Σ w_c ∇²r_c (contacts.py)
