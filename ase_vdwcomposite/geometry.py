@@ -19,22 +19,53 @@ CONTACT_TOLERANCE = 1e-4
 
 
 @jit
-def _scan_positions(pos):
-    """(first atom with a non-finite position or −1, how many, whether any z ≠ 0): one pass."""
+def _scan_positions(pos, xy):
+    """(first atom with a non-finite position or −1, how many, whether any z ≠ 0) of (N, 3)
+    positions, in one pass that also copies x and y into ``xy`` (N, 2) — the 2D scene's
+    positions (numpy's strided copy of ``pos[:, :2]`` costs as much as the scan)."""
     first, nbad, z_any = -1, 0, False
     for i in range(pos.shape[0]):
-        ok = True
-        for k in range(pos.shape[1]):
-            x = pos[i, k]
-            if not (x - x == 0.0):  # inf or NaN
-                ok = False
-        if not ok:
+        x, y, z = pos[i, 0], pos[i, 1], pos[i, 2]
+        xy[i, 0] = x
+        xy[i, 1] = y
+        if not (x - x == 0.0 and y - y == 0.0 and z - z == 0.0):  # inf or NaN
             nbad += 1
             if first < 0:
                 first = i
-        elif pos[i, 2] != 0.0:
+        elif z != 0.0:
             z_any = True
     return first, nbad, z_any
+
+
+@jit
+def _embed2(v, out):
+    """out (N, 3) ← v (N, 2) with z = 0."""
+    for i in range(v.shape[0]):
+        out[i, 0] = v[i, 0]
+        out[i, 1] = v[i, 1]
+        out[i, 2] = 0.0
+
+
+def equal_arrays(a, b):
+    """Exact equality of two optional arrays (None, or shape, dtype and bytes); compiled for
+    large contiguous arrays (two copies of a large array cost more than the comparison)."""
+    if a is None or b is None:
+        return a is None and b is None
+    if a.shape != b.shape or a.dtype != b.dtype:
+        return False
+    if a.nbytes > 4096 and a.flags.c_contiguous and b.flags.c_contiguous:
+        word = np.uint64 if a.nbytes % 8 == 0 else np.uint8
+        return _words_equal(a.reshape(-1).view(word), b.reshape(-1).view(word))
+    return a.tobytes() == b.tobytes()
+
+
+@jit
+def _words_equal(a, b):
+    """a == b elementwise over unsigned words (bit patterns: NaN equals the same NaN)."""
+    for i in range(a.shape[0]):
+        if a[i] != b[i]:
+            return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -49,7 +80,8 @@ class Scene:
     @classmethod
     def from_atoms(cls, atoms):
         pos = atoms.positions
-        first, nbad, z_any = _scan_positions(pos)
+        xy = np.empty((len(pos), 2))
+        first, nbad, z_any = _scan_positions(pos, xy)
         if nbad:
             raise GeometryError(f"atom {first} has a non-finite position {pos[first].tolist()}"
                                 + (f" ({nbad} atoms in all)" if nbad > 1 else ""))
@@ -62,7 +94,7 @@ class Scene:
         if two_d:
             area = abs(np.linalg.det(cell[:2, :2]))
             volume = area * np.linalg.norm(cell[2])
-            return cls(2, np.ascontiguousarray(pos[:, :2]), cell[:2, :2].copy(), pbc[:2].copy(),
+            return cls(2, xy, cell[:2, :2].copy(), pbc[:2].copy(),
                        tags, volume if volume > 0 else np.nan)
         volume = abs(np.linalg.det(cell))
         return cls(3, np.array(pos, dtype=float), cell, pbc, tags, volume if volume > 0 else np.nan)
@@ -84,8 +116,8 @@ class Scene:
         """(N, dim) → (N, 3) with zeros in z for a 2D scene."""
         if self.dim == 3:
             return vectors_nd
-        out = np.zeros((vectors_nd.shape[0], 3))
-        out[:, :2] = vectors_nd
+        out = np.empty((vectors_nd.shape[0], 3))
+        _embed2(vectors_nd, out)
         return out
 
 

@@ -322,3 +322,49 @@ def test_radius_follows_info_and_a_disagreeing_parameter_is_refused():
     small.info["radius"] = 310.0  # not an array: the cache must notice it anyway
     with pytest.raises(AggregateError, match="not in contact"):  # 600 Å apart, not 620 Å
         small.get_potential_energy()
+
+
+def test_the_calculators_copy_of_the_atoms_is_its_own():
+    """The calculator keeps its own copy of what it computed (no constraints): later in-place
+    edits of the user's positions, cell, pbc or info are changes, also for arrays large enough
+    to be compared word by word (> 4 kB), to the last bit."""
+    from ase_vdwcomposite import RigidAggregates
+    atoms = random_composite([3] * 80, area_fraction=0.2, seed=3, min_gap=1.0)  # 240 atoms
+    assert atoms.positions.nbytes > 4096
+    RigidAggregates.attach(atoms)
+    calc = CompositeCalculator(**KW)
+    atoms.calc = calc
+    atoms.get_potential_energy()
+    assert calc.atoms is not atoms and calc.atoms.constraints == [] and calc.atoms.calc is None
+    assert calc.check_state(atoms) == []
+    edits = {
+        "positions": lambda a: a.positions.__setitem__((-1, 1), np.nextafter(a.positions[-1, 1],
+                                                                             np.inf)),
+        "cell": lambda a: a.cell.__setitem__((0, 0), a.cell[0, 0] + 1.0),
+        "pbc": lambda a: a.pbc.__setitem__(0, False),
+        "tags": lambda a: a.arrays["tags"].__setitem__(-1, 999),
+        "radius": lambda a: a.info.__setitem__("radius", 400.0),
+    }
+    for name, edit in edits.items():
+        edited = atoms.copy()
+        edited.calc = fresh = CompositeCalculator(**KW)
+        edited.get_potential_energy()
+        edit(edited)
+        assert name in fresh.check_state(edited), name
+
+
+def test_equal_arrays_compares_bits():
+    from ase_vdwcomposite.geometry import equal_arrays
+    big = np.linspace(0.0, 1.0, 1001)  # 8008 bytes: compared as 64-bit words
+    odd = np.zeros(5001, dtype=np.int8)  # not a whole number of words: bytes
+    for a in (big, odd):
+        b = a.copy()
+        assert equal_arrays(a, b)
+        b[-1] += 1
+        assert not equal_arrays(a, b)
+    nan = np.full(1000, np.nan)
+    assert equal_arrays(nan, nan.copy())  # the same bits, as ASE's cache means it
+    assert not equal_arrays(big, big.astype(np.float32))
+    assert not equal_arrays(big, big[:-1])
+    assert equal_arrays(None, None) and not equal_arrays(big, None)
+    assert equal_arrays(big[::2], big[::2].copy())  # strided: compared by bytes

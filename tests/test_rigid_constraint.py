@@ -215,3 +215,35 @@ def test_copies_share_the_bodies_and_keep_their_own_images():
     con.adjust_forces(atoms, f)
     other.constraints[0].adjust_forces(other, g)
     np.testing.assert_array_equal(f, g)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_projection_at_the_remembered_pose_equals_the_fitted_one(dim):
+    """After set_positions the constraint projects at the pose it just set (no refit); after a
+    move past the constraint (a rigid shift written into atoms.positions) it fits again.  Both
+    give the array form's projection, read and written in the (N, 3) array itself (2D: z = 0)."""
+    atoms = scene(dim, seed=3, sizes=(6, 4, 2, 1, 5))
+    con = RigidAggregates.attach(atoms)
+    b = con.bodies
+    rng = np.random.default_rng(8)
+    p = atoms.get_positions()
+    p[:, :dim] += rng.normal(0.0, 20.0, (len(atoms), dim))
+    atoms.set_positions(p)  # projected onto rigid motions; the pose is remembered
+    v = rng.standard_normal((len(atoms), 3))
+
+    def want():
+        return b.project(v[:, :dim], b.arms(b.fit(con._unwrapped(atoms))[1]))
+
+    assert con._posed_rotations(atoms) is not None
+    got = v.copy()
+    con.adjust_forces(atoms, got)
+    np.testing.assert_allclose(got[:, :dim], want(), rtol=0, atol=1e-12)
+    if dim == 2:
+        assert not got[:, 2].any()
+    atoms.positions[:, 0] += 123.0  # past the constraint, still rigid: refitted
+    assert con._posed_rotations(atoms) is None
+    got = v.copy()
+    con.adjust_momenta(atoms, got)
+    np.testing.assert_allclose(got[:, :dim], want(), rtol=0, atol=1e-12)
+    with pytest.raises(TypeError, match="float vectors"):
+        con.adjust_forces(atoms, np.zeros((len(atoms), 3), dtype=int))

@@ -6,14 +6,15 @@ The terms are the van der Waals (Everaers) energy between particles of different
 (:class:`~ase_vdwcomposite.calculators.bonds.BondTerm`).  Each term computes only what is asked,
 and an absent term costs nothing.
 """
+import copy
 import difflib
 
 import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
+from ase.cell import Cell
 
 from .. import units
-from .._jit import jit
-from ..geometry import CONTACT_TOLERANCE, Scene
+from ..geometry import CONTACT_TOLERANCE, Scene, equal_arrays
 from ..potentials.cutoff import DEFAULT_MODE, Cutoff
 from ..potentials.everaers import Everaers
 from .bonds import BondState, BondTerm
@@ -204,10 +205,11 @@ energy, strains and stresses: :meth:`get_bond_results`.
             changes = list(all_changes)
         else:
             old, new = self.atoms, atoms
-            changes = [k for k in self._ARRAYS if not _same(old.arrays.get(k), new.arrays.get(k))]
-            if not _same(old.cell.array, new.cell.array):
+            changes = [k for k in self._ARRAYS
+                       if not equal_arrays(old.arrays.get(k), new.arrays.get(k))]
+            if not equal_arrays(old.cell.array, new.cell.array):
                 changes.append("cell")
-            if not _same(old.pbc, new.pbc):
+            if not equal_arrays(old.pbc, new.pbc):
                 changes.append("pbc")
         if self._sync_parameters():
             changes.append("parameters")
@@ -229,7 +231,8 @@ energy, strains and stresses: :meth:`get_bond_results`.
         return True
 
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
-        super().calculate(atoms, properties, system_changes)
+        if atoms is not None:
+            self.atoms = _state_copy(atoms)
         scene = Scene.from_atoms(self.atoms)
         want_f = "forces" in properties
         want_s = "stress" in properties
@@ -286,21 +289,17 @@ energy, strains and stresses: :meth:`get_bond_results`.
                     stress_sum=float(np.abs(sig).sum()))
 
 
-def _same(a, b):
-    """Exact equality of two optional arrays (shape, dtype and bytes)."""
-    if a is None or b is None:
-        return a is None and b is None
-    if a.shape != b.shape or a.dtype != b.dtype:
-        return False
-    if a.nbytes > 4096 and a.flags.c_contiguous and b.flags.c_contiguous:
-        return _bytes_equal(a.reshape(-1).view(np.uint8), b.reshape(-1).view(np.uint8))
-    return a.tobytes() == b.tobytes()
-
-
-@jit
-def _bytes_equal(a, b):
-    """a == b bytewise (two copies of a large array cost more than the comparison)."""
-    for i in range(a.shape[0]):
-        if a[i] != b[i]:
-            return False
-    return True
+def _state_copy(atoms):
+    """A copy of ``atoms`` for :meth:`CompositeCalculator.check_state` and the energy: arrays,
+    cell, pbc and info, without constraints.  ASE's ``Calculator.calculate`` stores
+    ``atoms.copy()``, which builds a new ``Atoms`` and deep-copies the constraints on every
+    calculation (a fifth of the force kernel's time on 5 000 particles at a short cutoff); this
+    calculator writes no files, so it needs nothing else from that method."""
+    new = atoms.__class__.__new__(atoms.__class__)
+    for k, v in atoms.__dict__.items():  # the cell, pbc and cell displacement are copied
+        new.__dict__[k] = v.copy() if isinstance(v, (np.ndarray, Cell)) else v
+    new.arrays = {k: v.copy() for k, v in atoms.arrays.items()}
+    new.info = copy.deepcopy(atoms.info)
+    new.constraints = []
+    new.calc = None
+    return new

@@ -15,7 +15,7 @@ particle forces f_n with arms ``a_n = R_a b_n``: force F_a = Σ f_n and torque �
 Array names carry their index: ``_n`` particles, ``_a`` aggregates.
 
 The compiled kernels (``_moments``, ``_rotations2``/``_rotations3``, ``_posed``, ``_residual``,
-``_rigid_sums``, ``_angular2``/``_angular3``, ``_rigid_field``) compute
+``_pose_sums``, ``_angular2``/``_angular3``, ``_pose_field``) compute
 what :meth:`RigidBodies.fit`, :meth:`~RigidBodies.positions` and :meth:`~RigidBodies.project`
 do, in a few passes instead of ~60 array operations: they serve the constraint's per-call path
 (``atoms.get_forces()``, ``set_positions``).  The array forms are the reference the tests
@@ -244,39 +244,53 @@ def _posed(agg_n, body_n, c, rot, out_n):
 
 
 @jit
-def _rigid_sums(agg_n, body_n, rot, m_n, vec_n):
-    """Arms (N, d), and per aggregate the mass, total, torque (A, 3) and inertia (A, 3, 3; 2D:
-    the zz entry) of vectors ``vec_n`` with masses ``m_n`` at the rotations ``rot``."""
+def _pose_sums(agg_n, body_n, rot, m_n, vec_n):
+    """Per aggregate the mass (A,), total (A, d), torque (A, 3) and inertia (A, 3, 3; 2D: the
+    zz entry) of vectors ``vec_n`` (N, ≥ d, any strides: a 2D scene's (N, 3) forces are read in
+    place) with masses ``m_n``, at arms R_a b_n for the rotations ``rot``."""
     n, d = body_n.shape
     na = rot.shape[0]
-    arm = np.empty((n, d))
     mass = np.zeros(na)
     total = np.zeros((na, d))
     tq = np.zeros((na, 3))
     inertia = np.zeros((na, 3, 3))
     for i in range(n):
         a = agg_n[i]
-        mass[a] += m_n[i]
-        for k in range(d):
-            s = 0.0
-            for q in range(d):
-                s += rot[a, k, q] * body_n[i, q]
-            arm[i, k] = s
-        for k in range(d):
-            total[a, k] += vec_n[i, k]
+        mi = m_n[i]
+        mass[a] += mi
         if d == 2:
-            tq[a, 2] += arm[i, 0] * vec_n[i, 1] - arm[i, 1] * vec_n[i, 0]
-            inertia[a, 2, 2] += m_n[i] * (arm[i, 0] ** 2 + arm[i, 1] ** 2)
+            x = rot[a, 0, 0] * body_n[i, 0] + rot[a, 0, 1] * body_n[i, 1]
+            y = rot[a, 1, 0] * body_n[i, 0] + rot[a, 1, 1] * body_n[i, 1]
+            fx, fy = vec_n[i, 0], vec_n[i, 1]
+            total[a, 0] += fx
+            total[a, 1] += fy
+            tq[a, 2] += x * fy - y * fx
+            inertia[a, 2, 2] += mi * (x * x + y * y)
         else:
-            tq[a, 0] += arm[i, 1] * vec_n[i, 2] - arm[i, 2] * vec_n[i, 1]
-            tq[a, 1] += arm[i, 2] * vec_n[i, 0] - arm[i, 0] * vec_n[i, 2]
-            tq[a, 2] += arm[i, 0] * vec_n[i, 1] - arm[i, 1] * vec_n[i, 0]
-            a2 = arm[i, 0] ** 2 + arm[i, 1] ** 2 + arm[i, 2] ** 2
-            for k in range(3):
-                for q in range(3):
-                    inertia[a, k, q] += m_n[i] * ((a2 if k == q else 0.0)
-                                                  - arm[i, k] * arm[i, q])
-    return arm, mass, total, tq, inertia
+            b0, b1, b2 = body_n[i, 0], body_n[i, 1], body_n[i, 2]
+            x = rot[a, 0, 0] * b0 + rot[a, 0, 1] * b1 + rot[a, 0, 2] * b2
+            y = rot[a, 1, 0] * b0 + rot[a, 1, 1] * b1 + rot[a, 1, 2] * b2
+            z = rot[a, 2, 0] * b0 + rot[a, 2, 1] * b1 + rot[a, 2, 2] * b2
+            fx, fy, fz = vec_n[i, 0], vec_n[i, 1], vec_n[i, 2]
+            total[a, 0] += fx
+            total[a, 1] += fy
+            total[a, 2] += fz
+            tq[a, 0] += y * fz - z * fy
+            tq[a, 1] += z * fx - x * fz
+            tq[a, 2] += x * fy - y * fx
+            a2 = x * x + y * y + z * z
+            inertia[a, 0, 0] += mi * (a2 - x * x)
+            inertia[a, 1, 1] += mi * (a2 - y * y)
+            inertia[a, 2, 2] += mi * (a2 - z * z)
+            inertia[a, 0, 1] -= mi * x * y
+            inertia[a, 0, 2] -= mi * x * z
+            inertia[a, 1, 2] -= mi * y * z
+    if d == 3:
+        for a in range(na):
+            inertia[a, 1, 0] = inertia[a, 0, 1]
+            inertia[a, 2, 0] = inertia[a, 0, 2]
+            inertia[a, 2, 1] = inertia[a, 1, 2]
+    return mass, total, tq, inertia
 
 
 @jit
@@ -315,21 +329,28 @@ def _angular3(tq, inertia, rank_a):
 
 
 @jit
-def _rigid_field(agg_n, m_n, arm, mass, total, alpha, out_n):
-    """m_n (F_a / M_a + α_a × a_n) into ``out_n`` (2D: α along z)."""
-    n, d = arm.shape
+def _pose_field(agg_n, body_n, rot, m_n, mass, total, alpha, out_n):
+    """m_n (F_a / M_a + α_a × a_n) into ``out_n`` (N, ≥ d, any strides; columns beyond d set
+    to 0), arms a_n = R_a b_n (2D: α along z)."""
+    n, d = body_n.shape
     for i in range(n):
         a = agg_n[i]
+        mi = m_n[i]
         if d == 2:
-            out_n[i, 0] = m_n[i] * (total[a, 0] / mass[a] - alpha[a, 2] * arm[i, 1])
-            out_n[i, 1] = m_n[i] * (total[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0])
+            x = rot[a, 0, 0] * body_n[i, 0] + rot[a, 0, 1] * body_n[i, 1]
+            y = rot[a, 1, 0] * body_n[i, 0] + rot[a, 1, 1] * body_n[i, 1]
+            out_n[i, 0] = mi * (total[a, 0] / mass[a] - alpha[a, 2] * y)
+            out_n[i, 1] = mi * (total[a, 1] / mass[a] + alpha[a, 2] * x)
         else:
-            out_n[i, 0] = m_n[i] * (total[a, 0] / mass[a] + alpha[a, 1] * arm[i, 2]
-                                    - alpha[a, 2] * arm[i, 1])
-            out_n[i, 1] = m_n[i] * (total[a, 1] / mass[a] + alpha[a, 2] * arm[i, 0]
-                                    - alpha[a, 0] * arm[i, 2])
-            out_n[i, 2] = m_n[i] * (total[a, 2] / mass[a] + alpha[a, 0] * arm[i, 1]
-                                    - alpha[a, 1] * arm[i, 0])
+            b0, b1, b2 = body_n[i, 0], body_n[i, 1], body_n[i, 2]
+            x = rot[a, 0, 0] * b0 + rot[a, 0, 1] * b1 + rot[a, 0, 2] * b2
+            y = rot[a, 1, 0] * b0 + rot[a, 1, 1] * b1 + rot[a, 1, 2] * b2
+            z = rot[a, 2, 0] * b0 + rot[a, 2, 1] * b1 + rot[a, 2, 2] * b2
+            out_n[i, 0] = mi * (total[a, 0] / mass[a] + alpha[a, 1] * z - alpha[a, 2] * y)
+            out_n[i, 1] = mi * (total[a, 1] / mass[a] + alpha[a, 2] * x - alpha[a, 0] * z)
+            out_n[i, 2] = mi * (total[a, 2] / mass[a] + alpha[a, 0] * y - alpha[a, 1] * x)
+        for k in range(d, out_n.shape[1]):
+            out_n[i, k] = 0.0
 
 
 class RigidBodies:
@@ -459,24 +480,34 @@ class RigidBodies:
 
     def project_at(self, positions_n, vectors_n, masses_n=None):
         """:meth:`project` at the pose :meth:`fit` finds for the unwrapped positions (N, d), in
-        compiled passes (what ``atoms.get_forces()`` spends on the constraint)."""
-        c, rot = self._fitted(positions_n)
+        compiled passes; returns a new (N, d) array."""
+        out = np.array(vectors_n, dtype=float)
+        self.project_rigid(self.fitted_pose(positions_n)[1], out, masses_n)
+        return out
+
+    def project_rigid(self, rotations_a, vectors_n, masses_n=None):
+        """In place: particle vectors (N, d), or (N, 3) of a 2D scene (z set to 0), become their
+        rigid-body part (:meth:`project`) for bodies at the rotations (A, d, d); compiled, read
+        and written in place (what ``atoms.get_forces()`` spends on the constraint)."""
         agg, body, rank = self._kernel_args()
         m = self.masses_n if masses_n is None else np.asarray(masses_n, dtype=float)
-        arm, mass, total, tq, inertia = _rigid_sums(agg, body, rot, m,
-                                                    np.ascontiguousarray(vectors_n, dtype=float))
+        rot = np.asarray(rotations_a, dtype=float)
+        mass, total, tq, inertia = _pose_sums(agg, body, rot, m, vectors_n)
         alpha = (_angular2 if self.dim == 2 else _angular3)(tq, inertia, rank)
-        out = np.empty_like(arm)
-        _rigid_field(agg, m, arm, mass, total, alpha, out)
-        return out
+        _pose_field(agg, body, rot, m, mass, total, alpha, vectors_n)
+        return vectors_n
 
     def rigid_positions(self, positions_n):
         """The closest rigid positions (N, d) to unwrapped ``positions_n``: :meth:`fit`'s poses
         applied to the bodies, compiled (the constraint's ``adjust_positions``)."""
-        c, rot = self._fitted(positions_n)
+        return self.posed(*self.fitted_pose(positions_n))
+
+    def posed(self, centres_a, rotations_a):
+        """Particle positions c_a + R_a b_n (N, d), Å: :meth:`positions`, compiled."""
         agg, body, _ = self._kernel_args()
         out = np.empty((self.natoms, self.dim))
-        _posed(agg, body, c, rot, out)
+        _posed(agg, body, np.asarray(centres_a, dtype=float),
+               np.asarray(rotations_a, dtype=float), out)
         return out
 
     def fit_residual(self, positions_n):
@@ -485,9 +516,9 @@ class RigidBodies:
         u = np.ascontiguousarray(positions_n, dtype=float)
         return _residual(u, self._kernel_args()[0], self.rigid_positions(u), self.naggregates)
 
-    def _fitted(self, positions_n):
-        """(centres, rotations) of :meth:`fit`, compiled; the dimension picks the kernels, so
-        that a 2D scene never compiles the 3D linear algebra."""
+    def fitted_pose(self, positions_n):
+        """(centres (A, d), rotations (A, d, d)) of :meth:`fit`, compiled; the dimension picks
+        the kernels, so that a 2D scene never compiles the 3D linear algebra."""
         agg, body, rank = self._kernel_args()
         u = np.ascontiguousarray(positions_n, dtype=float)
         c, mm = _moments(u, agg, body, self.masses_n, self.naggregates)

@@ -13,7 +13,7 @@ every frame, and :meth:`RigidAggregates.attach` rebuilds it with one call.
 import numpy as np
 
 from ..errors import AggregateError
-from ..geometry import CONTACT_TOLERANCE, Scene
+from ..geometry import CONTACT_TOLERANCE, Scene, equal_arrays
 from ..neighbours import aggregate_images
 from .bodies import RigidBodies
 
@@ -101,8 +101,7 @@ class RigidAggregates:
         pos = atoms.positions[:, :d]
         cell = self._cell(atoms)
         u = pos + self._shift(cell)
-        if self._last is not None and np.array_equal(self._last[0], atoms.positions) \
-                and np.array_equal(self._last[1], cell):
+        if self._still_posed(atoms):
             return u
         if self.bodies.fit_residual(u).max(initial=0.0) > 1e-6 * self.radius:
             self.images_n = self._unwrap(Scene.from_atoms(atoms))
@@ -117,6 +116,17 @@ class RigidAggregates:
                     "Positions were changed past the constraint (e.g. set_cell(scale_atoms=True) "
                     "or positions[...] = ...); use RigidAggregates.set_cell for cell changes")
         return u
+
+    def _posed_rotations(self, atoms):
+        """Rotations (A, d, d) of the pose the constraint last put the atoms in, while their
+        positions and cell are still exactly those; else None (they must be fitted)."""
+        return self._last[2] if self._still_posed(atoms) else None
+
+    def _still_posed(self, atoms):
+        """Whether positions and cell are exactly those the constraint last set."""
+        last = self._last
+        return last is not None and equal_arrays(last[0], atoms.positions) \
+            and equal_arrays(last[1], self._cell(atoms))
 
     def arms(self, atoms):
         """Arms a_n = r_n − c_a (N, d) of the current state, Å."""
@@ -136,11 +146,11 @@ class RigidAggregates:
         cell = self._cell(atoms)
         self._unwrapped(atoms)  # refresh the images if the positions were re-imaged
         pos = atoms.positions.copy()
-        pos[:, :d] = self.bodies.positions(np.asarray(centres, dtype=float),
-                                           np.asarray(rotations, dtype=float)) \
+        rotations = np.array(rotations, dtype=float)
+        pos[:, :d] = self.bodies.positions(np.asarray(centres, dtype=float), rotations) \
             - self._shift(cell)
         atoms.positions[:] = pos
-        self._last = (atoms.positions.copy(), cell.copy())
+        self._last = (atoms.positions.copy(), cell.copy(), rotations)
 
     # --- ASE constraint protocol -------------------------------------------------------------
     def adjust_positions(self, atoms, new):
@@ -149,10 +159,11 @@ class RigidAggregates:
         d = self.dim
         self._unwrapped(atoms)  # refresh the images if the positions were re-imaged
         shift = self._shift(self._cell(atoms))
-        new[:, :d] = self.bodies.rigid_positions(new[:, :d] + shift) - shift
+        centres, rotations = self.bodies.fitted_pose(new[:, :d] + shift)
+        new[:, :d] = self.bodies.posed(centres, rotations) - shift
         if d == 2:
             new[:, 2] = atoms.positions[:, 2]
-        self._last = (new.copy(), self._cell(atoms).copy())
+        self._last = (new.copy(), self._cell(atoms).copy(), rotations)
 
     def adjust_forces(self, atoms, forces):
         """Project forces onto rigid-body modes (same total force and torque per aggregate)."""
@@ -164,10 +175,12 @@ class RigidAggregates:
 
     def _project(self, atoms, vectors):
         self._check(atoms)
-        d = self.dim
-        vectors[:, :d] = self.bodies.project_at(self._unwrapped(atoms), vectors[:, :d])
-        if d == 2:
-            vectors[:, 2] = 0.0
+        rotations = self._posed_rotations(atoms)
+        if rotations is None:  # moved past the constraint (or re-imaged): fit the pose
+            rotations = self.bodies.fitted_pose(self._unwrapped(atoms))[1]
+        if vectors.dtype != float:
+            raise TypeError(f"RigidAggregates projects float vectors, got {vectors.dtype}")
+        self.bodies.project_rigid(rotations, vectors)
 
     def get_removed_dof(self, atoms):
         """3N minus the rigid-body degrees of freedom (2D: 2 + rotation per aggregate; 3D: 3 +
@@ -231,4 +244,4 @@ class RigidAggregates:
         pos[:, :d] = u + (c_new - c)[self.bodies.agg_n] - self.images_n @ new_cell
         atoms.set_cell(cell, scale_atoms=False)
         atoms.positions[:] = pos  # exact rigid motion: no projection needed
-        self._last = (atoms.positions.copy(), new_cell.copy())
+        self._last = (atoms.positions.copy(), new_cell.copy(), None)
