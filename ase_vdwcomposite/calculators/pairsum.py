@@ -7,7 +7,8 @@ chunks.  A first pass computes separations and puts the pairs into three buffers
 (r ≥ max(4R, r_rep): attraction only, one branch-free formula of r² — most pairs at the paper's
 cutoff), MID pairs (4R ≤ r < r_rep, r ≤ 10R: attraction plus the partial-fraction repulsion,
 branch-free too), both evaluated in loops that vectorise, and the OTHERS (near contact, tail
-repulsion series: one by one with the full kernel).  A last pass per buffer accumulates
+repulsion series); among those, the NEAR pairs (2R < r < 4R, r < r_rep) are evaluated together
+with no branch but the logarithm's, the rest one by one with the full kernel.  A last pass per buffer accumulates
 forces, virial and Hessian blocks.
 """
 import numpy as np
@@ -15,7 +16,8 @@ import numpy as np
 from .._jit import jit
 from ..potentials.cutoff import C_RC, C_RON, C_SHIFT, apply_cutoff, switched
 from ..potentials.everaers import (P_KATT, P_KREP, P_RADIUS, P_RFAR2, P_RREP2, P_RSERIES,
-                                   _inverses, _repulsion_direct, everaers_pair, far_attraction)
+                                   _inverses, _repulsion_direct, everaers_pair, far_attraction,
+                                   near_pair)
 
 CHUNK = 512
 #: ``want_hessian`` value asking for the pair values U'/r, U'' (``hdata`` (npairs, 1, 2))
@@ -47,30 +49,90 @@ def vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, rep, switc
         h[m] = e
 
 
+@jit(inline="always")
+def near_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, switch):
+    """U − e_shift, U'/r, U'' of nv NEAR pairs (2R < r < 4R, r < r_rep), with the cutoff switch
+    if ``switch`` (a literal): no branch but the logarithm's.  The values are the full kernel's
+    (the switch is exactly 1, 0, 0 below r_on)."""
+    for m in range(nv):
+        r = np.sqrt(r2[m])
+        a, b, e = near_pair(r, R, katt, krep, True, 2)
+        a -= shift
+        if switch:
+            a, b, e = switched(r, a, b, e, r_on, width)
+        u[m] = a
+        g[m] = b
+        h[m] = e
+
+
 @jit
-def other_values(nv, ei, ej, eq, dv, r2, u, g, h, p, c, order, over, over_r2):
-    """Full kernel for nv buffered pairs; pairs with r ≤ 2R are counted in over[0] (the
-    closest, at r² = over_r2[0], in over[1]) and dropped.  Returns the number kept."""
-    kept = 0
+def _near(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    near_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False)
+
+
+@jit
+def _near_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    near_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True)
+
+
+@jit
+def other_values(nv, ei, ej, eq, dv, r2, u, g, h, p, c, order, over, over_r2, near):
+    """Values of nv buffered pairs, in place; pairs with r ≤ 2R are counted in over[0] (the
+    closest, at r² = over_r2[0], in over[1]) and dropped.  Returns the number kept.
+
+    NEAR pairs (beyond the contact by a margin, below 4R and r_rep: most of these) are
+    gathered into the scratch buffers ``near`` and evaluated together by ``near_values``, the
+    rest one by one with the full kernel; the pairs keep their order, so that the sums do."""
+    near_m, near_r2, nu, ng, nh = near
+    lo2 = 4.0 * p[P_RADIUS] * p[P_RADIUS] * (1.0 + 1e-14)  # sqrt(r²) > 2R for certain
+    hi2 = min(p[P_RFAR2], p[P_RREP2])
+    nn = 0
+    dropped = 0
     for m in range(nv):
         x2 = r2[m]
+        if x2 > lo2 and x2 < hi2:
+            near_m[nn] = m
+            near_r2[nn] = x2
+            nn += 1
+            continue
         a, b, e = everaers_pair(x2, -1.0, p, order)  # b = U'(r)/r
         if a == np.inf:  # r <= 2R
             if x2 < over_r2[0]:
                 over_r2[0] = x2
                 over[1] = eq[m]
             over[0] += 1
+            dropped += 1
+        else:
+            a, b, e = apply_cutoff(x2, -1.0, a, b, e, c)
+        u[m] = a
+        g[m] = b
+        h[m] = e
+    args = (nn, near_r2, nu, ng, nh, p[P_RADIUS], p[P_KATT], p[P_KREP], c[C_SHIFT], c[C_RON],
+            c[C_RC] - c[C_RON])
+    if c[C_RC] > c[C_RON]:
+        _near_switched(*args)
+    else:
+        _near(*args)
+    for k in range(nn):
+        m = near_m[k]
+        u[m] = nu[k]
+        g[m] = ng[k]
+        h[m] = nh[k]
+    if not dropped:
+        return nv
+    kept = 0
+    for m in range(nv):
+        if u[m] == np.inf:
             continue
-        a, b, e = apply_cutoff(x2, -1.0, a, b, e, c)
         ei[kept] = ei[m]
         ej[kept] = ej[m]
         eq[kept] = eq[m]
-        r2[kept] = x2
+        r2[kept] = r2[m]
         for k in range(dv.shape[1]):
             dv[kept, k] = dv[m, k]
-        u[kept] = a
-        g[kept] = b
-        h[kept] = e
+        u[kept] = u[m]
+        g[kept] = g[m]
+        h[kept] = h[m]
         kept += 1
     return kept
 
@@ -175,9 +237,9 @@ def flush_vector(rep, nv, vi, vj, vq, vd, vr2, vu, vg, vh, p, c, forces, virial,
 
 
 @jit
-def flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2, forces,
+def flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2, near, forces,
                 virial, order, want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata):
-    kept = other_values(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2)
+    kept = other_values(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over, over_r2, near)
     return accumulate(kept, oi, oj, oq, od, or2, ou, og, oh, forces, virial, order,
                       want_virial, want_hessian, slot_ij, slot_ji, hdiag, hdata)
 
@@ -225,6 +287,8 @@ def _make_everaers_sum(d):
         fi, fj, fq, fd, fr2, fu, fg, fh = buffers(d)
         mi, mj, mq, md, mr2, mu, mg, mh = buffers(d)
         oi, oj, oq, od, or2, ou, og, oh = buffers(d)
+        near = (np.empty(CHUNK, np.int64), np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK),
+                np.empty(CHUNK))  # scratch of flush_other
         # np.int64, not the literal 0: a literal count would compile every flush twice
         nf = np.int64(0)
         nm = np.int64(0)
@@ -276,7 +340,7 @@ def _make_everaers_sum(d):
                     no += 1
                     if no == CHUNK:
                         energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c,
-                                              korder, over, over_r2, forces, virial, order,
+                                              korder, over, over_r2, near, forces, virial, order,
                                               want_virial, want_hessian, slot_ij, slot_ji,
                                               hdiag, hdata)
                         no = 0
@@ -287,7 +351,7 @@ def _make_everaers_sum(d):
                                virial, order, want_virial, want_hessian, slot_ij, slot_ji,
                                hdiag, hdata)
         energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c, korder, over,
-                              over_r2, forces, virial, order, want_virial, want_hessian,
+                              over_r2, near, forces, virial, order, want_virial, want_hessian,
                               slot_ij, slot_ji, hdiag, hdata)
         n_overlap = over[0]
         worst = over[1]

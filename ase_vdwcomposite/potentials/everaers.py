@@ -190,6 +190,14 @@ def everaers_pair(r2, r, p, order):
         r = sqrt(r2)
     if r <= 2.0 * R:
         return inf, -inf, inf
+    return near_pair(r, R, katt, krep, r2 < p[P_RREP2], order)
+
+
+@jit(inline="always")
+def near_pair(r, R, katt, krep, rep, order):
+    """U, U'/r, U'' for 2R < r < 4R (with the repulsion if ``rep``): the attraction from the
+    exact gap, the repulsion in partial fractions.  Branch-free for literal ``rep`` and
+    ``order``, so that the bulk loop over near pairs has no branch but the logarithm's."""
     ih, ip, ir = _inverses(r, R)
     ir2 = ir * ir
     y = 4.0 * R * R * ir2
@@ -197,11 +205,13 @@ def everaers_pair(r2, r, p, order):
     omy = (r - 2.0 * R) * (r + 2.0 * R) * ir2  # 1 - y without cancellation
     iomy = r * r * ih * ip
     u = -katt * (0.5 * y * iomy + 0.5 * y + log(omy))
+    g = 0.0
+    d2u = 0.0
     if order >= 1:
         g = katt * y3 * ir2 * iomy * iomy
         if order >= 2:
             d2u = -katt * y3 * (7.0 - 3.0 * y) * ir2 * iomy * iomy * iomy
-    if r2 >= p[P_RREP2]:
+    if not rep:
         return u, g, d2u
     ur, gr, d2ur = _repulsion_direct(R, krep, ih, ip, ir, order)
     return u + ur, g + gr, d2u + d2ur
