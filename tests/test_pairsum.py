@@ -67,3 +67,45 @@ def test_an_overlap_among_batched_near_pairs_is_named():
     atoms.calc = CompositeCalculator(cutoff=4000.0)
     with pytest.raises(OverlapError, match=r"atoms 1200 and 1201.*-0\.25"):
         atoms.get_potential_energy()
+
+
+def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
+    """The pair sum visits pairs grouped by class (class_order, once per list build); the sums
+    are those of list order to rounding, and a rebuild of the list by someone else (the
+    list is public: RigidSystem bounds steps with it) is noticed."""
+    from ase_vdwcomposite.build import random_composite
+    from ase_vdwcomposite.calculators.pairsum import (EMPTY_HDATA, EMPTY_SLOTS, class_order,
+                                                      everaers_sum)
+    from ase_vdwcomposite.geometry import Scene
+    atoms = random_composite([6, 4, 3, 2, 1] * 6, area_fraction=0.3, seed=5, min_gap=1.0)
+    calc = CompositeCalculator(cutoff=4000.0)
+    atoms.calc = calc
+    e0 = atoms.get_potential_energy()
+    term = calc.terms[0]
+    nl, scene = term.neighbours, Scene.from_atoms(atoms)
+    pos = scene.positions - nl.wrap_nc
+    order = class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc, term._p, term._c)
+    assert sorted(order) == list(range(nl.npairs))
+    d = pos[nl.j_p] + nl.shift_sc[nl.sid_p] - pos[nl.i_p]
+    r = np.linalg.norm(d, axis=1)[order]
+    rep = term.potential.r_rep
+    code = np.where(r >= 4000.0, 3, np.where(r >= max(4 * R, rep), 0,
+                                             np.where((r >= 4 * R) & (r < rep), 1, 2)))
+    assert set(code) == {0, 1, 2, 3} and (np.diff(code) >= 0).all()  # FAR, MID, OTHERS, beyond
+    args = (nl.sid_p, nl.shift_sc, term._p, term._c, 1, False, 0, EMPTY_SLOTS, EMPTY_SLOTS,
+            EMPTY_HDATA, EMPTY_HDATA)
+    a = everaers_sum[2](pos, order, nl.i_p, nl.j_p, *args)
+    b = everaers_sum[2](pos, np.arange(nl.npairs), nl.i_p, nl.j_p, *args)
+    assert a[0] == pytest.approx(e0, rel=1e-13) and b[0] == pytest.approx(e0, rel=1e-13)
+    np.testing.assert_allclose(a[1], b[1], rtol=0, atol=1e-13 * np.abs(b[1]).max())
+    # someone else rebuilds the term's list for moved atoms: the next energy is still right
+    moved = atoms.copy()
+    moved.positions[:, 0] += np.where(moved.get_tags() == 4, 1000.0, 0.0)
+    npairs = nl.npairs
+    nl._state = None
+    nl.update(Scene.from_atoms(moved).positions, scene.cell, scene.pbc, scene.tags)
+    assert nl.npairs != npairs  # another list: the old order would miss or repeat pairs
+    fresh = moved.copy()
+    fresh.calc = CompositeCalculator(cutoff=4000.0)
+    assert calc.get_potential_energy(moved) == pytest.approx(fresh.get_potential_energy(),
+                                                             rel=1e-13)

@@ -252,15 +252,58 @@ def buffers(d):
             np.empty(CHUNK))
 
 
+@jit
+def class_order(pos, i_p, j_p, sid_p, shift_sc, p, c):
+    """The pairs (P,) grouped by the class :func:`everaers_sum` puts them in at ``pos`` — FAR,
+    MID, the OTHERS, then those beyond the cutoff — in list order within a class.
+
+    Visited in list order the class changes at random from pair to pair, and the branch on it
+    is mispredicted about every other pair: a third of the pair sum's time on 10⁵ particles at
+    400 nm.  Taken once per neighbour-list build; pairs that change class later cost a
+    misprediction each, nothing else."""
+    npair = j_p.shape[0]
+    d = pos.shape[1]
+    rc2 = c[C_RC] * c[C_RC]
+    far2 = max(p[P_RFAR2], p[P_RREP2])
+    mid_lo2 = p[P_RFAR2]
+    mid_hi2 = min(p[P_RREP2], p[P_RSERIES] * p[P_RSERIES])
+    cls = np.empty(npair, np.int64)
+    count = np.zeros(5, np.int64)
+    for q in range(npair):
+        i, j, s = i_p[q], j_p[q], sid_p[q]
+        r2 = 0.0
+        for k in range(d):
+            x = pos[j, k] + shift_sc[s, k] - pos[i, k]
+            r2 += x * x
+        if r2 >= rc2:
+            k = 3
+        elif r2 >= far2:
+            k = 0
+        elif r2 >= mid_lo2 and r2 < mid_hi2:
+            k = 1
+        else:
+            k = 2
+        cls[q] = k
+        count[k + 1] += 1
+    for k in range(4):
+        count[k + 1] += count[k]
+    out = np.empty(npair, np.int64)
+    for q in range(npair):
+        out[count[cls[q]]] = q
+        count[cls[q]] += 1
+    return out
+
+
 def _make_everaers_sum(d):
     @jit
-    def everaers_sum(pos, indptr, j_p, sid_p, shift_sc, p, c, order, want_virial,
+    def everaers_sum(pos, order_p, i_p, j_p, sid_p, shift_sc, p, c, order, want_virial,
                      want_hessian, slot_ij, slot_ji, hdiag, hdata):
         """Sum the truncated Everaers potential over the pairs.
 
-        ``pos`` (N, d) Å, wrapped as the neighbour list's ``wrap_nc`` says; pair q (CSR:
-        ``indptr[i]:indptr[i+1]`` for atom i) joins i and the image j_p[q] +
-        shift_sc[sid_p[q]] (Å).  ``order`` 0: energy only, 1: + forces.  With ``want_hessian``
+        ``pos`` (N, d) Å, wrapped as the neighbour list's ``wrap_nc`` says; pair q joins
+        i_p[q] and the image j_p[q] + shift_sc[sid_p[q]] (Å).  The pairs are visited in the
+        order ``order_p`` (:func:`class_order`; any permutation gives the same sums to
+        rounding).  ``order`` 0: energy only, 1: + forces.  With ``want_hessian``
         the (d × d) off-diagonal pair blocks are added into ``hdata`` (nblocks, 3, 3; zeroed by
         the caller) at the slots of the Hessian pattern, the diagonal ones into ``hdiag``
         (N, 3, 3; zeroed), to be added to the diagonal slots by the caller; with
@@ -293,8 +336,10 @@ def _make_everaers_sum(d):
         nf = np.int64(0)
         nm = np.int64(0)
         no = np.int64(0)
-        for i in range(n):
-            for q in range(indptr[i], indptr[i + 1]):
+        for t in range(order_p.shape[0]):
+            if True:  # (keeps the body's indentation)
+                q = order_p[t]
+                i = i_p[q]
                 j = j_p[q]
                 s = sid_p[q]
                 r2 = 0.0

@@ -5,7 +5,7 @@ from ..errors import OverlapError
 from ..geometry import CONTACT_TOLERANCE
 from ..neighbours import NeighbourList
 from .hessian import HessianPattern
-from .pairsum import EMPTY_HDATA, EMPTY_SLOTS, PAIR_VALUES, everaers_sum
+from .pairsum import EMPTY_HDATA, EMPTY_SLOTS, PAIR_VALUES, class_order, everaers_sum
 
 
 class PairHessian:
@@ -63,6 +63,7 @@ class VdWTerm:
         self._c = cutoff.vector(potential)
         self.neighbours = NeighbourList(cutoff.cutoff, skin, potential.contact, contact_tolerance)
         self._pattern = None
+        self._order = None
 
     def pair_list(self):
         """The neighbour list of the last :meth:`compute` (inter-aggregate pairs within cutoff +
@@ -75,8 +76,14 @@ class VdWTerm:
         """Energy (eV) and, on request, forces (N, d) eV/Å, virial (d, d) eV and Hessian (BSR;
         ``hessian="pairs"``: a :class:`PairHessian`)."""
         nl = self.neighbours
+        pos = None
         if nl.update(scene.positions, scene.cell, scene.pbc, scene.tags):
             self._pattern = None
+        if self._order is None or self._order[0] is not nl.j_p:
+            # once per list (whoever rebuilt it): the pairs grouped by class, see pairsum
+            pos = scene.positions - nl.wrap_nc
+            self._order = (nl.j_p, class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc,
+                                               self._p, self._c))
         pairs = isinstance(hessian, str) and hessian == "pairs"
         if pairs:
             hdata = np.zeros((nl.npairs, 1, 2))
@@ -92,7 +99,8 @@ class VdWTerm:
             hdata = EMPTY_HDATA
             hargs = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
         energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
-            scene.positions - nl.wrap_nc, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, self._p,
+            scene.positions - nl.wrap_nc if pos is None else pos, self._order[1], nl.i_p, nl.j_p,
+            nl.sid_p, nl.shift_sc, self._p,
             self._c, 1 if forces else 0, virial, PAIR_VALUES if pairs else int(bool(hessian)),
             *hargs, hdata)
         if worst >= 0:
