@@ -84,18 +84,22 @@ def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
     term = calc.terms[0]
     nl, scene = term.neighbours, Scene.from_atoms(atoms)
     pos = scene.positions - nl.wrap_nc
-    order = class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc, term._p, term._c)
+    walk = class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc, term._p, term._c)
+    order = walk[0]
     assert sorted(order) == list(range(nl.npairs))
+    for got, want in zip(walk[1:], (nl.i_p, nl.j_p, nl.sid_p)):
+        np.testing.assert_array_equal(got, want[order])
     d = pos[nl.j_p] + nl.shift_sc[nl.sid_p] - pos[nl.i_p]
     r = np.linalg.norm(d, axis=1)[order]
     rep = term.potential.r_rep
     code = np.where(r >= 4000.0, 3, np.where(r >= max(4 * R, rep), 0,
                                              np.where((r >= 4 * R) & (r < rep), 1, 2)))
     assert set(code) == {0, 1, 2, 3} and (np.diff(code) >= 0).all()  # FAR, MID, OTHERS, beyond
-    args = (nl.sid_p, nl.shift_sc, term._p, term._c, 1, False, 0, EMPTY_SLOTS, EMPTY_SLOTS,
-            EMPTY_HDATA, EMPTY_HDATA)
-    a = everaers_sum[2](pos, order, nl.i_p, nl.j_p, *args)
-    b = everaers_sum[2](pos, np.arange(nl.npairs), nl.i_p, nl.j_p, *args)
+    args = (nl.shift_sc, term._p, term._c, 1, False, 0, EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA,
+            EMPTY_HDATA)
+    a = everaers_sum[2](pos, *walk, *args)
+    b = everaers_sum[2](pos, np.arange(nl.npairs), nl.i_p.astype(np.int32), nl.j_p, nl.sid_p,
+                        *args)
     assert a[0] == pytest.approx(e0, rel=1e-13) and b[0] == pytest.approx(e0, rel=1e-13)
     np.testing.assert_allclose(a[1], b[1], rtol=0, atol=1e-13 * np.abs(b[1]).max())
     # someone else rebuilds the term's list for moved atoms: the next energy is still right

@@ -254,20 +254,22 @@ def buffers(d):
 
 @jit
 def class_order(pos, i_p, j_p, sid_p, shift_sc, p, c):
-    """The pairs (P,) grouped by the class :func:`everaers_sum` puts them in at ``pos`` — FAR,
-    MID, the OTHERS, then those beyond the cutoff — in list order within a class.
+    """The pair list in the order :func:`everaers_sum` walks it: (q, i, j, sid) (P,) each, the
+    pairs grouped by the class they are in at ``pos`` — FAR, MID, the OTHERS, then those
+    beyond the cutoff — in list order within a class.
 
     Visited in list order the class changes at random from pair to pair, and the branch on it
     is mispredicted about every other pair: a third of the pair sum's time on 10⁵ particles at
     400 nm.  Taken once per neighbour-list build; pairs that change class later cost a
-    misprediction each, nothing else."""
+    misprediction each, nothing else.  i, j and sid are copies in that order (int32, read as
+    streams: a gather through q would cost more than the mispredictions at long cutoffs)."""
     npair = j_p.shape[0]
     d = pos.shape[1]
     rc2 = c[C_RC] * c[C_RC]
     far2 = max(p[P_RFAR2], p[P_RREP2])
     mid_lo2 = p[P_RFAR2]
     mid_hi2 = min(p[P_RREP2], p[P_RSERIES] * p[P_RSERIES])
-    cls = np.empty(npair, np.int64)
+    cls = np.empty(npair, np.int8)
     count = np.zeros(5, np.int64)
     for q in range(npair):
         i, j, s = i_p[q], j_p[q], sid_p[q]
@@ -287,23 +289,30 @@ def class_order(pos, i_p, j_p, sid_p, shift_sc, p, c):
         count[k + 1] += 1
     for k in range(4):
         count[k + 1] += count[k]
-    out = np.empty(npair, np.int64)
+    q_t = np.empty(npair, np.int64)
+    i_t = np.empty(npair, np.int32)
+    j_t = np.empty(npair, np.int32)
+    s_t = np.empty(npair, np.int32)
     for q in range(npair):
-        out[count[cls[q]]] = q
+        t = count[cls[q]]
         count[cls[q]] += 1
-    return out
+        q_t[t] = q
+        i_t[t] = i_p[q]
+        j_t[t] = j_p[q]
+        s_t[t] = sid_p[q]
+    return q_t, i_t, j_t, s_t
 
 
 def _make_everaers_sum(d):
     @jit
-    def everaers_sum(pos, order_p, i_p, j_p, sid_p, shift_sc, p, c, order, want_virial,
+    def everaers_sum(pos, q_t, i_t, j_t, s_t, shift_sc, p, c, order, want_virial,
                      want_hessian, slot_ij, slot_ji, hdiag, hdata):
         """Sum the truncated Everaers potential over the pairs.
 
-        ``pos`` (N, d) Å, wrapped as the neighbour list's ``wrap_nc`` says; pair q joins
-        i_p[q] and the image j_p[q] + shift_sc[sid_p[q]] (Å).  The pairs are visited in the
-        order ``order_p`` (:func:`class_order`; any permutation gives the same sums to
-        rounding).  ``order`` 0: energy only, 1: + forces.  With ``want_hessian``
+        ``pos`` (N, d) Å, wrapped as the neighbour list's ``wrap_nc`` says; the t-th pair
+        visited is pair q_t[t] of the list, between i_t[t] and the image j_t[t] +
+        shift_sc[s_t[t]] (Å): the list in :func:`class_order`'s order (any order gives the
+        same sums to rounding).  ``order`` 0: energy only, 1: + forces.  With ``want_hessian``
         the (d × d) off-diagonal pair blocks are added into ``hdata`` (nblocks, 3, 3; zeroed by
         the caller) at the slots of the Hessian pattern, the diagonal ones into ``hdiag``
         (N, 3, 3; zeroed), to be added to the diagonal slots by the caller; with
@@ -336,12 +345,11 @@ def _make_everaers_sum(d):
         nf = np.int64(0)
         nm = np.int64(0)
         no = np.int64(0)
-        for t in range(order_p.shape[0]):
+        for t in range(q_t.shape[0]):
             if True:  # (keeps the body's indentation)
-                q = order_p[t]
-                i = i_p[q]
-                j = j_p[q]
-                s = sid_p[q]
+                i = i_t[t]
+                j = j_t[t]
+                s = s_t[t]
                 r2 = 0.0
                 for k in range(d):
                     x = pos[j, k] + shift_sc[s, k] - pos[i, k]
@@ -354,7 +362,7 @@ def _make_everaers_sum(d):
                     fj[nf] = j
                     fr2[nf] = r2
                     if want_hessian:
-                        fq[nf] = q
+                        fq[nf] = q_t[t]
                     nf += 1
                     if nf == CHUNK:
                         energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p,
@@ -366,7 +374,7 @@ def _make_everaers_sum(d):
                     mj[nm] = j
                     mr2[nm] = r2
                     if want_hessian:
-                        mq[nm] = q
+                        mq[nm] = q_t[t]
                     for k in range(d):
                         md[nm, k] = fd[nf, k]
                     nm += 1
@@ -378,7 +386,7 @@ def _make_everaers_sum(d):
                 else:
                     oi[no] = i
                     oj[no] = j
-                    oq[no] = q
+                    oq[no] = q_t[t]
                     or2[no] = r2
                     for k in range(d):
                         od[no, k] = fd[nf, k]

@@ -83,7 +83,7 @@ class VdWTerm:
             # once per list (whoever rebuilt it): the pairs grouped by class, see pairsum
             pos = scene.positions - nl.wrap_nc
             self._order = (nl.j_p, class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc,
-                                               self._p, self._c))
+                                               self._p, self._c))  # (q, i, j, sid) per pair
         pairs = isinstance(hessian, str) and hessian == "pairs"
         if pairs:
             hdata = np.zeros((nl.npairs, 1, 2))
@@ -99,8 +99,8 @@ class VdWTerm:
             hdata = EMPTY_HDATA
             hargs = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
         energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
-            scene.positions - nl.wrap_nc if pos is None else pos, self._order[1], nl.i_p, nl.j_p,
-            nl.sid_p, nl.shift_sc, self._p,
+            scene.positions - nl.wrap_nc if pos is None else pos, *self._order[1], nl.shift_sc,
+            self._p,
             self._c, 1 if forces else 0, virial, PAIR_VALUES if pairs else int(bool(hessian)),
             *hargs, hdata)
         if worst >= 0:
