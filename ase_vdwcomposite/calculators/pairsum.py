@@ -8,8 +8,9 @@ chunks.  A first pass computes separations and puts the pairs into three buffers
 cutoff), MID pairs (4R ≤ r < r_rep, r ≤ 10R: attraction plus the partial-fraction repulsion,
 branch-free too), both evaluated in loops that vectorise, and the OTHERS (near contact, tail
 repulsion series); among those, the NEAR pairs (2R < r < 4R, r < r_rep) are evaluated together
-with no branch but the logarithm's, the rest one by one with the full kernel.  A last pass per buffer accumulates
-forces, virial and Hessian blocks.
+with no branch but the logarithm's, the rest one by one with the full kernel.  A last pass per
+buffer accumulates forces, virial and Hessian blocks.  The first pass walks the list grouped by
+class (:func:`class_order`, once per list build), so that its branch on the class is predictable.
 """
 import numpy as np
 
@@ -26,53 +27,33 @@ PAIR_VALUES = 2
 
 
 @jit(inline="always")
-def vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, rep, switch):
-    """U − e_shift, U'/r, U'' of nv FAR pairs (``rep`` False: attraction only) or MID pairs
-    (``rep`` True: and the partial-fraction repulsion), with the cutoff switch if ``switch``.
-    ``rep`` and ``switch`` are literals at every call, so that the loop is branch-free and
-    vectorises."""
+def vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, rep, switch, near):
+    """U − e_shift, U'/r, U'' of nv FAR pairs (``rep`` False: attraction only), MID pairs
+    (``rep`` True: and the partial-fraction repulsion) or NEAR pairs (``near`` True: 2R < r <
+    4R, r < r_rep), with the cutoff switch if ``switch``.  The flags are literals at every
+    call, so that the loop is branch-free (NEAR: but for the logarithm) and FAR and MID loops
+    vectorise.  NEAR values are the full kernel's (the switch is exactly 1, 0, 0 below
+    r_on)."""
     for m in range(nv):
-        a, b, e = far_attraction(r2[m], R, katt, 2)
-        if rep or switch:
+        if near:
             r = np.sqrt(r2[m])
-        if rep:
-            ih, ip, ir = _inverses(r, R)
-            ar, br, er = _repulsion_direct(R, krep, ih, ip, ir, 2)
-            a += ar
-            b += br
-            e += er
+            a, b, e = near_pair(r, R, katt, krep, True, 2)
+        else:
+            a, b, e = far_attraction(r2[m], R, katt, 2)
+            if rep or switch:
+                r = np.sqrt(r2[m])
+            if rep:
+                ih, ip, ir = _inverses(r, R)
+                ar, br, er = _repulsion_direct(R, krep, ih, ip, ir, 2)
+                a += ar
+                b += br
+                e += er
         a -= shift
         if switch:
             a, b, e = switched(r, a, b, e, r_on, width)
         u[m] = a
         g[m] = b
         h[m] = e
-
-
-@jit(inline="always")
-def near_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, switch):
-    """U − e_shift, U'/r, U'' of nv NEAR pairs (2R < r < 4R, r < r_rep), with the cutoff switch
-    if ``switch`` (a literal): no branch but the logarithm's.  The values are the full kernel's
-    (the switch is exactly 1, 0, 0 below r_on)."""
-    for m in range(nv):
-        r = np.sqrt(r2[m])
-        a, b, e = near_pair(r, R, katt, krep, True, 2)
-        a -= shift
-        if switch:
-            a, b, e = switched(r, a, b, e, r_on, width)
-        u[m] = a
-        g[m] = b
-        h[m] = e
-
-
-@jit
-def _near(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
-    near_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False)
-
-
-@jit
-def _near_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
-    near_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True)
 
 
 @jit
@@ -81,7 +62,7 @@ def other_values(nv, ei, ej, eq, dv, r2, u, g, h, p, c, order, over, over_r2, ne
     closest, at r² = over_r2[0], in over[1]) and dropped.  Returns the number kept.
 
     NEAR pairs (beyond the contact by a margin, below 4R and r_rep: most of these) are
-    gathered into the scratch buffers ``near`` and evaluated together by ``near_values``, the
+    gathered into the scratch buffers ``near`` and evaluated together (``vector_values``), the
     rest one by one with the full kernel; the pairs keep their order, so that the sums do."""
     near_m, near_r2, nu, ng, nh = near
     lo2 = 4.0 * p[P_RADIUS] * p[P_RADIUS] * (1.0 + 1e-14)  # sqrt(r²) > 2R for certain
@@ -194,27 +175,37 @@ def _accumulate(d, ne, ei, ej, eq, dv, r2, u, g, h, forces, virial, order, want_
     return energy
 
 
-# Four explicit specialisations of vector_values with literal flags, each compiled once and
-# vectorised.  (A factory would be shorter, but numba cannot cache closures that capture
+# Six explicit specialisations of vector_values with literal flags, each compiled once (FAR and
+# MID vectorised).  (A factory would be shorter, but numba cannot cache closures that capture
 # functions: every process would recompile.)
 @jit
 def _far(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
-    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, False)
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, False, False)
 
 
 @jit
 def _far_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
-    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, True)
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, True, False)
 
 
 @jit
 def _mid(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
-    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True, False)
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True, False, False)
 
 
 @jit
 def _mid_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
-    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True, True)
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, True, True, False)
+
+
+@jit
+def _near(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, False, True)
+
+
+@jit
+def _near_switched(nv, r2, u, g, h, R, katt, krep, shift, r_on, width):
+    vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, False, True, True)
 
 
 @jit
