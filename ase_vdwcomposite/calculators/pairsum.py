@@ -337,57 +337,56 @@ def _make_everaers_sum(d):
         nm = np.int64(0)
         no = np.int64(0)
         for t in range(q_t.shape[0]):
-            if True:  # (keeps the body's indentation)
-                i = i_t[t]
-                j = j_t[t]
-                s = s_t[t]
-                r2 = 0.0
+            i = i_t[t]
+            j = j_t[t]
+            s = s_t[t]
+            r2 = 0.0
+            for k in range(d):
+                x = pos[j, k] + shift_sc[s, k] - pos[i, k]
+                fd[nf, k] = x
+                r2 += x * x
+            if r2 >= rc2:
+                continue
+            if r2 >= far2:
+                fi[nf] = i
+                fj[nf] = j
+                fr2[nf] = r2
+                if want_hessian:
+                    fq[nf] = q_t[t]
+                nf += 1
+                if nf == CHUNK:
+                    energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p,
+                                           c, forces, virial, order, want_virial,
+                                           want_hessian, slot_ij, slot_ji, hdiag, hdata)
+                    nf = 0
+            elif r2 >= mid_lo2 and r2 < mid_hi2:
+                mi[nm] = i
+                mj[nm] = j
+                mr2[nm] = r2
+                if want_hessian:
+                    mq[nm] = q_t[t]
                 for k in range(d):
-                    x = pos[j, k] + shift_sc[s, k] - pos[i, k]
-                    fd[nf, k] = x
-                    r2 += x * x
-                if r2 >= rc2:
-                    continue
-                if r2 >= far2:
-                    fi[nf] = i
-                    fj[nf] = j
-                    fr2[nf] = r2
-                    if want_hessian:
-                        fq[nf] = q_t[t]
-                    nf += 1
-                    if nf == CHUNK:
-                        energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p,
-                                               c, forces, virial, order, want_virial,
-                                               want_hessian, slot_ij, slot_ji, hdiag, hdata)
-                        nf = 0
-                elif r2 >= mid_lo2 and r2 < mid_hi2:
-                    mi[nm] = i
-                    mj[nm] = j
-                    mr2[nm] = r2
-                    if want_hessian:
-                        mq[nm] = q_t[t]
-                    for k in range(d):
-                        md[nm, k] = fd[nf, k]
-                    nm += 1
-                    if nm == CHUNK:
-                        energy += flush_vector(True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p,
-                                               c, forces, virial, order, want_virial,
-                                               want_hessian, slot_ij, slot_ji, hdiag, hdata)
-                        nm = 0
-                else:
-                    oi[no] = i
-                    oj[no] = j
-                    oq[no] = q_t[t]
-                    or2[no] = r2
-                    for k in range(d):
-                        od[no, k] = fd[nf, k]
-                    no += 1
-                    if no == CHUNK:
-                        energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c,
-                                              korder, over, over_r2, near, forces, virial, order,
-                                              want_virial, want_hessian, slot_ij, slot_ji,
-                                              hdiag, hdata)
-                        no = 0
+                    md[nm, k] = fd[nf, k]
+                nm += 1
+                if nm == CHUNK:
+                    energy += flush_vector(True, nm, mi, mj, mq, md, mr2, mu, mg, mh, p,
+                                           c, forces, virial, order, want_virial,
+                                           want_hessian, slot_ij, slot_ji, hdiag, hdata)
+                    nm = 0
+            else:
+                oi[no] = i
+                oj[no] = j
+                oq[no] = q_t[t]
+                or2[no] = r2
+                for k in range(d):
+                    od[no, k] = fd[nf, k]
+                no += 1
+                if no == CHUNK:
+                    energy += flush_other(no, oi, oj, oq, od, or2, ou, og, oh, p, c,
+                                          korder, over, over_r2, near, forces, virial, order,
+                                          want_virial, want_hessian, slot_ij, slot_ji,
+                                          hdiag, hdata)
+                    no = 0
         energy += flush_vector(False, nf, fi, fj, fq, fd, fr2, fu, fg, fh, p, c, forces,
                                virial, order, want_virial, want_hessian, slot_ij, slot_ji,
                                hdiag, hdata)

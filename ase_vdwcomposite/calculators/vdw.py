@@ -100,9 +100,8 @@ class VdWTerm:
             hargs = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
         energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
             scene.positions - nl.wrap_nc if pos is None else pos, *self._order[1], nl.shift_sc,
-            self._p,
-            self._c, 1 if forces else 0, virial, PAIR_VALUES if pairs else int(bool(hessian)),
-            *hargs, hdata)
+            self._p, self._c, 1 if forces else 0, virial,
+            PAIR_VALUES if pairs else int(bool(hessian)), *hargs, hdata)
         if worst >= 0:
             i, j = nl.i_p[worst], nl.j_p[worst]
             S = nl.S_p[worst]

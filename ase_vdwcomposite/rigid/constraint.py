@@ -175,11 +175,11 @@ class RigidAggregates:
 
     def _project(self, atoms, vectors):
         self._check(atoms)
+        if vectors.dtype != float:
+            raise TypeError(f"RigidAggregates projects float vectors, got {vectors.dtype}")
         rotations = self._posed_rotations(atoms)
         if rotations is None:  # moved past the constraint (or re-imaged): fit the pose
             rotations = self.bodies.fitted_pose(self._unwrapped(atoms))[1]
-        if vectors.dtype != float:
-            raise TypeError(f"RigidAggregates projects float vectors, got {vectors.dtype}")
         self.bodies.project_rigid(rotations, vectors)
 
     def get_removed_dof(self, atoms):
