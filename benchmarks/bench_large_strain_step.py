@@ -1,0 +1,80 @@
+"""One strain step at large N, from an equilibrated start made by tiling (issue 15's 10⁵ target).
+
+No 10⁵-particle start can be brought to a verified minimum today, so the start is a verified
+1 000-particle minimum (System 1's mixture at 30 %, 400 nm cutoff) tiled k × k. By symmetry
+the tiling is a stationary point of the large system; the minimiser does not know it is
+periodic. Each tiling then takes the paper protocol's first ramp step (strain 0.025, bonds
+within 3000 Å, per-step gtol 1e-3 eV/Å, default method). The 1 × 1 row is the baseline,
+measured in the same run. Columns: particles, coordinates, Newton iterations of the step,
+wall time of the step, s, and the time per iteration, ms.
+
+    python benchmarks/bench_large_strain_step.py [--tiles 1 2 5] [--timeout 1200]
+
+(k = 10 is 10⁵ particles; one step there takes far longer than the 60 s target, see the
+README's Speed section.)
+"""
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+
+CASE = r'''
+import os, sys, time
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+import numpy as np
+from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise, units
+from ase_vdwcomposite.build import composite
+from ase_vdwcomposite.geometry import Scene
+from ase_vdwcomposite.neighbours import aggregate_images
+from ase_vdwcomposite.protocols.runner import run_strain
+from ase_vdwcomposite.protocols.strain import read_frame
+k, out = int(sys.argv[1]), sys.argv[2]
+base = composite([(50, 15), (50, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
+RigidAggregates.attach(base)
+base.calc = CompositeCalculator(cutoff=4000.0)
+assert minimise(base).converged
+base.set_constraint()
+base.calc = None
+sc = Scene.from_atoms(base)
+img = aggregate_images(sc.positions, sc.cell, sc.pbc, sc.tags, 2 * base.info["radius"])
+base.positions[:, :2] += img @ sc.cell  # every aggregate in one piece before tiling
+big = base.repeat((k, k, 1))
+nt = int(base.get_tags().max()) + 1
+big.set_tags(np.tile(base.get_tags(), k * k) + nt * np.repeat(np.arange(k * k), len(base)))
+big.info = dict(base.info)
+t0 = time.perf_counter()
+run_strain(big, out, "paper", calculator={"cutoff": 4000.0}, equilibrate=False, stop_after=1,
+           progress=False)
+wall = time.perf_counter() - t0
+f = read_frame(out, 1)
+print(len(big), 3 * (nt * k * k), f.info["nit"], f"{wall:.1f}", f"{1e3 * wall / f.info['nit']:.0f}")
+'''
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--tiles", type=int, nargs="+", default=[1, 2, 5])
+    ap.add_argument("--timeout", type=float, default=1200.0, help="per case, s")
+    a = ap.parse_args(argv)
+    print("| tiles | particles | coordinates | iterations | step s | ms / iteration |")
+    print("|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in a.tiles:
+            out = os.path.join(tmp, f"t{k}.traj")
+            try:
+                p = subprocess.run([sys.executable, "-c", CASE, str(k), out], text=True,
+                                   capture_output=True, timeout=a.timeout)
+            except subprocess.TimeoutExpired:
+                print(f"| {k} × {k} | {1000 * k * k} | {300 * k * k} | – | > {a.timeout:.0f} "
+                      "(timed out) | – |", flush=True)
+                continue
+            if p.returncode:
+                print(f"| {k} × {k} | failed: {p.stderr.strip().splitlines()[-1][:100]} |")
+                continue
+            n, ndof, nit, wall, per = p.stdout.split()
+            print(f"| {k} × {k} | {n} | {ndof} | {nit} | {wall} | {per} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
