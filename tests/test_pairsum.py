@@ -72,7 +72,8 @@ def test_an_overlap_among_batched_near_pairs_is_named():
 def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
     """The pair sum visits pairs grouped by class (class_order, once per list build); the sums
     are those of list order to rounding, and a rebuild of the list by someone else (the
-    list is public: RigidSystem bounds steps with it) is noticed."""
+    list is public: RigidSystem bounds steps with it) is noticed, by the order and by the
+    Hessian pattern."""
     from ase_vdwcomposite.build import random_composite
     from ase_vdwcomposite.calculators.pairsum import (EMPTY_HDATA, EMPTY_SLOTS, class_order,
                                                       everaers_sum)
@@ -81,6 +82,7 @@ def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
     calc = CompositeCalculator(cutoff=4000.0)
     atoms.calc = calc
     e0 = atoms.get_potential_energy()
+    calc.get_property("hessian", atoms)  # the pattern of this list
     term = calc.terms[0]
     nl, scene = term.neighbours, Scene.from_atoms(atoms)
     pos = scene.positions - nl.wrap_nc
@@ -113,3 +115,7 @@ def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
     fresh.calc = CompositeCalculator(cutoff=4000.0)
     assert calc.get_potential_energy(moved) == pytest.approx(fresh.get_potential_energy(),
                                                              rel=1e-13)
+    # and so is the Hessian pattern (made once per list, like the order)
+    h, h0 = calc.get_property("hessian", moved), fresh.calc.get_property("hessian", fresh)
+    np.testing.assert_allclose(h.toarray(), h0.toarray(), rtol=0,
+                               atol=1e-12 * abs(h0).max())

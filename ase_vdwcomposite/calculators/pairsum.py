@@ -243,6 +243,14 @@ def buffers(d):
             np.empty(CHUNK))
 
 
+@jit(inline="always")
+def class_bounds(p, c):
+    """The squared distances (Å²) that sort pairs into classes: the cutoff r_c², FAR from
+    max(4R, r_rep)², MID on [(4R)², min(r_rep, 10R)²); the rest are the OTHERS."""
+    return (c[C_RC] * c[C_RC], max(p[P_RFAR2], p[P_RREP2]), p[P_RFAR2],
+            min(p[P_RREP2], p[P_RSERIES] * p[P_RSERIES]))
+
+
 @jit
 def class_order(pos, i_p, j_p, sid_p, shift_sc, p, c):
     """The pair list in the order :func:`everaers_sum` walks it: (q, i, j, sid) (P,) each, the
@@ -256,10 +264,7 @@ def class_order(pos, i_p, j_p, sid_p, shift_sc, p, c):
     streams: a gather through q would cost more than the mispredictions at long cutoffs)."""
     npair = j_p.shape[0]
     d = pos.shape[1]
-    rc2 = c[C_RC] * c[C_RC]
-    far2 = max(p[P_RFAR2], p[P_RREP2])
-    mid_lo2 = p[P_RFAR2]
-    mid_hi2 = min(p[P_RREP2], p[P_RSERIES] * p[P_RSERIES])
+    rc2, far2, mid_lo2, mid_hi2 = class_bounds(p, c)
     cls = np.empty(npair, np.int8)
     count = np.zeros(5, np.int64)
     for q in range(npair):
@@ -315,10 +320,7 @@ def _make_everaers_sum(d):
         number of overlapping pairs).
         """
         n = pos.shape[0]
-        rc2 = c[C_RC] * c[C_RC]
-        far2 = max(p[P_RFAR2], p[P_RREP2])
-        mid_lo2 = p[P_RFAR2]
-        mid_hi2 = min(p[P_RREP2], p[P_RSERIES] * p[P_RSERIES])
+        rc2, far2, mid_lo2, mid_hi2 = class_bounds(p, c)
         korder = 2 if want_hessian else (1 if (order >= 1 or want_virial) else 0)
         energy = 0.0
         forces = np.zeros((n, d))

@@ -62,8 +62,9 @@ class VdWTerm:
         self._p = potential.params
         self._c = cutoff.vector(potential)
         self.neighbours = NeighbourList(cutoff.cutoff, skin, potential.contact, contact_tolerance)
-        self._pattern = None
+        self._list = None  # the list's j_p array the two below were made for
         self._order = None
+        self._pattern = None
 
     def pair_list(self):
         """The neighbour list of the last :meth:`compute` (inter-aggregate pairs within cutoff +
@@ -76,14 +77,15 @@ class VdWTerm:
         """Energy (eV) and, on request, forces (N, d) eV/Å, virial (d, d) eV and Hessian (BSR;
         ``hessian="pairs"``: a :class:`PairHessian`)."""
         nl = self.neighbours
-        pos = None
-        if nl.update(scene.positions, scene.cell, scene.pbc, scene.tags):
+        nl.update(scene.positions, scene.cell, scene.pbc, scene.tags)
+        pos = scene.positions - nl.wrap_nc
+        if self._list is not nl.j_p:
+            # a new list (rebuilt here or by anyone: it is public): the pairs grouped by class
+            # (see pairsum) and, when asked, the Hessian pattern are made once per list
+            self._list = nl.j_p
+            self._order = class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc, self._p,
+                                      self._c)  # (q, i, j, sid) per pair
             self._pattern = None
-        if self._order is None or self._order[0] is not nl.j_p:
-            # once per list (whoever rebuilt it): the pairs grouped by class, see pairsum
-            pos = scene.positions - nl.wrap_nc
-            self._order = (nl.j_p, class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc,
-                                               self._p, self._c))  # (q, i, j, sid) per pair
         pairs = isinstance(hessian, str) and hessian == "pairs"
         if pairs:
             hdata = np.zeros((nl.npairs, 1, 2))
@@ -99,8 +101,7 @@ class VdWTerm:
             hdata = EMPTY_HDATA
             hargs = (EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA)
         energy, f, w, worst, n_overlap = everaers_sum[scene.dim](
-            scene.positions - nl.wrap_nc if pos is None else pos, *self._order[1], nl.shift_sc,
-            self._p, self._c, 1 if forces else 0, virial,
+            pos, *self._order, nl.shift_sc, self._p, self._c, 1 if forces else 0, virial,
             PAIR_VALUES if pairs else int(bool(hessian)), *hargs, hdata)
         if worst >= 0:
             i, j = nl.i_p[worst], nl.j_p[worst]
