@@ -5,6 +5,7 @@ Every trial step of the Newton method is classified by what limited it:
 * rejected — the energy did not fall enough (ρ ≤ 1e-4) or the curved step was unsafe;
 * step bound, contact — cut by the no-overlap bound at a pair in the well (gap below the
   contact gap, 1.5 × the well's), approach — at a pair farther out, reach — by the largest move;
+* landed — a step that landed approaching pairs on the well (``NewtonTrustRegion._land``);
 * trust radius — on the trust-region boundary;
 * interior — a full Newton step;
 * escape — a step along negative curvature from a state with ‖g‖ ≤ gtol;
@@ -14,7 +15,9 @@ well) against their number at the end: approach (< 25 %), first contacts (25–7
 (75 % up to the final count), settling (the final count reached: rolling and settling into the
 minimum).
 
-``--straight`` profiles plain straight steps (no pivots, projection or curvature term, pairs
+``curved`` is the default method; ``unlanded`` the same with ``landings=0`` (the step stops
+where the first approaching pair lands, the method up to stop 21); ``straight`` profiles plain
+straight steps (no pivots, projection or curvature term, pairs
 closing by at most half their gap: the method of main before curved steps, with the exact zero
 modes lifted) on the same starts, for comparison.
 
@@ -37,9 +40,10 @@ from ase_vdwcomposite.rigid.minimise import (NewtonTrustRegion,  # noqa: E402
                                              blas_single_thread)
 from ase_vdwcomposite.rigid.system import RigidSystem  # noqa: E402
 
-CAUSES = ("rejected", "bound: contact", "bound: approach", "bound: reach", "trust radius",
-          "interior", "escape")
+CAUSES = ("rejected", "bound: contact", "bound: approach", "bound: reach", "landed",
+          "trust radius", "interior", "escape")
 PHASES = ("approach", "first contacts", "zipping", "settling")
+METHODS = ("straight", "unlanded", "curved")
 
 
 def start(fraction, seed, dim=2, cutoff=None):
@@ -57,6 +61,8 @@ def classify(opt):
         cause = "escape"
     elif not last.get("accepted", False):
         cause = "rejected"
+    elif last.get("landed", 0):
+        cause = "landed"
     elif last["alpha"] < 1.0:
         if last["limit"] == -2:
             cause = "bound: reach"
@@ -69,7 +75,7 @@ def classify(opt):
     return cause, bool(last["indefinite"])
 
 
-def profile(fraction, seed, straight, gtol, maxiter, dim=2, cutoff=None):
+def profile(fraction, seed, method, gtol, maxiter, dim=2, cutoff=None):
     atoms = start(fraction, seed, dim, cutoff)
     system = RigidSystem(atoms)
     rows = []
@@ -78,7 +84,8 @@ def profile(fraction, seed, straight, gtol, maxiter, dim=2, cutoff=None):
         return len(system.close_pairs(system.contact_gap))
 
     with blas_single_thread():
-        kw = dict(curved=False, fraction=0.5, landing=np.inf) if straight else {}
+        kw = {"straight": dict(curved=False, fraction=0.5, landing=np.inf),
+              "unlanded": dict(landings=0), "curved": {}}[method]
         opt = NewtonTrustRegion(system, **kw)
         ncont = [contacts_now()]
 
@@ -131,7 +138,7 @@ def main():
     ap.add_argument("--seeds", default="1")
     ap.add_argument("--gtol", type=float, default=1e-5, help="eV/Å")
     ap.add_argument("--maxiter", type=int, default=30000)
-    ap.add_argument("--only", choices=("curved", "straight"), help="profile one method only")
+    ap.add_argument("--only", choices=METHODS, help="profile one method only")
     ap.add_argument("--dim", type=int, choices=(2, 3), default=2,
                     help="3: the paper's mixture in a cube (the 3D strain study's starts)")
     ap.add_argument("--cutoff", type=float, help="vdW cutoff, Å (default the calculator's)")
@@ -139,11 +146,11 @@ def main():
     starts = [(float(f), int(s)) for f in a.fractions.split(",") for s in a.seeds.split(",")]
     warm = start(0.30, 1000)
     NewtonTrustRegion(RigidSystem(warm)).run(1.0, 3)  # numba compilation outside the timings
-    methods = [m for m in ("straight", "curved") if a.only in (None, m)]
+    methods = [m for m in METHODS if a.only in (None, m)]
     for method in methods:
         results = []
         for f, s in starts:
-            res, wall, rows, final = profile(f, s, method == "straight", a.gtol, a.maxiter,
+            res, wall, rows, final = profile(f, s, method, a.gtol, a.maxiter,
                                              a.dim, a.cutoff)
             results.append((res, wall, rows, final))
             print(f"{method} {f:.2f} seed {s}: {res.status}, {res.nit} iterations, {wall:.1f} s,"

@@ -155,6 +155,34 @@ def test_an_approaching_pair_may_close_onto_the_well_but_not_beyond(dim):
     assert alpha * 1000 == pytest.approx(0.1 * landing, rel=1e-6)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_landing_pair_closes_onto_the_well_and_its_path_keeps_half_of_it(dim):
+    # a pair flagged as landing (its end point is projected onto the well): the linear closing
+    # may reach the well, and along the exact path — here with a turn of the aggregate, whose
+    # remainder closes the pair further — the gap never falls below half the well's
+    system = RigidSystem(approach(dim))
+    system.evaluate()
+    landing = system.well_gap
+    i_p, j_p, _ = system.pair_vectors()
+    mask = np.zeros(system.pair_count(), dtype=np.bool_)
+    mask[np.flatnonzero((i_p == 1) & (j_p == 3) | (i_p == 3) & (j_p == 1))] = True
+    q = np.zeros(system.ndof)
+    q[system.dof_ak[1, 1]] = -1000.0
+    alpha, _ = system.step_bound(q, 0.1, landing, landed=mask)
+    assert 300.0 - alpha * 1000 == pytest.approx(landing, abs=1e-6)  # the linear closing
+    spin = system.dof_ak[0, 2] if dim == 2 else system.dof_ak[0, 5]
+    q[spin] = 40.0  # turns the aggregate: its particle 1 swings toward the approaching one
+    plain, _ = system.step_bound(q, 0.1, landing)
+    alpha, _ = system.step_bound(q, 0.1, landing, landed=mask)
+    assert plain <= alpha < 1.0
+    start = (system.centres, system.rotations)
+    gaps = []
+    for t in np.linspace(0.0, alpha, 201):
+        system.accept(*system.moved(t * q, *start))
+        gaps.append(system.smallest_gap())
+    assert min(gaps) >= 0.5 * landing - 1e-9
+
+
 def redundant_rows():
     """Two rows of four particles, the upper one at gaps of 1.7–2.6 Å straight above the
     lower one: four contacts across the well with parallel normals on three relative

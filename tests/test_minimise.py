@@ -198,7 +198,8 @@ def test_methods_converge_and_report_true_gradient_norm(method, dim):
     assert res.gradient_norm <= 1e-3
     assert reduced_gradient_norm(atoms) == pytest.approx(res.gradient_norm, rel=1e-6, abs=1e-9)
     assert res.energy == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
-    assert res.min_gap > 0 and res.nfev >= res.nit > 0
+    # (a trial whose curved end point is not provably safe is rejected unevaluated)
+    assert res.min_gap > 0 and res.nfev > len(res.history) > 0 and res.nit > 0
     # the atoms stay rigid aggregates: the constraint still fits exactly
     con = atoms.constraints[0]
     assert con.bodies.fit(con._unwrapped(atoms))[2].max() < 1e-8
@@ -278,6 +279,36 @@ def test_no_accepted_step_overlaps_or_passes_through():
         assert (dy[:, 0] > 0).all()  # stayed on its side of the aggregate
         assert (dy[:, 1] > 2 * R).all()  # never overlapped
         assert dy[-1, 1] - 2 * R == pytest.approx(1.9304, abs=0.05)  # in the well
+
+
+def two_approaching(dim):
+    """Two pairs of single particles, each approaching (gaps 40 and 45 Å), 8 000 Å apart
+    (beyond the 6 000 Å cutoff: independent)."""
+    pos = np.array([[0, 0, 0], [1040, 0, 0], [0, 8000, 0], [1045, 8000, 0]], float) + 500.0
+    atoms = Atoms("C4", positions=pos, cell=[20000, 20000, 20000 if dim == 3 else 1000],
+                  pbc=(1, 1, dim == 3), tags=[0, 1, 2, 3])
+    atoms.info["radius"] = R
+    atoms.calc = CompositeCalculator(cutoff=6000.0)
+    return atoms
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_newton_step_lands_every_approaching_pair_it_reaches(dim):
+    # the plain step stops where the first pair lands on the well; a landing step lands the
+    # second one in the same step (and both sit at the well's gap, not beyond)
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    gaps = {}
+    for landings in (0, 8):
+        system = RigidSystem(two_approaching(dim))
+        opt = NewtonTrustRegion(system, radius=1000.0, landings=landings)
+        assert opt.step()
+        p = system.positions()
+        gaps[landings] = np.sort([np.linalg.norm(p[1] - p[0]) - 2 * R,
+                                  np.linalg.norm(p[3] - p[2]) - 2 * R])
+        assert opt.last_step["landed"] == (2 if landings else 0)
+    well = RigidSystem(two_approaching(dim)).well_gap
+    assert gaps[0][0] == pytest.approx(well, abs=1e-6) and gaps[0][1] > 10.0
+    assert gaps[8] == pytest.approx([well, well], abs=1e-6)
 
 
 def test_overlapping_start_is_an_error_before_any_work():

@@ -233,12 +233,16 @@ def _curvature_coo(x_cd, i_c, j_c, arms_n, levers_n, agg_n, dof_ak, length, w_c)
 
 class Contacts:
     """The contacts of a pose: the listed pairs (``i_c``, ``j_c``, periodic offsets) of
-    ``system`` with a gap below ``gap`` (Å) at the pose (centres, rotations)."""
+    ``system`` with a gap below ``gap`` (Å) at the pose (centres, rotations), or the listed
+    pairs ``sel`` (indices into :meth:`RigidSystem.pair_vectors`)."""
 
-    def __init__(self, system, centres, rotations, gap):
+    def __init__(self, system, centres, rotations, gap, sel=None):
         self.system = system
-        sel = system.close_pairs(gap, centres, rotations)
-        self.i_c, self.j_c, x = system.pair_vectors(centres, rotations, sel)
+        if sel is None:
+            sel = system.close_pairs(gap, centres, rotations)
+        #: The contacts' indices in the neighbour list they were found in.
+        self.sel = np.asarray(sel, dtype=np.int64)
+        self.i_c, self.j_c, x = system.pair_vectors(centres, rotations, self.sel)
         # the pairs' periodic offsets, fixed: the neighbour list may be rebuilt meanwhile
         pos = system.positions(centres, rotations)
         self.offset_cd = x - (pos[self.j_c] - pos[self.i_c])
@@ -257,6 +261,23 @@ class Contacts:
         s = self.system
         return _jacobian_rows(self._vectors(centres, rotations), self.i_c, self.j_c,
                               s.arms(rotations), s.bodies.agg_n, s.dof_ak, s.length)
+
+    def rows(self, centres, rotations):
+        """Distances (nc,) Å and the Jacobian ∂r/∂q in row form at a pose: column indices and
+        values (nc, 2k), −1 where a row has no coordinate (:meth:`dot`, :meth:`tdot`)."""
+        return self._rows(centres, rotations)
+
+    def normal_solve(self, cols, vals, rhs):
+        """(J Jᵀ + εI)⁻¹ rhs for a Jacobian in row form (:meth:`rows`)."""
+        return self._solve(self._normal_factor(cols, vals), rhs)
+
+    def dot(self, cols, vals, q):
+        """J q (nc,) for a Jacobian in row form."""
+        return _rows_dot(cols, vals, np.asarray(q, float))
+
+    def tdot(self, cols, vals, y):
+        """Jᵀ y (ndof,) for a Jacobian in row form."""
+        return _rows_tdot(cols, vals, np.asarray(y, float), self.system.ndof)
 
     def jacobian(self, centres, rotations):
         """Contact distances (nc,) Å and their Jacobian ∂r/∂q (CSR, nc × ndof) at a pose."""

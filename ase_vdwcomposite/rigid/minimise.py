@@ -21,7 +21,10 @@ Methods (``method=``):
   curvature term — so steps along rolling and sliding modes are hundreds of Å long instead of
   a few.  The step bound (:meth:`RigidSystem.step_bound`) lets an approaching pair close onto
   the well in one step and guarantees that no pair overlaps or passes through another along
-  the whole path.  The subproblem is solved by Cholesky factorisations (Moré–Sorensen).
+  the whole path; where it would cut the step at an approaching pair, the step lands that pair
+  (and the next ones it meets, up to :data:`LANDINGS`) on the well instead and goes on
+  (:meth:`NewtonTrustRegion._land`).  The subproblem is solved by Cholesky factorisations
+  (Moré–Sorensen).
 * ``"lbfgs"``: limited-memory BFGS with a backtracking (Armijo) line search whose first trial
   is capped by the step bound; no Hessian while it runs (the minimum test at the end uses one).
 * ``"trust-exact"``, ``"trust-krylov"``, ``"trust-ncg"``: scipy's trust-region methods on the
@@ -65,6 +68,9 @@ TRUST_RADIUS = 10.0
 #: 1 200 coordinates: 10 %, 43 ms against 13 ms).
 SPARSE_NEWTON = 2000
 SPARSE_DENSITY = 0.03
+#: Approaching pairs a Newton step may land on the van der Waals well at most
+#: (:meth:`NewtonTrustRegion._land`); 0: the step stops where the first one lands.
+LANDINGS = 64
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 #: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
@@ -280,7 +286,8 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     ``shift`` (relative to the largest diagonal entry) is added to H: a small one makes a
     periodic system's exact zero mode definite; 0 when the caller has lifted its zero modes
     (a shift also hides negative curvature smaller than itself).  ``info`` (a dict), if
-    given, gets ``indefinite`` (whether H + shift was not positive definite) and ``mu``.
+    given, gets ``indefinite`` (whether H + shift was not positive definite), ``mu`` and
+    ``solve`` (b ↦ (H + μI)⁻¹b with the last factorisation, or None).
     """
     n = len(h)
     scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
@@ -298,10 +305,17 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             return None, None
         p, status = _POTRS(factor, g, lower=1)
         p = -p
-        return (factor, p) if status == 0 and np.isfinite(p).all() else (None, None)
+        if status == 0 and np.isfinite(p).all():
+            last[0] = factor
+            return factor, p
+        return None, None
+
+    last = [None]
 
     def done(p, boundary, mu):
         info["mu"] = mu
+        f = last[0]
+        info["solve"] = None if f is None else (lambda b: _POTRS(f, b, lower=1)[0])
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
     gnorm = float(np.linalg.norm(g))
@@ -388,15 +402,21 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
     g = np.asarray(g, dtype=float)
     gnorm = float(np.linalg.norm(g))
 
+    last = [None]
+
     def solve(mu):
         lu = sparse_definite_factor((h + mu * eye).tocsc() if mu else h)
         if lu is None:
             return None, None
         p = -lu.solve(g)
-        return (lu, p) if np.isfinite(p).all() else (None, None)
+        if np.isfinite(p).all():
+            last[0] = lu
+            return lu, p
+        return None, None
 
     def done(p, boundary, mu):
         info["mu"] = mu
+        info["solve"] = None if last[0] is None else last[0].solve
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
     lu, p = solve(0.0)
@@ -442,13 +462,16 @@ class NewtonTrustRegion:
     matrix and the subproblem by sparse factorisations (:func:`trust_region_step_sparse`, the
     translations pinned); None (default) chooses it from :data:`SPARSE_NEWTON` coordinates on
     when the reduced Hessian fills at most :data:`SPARSE_DENSITY` of its entries.
+    ``landings``: approaching pairs a step may land on the well (default :data:`LANDINGS`;
+    0 cuts the step where the first one lands).
     """
 
     def __init__(self, system, fraction=DEFAULT_FRACTION, radius=TRUST_RADIUS, max_radius=1e4,
-                 curved=True, landing=None, sparse=None):
+                 curved=True, landing=None, sparse=None, landings=None):
         self.system, self.fraction = system, float(fraction)
         self.max_radius = float(max_radius)
         self.curved = bool(curved) and np.isfinite(system.well_gap)
+        self.landings = int(LANDINGS if landings is None else landings) if self.curved else 0
         self.landing = system.well_gap if landing is None else float(landing)
         self.zero = system.zero_modes()
         self.keep = system.pinned()
@@ -528,12 +551,68 @@ class NewtonTrustRegion:
         (:func:`~.equilibrium.hessian_uncertainty`)."""
         return hessian_uncertainty(self.gradient_norm, self.system.arms(), self.system.length)
 
-    def _project(self, p, pose):
+    def _model_value(self, q):
+        return float(self.g @ q + 0.5 * q @ (self.model @ q))
+
+    def _land(self, p, alpha, projected, solve):
+        """Land approaching pairs on the well instead of cutting the whole step where the
+        first one reaches it.  The pair that limits the step joins a landing set, and the step
+        becomes the minimiser of the subproblem's model g·q + ½ qᵀ(M + μI)q (``solve`` applies
+        its inverse, from the subproblem's last factorisation) with the linear distance of
+        every pair in the set on the well — repeated while an approaching pair limits the new
+        step, up to :attr:`landings` pairs.  Returns the step (q, α, landed pair indices) of
+        lowest model value, the plain (p, α, []) among them."""
+        s = self.system
+        start = (s.centres, s.rotations)
+        best = (p, alpha, [], self._model_value(alpha * p), s.bound_limit)
+        mask = np.zeros(s.pair_count(), dtype=np.bool_)
+        sel, rows, cols, miss = [], [], [], []
+        first = max(projected, self.landing / (1.0 - self.fraction))
+        target = s.contact_distance + self.landing
+        keep = self.keep if self.sparse else None
+        for _ in range(self.landings):
+            lim = s.bound_limit
+            if lim < 0 or mask[lim]:
+                break
+            pair = Contacts(s, *start, 0.0, sel=np.array([lim]))
+            r0, jc, jv = pair.rows(*start)
+            if r0[0] - s.contact_distance <= first:
+                break  # a contact or a pair within the well's reach: not a landing
+            mask[lim] = True
+            sel.append(lim)
+            row = pair.tdot(jc, jv, np.ones(1))
+            if keep is not None:
+                row[~keep] = 0.0
+                y = np.zeros_like(row)
+                y[keep] = solve(row[keep])
+            else:
+                y = solve(row)
+            rows.append(row)
+            cols.append(y)
+            # a hair outside the well, so that rounding cannot cut the step at these pairs
+            miss.append(row @ p - (target - r0[0]) - 1e-9 * (r0[0] - target))
+            jy = np.array(rows) @ np.array(cols).T
+            try:
+                lam = np.linalg.solve(0.5 * (jy + jy.T), np.array(miss))
+            except np.linalg.LinAlgError:
+                break
+            q = p - np.array(cols).T @ lam
+            a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
+            m = self._model_value(a * q)
+            if m < best[3]:
+                best = (q, a, list(sel), m, s.bound_limit)
+            if a >= 1.0:
+                break
+        s.bound_limit = best[4]  # (what limited the step taken, for profiles)
+        return best[:3]
+
+    def _project(self, p, pose, contacts=None):
         """End point of the curved step p (contacts back on their linear prediction, or as
         close as they get), or None when its correction is not provably safe."""
         s = self.system
         start = (s.centres, s.rotations)
-        centres, rotations, worst = self.contacts.project(start, p, pose)
+        contacts = self.contacts if contacts is None else contacts
+        centres, rotations, worst = contacts.project(start, p, pose)
         if not np.isfinite(worst):
             return None  # (a residual left by overconstrained contacts: the energy judges it)
         # the correction is a second leg of the path, from the straight end point: the plain
@@ -588,6 +667,11 @@ class NewtonTrustRegion:
             direction = None
         projected = s.contact_gap if self.contacts is not None and len(self.contacts) else 0.0
         alpha, _ = s.step_bound(p, self.fraction, self.landing, projected)
+        plain = (alpha * p if alpha < 1.0 else p, alpha)
+        landed = []
+        if alpha < 1.0 and self.landings and direction is None and info.get("solve"):
+            p, alpha, landed = self._land(p, alpha, projected, info["solve"])
+            boundary = boundary and not landed  # a landing step is shaped by its pairs
         self.alpha = alpha
         if alpha < 1.0:
             p = alpha * p
@@ -601,9 +685,20 @@ class NewtonTrustRegion:
         self.last_step = dict(radius=self.radius, norm=float(np.linalg.norm(p)), alpha=alpha,
                               limit=s.bound_limit, limit_gap=limit_gap, trust=bool(boundary),
                               escape=direction is not None,
-                              indefinite=bool(info["indefinite"]), pred=pred, unsafe=False)
+                              indefinite=bool(info["indefinite"]), pred=pred, unsafe=False,
+                              landed=len(landed))
         pose = s.moved(p)
-        if projected:
+        if landed:
+            sel = landed if not projected else np.concatenate([self.contacts.sel, landed])
+            pose = self._project(p, pose, Contacts(s, s.centres, s.rotations, 0.0, sel=sel))
+            if pose is None:  # the landings' correction is not provably safe: the plain step
+                p, self.alpha = plain
+                pred = self._model_value(p)
+                self.last_step.update(norm=float(np.linalg.norm(p)), alpha=self.alpha,
+                                      pred=pred, landed=0)
+                pose = s.moved(p)
+                landed = []
+        if projected and not landed:
             pose = self._project(p, pose)
             self.last_step["unsafe"] = pose is None
         e_new = np.inf

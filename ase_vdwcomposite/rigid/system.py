@@ -48,7 +48,7 @@ def _path_alpha(b, a2, a3, budget, alpha):
 
 @jit
 def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_n, contact,
-                fraction, landing, projected, safe_fraction, far):
+                fraction, landing, projected, safe_fraction, far, landed_p):
     """Largest α ≤ 1 such that along the step α·q no listed pair closes more than its budget
     max(fraction·gap, gap − landing), and the smallest gap (Å).
 
@@ -61,7 +61,9 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
     A₃ = Σ |r̂₀·Q| φ³/6, using 1 − cos x ≤ x²/2 and |sin x − x| ≤ |x|³/6.  So no pair closes —
     or passes through another — beyond its budget anywhere on the path.  Pairs at a centre
     distance beyond ``far`` (whose budget exceeds what any two particles can close) are only
-    measured.
+    measured.  Pairs flagged in ``landed_p`` (empty: none) are landing onto the well with a
+    projected end point: their linear closing may reach gap − landing, their path has to keep
+    safe_fraction·landing of gap.
     """
     n, d = w_nc.shape
     alpha = 1.0
@@ -69,6 +71,7 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
     far2 = far * far
     limit = -1
     x = np.empty(d)
+    nland = landed_p.shape[0]
     for i in range(n):
         for p in range(indptr[i], indptr[i + 1]):
             j = j_p[p]
@@ -97,7 +100,11 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
             a3 = (abs(qj / r) * phi_n[j] ** 3 + abs(qi / r) * phi_n[i] ** 3) / 6.0
             budget = max(fraction * gap, gap - landing) if gap > landing else fraction * gap
             before = alpha
-            if budget <= 0.0:
+            if nland > 0 and landed_p[p]:
+                if alpha * b > gap - landing:
+                    alpha = (gap - landing) / b
+                alpha = _path_alpha(b, a2, a3, gap - safe_fraction * landing, alpha)
+            elif budget <= 0.0:
                 if b > 0.0 or a2 > 0.0 or a3 > 0.0:
                     alpha = 0.0
             elif gap < projected:
@@ -111,6 +118,9 @@ def _step_bound(w_nc, indptr, j_p, sid_p, shift_sc, v_nc, perp_nc, tang_nc, phi_
             if alpha < before:
                 limit = p
     return alpha, np.sqrt(r2min) - contact, limit
+
+
+_NO_LANDING = np.zeros(0, dtype=np.bool_)
 
 
 @jit
@@ -374,6 +384,11 @@ class RigidSystem:
         w = self.positions(centres, rotations) - nl.wrap_nc
         return i_p, j_p, w[j_p] + nl.shift_sc[sid_p] - w[i_p]
 
+    def pair_count(self):
+        """Number of pairs in the van der Waals neighbour list (of its last update)."""
+        nl = self._vdw.pair_list() if self._vdw is not None else None
+        return 0 if nl is None or getattr(nl, "i_p", None) is None else int(nl.npairs)
+
     def close_pairs(self, gap, centres=None, rotations=None):
         """Indices (into :meth:`pair_vectors`) of the listed pairs with a surface gap below
         ``gap`` Å at a pose."""
@@ -458,7 +473,8 @@ class RigidSystem:
                                        shape=(self.ndof, self.ndof)).tocsr()
 
     # --- safety ------------------------------------------------------------------------------
-    def step_bound(self, q, fraction=0.5, landing=np.inf, projected=0.0, safe_fraction=0.5):
+    def step_bound(self, q, fraction=0.5, landing=np.inf, projected=0.0, safe_fraction=0.5,
+                   landed=None):
         """(α, smallest gap Å): the largest α ≤ 1 such that along the whole path of the step
         α·q (exact rotations about the pivots) no listed pair closes by more than its budget,
         and no particle moves farther than a quarter of (cutoff − 2R), so that pairs beyond the
@@ -469,8 +485,11 @@ class RigidSystem:
         by ``fraction``·h.  For pairs below ``projected`` (Å; contacts whose end point
         :meth:`Contacts.project` restores) the budget bounds only the linear closing, and the
         path only has to keep ``1 − safe_fraction`` of the gap.  The defaults are the plain
-        rule: no pair closes by more than half its gap.  No pair can overlap or pass through
-        another along the path, by construction."""
+        rule: no pair closes by more than half its gap.  Pairs flagged in ``landed`` (a mask
+        over the neighbour list's pairs, :meth:`landing_step`) land on the well at a projected
+        end point: their linear closing may reach gap − ``landing``, and their path keeps
+        ``safe_fraction``·``landing``.  No pair can overlap or pass through another along the
+        path, by construction."""
         dc, rot = self.split(q)
         arms = self.arms()
         agg = self.bodies.agg_n
@@ -500,7 +519,8 @@ class RigidSystem:
             far = self.contact_distance + min(close / least, close + landing) * 1.01 + 1e-9
             alpha, gmin, limit = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v,
                                              perp, tang, th, self.contact_distance, fraction,
-                                             landing, projected, safe_fraction, far)
+                                             landing, projected, safe_fraction, far,
+                                             _NO_LANDING if landed is None else landed)
         if nl is not None:
             reach = 0.25 * (nl.cutoff - 2 * self.radius)
             move = (np.linalg.norm(v, axis=1) + c).max(initial=0.0)
