@@ -68,6 +68,10 @@ TRUST_RADIUS = 10.0
 #: 1 200 coordinates: 10 %, 43 ms against 13 ms).
 SPARSE_NEWTON = 2000
 SPARSE_DENSITY = 0.03
+#: Relative tolerance of ‖p‖ = Δ in the trust-region subproblem of the Newton method (the
+#: Moré–Sorensen iteration needs one factorisation per refinement; 1e-3 until stop 21 took
+#: ~9 dense factorisations a step on 1 200 coordinates, 0.1 with :data:`MU_LADDER` 7.5).
+SUBPROBLEM_RTOL = 0.1
 #: Approaching pairs a Newton step may land on the van der Waals well at most
 #: (:meth:`NewtonTrustRegion._land`); 0: the step stops where the first one lands.
 LANDINGS = 64
@@ -259,6 +263,10 @@ def trust_region_step(lam, vecs, g, radius):
     return vecs @ pt, float(gt @ pt + 0.5 * (lam * pt) @ pt), True
 
 
+#: Multiples of the last step's multiplier tried when the model is indefinite: the first
+#: definite one close above −λ₁ puts |p| ≥ Δ, where the secular Newton iteration converges
+#: from below without failed factorisations.
+MU_LADDER = np.array([1.0, 1.5, 2.25, 4.0, 16.0])
 _POTRF, _POTRS, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
                                   for name in ("potrf", "potrs", "trtrs", "syevr"))
 
@@ -325,7 +333,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     if factor is not None and np.linalg.norm(p) <= radius:
         return done(p, False, 0.0)
     if factor is None and mu0 is not None and mu0 > 0:
-        for mu in float(mu0) * np.array([1.0, 4.0, 16.0]):
+        for mu in float(mu0) * MU_LADDER:
             factor, p = solve(mu)  # definite: −λ₁ < μ, and the failed ones bound μ* below
             if factor is not None:
                 break
@@ -631,7 +639,7 @@ class NewtonTrustRegion:
         should the iteration fail — a gradient step to the boundary.  Returns (p, boundary)."""
         keep = self.keep
         sol = trust_region_step_sparse(self.model.tocsr()[keep][:, keep], gz[keep],
-                                       self.radius, rtol=1e-3, info=info, mu0=self.mu)
+                                       self.radius, rtol=SUBPROBLEM_RTOL, info=info, mu0=self.mu)
         self.mu = info.get("mu")
         p = np.zeros(self.system.ndof)
         if sol is None:
@@ -653,7 +661,7 @@ class NewtonTrustRegion:
             p, boundary = self._sparse_step(gz, info)
         else:
             hz = lifted(self.model, z)
-            sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=1e-3, shift=0.0,
+            sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=SUBPROBLEM_RTOL, shift=0.0,
                                              info=info, mu0=self.mu)
             self.mu = info.get("mu")
             if sol is None:  # the factorisations failed: the eigendecomposition always works
