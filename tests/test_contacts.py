@@ -183,6 +183,32 @@ def test_a_landing_pair_closes_onto_the_well_and_its_path_keeps_half_of_it(dim):
     assert min(gaps) >= 0.5 * landing - 1e-9
 
 
+def test_joined_contacts_keep_their_pairs_across_a_neighbour_list_rebuild():
+    # a landing step joins the state's contacts (found in the list of that state) with pairs
+    # of the current list; a rejected trial may have rebuilt the list in between, so the
+    # join goes by pairs and offsets, not by list indices (stop 22: an IndexError, or the
+    # wrong pairs, in one strain run)
+    system = RigidSystem(touching(2))
+    system.evaluate()
+    pose = (system.centres, system.rotations)
+    found = Contacts(system, *pose, system.contact_gap)
+    assert len(found) > 2
+    r_found = found.rows(*pose)[0]
+    builds = system.terms[0].neighbours.builds
+    q = np.zeros(system.ndof)
+    q[system.dof_ak[:, 0]] = 400.0  # a trial (here all moved alike) that rebuilds the list
+    system.evaluate(*system.moved(q))
+    assert system.terms[0].neighbours.builds > builds
+    again = Contacts(system, *pose, system.contact_gap)  # the same pairs, in the new list
+    assert sorted(zip(again.i_c, again.j_c)) == sorted(zip(found.i_c, found.j_c))
+    both = found.joined(again)
+    assert len(both) == 2 * len(found)
+    r = both.rows(*pose)[0]
+    assert np.allclose(r[:len(found)], r_found, rtol=0, atol=1e-9)
+    assert np.allclose(r[len(found):], again.rows(*pose)[0], rtol=0, atol=1e-9)
+    assert (r - 2 * R < system.contact_gap).all()
+
+
 def redundant_rows():
     """Two rows of four particles, the upper one at gaps of 1.7–2.6 Å straight above the
     lower one: four contacts across the well with parallel normals on three relative

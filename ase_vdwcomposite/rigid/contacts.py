@@ -240,9 +240,8 @@ class Contacts:
         self.system = system
         if sel is None:
             sel = system.close_pairs(gap, centres, rotations)
-        #: The contacts' indices in the neighbour list they were found in.
-        self.sel = np.asarray(sel, dtype=np.int64)
-        self.i_c, self.j_c, x = system.pair_vectors(centres, rotations, self.sel)
+        self.i_c, self.j_c, x = system.pair_vectors(centres, rotations,
+                                                    np.asarray(sel, dtype=np.int64))
         # the pairs' periodic offsets, fixed: the neighbour list may be rebuilt meanwhile
         pos = system.positions(centres, rotations)
         self.offset_cd = x - (pos[self.j_c] - pos[self.i_c])
@@ -251,6 +250,16 @@ class Contacts:
 
     def __len__(self):
         return len(self.i_c)
+
+    def joined(self, other):
+        """The contacts of both sets (of one system, found at one pose), by their pairs and
+        periodic offsets: valid whatever neighbour-list builds came between."""
+        out = object.__new__(Contacts)
+        out.system, out.gap, out._start = self.system, max(self.gap, other.gap), None
+        out.i_c = np.concatenate([self.i_c, other.i_c])
+        out.j_c = np.concatenate([self.j_c, other.j_c])
+        out.offset_cd = np.concatenate([self.offset_cd, other.offset_cd])
+        return out
 
     def _vectors(self, centres, rotations):
         pos = self.system.positions(centres, rotations)

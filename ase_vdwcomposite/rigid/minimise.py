@@ -697,8 +697,10 @@ class NewtonTrustRegion:
                               landed=len(landed))
         pose = s.moved(p)
         if landed:
-            sel = landed if not projected else np.concatenate([self.contacts.sel, landed])
-            pose = self._project(p, pose, Contacts(s, s.centres, s.rotations, 0.0, sel=sel))
+            # (the landed pairs are indices into the current neighbour list; the contacts
+            # are kept as pairs: a rejected trial may have rebuilt the list since)
+            land = Contacts(s, s.centres, s.rotations, 0.0, sel=np.array(landed))
+            pose = self._project(p, pose, self.contacts.joined(land) if projected else land)
             if pose is None:  # the landings' correction is not provably safe: the plain step
                 p, self.alpha = plain
                 pred = self._model_value(p)
