@@ -75,6 +75,9 @@ SUBPROBLEM_RTOL = 0.1
 #: Approaching pairs a Newton step may land on the van der Waals well at most
 #: (:meth:`NewtonTrustRegion._land`); 0: the step stops where the first one lands.
 LANDINGS = 64
+#: A landing step at least this fraction of the trust radius long may grow the radius like a
+#: boundary step (default inf: never; see docs/minimiser.md for 0.25, measured, not adopted).
+LANDING_GROWTH = np.inf
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 #: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
@@ -679,7 +682,10 @@ class NewtonTrustRegion:
         landed = []
         if alpha < 1.0 and self.landings and direction is None and info.get("solve"):
             p, alpha, landed = self._land(p, alpha, projected, info["solve"])
-            boundary = boundary and not landed  # a landing step is shaped by its pairs
+            # a landing step is shaped by its pairs: it counts as a boundary step (the
+            # radius may grow) only when it still spans a good part of the radius
+            boundary = boundary and (not landed or float(np.linalg.norm(p)) >=
+                                     LANDING_GROWTH * self.radius)
         self.alpha = alpha
         if alpha < 1.0:
             p = alpha * p
