@@ -281,10 +281,11 @@ def test_no_accepted_step_overlaps_or_passes_through():
         assert dy[-1, 1] - 2 * R == pytest.approx(1.9304, abs=0.05)  # in the well
 
 
-def two_approaching(dim):
-    """Two pairs of single particles, each approaching (gaps 40 and 45 Å), 8 000 Å apart
-    (beyond the 6 000 Å cutoff: independent)."""
-    pos = np.array([[0, 0, 0], [1040, 0, 0], [0, 8000, 0], [1045, 8000, 0]], float) + 500.0
+def two_approaching(dim, gaps=(40.0, 45.0)):
+    """Two pairs of single particles at surface gaps ``gaps`` (Å), each pulled together,
+    8 000 Å apart (beyond the 6 000 Å cutoff: independent)."""
+    pos = np.array([[0, 0, 0], [2 * R + gaps[0], 0, 0], [0, 8000, 0], [2 * R + gaps[1], 8000, 0]],
+                   float) + 500.0
     atoms = Atoms("C4", positions=pos, cell=[20000, 20000, 20000 if dim == 3 else 1000],
                   pbc=(1, 1, dim == 3), tags=[0, 1, 2, 3])
     atoms.info["radius"] = R
@@ -293,21 +294,24 @@ def two_approaching(dim):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_a_newton_step_lands_every_approaching_pair_it_reaches(dim):
-    # the plain step stops where the first pair lands on the well; a landing step lands the
-    # second one in the same step (and both sit at the well's gap, not beyond)
+@pytest.mark.parametrize("start", [(40.0, 45.0), (2.5, 2.7)])
+def test_a_newton_step_lands_every_approaching_pair_it_reaches(dim, start):
+    # the plain step stops where the first pair reaches the well's minimum; a landing step
+    # lands the second one in the same step (and both sit at the well's gap, not beyond) —
+    # pairs approaching from afar, and contacts in the well's outer part (2.5, 2.7 Å)
     from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
     gaps = {}
     for landings in (0, 8):
-        system = RigidSystem(two_approaching(dim))
+        system = RigidSystem(two_approaching(dim, start))
         opt = NewtonTrustRegion(system, radius=1000.0, landings=landings)
         assert opt.step()
         p = system.positions()
         gaps[landings] = np.sort([np.linalg.norm(p[1] - p[0]) - 2 * R,
                                   np.linalg.norm(p[3] - p[2]) - 2 * R])
         assert opt.last_step["landed"] == (2 if landings else 0)
-    well = RigidSystem(two_approaching(dim)).well_gap
-    assert gaps[0][0] == pytest.approx(well, abs=1e-6) and gaps[0][1] > 10.0
+    well = RigidSystem(two_approaching(dim, start)).well_gap
+    assert gaps[0][0] == pytest.approx(well, abs=1e-6)
+    assert gaps[0][1] > well + 0.2 * (min(start) - well)
     assert gaps[8] == pytest.approx([well, well], abs=1e-6)
 
 

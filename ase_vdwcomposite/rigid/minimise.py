@@ -78,6 +78,10 @@ LANDINGS = 64
 #: A landing step at least this fraction of the trust radius long may grow the radius like a
 #: boundary step (default inf: never; see docs/minimiser.md for 0.25, measured, not adopted).
 LANDING_GROWTH = np.inf
+#: Whether a contact in the well's outer part (gap between well/(1 − fraction) and the contact
+#: gap) that limits a step settles onto the well's minimum in it, as approaching pairs land,
+#: instead of cutting the step (20 ramp steps at 30 %: 1 500 → 1 128 trial steps).
+SETTLE_CONTACTS = True
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 #: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
@@ -570,27 +574,36 @@ class NewtonTrustRegion:
         first one reaches it.  The pair that limits the step joins a landing set, and the step
         becomes the minimiser of the subproblem's model g·q + ½ qᵀ(M + μI)q (``solve`` applies
         its inverse, from the subproblem's last factorisation) with the linear distance of
-        every pair in the set on the well — repeated while an approaching pair limits the new
-        step, up to :attr:`landings` pairs.  Returns the step (q, α, landed pair indices) of
-        lowest model value, the plain (p, α, []) among them."""
+        every pair in the set on the well — repeated while an approaching pair, or a contact
+        in the well's outer part (:data:`SETTLE_CONTACTS`; it settles onto the minimum), limits
+        the new step, up to :attr:`landings` pairs.  Returns the step (q, α, landed pair
+        indices, pairs landed or settled) of lowest model value, the plain (p, α, [], 0) among
+        them; the landed pairs (not the contacts) join the end point's projection."""
         s = self.system
         start = (s.centres, s.rotations)
-        best = (p, alpha, [], self._model_value(alpha * p), s.bound_limit)
+        best = (p, alpha, [], 0, self._model_value(alpha * p), s.bound_limit)
         mask = np.zeros(s.pair_count(), dtype=np.bool_)
-        sel, rows, cols, miss = [], [], [], []
-        first = max(projected, self.landing / (1.0 - self.fraction))
+        sel, rows, cols, miss, chosen = [], [], [], [], set()
+        outer = self.landing / (1.0 - self.fraction)  # beyond: a pair's budget ends on the well
+        first = max(projected, outer)
         target = s.contact_distance + self.landing
         keep = self.keep if self.sparse else None
         for _ in range(self.landings):
             lim = s.bound_limit
-            if lim < 0 or mask[lim]:
+            if lim < 0 or lim in chosen:
                 break
             pair = Contacts(s, *start, 0.0, sel=np.array([lim]))
             r0, jc, jv = pair.rows(*start)
-            if r0[0] - s.contact_distance <= first:
-                break  # a contact or a pair within the well's reach: not a landing
-            mask[lim] = True
-            sel.append(lim)
+            gap = r0[0] - s.contact_distance
+            if gap > first:  # an approaching pair: lands, and joins the projection
+                mask[lim] = True
+                sel.append(lim)
+            elif not (SETTLE_CONTACTS and projected and outer < gap < projected):
+                # (a contact in the well's outer part, projected already, settles onto the
+                # well's minimum; one at or inside the minimum keeps its fractional budget:
+                # holding it there, or settling it, took more steps on strain ramps)
+                break
+            chosen.add(lim)
             row = pair.tdot(jc, jv, np.ones(1))
             if keep is not None:
                 row[~keep] = 0.0
@@ -610,12 +623,12 @@ class NewtonTrustRegion:
             q = p - np.array(cols).T @ lam
             a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
             m = self._model_value(a * q)
-            if m < best[3]:
-                best = (q, a, list(sel), m, s.bound_limit)
+            if m < best[4]:
+                best = (q, a, list(sel), len(chosen), m, s.bound_limit)
             if a >= 1.0:
                 break
-        s.bound_limit = best[4]  # (what limited the step taken, for profiles)
-        return best[:3]
+        s.bound_limit = best[5]  # (what limited the step taken, for profiles)
+        return best[:4]
 
     def _project(self, p, pose, contacts=None):
         """End point of the curved step p (contacts back on their linear prediction, or as
@@ -679,12 +692,12 @@ class NewtonTrustRegion:
         projected = s.contact_gap if self.contacts is not None and len(self.contacts) else 0.0
         alpha, _ = s.step_bound(p, self.fraction, self.landing, projected)
         plain = (alpha * p if alpha < 1.0 else p, alpha)
-        landed = []
+        landed, nland = [], 0
         if alpha < 1.0 and self.landings and direction is None and info.get("solve"):
-            p, alpha, landed = self._land(p, alpha, projected, info["solve"])
+            p, alpha, landed, nland = self._land(p, alpha, projected, info["solve"])
             # a landing step is shaped by its pairs: it counts as a boundary step (the
             # radius may grow) only when it still spans a good part of the radius
-            boundary = boundary and (not landed or float(np.linalg.norm(p)) >=
+            boundary = boundary and (not nland or float(np.linalg.norm(p)) >=
                                      LANDING_GROWTH * self.radius)
         self.alpha = alpha
         if alpha < 1.0:
@@ -700,21 +713,24 @@ class NewtonTrustRegion:
                               limit=s.bound_limit, limit_gap=limit_gap, trust=bool(boundary),
                               escape=direction is not None,
                               indefinite=bool(info["indefinite"]), pred=pred, unsafe=False,
-                              landed=len(landed))
+                              landed=nland)
         pose = s.moved(p)
-        if landed:
-            # (the landed pairs are indices into the current neighbour list; the contacts
-            # are kept as pairs: a rejected trial may have rebuilt the list since)
-            land = Contacts(s, s.centres, s.rotations, 0.0, sel=np.array(landed))
-            pose = self._project(p, pose, self.contacts.joined(land) if projected else land)
+        if nland:
+            contacts = self.contacts
+            if landed:
+                # (the landed pairs are indices into the current neighbour list; the contacts
+                # are kept as pairs: a rejected trial may have rebuilt the list since)
+                land = Contacts(s, s.centres, s.rotations, 0.0, sel=np.array(landed))
+                contacts = self.contacts.joined(land) if projected else land
+            pose = self._project(p, pose, contacts)
             if pose is None:  # the landings' correction is not provably safe: the plain step
                 p, self.alpha = plain
                 pred = self._model_value(p)
                 self.last_step.update(norm=float(np.linalg.norm(p)), alpha=self.alpha,
                                       pred=pred, landed=0)
                 pose = s.moved(p)
-                landed = []
-        if projected and not landed:
+                nland = 0
+        if projected and not nland:
             pose = self._project(p, pose)
             self.last_step["unsafe"] = pose is None
         e_new = np.inf
