@@ -273,16 +273,8 @@ class Contacts:
 
     def rows(self, centres, rotations):
         """Distances (nc,) Å and the Jacobian ∂r/∂q in row form at a pose: column indices and
-        values (nc, 2k), −1 where a row has no coordinate (:meth:`dot`, :meth:`tdot`)."""
+        values (nc, 2k), −1 where a row has no coordinate (:meth:`tdot`)."""
         return self._rows(centres, rotations)
-
-    def normal_solve(self, cols, vals, rhs):
-        """(J Jᵀ + εI)⁻¹ rhs for a Jacobian in row form (:meth:`rows`)."""
-        return self._solve(self._normal_factor(cols, vals), rhs)
-
-    def dot(self, cols, vals, q):
-        """J q (nc,) for a Jacobian in row form."""
-        return _rows_dot(cols, vals, np.asarray(q, float))
 
     def tdot(self, cols, vals, y):
         """Jᵀ y (ndof,) for a Jacobian in row form."""
