@@ -5,7 +5,8 @@ Every trial step of the Newton method is classified by what limited it:
 * rejected — the energy did not fall enough (ρ ≤ 1e-4) or the curved step was unsafe;
 * step bound, contact — cut by the no-overlap bound at a pair in the well (gap below the
   contact gap, 1.5 × the well's), approach — at a pair farther out, reach — by the largest move;
-* landed — a step that landed approaching pairs on the well (``NewtonTrustRegion._land``);
+* landed — a step that landed approaching pairs on the well, or settled contacts of its outer
+  part onto its minimum (``NewtonTrustRegion._land``);
 * trust radius — on the trust-region boundary;
 * interior — a full Newton step;
 * escape — a step along negative curvature from a state with ‖g‖ ≤ gtol;

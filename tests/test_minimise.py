@@ -315,6 +315,13 @@ def test_a_newton_step_lands_every_approaching_pair_it_reaches(dim, start):
     assert gaps[8] == pytest.approx([well, well], abs=1e-6)
 
 
+def test_landings_must_be_a_count():
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    for bad in (-1, 2.5):
+        with pytest.raises(ValueError, match="landings"):
+            NewtonTrustRegion(RigidSystem(two_approaching(2)), landings=bad)
+
+
 def test_overlapping_start_is_an_error_before_any_work():
     pos = np.array([[0, 0, 0], [999.0, 0, 0]])
     atoms = Atoms("C2", positions=pos, cell=[9000, 9000, 1000], pbc=(1, 1, 0), tags=[0, 1])

@@ -486,7 +486,10 @@ class NewtonTrustRegion:
         self.system, self.fraction = system, float(fraction)
         self.max_radius = float(max_radius)
         self.curved = bool(curved) and np.isfinite(system.well_gap)
-        self.landings = int(LANDINGS if landings is None else landings) if self.curved else 0
+        landings = LANDINGS if landings is None else landings
+        if int(landings) != landings or landings < 0:
+            raise ValueError(f"landings must be a whole number of pairs ≥ 0, got {landings!r}")
+        self.landings = int(landings) if self.curved else 0
         self.landing = system.well_gap if landing is None else float(landing)
         self.zero = system.zero_modes()
         self.keep = system.pinned()

@@ -374,8 +374,8 @@ class RigidSystem:
         """Listed pairs of the van der Waals neighbour list (of its last update) at a pose:
         ``(i_p, j_p, x_pd)`` with x = r_j − r_i the minimum-image vector, Å; ``sel`` picks
         pairs by their index in the list.  Empty without a vdW term."""
-        nl = self._vdw.pair_list() if self._vdw is not None else None
-        if nl is None or getattr(nl, "i_p", None) is None:
+        nl = self._built_list()
+        if nl is None:
             e = np.zeros(0, dtype=np.int64)
             return e, e, np.zeros((0, self.dim))
         i_p, j_p, sid_p = nl.i_p, nl.j_p, nl.sid_p
@@ -386,14 +386,19 @@ class RigidSystem:
 
     def pair_count(self):
         """Number of pairs in the van der Waals neighbour list (of its last update)."""
+        nl = self._built_list()
+        return 0 if nl is None else int(nl.npairs)
+
+    def _built_list(self):
+        """The van der Waals term's neighbour list once built, else None."""
         nl = self._vdw.pair_list() if self._vdw is not None else None
-        return 0 if nl is None or getattr(nl, "i_p", None) is None else int(nl.npairs)
+        return None if nl is None or getattr(nl, "i_p", None) is None else nl
 
     def close_pairs(self, gap, centres=None, rotations=None):
         """Indices (into :meth:`pair_vectors`) of the listed pairs with a surface gap below
         ``gap`` Å at a pose."""
-        nl = self._vdw.pair_list() if self._vdw is not None else None
-        if nl is None or getattr(nl, "i_p", None) is None:
+        nl = self._built_list()
+        if nl is None:
             return np.zeros(0, dtype=np.int64)
         w = self.positions(centres, rotations) - nl.wrap_nc
         return _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc,
@@ -486,10 +491,10 @@ class RigidSystem:
         :meth:`Contacts.project` restores) the budget bounds only the linear closing, and the
         path only has to keep ``1 − safe_fraction`` of the gap.  The defaults are the plain
         rule: no pair closes by more than half its gap.  Pairs flagged in ``landed`` (a mask
-        over the neighbour list's pairs, :meth:`landing_step`) land on the well at a projected
-        end point: their linear closing may reach gap − ``landing``, and their path keeps
-        ``safe_fraction``·``landing``.  No pair can overlap or pass through another along the
-        path, by construction."""
+        over the neighbour list's pairs, ``NewtonTrustRegion._land``) land on the well at a
+        projected end point: their linear closing may reach gap − ``landing``, and their path
+        keeps ``safe_fraction``·``landing``.  No pair can overlap or pass through another
+        along the path, by construction."""
         dc, rot = self.split(q)
         arms = self.arms()
         agg = self.bodies.agg_n
