@@ -1,0 +1,114 @@
+"""The Newton method's stop-22 options side by side, in one process: iterations, wall time,
+energy and dense factorisations per iteration of ``minimise`` to a verified minimum.
+
+Variants (module settings of ``rigid/minimise.py``, restored after each run):
+
+* ``default``;
+* ``no-settle``: ``SETTLE_CONTACTS = False`` (contacts in the well's outer part cut the step);
+* ``no-landing``: ``LANDINGS = 0`` (the step stops where the first approaching pair lands);
+* ``growth``: ``LANDING_GROWTH = 0.25`` (long landing steps may grow the trust radius);
+* ``stop21-subproblem``: ``SUBPROBLEM_RTOL = 1e-3``, ``MU_LADDER = 1, 4, 16``.
+
+Scenes: System 1 starts (``--fractions``, ``--seeds``; 800 nm cutoff, gtol 1e-5 eV/Å, as
+``bench_equilibrium.py``) or ``--scene 3d``: issue 15's 200 × 50 at 10 % in 3D (400 nm, gtol
+1e-3 eV/Å, several minutes a variant).  One thread.
+
+    python benchmarks/bench_newton_variants.py --fractions 0.22,0.26,0.30,0.38 --seeds 1,2
+    python benchmarks/bench_newton_variants.py --scene 3d --variants default,growth
+"""
+import argparse
+import importlib
+import os
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.path.insert(0, os.path.join(HERE, ".."))
+
+M = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+
+VARIANTS = {
+    "default": {},
+    "no-settle": {"SETTLE_CONTACTS": False},
+    "no-landing": {"LANDINGS": 0},
+    "growth": {"LANDING_GROWTH": 0.25},
+    "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},
+}
+
+
+def scenes(a):
+    from ase_vdwcomposite import CompositeCalculator, RigidAggregates, units
+    from ase_vdwcomposite.build import composite
+    if a.scene == "3d":
+        atoms = composite([(200, 50)], radius=units.PAPER_RADIUS, fraction=0.10, dim=3, seed=1,
+                          placement="compress")
+        RigidAggregates.attach(atoms)
+        yield "3D 200 x 50, 10 %", atoms, (lambda: CompositeCalculator(cutoff=4000.0)), 1e-3
+        return
+    import bench_equilibrium as be
+    for f in a.fractions.split(","):
+        for s in a.seeds.split(","):
+            yield f"System 1 {float(f):.2f} seed {s}", be.start(float(f), int(s)), \
+                CompositeCalculator, 1e-5
+
+
+def run(atoms, calc, gtol, settings):
+    saved = {k: getattr(M, k) for k in settings}
+    calls = [0]
+    potrf = M._POTRF
+
+    def counted(*args, **kw):
+        calls[0] += 1
+        return potrf(*args, **kw)
+
+    try:
+        for k, v in settings.items():
+            setattr(M, k, v)
+        M._POTRF = counted
+        work = atoms.copy()
+        work.calc = calc()
+        t0 = time.perf_counter()
+        res = M.minimise(work, gtol=gtol, maxiter=30000)
+        return res, time.perf_counter() - t0, calls[0]
+    finally:
+        M._POTRF = potrf
+        for k, v in saved.items():
+            setattr(M, k, v)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scene", choices=("system1", "3d"), default="system1")
+    ap.add_argument("--fractions", default="0.30")
+    ap.add_argument("--seeds", default="1")
+    ap.add_argument("--variants", default=",".join(VARIANTS),
+                    help=f"comma-separated, of {', '.join(VARIANTS)}")
+    a = ap.parse_args()
+    names = a.variants.split(",")
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        ap.error(f"unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
+    from threadpoolctl import threadpool_limits
+    totals = {n: [0, 0.0] for n in names}
+    with threadpool_limits(1):
+        import bench_equilibrium as be
+        be.warm()  # numba compilation outside the timings
+        print("| scene | variant | verified | iterations | wall s | E eV | dense factorisations "
+              "/ iteration |\n|---|---|---|---|---|---|---|")
+        for label, atoms, calc, gtol in scenes(a):
+            for n in names:
+                res, wall, nf = run(atoms, calc, gtol, VARIANTS[n])
+                totals[n][0] += res.nit
+                totals[n][1] += wall
+                print(f"| {label} | {n} | {res.converged} | {res.nit} | {wall:.2f} | "
+                      f"{res.energy:.2f} | {nf / max(res.nit, 1):.2f} |", flush=True)
+    print("\n| variant | iterations in all | wall s in all |\n|---|---|---|")
+    for n in names:
+        print(f"| {n} | {totals[n][0]} | {totals[n][1]:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
