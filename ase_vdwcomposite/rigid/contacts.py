@@ -30,6 +30,9 @@ from .jacobian import _block, _jacobian, scatter_add
 
 #: Contacts beyond which J Jᵀ is factorised as a sparse matrix.
 SPARSE_CONTACTS = 400
+#: A sparse normal matrix is refactorised at the projection's iterate only when the last chord
+#: step shrank the largest residual by less than this factor
+CHORD_RATE = 0.1
 #: Gauss–Newton iterations of :meth:`Contacts.project` at most.
 PROJECT_ITERATIONS = 8
 #: Residual of the projected contact distances that ends the iteration, Å.
@@ -374,7 +377,7 @@ class Contacts:
         target = r0 + _rows_dot(cols0, vals0, np.asarray(step, float))
         centres, rotations = pose
         best = (np.inf, centres, rotations)
-        last = np.inf
+        last, fresh = np.inf, False
         for it in range(PROJECT_ITERATIONS):
             r, cols, vals = self._rows(centres, rotations)
             res = r - target
@@ -382,12 +385,18 @@ class Contacts:
             if worst < best[0]:
                 best = (worst, centres, rotations)
             # converged; or a least-squares point: overconstrained loops of contacts cannot
-            # all keep their linear prediction beyond first order
-            if worst <= PROJECT_TOLERANCE or (it >= 2 and not worst < 0.5 * last):
+            # all keep their linear prediction beyond first order (judged after a
+            # Gauss–Newton correction, not a chord one)
+            if worst <= PROJECT_TOLERANCE or (it >= 2 and fresh and not worst < 0.5 * last):
                 break
-            last = worst
-            if it:  # the first correction reuses the start's normal matrix (a chord step)
+            # the first correction reuses the start's normal matrix (a chord step); a sparse
+            # one (~10 ms at 1 200 contacts, against 0.2 ms a solve) is kept while the chord
+            # iteration converges fast enough
+            fresh = it > 0 and (not isinstance(factor, scipy.sparse.linalg.SuperLU) or
+                                worst > CHORD_RATE * last)
+            if fresh:
                 factor = self._normal_factor(cols, vals)
+            last = worst
             delta = -_rows_tdot(cols, vals, self._solve(factor, res), s.ndof)
             centres, rotations = s.moved(delta, centres, rotations, pivots=False)
         return best[1], best[2], best[0]
