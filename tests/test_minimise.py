@@ -161,10 +161,12 @@ def test_sparse_subproblem_matches_the_eigendecomposition(kind):
         assert on == ref_on, (kind, radius)
 
 
+@pytest.mark.parametrize("single", [False, True])
 @pytest.mark.parametrize("kind", ["definite", "indefinite", "hard", "near-hard"])
-def test_cholesky_subproblem_matches_the_eigendecomposition(kind):
+def test_cholesky_subproblem_matches_the_eigendecomposition(kind, single):
     """The Moré–Sorensen solver gives the exact step of the eigenbasis solver: same model
-    value to 1e-6 relative, ‖p‖ on the boundary, in every case the Newton minimiser meets."""
+    value to 1e-6 relative, ‖p‖ on the boundary, in every case the Newton minimiser meets —
+    with single-precision factorisations too (each step refined once in double)."""
     rng = np.random.default_rng(7)
     n = 40
     vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
@@ -178,7 +180,7 @@ def test_cholesky_subproblem_matches_the_eigendecomposition(kind):
     for radius, mu0 in [(r, m) for r in (1e-3, 0.05, 0.5, 5.0, 500.0)
                         for m in (None, 7.0, 0.5, 1e3)]:  # warm starts: definite or not
         ref_p, ref_pred, ref_on = trust_region_step(lam, vecs, g, radius)
-        p, pred, on = trust_region_step_cholesky(h, g, radius, mu0=mu0)
+        p, pred, on = trust_region_step_cholesky(h, g, radius, mu0=mu0, single=single)
         assert pred == pytest.approx(g @ p + 0.5 * p @ h @ p, rel=1e-12)
         assert pred <= ref_pred + 1e-6 * abs(ref_pred), (kind, radius)
         assert pred == pytest.approx(ref_pred, rel=1e-6), (kind, radius)
@@ -186,6 +188,29 @@ def test_cholesky_subproblem_matches_the_eigendecomposition(kind):
         assert on == ref_on, (kind, radius)
         if on:
             assert np.linalg.norm(p) == pytest.approx(radius, rel=1e-6)
+
+
+def test_single_precision_newton_steps_stay_accurate_when_ill_conditioned():
+    # eigenvalues 1e-2 or 1e-6 … 1e4 eV/Å² (a floppy mode beside stiff contacts): the second
+    # is beyond what a single-precision factorisation resolves (it may even fail on a definite
+    # H), so the step is redone in double — the interior Newton step either way
+    rng = np.random.default_rng(3)
+    n = 120
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    for low in (1e-2, 1e-6):
+        h = (vecs * np.geomspace(low, 1e4, n)) @ vecs.T
+        g = rng.normal(size=n)
+        out = {}
+        for single in (False, True):
+            info = {}
+            p, _, on = trust_region_step_cholesky(h, g, 1e12, single=single, info=info)
+            out[single] = p
+            assert not on and not info["indefinite"] and info["mu"] == 0.0
+        assert np.linalg.norm(out[True] - out[False]) <= 1e-4 * np.linalg.norm(out[False])
+        if low > 1e-6:
+            assert np.linalg.norm(g + h @ out[True]) <= 1e-4 * np.linalg.norm(g)
+            y = info["solve"](g)  # the landings' unrefined single-precision solve: close
+            assert np.linalg.norm(h @ y - g) <= 0.05 * np.linalg.norm(g)
 
 
 @pytest.mark.parametrize("method", [pytest.param(m, marks=pytest.mark.slow)
@@ -254,6 +279,31 @@ def test_sparse_contact_factor_equals_the_dense_one(monkeypatch):
         assert np.allclose(out[0][1], out[10**9][1], rtol=0, atol=1e-7)
 
 
+def test_sparse_projection_keeps_its_factor_while_the_chord_iteration_converges(monkeypatch):
+    # a sparse J Jᵀ costs ~50 solves to factorise: the projection refactorises only when a
+    # chord step shrinks the residual by less than CHORD_RATE, and reaches the same tolerance
+    from ase_vdwcomposite.rigid import contacts as contacts_module
+    from test_contacts import touching
+    monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", 0)
+    for scale in (0.3, 3.0):
+        out = {}
+        for rate in (0.0, contacts_module.CHORD_RATE):
+            monkeypatch.setattr(contacts_module, "CHORD_RATE", rate)
+            system = RigidSystem(touching(3))
+            contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+            calls = []
+            factor = contacts._normal_factor
+            monkeypatch.setattr(contacts, "_normal_factor", lambda *a: calls.append(1) or
+                                factor(*a))
+            p = scale * np.random.default_rng(2).normal(size=system.ndof)
+            worst = contacts.project((system.centres, system.rotations), p, system.moved(p))[2]
+            out[rate] = (len(calls), worst)
+        assert len(contacts) > 10
+        (plain, plain_res), (chord, chord_res) = out.values()
+        assert chord < plain
+        assert chord_res <= contacts_module.PROJECT_TOLERANCE and plain_res <= 1e-8
+
+
 def test_no_accepted_step_overlaps_or_passes_through():
     # a particle pulled toward a 5-particle aggregate from far: long steps are tempting
     pos = np.array([[0, 0, 0], [1000, 0, 0], [2000, 0, 0], [1000, 1000, 0], [1000, -1000, 0],
@@ -313,6 +363,57 @@ def test_a_newton_step_lands_every_approaching_pair_it_reaches(dim, start):
     assert gaps[0][0] == pytest.approx(well, abs=1e-6)
     assert gaps[0][1] > well + 0.2 * (min(start) - well)
     assert gaps[8] == pytest.approx([well, well], abs=1e-6)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_landed_step_lowers_mu_onto_the_trust_radius(dim, monkeypatch):
+    # pair A (40 Å) sets the subproblem's μ; once it lands, that μ leaves pair B (150 Å) a
+    # step far inside the radius.  Lowering μ for the constrained problem fills the radius.
+    import importlib
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    out = {}
+    for resolves, large in ((0, 0), (4, 0), (4, mod.LARGE_SCENE)):
+        monkeypatch.setattr(mod, "LANDING_RESOLVES", resolves)
+        monkeypatch.setattr(mod, "LARGE_SCENE", large)  # (8 or 12 coordinates: small)
+        system = RigidSystem(two_approaching(dim, (40.0, 150.0)))
+        opt = NewtonTrustRegion(system, radius=30.0)
+        assert opt.step()
+        p = system.positions()
+        out[resolves, large > 0] = (opt.last_step, np.linalg.norm(p[1] - p[0]) - 2 * R,
+                                    np.linalg.norm(p[3] - p[2]) - 2 * R, opt.radius)
+    well = RigidSystem(two_approaching(dim)).well_gap
+    for last, gap_a, gap_b, radius in out.values():
+        assert last["landed"] == 1
+        assert gap_a == pytest.approx(well, abs=1e-6)  # A lands in all
+    plain, lowered, small = out[0, False], out[4, False], out[4, True]
+    # a small scene: off (the large ones factorise in single precision: 1e-8 apart)
+    assert small[0]["norm"] == pytest.approx(plain[0]["norm"], rel=1e-6)
+    assert small[2] == pytest.approx(plain[2], rel=1e-6)
+    assert plain[0]["norm"] < 0.95 * 30.0 and not plain[0]["trust"]
+    assert lowered[0]["norm"] >= 0.9 * 30.0 and lowered[0]["trust"]  # on the boundary
+    assert lowered[0]["pred"] < plain[0]["pred"]
+    assert 150.0 - lowered[2] > 5 * (150.0 - plain[2])  # B moves several times farther
+    assert lowered[3] > 30.0  # an accepted boundary step: the radius grows
+
+
+def test_the_trust_radius_remembers_a_rejected_length():
+    from ase_vdwcomposite.rigid.minimise import RADIUS_MEMORY, RADIUS_RELAX, next_radius
+    r, failed = next_radius(4.0, 4.0, 0.9, True)
+    assert (r, failed) == (8.0, np.inf)  # plain doubling
+    r, failed = next_radius(16.0, 16.0, -2.0, True, failed)  # rejected at 16 Å
+    assert (r, failed) == (4.0, 16.0)
+    r, failed = next_radius(r, r, 1.0, True, failed)
+    assert r == 8.0  # 2Δ is below the cap
+    r, failed = next_radius(r, r, 1.0, True, failed)
+    assert r == pytest.approx(RADIUS_MEMORY * 16.0)  # capped short of the rejected length
+    r2, failed2 = next_radius(r, r, 1.0, True, failed)  # held at the cap: the memory relaxes
+    assert failed2 == pytest.approx(16.0 * RADIUS_RELAX)
+    assert r2 == pytest.approx(RADIUS_MEMORY * 16.0 * RADIUS_RELAX)
+    assert next_radius(r, r, 0.5, True, failed) == (r, failed)  # neither grows nor shrinks
+    assert next_radius(r, r, 1.0, False, failed) == (r, failed)  # interior: unchanged
+    assert next_radius(r, 2.0, 0.1, True, failed) == (0.5, failed)  # poor but accepted
+    assert next_radius(4.0, 4.0, 0.9, True, max_radius=5.0)[0] == 5.0
 
 
 def test_landings_must_be_a_count():

@@ -82,6 +82,19 @@ LANDING_GROWTH = np.inf
 #: gap) that limits a step settles onto the well's minimum in it, as approaching pairs land,
 #: instead of cutting the step (20 ramp steps at 30 %: 1 500 → 1 128 trial steps).
 SETTLE_CONTACTS = True
+#: Factorisations a landing step may spend lowering the subproblem's μ (NewtonTrustRegion._land)
+LANDING_RESOLVES = 4
+#: After a rejected step of length L the radius regrows to RADIUS_MEMORY·L at most; each step
+#: accepted at that cap relaxes L by RADIUS_RELAX (np.inf: the plain doubling)
+RADIUS_MEMORY, RADIUS_RELAX = 0.7, 1.25
+#: Coordinates from which a scene is large: its landed steps lower μ (LANDING_RESOLVES), its
+#: radius remembers rejections (RADIUS_MEMORY) and its dense subproblem factorises in single
+#: precision (SINGLE_PRECISION).  Below (the paper's scenes: 150 coordinates in 2D, 300 in
+#: 3D) they paid nothing: System 1's 8 starts took as many iterations and 15 % more time.
+LARGE_SCENE = 600
+SINGLE_PRECISION = True
+#: The penalty on the landed pairs' distances in those factorisations, × the subproblem's μ
+LANDING_PENALTY = 10.0
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 #: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
@@ -276,6 +289,11 @@ def trust_region_step(lam, vecs, g, radius):
 MU_LADDER = np.array([1.0, 1.5, 2.25, 4.0, 16.0])
 _POTRF, _POTRS, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
                                   for name in ("potrf", "potrs", "trtrs", "syevr"))
+_SPOTRF, _SPOTRS, _STRTRS = (getattr(scipy.linalg.lapack, f"s{name}")
+                             for name in ("potrf", "potrs", "trtrs"))
+#: The refined Newton step's residual ‖g + Hp‖ / ‖g‖ above which it is redone in double (an
+#: inexact Newton step with this forcing term still converges superlinearly)
+SINGLE_RESIDUAL = 1e-3
 
 
 def _lowest_eigenpair(h):
@@ -288,7 +306,7 @@ def _lowest_eigenpair(h):
 
 
 def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10, info=None,
-                               mu0=None):
+                               mu0=None, single=False):
     """The trust-region subproblem of :func:`trust_region_step` by Cholesky factorisations
     (Moré–Sorensen): Newton on 1/‖p(μ)‖ − 1/Δ with p(μ) = −(H + μI)⁻¹g, safeguarded by a
     bracket.  An indefinite H costs one extreme eigenpair (for the bound μ > −λ₁ and the hard
@@ -301,39 +319,80 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     ``shift`` (relative to the largest diagonal entry) is added to H: a small one makes a
     periodic system's exact zero mode definite; 0 when the caller has lifted its zero modes
     (a shift also hides negative curvature smaller than itself).  ``info`` (a dict), if
-    given, gets ``indefinite`` (whether H + shift was not positive definite), ``mu`` and
-    ``solve`` (b ↦ (H + μI)⁻¹b with the last factorisation, or None).
+    given, gets ``indefinite`` (whether H + shift was not positive definite), ``mu``,
+    ``solve`` (b ↦ (H + μI)⁻¹b with the last factorisation, or None) and ``factorise``
+    ((μ, R, ρ) ↦ a solve of H + μI + ρRᵀR, or None where it is not definite).  ``single``:
+    factorise in single precision (2× faster at n = 1 200) and refine each step once in
+    double; a Newton step (μ = 0) whose residual stays above :data:`SINGLE_RESIDUAL` × ‖g‖ is
+    redone in double, and so is a failed factorisation at μ = 0 unless ``mu0`` > 0.  The solves handed out are single-precision ones (the landings' KKT rows hold
+    their constraints exactly whatever the solve's error).
     """
     n = len(h)
     scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
     diag = np.diag_indices(n)
     info = {} if info is None else info
+    gnorm = float(np.linalg.norm(g))
 
     # Fortran order once: a transposing copy per factorisation cost a third of each (n = 1200)
     h_f = np.array(h, dtype=float, order="F")
+    h_s = h_f.astype(np.float32, order="F") if single else h_f
+
+    def cholesky(mu, extra=None, m=h_s):  # the factor of H + μI (+ extra), None if not definite
+        a = m.copy(order="F")
+        a[diag] += m.dtype.type(mu + shift * scale)
+        if extra is not None:
+            a += extra.astype(m.dtype)
+        c, status = (_SPOTRF if m.dtype == np.float32 else _POTRF)(a, lower=1, clean=0,
+                                                                     overwrite_a=1)
+        return c if status == 0 else None
+
+    def applier(c):  # b ↦ (H + μI)⁻¹b with a factor (single: ~1e-7 × cond relative error)
+        potrs = _SPOTRS if c.dtype == np.float32 else _POTRS
+        return lambda b: potrs(c, b.astype(c.dtype), lower=1)[0].astype(float)
+
+    def qnorm(c, p):  # ‖L⁻¹p‖
+        trtrs = _STRTRS if c.dtype == np.float32 else _TRTRS
+        return np.linalg.norm(trtrs(c, p.astype(c.dtype), lower=1)[0])
 
     def solve(mu):  # LAPACK directly: scipy.linalg's wrappers cost more than n = 150 work
-        a = h_f.copy(order="F")
-        a[diag] += mu + shift * scale
-        factor, status = _POTRF(a, lower=1, clean=0, overwrite_a=1)
-        if status != 0:
+        c = cholesky(mu)
+        if c is None and single and mu == 0 and not (mu0 is not None and mu0 > 0):
+            # single precision cannot tell an ill-conditioned definite H (a floppy mode beside
+            # stiff contacts) from an indefinite one: near a minimum, ask double precision
+            c = cholesky(mu, m=h_f)
+        if c is None:
             return None, None
-        p, status = _POTRS(factor, g, lower=1)
-        p = -p
-        if status == 0 and np.isfinite(p).all():
-            last[0] = factor
-            return factor, p
+        apply = applier(c)
+        p = -apply(g)
+        if c.dtype == np.float32:  # one step of iterative refinement in double precision
+            p -= apply(g + h_f @ p + (mu + shift * scale) * p)
+            # (a boundary step need not solve its system exactly: the ratio test judges the
+            # step it gets, its model value taken in double; the Newton step, μ = 0, must)
+            if mu == 0 and not np.linalg.norm(g + h_f @ p + shift * scale * p) <= \
+                    SINGLE_RESIDUAL * gnorm:  # too ill-conditioned for single precision
+                c = cholesky(mu, m=h_f)
+                if c is None:
+                    return None, None
+                p = -applier(c)(g)
+        if np.isfinite(p).all():
+            last[0] = c
+            return c, p
         return None, None
 
     last = [None]
 
+    def factorise(mu, rows=None, rho=0.0):  # a solve of H + μI + ρRᵀR, or None
+        c = cholesky(mu, rho * (rows.T @ rows) if rows is not None and rho else None)
+        return None if c is None else applier(c)
+
+    info["factorise"] = factorise
+
     def done(p, boundary, mu):
         info["mu"] = mu
         f = last[0]
-        info["solve"] = None if f is None else (lambda b: _POTRS(f, b, lower=1)[0])
+        info["solve"] = None if f is None else applier(f)
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
-    gnorm = float(np.linalg.norm(g))
     factor, p = solve(0.0)
     info["indefinite"] = factor is None
     lo = mu = 0.0
@@ -366,7 +425,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
         return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol, maxiter,
                                                                    shift, info)
 
-    return _secular_newton(solve, lambda f, p: np.linalg.norm(_TRTRS(f, p, lower=1)[0]),
+    return _secular_newton(solve, qnorm,
                            factor, p, mu, lo, max(lo, mu) + gnorm / radius + 1e-300, radius,
                            rtol, maxiter, scale, done, again)
 
@@ -429,6 +488,16 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
             return lu, p
         return None, None
 
+    def factorise(mu, rows=None, rho=0.0):  # a solve of H + μI + ρRᵀR, or None
+        a = h + mu * eye
+        if rows is not None and rho:
+            r = scipy.sparse.csr_matrix(rows)
+            a = a + rho * (r.T @ r)
+        lu = sparse_definite_factor(a.tocsc())
+        return None if lu is None else lu.solve
+
+    info["factorise"] = factorise
+
     def done(p, boundary, mu):
         info["mu"] = mu
         info["solve"] = None if last[0] is None else last[0].solve
@@ -463,6 +532,27 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
     return _secular_newton(solve, lambda lu, p: np.sqrt(p @ lu.solve(p)), lu, p, mu, lo,
                            max(lo, mu) + gnorm / radius + 1e-300, radius, rtol, maxiter, scale,
                            done, hard)
+
+
+def next_radius(radius, norm, rho, boundary, failed=np.inf, max_radius=np.inf, memory=None):
+    """The trust radius after a trial step of length ``norm`` (Å) with ratio ``rho`` (actual
+    over predicted change): ¼ of the step below ρ = ¼, twice the radius for a boundary step
+    above ρ = ¾ — but, after a rejected step (ρ ≤ 1e-4) of length ``failed``, at most
+    ``memory`` (default :data:`RADIUS_MEMORY`; ∞: plain doubling) of that length, which each
+    step accepted at this cap relaxes by :data:`RADIUS_RELAX`.  (Without the memory, a floppy mode's radius cycled Δ, 2Δ, 4Δ
+    rejected, Δ: a third of the steps on the 3D scene's settling were rejected.)
+    Returns ``(radius, failed)``."""
+    memory = RADIUS_MEMORY if memory is None else memory
+    if rho < 0.25:
+        return 0.25 * norm, (norm if rho <= 1e-4 else failed)
+    if rho > 0.75 and boundary:
+        grown = 2.0 * radius
+        if np.isfinite(failed) and np.isfinite(memory):
+            if radius >= 0.99 * memory * failed:
+                failed *= RADIUS_RELAX
+            grown = min(grown, max(radius, memory * failed))
+        return min(grown, max_radius), failed
+    return radius, failed
 
 
 class NewtonTrustRegion:
@@ -503,6 +593,8 @@ class NewtonTrustRegion:
         self._take(forces, hess)
         self.radius = self._newton_norm() if radius is None else float(radius)
         self.rejections = 0
+        self.failed = np.inf  # the last rejected step's length, Å
+        self.large = system.ndof >= LARGE_SCENE  # (see LARGE_SCENE)
         self.alpha = 1.0
         self.mu = None  # the subproblem's last multiplier: the next one starts from it
 
@@ -572,26 +664,98 @@ class NewtonTrustRegion:
     def _model_value(self, q):
         return float(self.g @ q + 0.5 * q @ (self.model @ q))
 
-    def _land(self, p, alpha, projected, solve):
+    def _land(self, p, alpha, projected, solve, gz=None, mu=None, factorise=None):
         """Land approaching pairs on the well instead of cutting the whole step where the
         first one reaches it.  The pair that limits the step joins a landing set, and the step
         becomes the minimiser of the subproblem's model g·q + ½ qᵀ(M + μI)q (``solve`` applies
         its inverse, from the subproblem's last factorisation) with the linear distance of
         every pair in the set on the well — repeated while an approaching pair, or a contact
         in the well's outer part (:data:`SETTLE_CONTACTS`; it settles onto the minimum), limits
-        the new step, up to :attr:`landings` pairs.  Returns the step (q, α, landed pair
-        indices, pairs landed or settled) of lowest model value, the plain (p, α, [], 0) among
+        the new step, up to :attr:`landings` pairs.  The landed pairs take away the directions
+        the subproblem's μ was chosen for, so a landed step falls well inside the trust radius:
+        while it does, μ is lowered by Newton on 1/‖q(μ)‖ − 1/Δ of the constrained problem
+        (``factorise(μ)`` → a solve of M + μI, or None where it is not definite; up to
+        :data:`LANDING_RESOLVES` times; ``gz`` the gradient, ``mu`` the subproblem's μ).
+        Returns the step (q, α, landed pair indices, pairs landed or settled, whether q is on
+        the trust-region boundary) of lowest model value, the plain (p, α, [], 0, False) among
         them; the landed pairs (not the contacts) join the end point's projection."""
         s = self.system
         start = (s.centres, s.rotations)
-        best = (p, alpha, [], 0, self._model_value(alpha * p), s.bound_limit)
+        best = (p, alpha, [], 0, False, self._model_value(alpha * p), s.bound_limit)
         mask = np.zeros(s.pair_count(), dtype=np.bool_)
-        sel, rows, cols, miss, chosen = [], [], [], [], set()
+        sel, rows, rhs, cols, chosen = [], [], [], [], set()
         outer = self.landing / (1.0 - self.fraction)  # beyond: a pair's budget ends on the well
         first = max(projected, outer)
         target = s.contact_distance + self.landing
         keep = self.keep if self.sparse else None
-        for _ in range(self.landings):
+        resolves = LANDING_RESOLVES if self.large and factorise is not None and mu is not None \
+            and mu > 0 else 0
+        lo, hi = 0.0, mu
+        rho = 0.0 if mu is None else LANDING_PENALTY * mu  # eV/Å² per Å² of landed distance
+
+        def apply(f, b):
+            if keep is None:
+                return f(b)
+            y = np.zeros_like(b)
+            y[keep] = f(b[keep])
+            return y
+
+        def constrained(p):
+            """q = p − Y λ with every landing row's linear distance on the well."""
+            y = np.array(cols).T
+            jy = np.array(rows) @ y
+            miss = [row @ p - d - tiny for row, (d, tiny) in zip(rows, rhs)]
+            lam = np.linalg.solve(0.5 * (jy + jy.T), np.array(miss))
+            return p - y @ lam, y, jy
+
+        q, a, over = p, alpha, False
+        while True:
+            if a >= 1.0 or over:  # free: move μ while the step misses the radius
+                qn = float(np.linalg.norm(q))
+                if not sel or resolves <= 0:
+                    break
+                if qn < (1.0 - SUBPROBLEM_RTOL) * self.radius and mu > 0:
+                    hi = mu
+                elif qn > (1.0 + SUBPROBLEM_RTOL) * self.radius:
+                    lo = mu
+                else:
+                    break
+                y = apply(solve, q)  # −dq/dμ of the constrained step
+                ycols, jy = np.array(cols).T, np.array(rows) @ np.array(cols).T
+                y = y - ycols @ np.linalg.solve(0.5 * (jy + jy.T), np.array(rows) @ y)
+                qy = float(q @ y)
+                trial = mu - (1.0 / qn - 1.0 / self.radius) * qn**3 / qy if qy > 0 else lo
+                trial = trial if lo < trial < hi else 0.5 * (lo + hi)
+                f = None
+                rmat = np.array(rows)
+                rk = rmat if keep is None else rmat[:, keep]
+                while resolves > 0 and f is None:
+                    resolves -= 1
+                    f = factorise(trial, rk, rho)
+                    if f is None:
+                        lo, trial = trial, 0.5 * (trial + hi)
+                if f is None:
+                    break
+                mu, solve = trial, f
+                # (the penalty ρ‖Rq − r‖² vanishes on the constraints: the same constrained
+                # minimiser, with M + μI + ρRᵀR definite where only the landed directions were not)
+                p = -apply(solve, gz - rho * (rmat.T @ np.array([d + t for d, t in rhs])))
+                cols = [apply(solve, row) for row in rows]
+                try:
+                    q = constrained(p)[0]
+                except np.linalg.LinAlgError:
+                    break
+                over = np.linalg.norm(q) > (1.0 + SUBPROBLEM_RTOL) * self.radius
+                if over:
+                    continue  # (beyond the radius: not a candidate)
+                a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
+                m = self._model_value(a * q)
+                if m < best[5]:
+                    on = a >= 1.0 and np.linalg.norm(q) >= (1.0 - SUBPROBLEM_RTOL) * self.radius
+                    best = (q, a, list(sel), len(chosen), bool(on), m, s.bound_limit)
+                continue
+            if len(chosen) >= self.landings:
+                break
             lim = s.bound_limit
             if lim < 0 or lim in chosen:
                 break
@@ -610,28 +774,20 @@ class NewtonTrustRegion:
             row = pair.tdot(jc, jv, np.ones(1))
             if keep is not None:
                 row[~keep] = 0.0
-                y = np.zeros_like(row)
-                y[keep] = solve(row[keep])
-            else:
-                y = solve(row)
             rows.append(row)
-            cols.append(y)
+            cols.append(apply(solve, row))
             # a hair outside the well, so that rounding cannot cut the step at these pairs
-            miss.append(row @ p - (target - r0[0]) - 1e-9 * (r0[0] - target))
-            jy = np.array(rows) @ np.array(cols).T
+            rhs.append((target - r0[0], 1e-9 * (r0[0] - target)))
             try:
-                lam = np.linalg.solve(0.5 * (jy + jy.T), np.array(miss))
+                q = constrained(p)[0]
             except np.linalg.LinAlgError:
                 break
-            q = p - np.array(cols).T @ lam
             a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
             m = self._model_value(a * q)
-            if m < best[4]:
-                best = (q, a, list(sel), len(chosen), m, s.bound_limit)
-            if a >= 1.0:
-                break
-        s.bound_limit = best[5]  # (what limited the step taken, for profiles)
-        return best[:4]
+            if m < best[5]:
+                best = (q, a, list(sel), len(chosen), False, m, s.bound_limit)
+        s.bound_limit = best[6]  # (what limited the step taken, for profiles)
+        return best[:5]
 
     def _project(self, p, pose, contacts=None):
         """End point of the curved step p (contacts back on their linear prediction, or as
@@ -681,7 +837,8 @@ class NewtonTrustRegion:
         else:
             hz = lifted(self.model, z)
             sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=SUBPROBLEM_RTOL, shift=0.0,
-                                             info=info, mu0=self.mu)
+                                             info=info, mu0=self.mu,
+                                             single=self.large and SINGLE_PRECISION)
             self.mu = info.get("mu")
             if sol is None:  # the factorisations failed: the eigendecomposition always works
                 lam, vecs = np.linalg.eigh(hz)
@@ -697,11 +854,13 @@ class NewtonTrustRegion:
         plain = (alpha * p if alpha < 1.0 else p, alpha)
         landed, nland = [], 0
         if alpha < 1.0 and self.landings and direction is None and info.get("solve"):
-            p, alpha, landed, nland = self._land(p, alpha, projected, info["solve"])
+            p, alpha, landed, nland, on = self._land(p, alpha, projected, info["solve"], gz,
+                                                     self.mu, info.get("factorise"))
             # a landing step is shaped by its pairs: it counts as a boundary step (the
-            # radius may grow) only when it still spans a good part of the radius
-            boundary = boundary and (not nland or float(np.linalg.norm(p)) >=
-                                     LANDING_GROWTH * self.radius)
+            # radius may grow) when its μ was lowered onto the radius, or when it still spans
+            # a good part of the radius
+            boundary = on or boundary and (not nland or float(np.linalg.norm(p)) >=
+                                           LANDING_GROWTH * self.radius)
         self.alpha = alpha
         if alpha < 1.0:
             p = alpha * p
@@ -750,10 +909,9 @@ class NewtonTrustRegion:
             rho = actual / pred if pred < 0 else -1.0
         self.last_step.update(rho=rho, actual=actual, accepted=bool(rho > 1e-4 and
                                                                      np.isfinite(e_new)))
-        if rho < 0.25:
-            self.radius = 0.25 * float(np.linalg.norm(p))
-        elif rho > 0.75 and boundary:
-            self.radius = min(2.0 * self.radius, self.max_radius)
+        self.radius, self.failed = next_radius(self.radius, float(np.linalg.norm(p)), rho,
+                                               boundary, self.failed, self.max_radius,
+                                               RADIUS_MEMORY if self.large else np.inf)
         if rho > 1e-4 and np.isfinite(e_new):
             s.accept(*pose)
             self.energy = e_new
