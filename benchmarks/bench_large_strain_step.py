@@ -9,6 +9,12 @@ measured in the same run. Columns: particles, coordinates, Newton iterations of 
 wall time of the step, s, and the time per iteration, ms.
 
     python benchmarks/bench_large_strain_step.py [--tiles 1 2 5] [--timeout 1200]
+    python benchmarks/bench_large_strain_step.py --set LARGE_SCENE=10**9 \
+        --set contacts.CHORD_RATE=0    # stop 22's Newton method
+
+``--set NAME=VALUE`` (repeatable) sets a module constant of ``rigid/minimise.py`` (or, as
+``contacts.NAME``, of ``rigid/contacts.py``) in each case's process first (VALUE a Python
+expression), for side-by-side runs of the Newton method's options.
 
 (k = 10 is 10⁵ particles; one step there takes far longer than the 60 s target, see the
 README's Speed section.)
@@ -29,6 +35,14 @@ from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.neighbours import aggregate_images
 from ase_vdwcomposite.protocols.runner import run_strain
 from ase_vdwcomposite.protocols.strain import read_frame
+import importlib
+for kv in sys.argv[3:]:
+    key, value = kv.split("=", 1)
+    mod, _, name = key.rpartition(".")
+    M = importlib.import_module("ase_vdwcomposite.rigid." + (mod or "minimise"))
+    if not hasattr(M, name):
+        raise SystemExit(f"rigid/{mod or 'minimise'}.py has no setting {name!r}")
+    setattr(M, name, eval(value, {"np": np}))
 k, out = int(sys.argv[1]), sys.argv[2]
 base = composite([(50, 15), (50, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
 RigidAggregates.attach(base)
@@ -56,14 +70,20 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tiles", type=int, nargs="+", default=[1, 2, 5])
     ap.add_argument("--timeout", type=float, default=1200.0, help="per case, s")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a rigid/minimise.py (contacts.NAME: rigid/contacts.py) constant "
+                         "for every case (repeatable)")
     a = ap.parse_args(argv)
+    for kv in a.set:
+        if "=" not in kv:
+            ap.error(f"--set takes NAME=VALUE, got {kv!r}")
     print("| tiles | particles | coordinates | iterations | step s | ms / iteration |")
     print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for k in a.tiles:
             out = os.path.join(tmp, f"t{k}.traj")
             try:
-                p = subprocess.run([sys.executable, "-c", CASE, str(k), out], text=True,
+                p = subprocess.run([sys.executable, "-c", CASE, str(k), out, *a.set], text=True,
                                    capture_output=True, timeout=a.timeout)
             except subprocess.TimeoutExpired:
                 print(f"| {k} × {k} | {1000 * k * k} | {300 * k * k} | – | > {a.timeout:.0f} "

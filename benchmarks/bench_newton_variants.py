@@ -1,20 +1,30 @@
-"""The Newton method's stop-22 options side by side, in one process: iterations, wall time,
-energy and dense factorisations per iteration of ``minimise`` to a verified minimum.
+"""The Newton method's options side by side, in one process: iterations, wall time, energy
+and dense factorisations per iteration of ``minimise`` to a verified minimum.
 
-Variants (module settings of ``rigid/minimise.py``, restored after each run):
+Variants (module settings of ``rigid/minimise.py``, ``contacts.NAME`` of ``rigid/contacts.py``,
+restored after each run):
 
 * ``default``;
 * ``no-settle``: ``SETTLE_CONTACTS = False`` (contacts in the well's outer part cut the step);
 * ``no-landing``: ``LANDINGS = 0`` (the step stops where the first approaching pair lands);
 * ``growth``: ``LANDING_GROWTH = 0.25`` (long landing steps may grow the trust radius);
-* ``stop21-subproblem``: ``SUBPROBLEM_RTOL = 1e-3``, ``MU_LADDER = 1, 4, 16``.
+* ``stop21-subproblem``: ``SUBPROBLEM_RTOL = 1e-3``, ``MU_LADDER = 1, 4, 16``;
+* large scenes (from ``LARGE_SCENE`` = 600 coordinates; stop 23): ``no-resolve``
+  (``LANDING_RESOLVES = 0``: a landed step keeps the subproblem's μ), ``resolve8``,
+  ``no-memory`` (``RADIUS_MEMORY = inf``: the radius doubles past a rejected length),
+  ``double`` (no single-precision factorisations), ``single-only`` (single precision without
+  the other two), ``no-chord`` (``contacts.CHORD_RATE = 0``: the projection refactorises a
+  sparse J Jᵀ at every iterate), and ``stop22`` (all of these off: stop 22's method).
 
 Scenes: System 1 starts (``--fractions``, ``--seeds``; 800 nm cutoff, gtol 1e-5 eV/Å, as
-``bench_equilibrium.py``) or ``--scene 3d``: issue 15's 200 × 50 at 10 % in 3D (400 nm, gtol
-1e-3 eV/Å, several minutes a variant).  One thread.
+``bench_equilibrium.py``) or ``--scene 3d``: issue 15's 200 × 50 at 10 % in 3D (``--seeds``;
+400 nm, gtol 1e-3 eV/Å, several minutes a variant and seed).  One thread.  A path through the
+collapse of 200 aggregates is chaotic: a change in the last digit of one step moves the
+iteration count by ±30 %, so compare variants over several seeds.
 
     python benchmarks/bench_newton_variants.py --fractions 0.22,0.26,0.30,0.38 --seeds 1,2
     python benchmarks/bench_newton_variants.py --scene 3d --variants default,growth
+    python benchmarks/bench_newton_variants.py --scene 3d --seeds 1,2,3,4 --variants default,stop22
 """
 import argparse
 import importlib
@@ -29,11 +39,27 @@ sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.join(HERE, ".."))
 
 M = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+MODULES = {"": M, "contacts": importlib.import_module("ase_vdwcomposite.rigid.contacts")}
+
+
+def _where(key):
+    """(module, name) of a setting: ``NAME`` in rigid/minimise.py, ``contacts.NAME`` in
+    rigid/contacts.py."""
+    mod, _, name = key.rpartition(".")
+    return MODULES[mod], name
+
 
 VARIANTS = {
     "default": {},
     "no-settle": {"SETTLE_CONTACTS": False},
     "no-landing": {"LANDINGS": 0},
+    "no-resolve": {"LANDING_RESOLVES": 0},
+    "resolve8": {"LANDING_RESOLVES": 8},
+    "no-memory": {"RADIUS_MEMORY": np.inf},
+    "double": {"SINGLE_PRECISION": False},
+    "single-only": {"LANDING_RESOLVES": 0, "RADIUS_MEMORY": np.inf},
+    "no-chord": {"contacts.CHORD_RATE": 0.0},
+    "stop22": {"LARGE_SCENE": 10**9, "contacts.CHORD_RATE": 0.0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},
 }
@@ -43,10 +69,12 @@ def scenes(a):
     from ase_vdwcomposite import CompositeCalculator, RigidAggregates, units
     from ase_vdwcomposite.build import composite
     if a.scene == "3d":
-        atoms = composite([(200, 50)], radius=units.PAPER_RADIUS, fraction=0.10, dim=3, seed=1,
-                          placement="compress")
-        RigidAggregates.attach(atoms)
-        yield "3D 200 x 50, 10 %", atoms, (lambda: CompositeCalculator(cutoff=4000.0)), 1e-3
+        for s in a.seeds.split(","):
+            atoms = composite([(200, 50)], radius=units.PAPER_RADIUS, fraction=0.10, dim=3,
+                              seed=int(s), placement="compress")
+            RigidAggregates.attach(atoms)
+            yield (f"3D 200 x 50, 10 %, seed {s}", atoms,
+                   (lambda: CompositeCalculator(cutoff=4000.0)), 1e-3)
         return
     import bench_equilibrium as be
     for f in a.fractions.split(","):
@@ -56,27 +84,29 @@ def scenes(a):
 
 
 def run(atoms, calc, gtol, settings):
-    saved = {k: getattr(M, k) for k in settings}
+    saved = {k: getattr(*_where(k)) for k in settings}
     calls = [0]
-    potrf = M._POTRF
+    potrf, spotrf = M._POTRF, M._SPOTRF
 
-    def counted(*args, **kw):
-        calls[0] += 1
-        return potrf(*args, **kw)
+    def counting(f):
+        def counted(*args, **kw):
+            calls[0] += 1
+            return f(*args, **kw)
+        return counted
 
     try:
         for k, v in settings.items():
-            setattr(M, k, v)
-        M._POTRF = counted
+            setattr(*_where(k), v)
+        M._POTRF, M._SPOTRF = counting(potrf), counting(spotrf)
         work = atoms.copy()
         work.calc = calc()
         t0 = time.perf_counter()
         res = M.minimise(work, gtol=gtol, maxiter=30000)
         return res, time.perf_counter() - t0, calls[0]
     finally:
-        M._POTRF = potrf
+        M._POTRF, M._SPOTRF = potrf, spotrf
         for k, v in saved.items():
-            setattr(M, k, v)
+            setattr(*_where(k), v)
 
 
 def main():
