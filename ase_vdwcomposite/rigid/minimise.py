@@ -673,9 +673,10 @@ class NewtonTrustRegion:
         in the well's outer part (:data:`SETTLE_CONTACTS`; it settles onto the minimum), limits
         the new step, up to :attr:`landings` pairs.  The landed pairs take away the directions
         the subproblem's μ was chosen for, so a landed step falls well inside the trust radius:
-        while it does, μ is lowered by Newton on 1/‖q(μ)‖ − 1/Δ of the constrained problem
-        (``factorise(μ)`` → a solve of M + μI, or None where it is not definite; up to
-        :data:`LANDING_RESOLVES` times; ``gz`` the gradient, ``mu`` the subproblem's μ).
+        while it does (in a large scene, :data:`LARGE_SCENE`), μ is lowered by Newton on
+        1/‖q(μ)‖ − 1/Δ of the constrained problem, up to :data:`LANDING_RESOLVES` times
+        (``factorise(μ, R, ρ)`` → a solve of M + μI + ρRᵀR, or None where it is not
+        definite; ``gz`` the gradient, ``mu`` the subproblem's μ).
         Returns the step (q, α, landed pair indices, pairs landed or settled, whether q is on
         the trust-region boundary) of lowest model value, the plain (p, α, [], 0, False) among
         them; the landed pairs (not the contacts) join the end point's projection."""
@@ -705,8 +706,7 @@ class NewtonTrustRegion:
             y = np.array(cols).T
             jy = np.array(rows) @ y
             miss = [row @ p - d - tiny for row, (d, tiny) in zip(rows, rhs)]
-            lam = np.linalg.solve(0.5 * (jy + jy.T), np.array(miss))
-            return p - y @ lam, y, jy
+            return p - y @ np.linalg.solve(0.5 * (jy + jy.T), np.array(miss))
 
         q, a, over = p, alpha, False
         while True:
@@ -742,7 +742,7 @@ class NewtonTrustRegion:
                 p = -apply(solve, gz - rho * (rmat.T @ np.array([d + t for d, t in rhs])))
                 cols = [apply(solve, row) for row in rows]
                 try:
-                    q = constrained(p)[0]
+                    q = constrained(p)
                 except np.linalg.LinAlgError:
                     break
                 over = np.linalg.norm(q) > (1.0 + SUBPROBLEM_RTOL) * self.radius
@@ -779,7 +779,7 @@ class NewtonTrustRegion:
             # a hair outside the well, so that rounding cannot cut the step at these pairs
             rhs.append((target - r0[0], 1e-9 * (r0[0] - target)))
             try:
-                q = constrained(p)[0]
+                q = constrained(p)
             except np.linalg.LinAlgError:
                 break
             a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
