@@ -324,8 +324,9 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     ((μ, R, ρ) ↦ a solve of H + μI + ρRᵀR, or None where it is not definite).  ``single``:
     factorise in single precision (2× faster at n = 1 200) and refine each step once in
     double; a Newton step (μ = 0) whose residual stays above :data:`SINGLE_RESIDUAL` × ‖g‖ is
-    redone in double, and so is a failed factorisation at μ = 0 unless ``mu0`` > 0.  The solves handed out are single-precision ones (the landings' KKT rows hold
-    their constraints exactly whatever the solve's error).
+    redone in double, and so is a failed factorisation at μ = 0 unless ``mu0`` > 0.  The
+    solves handed out are single-precision ones (the landings' KKT rows hold their
+    constraints exactly whatever the solve's error).
     """
     n = len(h)
     scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
