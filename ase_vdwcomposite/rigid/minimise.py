@@ -540,8 +540,9 @@ def next_radius(radius, norm, rho, boundary, failed=np.inf, max_radius=np.inf, m
     over predicted change): ¼ of the step below ρ = ¼, twice the radius for a boundary step
     above ρ = ¾ — but, after a rejected step (ρ ≤ 1e-4) of length ``failed``, at most
     ``memory`` (default :data:`RADIUS_MEMORY`; ∞: plain doubling) of that length, which each
-    step accepted at this cap relaxes by :data:`RADIUS_RELAX`.  (Without the memory, a floppy mode's radius cycled Δ, 2Δ, 4Δ
-    rejected, Δ: a third of the steps on the 3D scene's settling were rejected.)
+    step accepted at this cap relaxes by :data:`RADIUS_RELAX`.  (Without the memory, a floppy
+    mode's radius cycled Δ, 2Δ, 4Δ rejected, Δ: a third of the steps on the 3D scene's
+    settling were rejected.)
     Returns ``(radius, failed)``."""
     memory = RADIUS_MEMORY if memory is None else memory
     if rho < 0.25:
@@ -702,12 +703,16 @@ class NewtonTrustRegion:
             y[keep] = f(b[keep])
             return y
 
-        def constrained(p):
-            """q = p − Y λ with every landing row's linear distance on the well."""
+        def onto_rows(v, miss):
+            """v − Y λ with R Y λ = ``miss`` (Y = (M + μI)⁻¹Rᵀ, the columns ``cols``)."""
             y = np.array(cols).T
             jy = np.array(rows) @ y
-            miss = [row @ p - d - tiny for row, (d, tiny) in zip(rows, rhs)]
-            return p - y @ np.linalg.solve(0.5 * (jy + jy.T), np.array(miss))
+            return v - y @ np.linalg.solve(0.5 * (jy + jy.T), miss)
+
+        def constrained(p):
+            """q = p − Y λ with every landing row's linear distance on the well."""
+            return onto_rows(p, np.array([row @ p - d - tiny for row, (d, tiny) in
+                                          zip(rows, rhs)]))
 
         q, a, over = p, alpha, False
         while True:
@@ -721,9 +726,8 @@ class NewtonTrustRegion:
                     lo = mu
                 else:
                     break
-                y = apply(solve, q)  # −dq/dμ of the constrained step
-                ycols, jy = np.array(cols).T, np.array(rows) @ np.array(cols).T
-                y = y - ycols @ np.linalg.solve(0.5 * (jy + jy.T), np.array(rows) @ y)
+                y = apply(solve, q)
+                y = onto_rows(y, np.array(rows) @ y)  # −dq/dμ of the constrained step
                 qy = float(q @ y)
                 trial = mu - (1.0 / qn - 1.0 / self.radius) * qn**3 / qy if qy > 0 else lo
                 trial = trial if lo < trial < hi else 0.5 * (lo + hi)
