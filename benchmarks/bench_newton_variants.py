@@ -14,7 +14,8 @@ restored after each run):
   ``no-memory`` (``RADIUS_MEMORY = inf``: the radius doubles past a rejected length),
   ``double`` (no single-precision factorisations), ``single-only`` (single precision without
   the other two), ``no-chord`` (``contacts.CHORD_RATE = 0``: the projection refactorises a
-  sparse J Jᵀ at every iterate), and ``stop22`` (all of these off: stop 22's method).
+  sparse J Jᵀ at every iterate), ``stop22`` (all of these off: stop 22's method), and
+  ``large-everywhere`` (``LARGE_SCENE = 0``: the large-scene settings on a small scene too).
 
 Scenes: System 1 starts (``--fractions``, ``--seeds``; 800 nm cutoff, gtol 1e-5 eV/Å, as
 ``bench_equilibrium.py``) or ``--scene 3d``: issue 15's 200 × 50 at 10 % in 3D (``--seeds``;
@@ -60,6 +61,7 @@ VARIANTS = {
     "single-only": {"LANDING_RESOLVES": 0, "RADIUS_MEMORY": np.inf},
     "no-chord": {"contacts.CHORD_RATE": 0.0},
     "stop22": {"LARGE_SCENE": 10**9, "contacts.CHORD_RATE": 0.0},
+    "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},
 }

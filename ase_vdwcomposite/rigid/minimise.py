@@ -90,7 +90,8 @@ RADIUS_MEMORY, RADIUS_RELAX = 0.7, 1.25
 #: Coordinates from which a scene is large: its landed steps lower μ (LANDING_RESOLVES), its
 #: radius remembers rejections (RADIUS_MEMORY) and its dense subproblem factorises in single
 #: precision (SINGLE_PRECISION).  Below (the paper's scenes: 150 coordinates in 2D, 300 in
-#: 3D) they paid nothing: System 1's 8 starts took as many iterations and 15 % more time.
+#: 3D) they do not pay: on System 1's 8 starts 7 % fewer iterations but 34 % more time
+#: (benchmarks/bench_newton_variants.py, variant large-everywhere).
 LARGE_SCENE = 600
 SINGLE_PRECISION = True
 #: The penalty on the landed pairs' distances in those factorisations, × the subproblem's μ
