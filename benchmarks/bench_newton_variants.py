@@ -15,7 +15,9 @@ restored after each run):
   ``double`` (no single-precision factorisations), ``single-only`` (single precision without
   the other two), ``no-chord`` (``contacts.CHORD_RATE = 0``: the projection refactorises a
   sparse J Jᵀ at every iterate), ``stop22`` (all of these off: stop 22's method), and
-  ``large-everywhere`` (``LARGE_SCENE = 0``: the large-scene settings on a small scene too).
+  ``large-everywhere`` (``LARGE_SCENE = 0``: the large-scene settings on a small scene too);
+  stop 24: ``stop23`` (``LANDED_ROUNDING = 0`` and ``LANDED_BACKUP = False``: a landed pair
+  that limits the step ends the landing, as in stop 23) and ``no-backup``.
 
 Scenes: System 1 starts (``--fractions``, ``--seeds``; 800 nm cutoff, gtol 1e-5 eV/Å, as
 ``bench_equilibrium.py``) or ``--scene 3d``: issue 15's 200 × 50 at 10 % in 3D (``--seeds``;
@@ -60,7 +62,10 @@ VARIANTS = {
     "double": {"SINGLE_PRECISION": False},
     "single-only": {"LANDING_RESOLVES": 0, "RADIUS_MEMORY": np.inf},
     "no-chord": {"contacts.CHORD_RATE": 0.0},
+    "chord-0.3": {"contacts.CHORD_RATE": 0.3},
     "stop22": {"LARGE_SCENE": 10**9, "contacts.CHORD_RATE": 0.0},
+    "stop23": {"LANDED_ROUNDING": 0.0, "LANDED_BACKUP": False},
+    "no-backup": {"LANDED_BACKUP": False},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},

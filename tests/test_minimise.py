@@ -397,6 +397,78 @@ def test_a_landed_step_lowers_mu_onto_the_trust_radius(dim, monkeypatch):
     assert lowered[3] > 30.0  # an accepted boundary step: the radius grows
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_landed_pair_a_hair_short_of_alpha_one_still_lowers_mu(dim, monkeypatch):
+    # in a real scene the landed pair's path is not linear: the step bound stops it at
+    # α = 1 − 1e-9 instead of 1.  That is rounding, and μ is lowered all the same (with
+    # LANDED_ROUNDING = 0, stop 23's rule, it ended the landing inside the radius)
+    import importlib
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    monkeypatch.setattr(mod, "LARGE_SCENE", 0)
+    out = {}
+    for rounding in (0.0, mod.LANDED_ROUNDING):
+        monkeypatch.setattr(mod, "LANDED_ROUNDING", rounding)
+        system = RigidSystem(two_approaching(dim, (40.0, 150.0)))
+        bound, cuts = system.step_bound, []
+
+        def hair_short(q, *args, landed=None, _bound=bound, _system=system, **kw):
+            alpha, gmin = _bound(q, *args, landed=landed, **kw)
+            if landed is not None and landed.any() and alpha >= 1.0:
+                _system.bound_limit = int(np.flatnonzero(landed)[0])
+                cuts.append(alpha)
+                return 1.0 - 1e-9, gmin
+            return alpha, gmin
+
+        system.step_bound = hair_short
+        opt = NewtonTrustRegion(system, radius=30.0)
+        assert opt.step()
+        assert cuts  # the landed pair did limit the step
+        p = system.positions()
+        out[rounding] = (opt.last_step, np.linalg.norm(p[3] - p[2]) - 2 * R)
+    well = RigidSystem(two_approaching(dim)).well_gap
+    (old, gap_old), (new, gap_new) = out[0.0], out[mod.LANDED_ROUNDING]
+    assert old["landed"] == new["landed"] == 1
+    assert old["norm"] < 0.95 * 30.0
+    assert new["norm"] >= 0.9 * 30.0 * (1.0 - 1e-9)
+    assert new["trust"] and not old["trust"]  # a boundary step: the radius may grow
+    assert new["pred"] < old["pred"]
+    assert 150.0 - gap_new > 5 * (150.0 - gap_old) and gap_new > well  # B moves farther
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_lowered_mu_whose_step_a_landed_pair_cuts_backs_up(dim, monkeypatch):
+    # a landed pair whose path curves cuts long steps (here: beyond 26.95 Å, to α = 0.5; the
+    # first landed step is 26.92 Å, lowering μ lengthens it towards the 30 Å radius): the
+    # lowered μ backs up (bisection) to the longest step it does not cut
+    import importlib
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    monkeypatch.setattr(mod, "LARGE_SCENE", 0)
+    system = RigidSystem(two_approaching(dim, (40.0, 150.0)))
+    bound, cut, uncut = system.step_bound, [], []
+
+    def curving(q, *args, landed=None, **kw):
+        alpha, gmin = bound(q, *args, landed=landed, **kw)
+        if landed is not None and landed.any() and alpha >= 1.0:
+            if np.linalg.norm(q) <= 26.95:
+                uncut.append(np.linalg.norm(q))
+            else:
+                system.bound_limit = int(np.flatnonzero(landed)[0])
+                cut.append(np.linalg.norm(q))
+                return 0.5, gmin
+        return alpha, gmin
+
+    system.step_bound = curving
+    opt = NewtonTrustRegion(system, radius=30.0)
+    assert opt.step()
+    assert opt.last_step["alpha"] == 1.0 and opt.last_step["landed"] == 1
+    assert len(uncut) >= 3 and cut  # lowered, cut, backed up
+    assert opt.last_step["norm"] == pytest.approx(max(uncut), rel=1e-12)
+    assert max(uncut) > uncut[0]
+    assert min(cut) > max(uncut)
+
+
 def test_the_trust_radius_remembers_a_rejected_length():
     from ase_vdwcomposite.rigid.minimise import RADIUS_MEMORY, RADIUS_RELAX, next_radius
     r, failed = next_radius(4.0, 4.0, 0.9, True)

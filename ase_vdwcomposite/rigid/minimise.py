@@ -84,6 +84,15 @@ LANDING_GROWTH = np.inf
 SETTLE_CONTACTS = True
 #: Factorisations a landing step may spend lowering the subproblem's μ (NewtonTrustRegion._land)
 LANDING_RESOLVES = 4
+#: A landed pair that limits a step to α ≥ 1 − LANDED_ROUNDING does so by rounding (its linear
+#: distance sits on the well, its path is not linear): μ is lowered all the same, and a step
+#: on the radius at such an α counts as a boundary step (large scenes only).  Before
+#: (stop 23) this ended three landed steps in four at a hair short of α = 1, so μ was lowered
+#: in one in four (3D 200 × 50 at 10 %, seeds 1–4: 3 841 → 3 064 iterations).
+LANDED_ROUNDING = 1e-6
+#: Whether a lowered μ whose step a landed pair's path cuts backs up (bisection on μ) rather
+#: than ending the landing (stop 23)
+LANDED_BACKUP = True
 #: After a rejected step of length L the radius regrows to RADIUS_MEMORY·L at most; each step
 #: accepted at that cap relaxes L by RADIUS_RELAX (np.inf: the plain doubling)
 RADIUS_MEMORY, RADIUS_RELAX = 0.7, 1.25
@@ -715,13 +724,15 @@ class NewtonTrustRegion:
             return onto_rows(p, np.array([row @ p - d - tiny for row, (d, tiny) in
                                           zip(rows, rhs)]))
 
-        q, a, over = p, alpha, False
+        q, a, over, cut, lowered = p, alpha, False, False, False
         while True:
-            if a >= 1.0 or over:  # free: move μ while the step misses the radius
+            if a >= 1.0 or over or cut:  # free: move μ while the step misses the radius
                 qn = float(np.linalg.norm(q))
                 if not sel or resolves <= 0:
                     break
-                if qn < (1.0 - SUBPROBLEM_RTOL) * self.radius and mu > 0:
+                if cut:  # the lowered μ's step is cut by a landed pair's path: back up
+                    lo = mu
+                elif qn < (1.0 - SUBPROBLEM_RTOL) * self.radius and mu > 0:
                     hi = mu
                 elif qn > (1.0 + SUBPROBLEM_RTOL) * self.radius:
                     lo = mu
@@ -731,7 +742,8 @@ class NewtonTrustRegion:
                 y = onto_rows(y, np.array(rows) @ y)  # −dq/dμ of the constrained step
                 qy = float(q @ y)
                 trial = mu - (1.0 / qn - 1.0 / self.radius) * qn**3 / qy if qy > 0 else lo
-                trial = trial if lo < trial < hi else 0.5 * (lo + hi)
+                trial = trial if lo < trial < hi and not cut else 0.5 * (lo + hi)
+                cut = False
                 f = None
                 rmat = np.array(rows)
                 rk = rmat if keep is None else rmat[:, keep]
@@ -742,7 +754,7 @@ class NewtonTrustRegion:
                         lo, trial = trial, 0.5 * (trial + hi)
                 if f is None:
                     break
-                mu, solve = trial, f
+                mu, solve, lowered = trial, f, True
                 # (the penalty ρ‖Rq − r‖² vanishes on the constraints: the same constrained
                 # minimiser, with M + μI + ρRᵀR definite where only the landed directions were not)
                 p = -apply(solve, gz - rho * (rmat.T @ np.array([d + t for d, t in rhs])))
@@ -757,12 +769,20 @@ class NewtonTrustRegion:
                 a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
                 m = self._model_value(a * q)
                 if m < best[5]:
-                    on = a >= 1.0 and np.linalg.norm(q) >= (1.0 - SUBPROBLEM_RTOL) * self.radius
+                    on = a >= 1.0 - LANDED_ROUNDING and \
+                        np.linalg.norm(q) >= (1.0 - SUBPROBLEM_RTOL) * self.radius
                     best = (q, a, list(sel), len(chosen), bool(on), m, s.bound_limit)
                 continue
             if len(chosen) >= self.landings:
                 break
             lim = s.bound_limit
+            if resolves > 0 and lim in chosen:  # a landed pair limits the step
+                if a >= 1.0 - LANDED_ROUNDING:
+                    a = 1.0  # (by rounding: the candidate keeps its α)
+                    continue
+                if lowered and LANDED_BACKUP:  # by its path's curvature, after a lowered μ
+                    cut = True
+                    continue
             if lim < 0 or lim in chosen:
                 break
             pair = Contacts(s, *start, 0.0, sel=np.array([lim]))
@@ -870,7 +890,8 @@ class NewtonTrustRegion:
         self.alpha = alpha
         if alpha < 1.0:
             p = alpha * p
-            boundary = False
+            # (a large scene's step a hair short of α = 1 is a full one: LANDED_ROUNDING)
+            boundary = boundary and self.large and alpha >= 1.0 - LANDED_ROUNDING
         pred = float(g @ p + 0.5 * p @ (self.model @ p))
         #: What the last trial step was limited by (for profiles, benchmarks/profile_newton.py)
         limit_gap = np.nan
