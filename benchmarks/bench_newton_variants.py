@@ -19,6 +19,14 @@ restored after each run):
   stop 24: ``stop23`` (``LANDED_ROUNDING = 0`` and ``LANDED_BACKUP = False``: a landed pair
   that limits the step ends the landing, as in stop 23) and ``no-backup``.
 
+A second table counts the trial steps that landed pairs, the median fraction of the trust
+radius they used, and why their landing ended (``last_step["landing_end"]``: ``on the
+radius``; ``resolves spent`` — μ still to lower, :data:`LANDING_RESOLVES` used, or 0 in a
+small scene; ``landed pair`` — a pair already landed limits the step; ``contact`` — a
+contact in the well limits it; ``free`` — no approaching pair landed, contacts settled;
+``not definite``, ``singular``, ``landings``, ``reach``).  Stop 24 found that way that three
+landed steps in four ended at ``landed pair`` a hair short of α = 1 (``LANDED_ROUNDING``).
+
 Scenes: System 1 starts (``--fractions``, ``--seeds``; 800 nm cutoff, gtol 1e-5 eV/Å, as
 ``bench_equilibrium.py``) or ``--scene 3d``: issue 15's 200 × 50 at 10 % in 3D (``--seeds``;
 400 nm, gtol 1e-3 eV/Å, several minutes a variant and seed).  One thread.  A path through the
@@ -93,6 +101,12 @@ def scenes(a):
 def run(atoms, calc, gtol, settings):
     saved = {k: getattr(*_where(k)) for k in settings}
     calls = [0]
+    landed = []  # (‖q‖ / Δ, why the landing ended) of every trial step that landed pairs
+
+    def trial(opt):
+        last = opt.last_step
+        if last["landed"]:
+            landed.append((last["norm"] / last["radius"], last["landing_end"]))
     potrf, spotrf = M._POTRF, M._SPOTRF
 
     def counting(f):
@@ -108,8 +122,8 @@ def run(atoms, calc, gtol, settings):
         work = atoms.copy()
         work.calc = calc()
         t0 = time.perf_counter()
-        res = M.minimise(work, gtol=gtol, maxiter=30000)
-        return res, time.perf_counter() - t0, calls[0]
+        res = M.minimise(work, gtol=gtol, maxiter=30000, trial_callback=trial)
+        return res, time.perf_counter() - t0, calls[0], landed
     finally:
         M._POTRF, M._SPOTRF = potrf, spotrf
         for k, v in saved.items():
@@ -130,6 +144,7 @@ def main():
         ap.error(f"unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
     from threadpoolctl import threadpool_limits
     totals = {n: [0, 0.0] for n in names}
+    landings = []
     with threadpool_limits(1):
         import bench_equilibrium as be
         be.warm()  # numba compilation outside the timings
@@ -137,7 +152,8 @@ def main():
               "/ iteration |\n|---|---|---|---|---|---|---|")
         for label, atoms, calc, gtol in scenes(a):
             for n in names:
-                res, wall, nf = run(atoms, calc, gtol, VARIANTS[n])
+                res, wall, nf, landed = run(atoms, calc, gtol, VARIANTS[n])
+                landings.append((label, n, landed))
                 totals[n][0] += res.nit
                 totals[n][1] += wall
                 print(f"| {label} | {n} | {res.converged} | {res.nit} | {wall:.2f} | "
@@ -145,6 +161,18 @@ def main():
     print("\n| variant | iterations in all | wall s in all |\n|---|---|---|")
     for n in names:
         print(f"| {n} | {totals[n][0]} | {totals[n][1]:.1f} |")
+    # why landing steps ended (NewtonTrustRegion._land: last_step["landing_end"]), and how
+    # much of the trust radius they used
+    ends = sorted({e for _, _, landed in landings for _, e in landed})
+    print("\n| scene | variant | landing steps | median ‖q‖ / Δ | " + " | ".join(ends) + " |")
+    print("|---|---|---|---|" + "---|" * len(ends))
+    for label, n, landed in landings:
+        count = {e: 0 for e in ends}
+        for _, e in landed:
+            count[e] += 1
+        med = np.median([r for r, _ in landed]) if landed else np.nan
+        print(f"| {label} | {n} | {len(landed)} | {med:.2f} | " +
+              " | ".join(str(count[e]) for e in ends) + " |")
 
 
 if __name__ == "__main__":

@@ -432,6 +432,7 @@ def test_a_landed_pair_a_hair_short_of_alpha_one_still_lowers_mu(dim, monkeypatc
     assert old["norm"] < 0.95 * 30.0
     assert new["norm"] >= 0.9 * 30.0 * (1.0 - 1e-9)
     assert new["trust"] and not old["trust"]  # a boundary step: the radius may grow
+    assert old["landing_end"] == "landed pair" and new["landing_end"] == "on the radius"
     assert new["pred"] < old["pred"]
     assert 150.0 - gap_new > 5 * (150.0 - gap_old) and gap_new > well  # B moves farther
 

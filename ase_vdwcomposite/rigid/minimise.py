@@ -393,7 +393,11 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     last = [None]
 
     def factorise(mu, rows=None, rho=0.0):  # a solve of H + μI + ρRᵀR, or None
-        c = cholesky(mu, rho * (rows.T @ rows) if rows is not None and rho else None)
+        extra = None
+        if rows is not None and rho:
+            r = rows.astype(h_s.dtype)  # (the rank-k term in the factor's precision)
+            extra = (h_s.dtype.type(rho) * r.T) @ r
+        c = cholesky(mu, extra)
         return None if c is None else applier(c)
 
     info["factorise"] = factorise
@@ -725,10 +729,12 @@ class NewtonTrustRegion:
                                           zip(rows, rhs)]))
 
         q, a, over, cut, lowered = p, alpha, False, False, False
+        end = ""  # why the landing ended (for profiles: last_step["landing_end"])
         while True:
             if a >= 1.0 or over or cut:  # free: move μ while the step misses the radius
                 qn = float(np.linalg.norm(q))
                 if not sel or resolves <= 0:
+                    end = "resolves spent" if sel else "free"
                     break
                 if cut:  # the lowered μ's step is cut by a landed pair's path: back up
                     lo = mu
@@ -737,6 +743,7 @@ class NewtonTrustRegion:
                 elif qn > (1.0 + SUBPROBLEM_RTOL) * self.radius:
                     lo = mu
                 else:
+                    end = "on the radius"
                     break
                 y = apply(solve, q)
                 y = onto_rows(y, np.array(rows) @ y)  # −dq/dμ of the constrained step
@@ -753,15 +760,17 @@ class NewtonTrustRegion:
                     if f is None:
                         lo, trial = trial, 0.5 * (trial + hi)
                 if f is None:
+                    end = "not definite"
                     break
                 mu, solve, lowered = trial, f, True
                 # (the penalty ρ‖Rq − r‖² vanishes on the constraints: the same constrained
                 # minimiser, with M + μI + ρRᵀR definite where only the landed directions were not)
                 p = -apply(solve, gz - rho * (rmat.T @ np.array([d + t for d, t in rhs])))
-                cols = [apply(solve, row) for row in rows]
+                cols = list(apply(solve, rmat.T).T)  # (all rows in one solve)
                 try:
                     q = constrained(p)
                 except np.linalg.LinAlgError:
+                    end = "singular"
                     break
                 over = np.linalg.norm(q) > (1.0 + SUBPROBLEM_RTOL) * self.radius
                 if over:
@@ -774,6 +783,7 @@ class NewtonTrustRegion:
                     best = (q, a, list(sel), len(chosen), bool(on), m, s.bound_limit)
                 continue
             if len(chosen) >= self.landings:
+                end = "landings"
                 break
             lim = s.bound_limit
             if resolves > 0 and lim in chosen:  # a landed pair limits the step
@@ -784,6 +794,7 @@ class NewtonTrustRegion:
                     cut = True
                     continue
             if lim < 0 or lim in chosen:
+                end = "landed pair" if lim >= 0 else "reach"
                 break
             pair = Contacts(s, *start, 0.0, sel=np.array([lim]))
             r0, jc, jv = pair.rows(*start)
@@ -795,6 +806,7 @@ class NewtonTrustRegion:
                 # (a contact in the well's outer part, projected already, settles onto the
                 # well's minimum; one at or inside the minimum keeps its fractional budget:
                 # holding it there, or settling it, took more steps on strain ramps)
+                end = "contact"
                 break
             chosen.add(lim)
             row = pair.tdot(jc, jv, np.ones(1))
@@ -807,12 +819,14 @@ class NewtonTrustRegion:
             try:
                 q = constrained(p)
             except np.linalg.LinAlgError:
+                end = "singular"
                 break
             a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
             m = self._model_value(a * q)
             if m < best[5]:
                 best = (q, a, list(sel), len(chosen), False, m, s.bound_limit)
         s.bound_limit = best[6]  # (what limited the step taken, for profiles)
+        self.landing_end = end
         return best[:5]
 
     def _project(self, p, pose, contacts=None):
@@ -879,6 +893,7 @@ class NewtonTrustRegion:
         alpha, _ = s.step_bound(p, self.fraction, self.landing, projected)
         plain = (alpha * p if alpha < 1.0 else p, alpha)
         landed, nland = [], 0
+        self.landing_end = ""
         if alpha < 1.0 and self.landings and direction is None and info.get("solve"):
             p, alpha, landed, nland, on = self._land(p, alpha, projected, info["solve"], gz,
                                                      self.mu, info.get("factorise"))
@@ -902,7 +917,7 @@ class NewtonTrustRegion:
                               limit=s.bound_limit, limit_gap=limit_gap, trust=bool(boundary),
                               escape=direction is not None,
                               indefinite=bool(info["indefinite"]), pred=pred, unsafe=False,
-                              landed=nland)
+                              landed=nland, landing_end=self.landing_end)
         pose = s.moved(p)
         if nland:
             contacts = self.contacts
