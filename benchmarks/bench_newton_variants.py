@@ -16,8 +16,10 @@ restored after each run):
   the other two), ``no-chord`` (``contacts.CHORD_RATE = 0``: the projection refactorises a
   sparse J Jᵀ at every iterate), ``stop22`` (all of these off: stop 22's method), and
   ``large-everywhere`` (``LARGE_SCENE = 0``: the large-scene settings on a small scene too);
-  stop 24: ``stop23`` (``LANDED_ROUNDING = 0`` and ``LANDED_BACKUP = False``: a landed pair
-  that limits the step ends the landing, as in stop 23) and ``no-backup``.
+  stop 24: ``stop23`` (``LANDED_ROUNDING = 0``, ``LANDED_BACKUP = False``: a landed pair
+  that limits the step ends the landing, stop 23's rule), ``no-backup`` and ``chord-0.3``
+  (``contacts.CHORD_RATE = 0.3``: fewer SuperLU refactorisations, but the chord iteration
+  then meets the projection's 8-iteration cap, ~5e-7 Å short of its tolerance).
 
 A second table counts the trial steps that landed pairs, the median fraction of the trust
 radius they used, and why their landing ended (``last_step["landing_end"]``: ``on the
@@ -70,9 +72,11 @@ VARIANTS = {
     "double": {"SINGLE_PRECISION": False},
     "single-only": {"LANDING_RESOLVES": 0, "RADIUS_MEMORY": np.inf},
     "no-chord": {"contacts.CHORD_RATE": 0.0},
-    "chord-0.3": {"contacts.CHORD_RATE": 0.3},
+    "chord-0.3-cap8": {"contacts.CHORD_ITERATIONS": 8},
     "stop22": {"LARGE_SCENE": 10**9, "contacts.CHORD_RATE": 0.0},
-    "stop23": {"LANDED_ROUNDING": 0.0, "LANDED_BACKUP": False},
+    "stop23": {"LANDED_ROUNDING": 0.0, "LANDED_BACKUP": False, "contacts.CHORD_RATE": 0.1,
+               "contacts.CHORD_ITERATIONS": 8},
+    "stop24-landing": {"contacts.CHORD_RATE": 0.1, "contacts.CHORD_ITERATIONS": 8},
     "no-backup": {"LANDED_BACKUP": False},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},

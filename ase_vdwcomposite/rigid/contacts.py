@@ -31,10 +31,14 @@ from .jacobian import _block, _jacobian, scatter_add
 #: Contacts beyond which J Jᵀ is factorised as a sparse matrix.
 SPARSE_CONTACTS = 400
 #: A sparse normal matrix is refactorised at the projection's iterate only when the last chord
-#: step shrank the largest residual by less than this factor
-CHORD_RATE = 0.1
+#: step shrank the largest residual by less than this factor (stop 24: 0.3, with
+#: CHORD_ITERATIONS; stop 23: 0.1 within PROJECT_ITERATIONS)
+CHORD_RATE = 0.3
 #: Gauss–Newton iterations of :meth:`Contacts.project` at most.
 PROJECT_ITERATIONS = 8
+#: Iterations at most when the factor is sparse and chord steps reuse it (a chord step costs a
+#: solve, ~0.2 ms at 1 200 contacts, a Gauss–Newton one a factorisation, ~10 ms)
+CHORD_ITERATIONS = 3 * PROJECT_ITERATIONS
 #: Residual of the projected contact distances that ends the iteration, Å.
 PROJECT_TOLERANCE = 1e-8
 
@@ -378,7 +382,8 @@ class Contacts:
         centres, rotations = pose
         best = (np.inf, centres, rotations)
         last, fresh = np.inf, False
-        for it in range(PROJECT_ITERATIONS):
+        sparse = isinstance(factor, scipy.sparse.linalg.SuperLU)
+        for it in range(CHORD_ITERATIONS if sparse and CHORD_RATE > 0 else PROJECT_ITERATIONS):
             r, cols, vals = self._rows(centres, rotations)
             res = r - target
             worst = float(np.abs(res).max(initial=0.0))

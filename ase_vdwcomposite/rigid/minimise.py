@@ -87,8 +87,8 @@ LANDING_RESOLVES = 4
 #: A landed pair that limits a step to α ≥ 1 − LANDED_ROUNDING does so by rounding (its linear
 #: distance sits on the well, its path is not linear): μ is lowered all the same, and a step
 #: on the radius at such an α counts as a boundary step (large scenes only).  Before
-#: (stop 23) this ended three landed steps in four at a hair short of α = 1, so μ was lowered
-#: in one in four (3D 200 × 50 at 10 %, seeds 1–4: 3 841 → 3 064 iterations).
+#: (stop 23) three landing steps in five ended there, so μ was lowered in one in four (3D
+#: 200 × 50 at 10 %, eight seeds: 7 006 → 6 114 iterations, 1 381 → 1 324 s; docs/minimiser.md).
 LANDED_ROUNDING = 1e-6
 #: Whether a lowered μ whose step a landed pair's path cuts backs up (bisection on μ) rather
 #: than ending the landing (stop 23)
