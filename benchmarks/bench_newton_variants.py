@@ -17,9 +17,10 @@ restored after each run):
   sparse J Jᵀ at every iterate), ``stop22`` (all of these off: stop 22's method), and
   ``large-everywhere`` (``LARGE_SCENE = 0``: the large-scene settings on a small scene too);
   stop 24: ``stop23`` (``LANDED_ROUNDING = 0``, ``LANDED_BACKUP = False``: a landed pair
-  that limits the step ends the landing, stop 23's rule), ``no-backup`` and ``chord-0.3``
-  (``contacts.CHORD_RATE = 0.3``: fewer SuperLU refactorisations, but the chord iteration
-  then meets the projection's 8-iteration cap, ~5e-7 Å short of its tolerance).
+  that limits the step ends the landing; ``contacts.CHORD_RATE = 0.1`` and
+  ``CHORD_ITERATIONS = 8``: stop 23's rules), ``stop24-landing`` (the landing change alone),
+  ``no-backup`` and ``chord-0.3-cap8`` (the chord iteration within the 8-iteration cap:
+  ~5e-7 Å short of the projection's tolerance).
 
 A second table counts the trial steps that landed pairs, the median fraction of the trust
 radius they used, and why their landing ended (``last_step["landing_end"]``: ``on the
@@ -27,7 +28,7 @@ radius``; ``resolves spent`` — μ still to lower, :data:`LANDING_RESOLVES` use
 small scene; ``landed pair`` — a pair already landed limits the step; ``contact`` — a
 contact in the well limits it; ``free`` — no approaching pair landed, contacts settled;
 ``not definite``, ``singular``, ``landings``, ``reach``).  Stop 24 found that way that three
-landed steps in four ended at ``landed pair`` a hair short of α = 1 (``LANDED_ROUNDING``).
+landing steps in five ended at ``landed pair``, a hair short of α = 1 (``LANDED_ROUNDING``).
 
 Scenes: System 1 starts (``--fractions``, ``--seeds``; 800 nm cutoff, gtol 1e-5 eV/Å, as
 ``bench_equilibrium.py``) or ``--scene 3d``: issue 15's 200 × 50 at 10 % in 3D (``--seeds``;
