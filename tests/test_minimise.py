@@ -365,6 +365,13 @@ def test_a_newton_step_lands_every_approaching_pair_it_reaches(dim, start):
     assert gaps[8] == pytest.approx([well, well], abs=1e-6)
 
 
+def plain_model(monkeypatch, mod):
+    """The subproblem of the Hessian in the ball ‖p‖ ≤ Δ, also in a large scene: the landing
+    tests need pair A's negative curvature to set μ (the approach model has none)."""
+    monkeypatch.setattr(mod, "CONVEX_APPROACH", 0.0)
+    monkeypatch.setattr(mod, "SCALED_TRUST", 0.0)
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_a_landed_step_lowers_mu_onto_the_trust_radius(dim, monkeypatch):
     # pair A (40 Å) sets the subproblem's μ; once it lands, that μ leaves pair B (150 Å) a
@@ -372,6 +379,7 @@ def test_a_landed_step_lowers_mu_onto_the_trust_radius(dim, monkeypatch):
     import importlib
     from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
     mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    plain_model(monkeypatch, mod)
     out = {}
     for resolves, large in ((0, 0), (4, 0), (4, mod.LARGE_SCENE)):
         monkeypatch.setattr(mod, "LANDING_RESOLVES", resolves)
@@ -406,6 +414,7 @@ def test_a_landed_pair_a_hair_short_of_alpha_one_still_lowers_mu(dim, monkeypatc
     from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
     mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
     monkeypatch.setattr(mod, "LARGE_SCENE", 0)
+    plain_model(monkeypatch, mod)
     out = {}
     for rounding in (0.0, mod.LANDED_ROUNDING):
         monkeypatch.setattr(mod, "LANDED_ROUNDING", rounding)
@@ -446,6 +455,7 @@ def test_a_lowered_mu_whose_step_a_landed_pair_cuts_backs_up(dim, monkeypatch):
     from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
     mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
     monkeypatch.setattr(mod, "LARGE_SCENE", 0)
+    plain_model(monkeypatch, mod)
     system = RigidSystem(two_approaching(dim, (40.0, 150.0)))
     bound, cut, uncut = system.step_bound, [], []
 
@@ -602,3 +612,100 @@ def test_any_ase_calculator_with_forces_and_a_hessian_minimises():
     plain.calc = LennardJones(sigma=900.0, epsilon=1e-3, rc=3000.0)
     with pytest.raises(TypeError, match="gives no Hessian.*RigidBodyFilter"):
         minimise(plain, method="newton")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_approach_model_drops_only_the_negative_radial_curvature_of_far_pairs(dim):
+    # pair A at 40 Å attracts (U'' < 0 along the line of centres), pair B sits in the well
+    # (2 Å, U'' > 0): the approach model (convex_gap) differs from the Hessian only by
+    # −U''_A on A's radial coordinates, U''_A measured by finite differences of the energy
+    atoms = two_approaching(dim, (40.0, 2.0))
+    system = RigidSystem(atoms)
+    _, f, hess = system.evaluate(hessian=True)
+    arms = system.arms()
+    h = system.hessian(hess, f, arms)
+    hc = system.hessian(hess, f, arms, convex_gap=system.contact_gap)
+    hcs = system.hessian(hess, f, arms, dense=False, convex_gap=system.contact_gap).toarray()
+    assert np.allclose(hcs, hc, rtol=1e-12, atol=1e-12 * np.abs(hc).max())
+    x1 = system.dof_ak[1, 0]  # particle 1's x: along A's line of centres
+    e = np.zeros(system.ndof)
+    e[x1] = 1.0
+    step = 0.05
+
+    def energy(t):
+        return system.evaluate(*system.moved(t * e))[0]
+
+    upp = (energy(step) - 2 * energy(0.0) + energy(-step)) / step**2
+    assert upp < -1e-4  # attracting from afar (−7.5e-4 eV/Å² at 40 Å)
+    expect = np.zeros_like(h)
+    x0 = system.dof_ak[0, 0]
+    expect[np.ix_([x0, x1], [x0, x1])] = -upp * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    assert np.allclose(hc - h, expect, rtol=1e-4, atol=1e-9 * np.abs(h).max())
+    assert np.linalg.eigvalsh(hc - h).min() > -1e-9 * np.abs(h).max()  # a PSD change
+    # beyond every pair's gap: the Hessian itself
+    assert np.array_equal(system.hessian(hess, f, arms, convex_gap=1e9), h)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_an_approach_step_lands_with_a_majorising_model(dim, monkeypatch):
+    # two attracting pairs far from the well: the approach model (a large scene's, while ‖g‖
+    # > CONVEX_APPROACH) drops their negative radial curvature, so it overestimates the energy
+    # along the step (the attraction is concave there): the actual change is below the
+    # predicted one, ρ ≥ 1.  With the Hessian, μ must exceed pair A's negative curvature.
+    import importlib
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    monkeypatch.setattr(mod, "LARGE_SCENE", 0)
+    monkeypatch.setattr(mod, "SCALED_TRUST", 0.0)
+    out = {}
+    for approach in (0.0, 1e-3):  # (‖g‖ = 0.02 eV/Å here)
+        monkeypatch.setattr(mod, "CONVEX_APPROACH", approach)
+        opt = NewtonTrustRegion(RigidSystem(two_approaching(dim, (40.0, 150.0))), radius=10.0)
+        assert opt.gradient_norm > 1e-3
+        lam = np.linalg.eigvalsh(opt.model)
+        assert opt.step()
+        out[approach] = (lam, opt.last_step, opt.mu)
+    (lam_h, _, mu_h), (lam_a, approach, mu_a) = out[0.0], out[1e-3]
+    assert lam_h.min() < -1e-4 and lam_a.min() > -1e-12  # the radial curvature, dropped
+    assert mu_h > -lam_h.min() and mu_a < mu_h
+    assert approach["rho"] >= 1.0 and approach["accepted"]
+    assert approach["pred"] < 0 and approach["actual"] <= approach["pred"]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_large_scene_steps_in_a_trust_region_scaled_per_aggregate(dim, monkeypatch):
+    # SCALED_TRUST (an option, off by default): the step minimises the model in ‖D p‖ ≤ Δ, D
+    # per aggregate from the model's diagonal: p = −(M + μD²)⁻¹g with M + μD² definite, ‖D p‖
+    # within the subproblem's tolerance of Δ; the radius follows ‖D p‖
+    import importlib
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    from ase_vdwcomposite.rigid.equilibrium import lifted
+    mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    monkeypatch.setattr(mod, "LARGE_SCENE", 0)
+    monkeypatch.setattr(mod, "SCALED_TRUST", 10.0)
+    atoms = scene(dim)
+    system = RigidSystem(atoms)
+    opt = NewtonTrustRegion(system, radius=0.5, curved=False)
+    g, m = opt.g.copy(), lifted(opt.model, opt.zero)
+    gz = g - opt.zero @ (opt.zero.T @ g)
+    agg = system.dof_aggregate
+    assert len(np.unique(agg)) == len(set(atoms.get_tags()))
+    per = np.array([np.abs(np.diag(opt.model))[agg == a].mean() for a in np.unique(agg)])
+    c = mod.SCALED_TRUST**2
+    d = np.sqrt(np.clip(per / np.median(per), 1 / c, c))[agg]
+    assert d.max() / d.min() > 2.0  # a scaling that matters
+    steps = []
+    moved = system.moved
+    system.moved = lambda q, *a, **k: (steps.append(q.copy()), moved(q, *a, **k))[1]
+    radius = opt.radius
+    opt.step()
+    p, mu = steps[0], opt.mu
+    assert opt.last_step["alpha"] == 1.0 and opt.last_step["trust"] and mu > 0
+    assert np.linalg.norm(d * p) == pytest.approx(radius, rel=mod.SUBPROBLEM_RTOL)
+    k = m + mu * np.diag(d**2)
+    assert np.linalg.eigvalsh(k).min() > 0
+    assert np.allclose(k @ p, -gz, rtol=0, atol=1e-3 * np.linalg.norm(gz))
+    assert np.linalg.norm(p) != pytest.approx(radius, rel=0.02)  # not the ball's step
+    expect = mod.next_radius(radius, float(np.linalg.norm(d * p)), opt.last_step["rho"], True,
+                             memory=mod.RADIUS_MEMORY)[0]
+    assert opt.radius == pytest.approx(expect, rel=1e-12)

@@ -105,6 +105,15 @@ LARGE_SCENE = 600
 SINGLE_PRECISION = True
 #: The penalty on the landed pairs' distances in those factorisations, × the subproblem's μ
 LANDING_PENALTY = 10.0
+#: Off (0) by default: a large dense scene's trust region scaled per aggregate, ‖D p‖ ≤ Δ, D²
+#: the mean |diagonal| of each aggregate's block of the model over the median aggregate's,
+#: clipped to [SCALED_TRUST⁻², SCALED_TRUST²].  At 10, on the 3D 200 × 50 scene's eight seeds:
+#: 15 % fewer iterations but ~20 % more per iteration, no faster (docs/minimiser.md).
+SCALED_TRUST = 0.0
+#: While ‖g‖ (eV/Å) exceeds this, a large scene's model drops the negative radial curvature
+#: of the pairs that are not contacts: the approach model (0: never; docs/minimiser.md).  On
+#: the 3D 200 × 50 scene's eight seeds: 5 702 → 4 656 iterations, 1 241 → 871 s.
+CONVEX_APPROACH = 1.0
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 #: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
@@ -606,11 +615,12 @@ class NewtonTrustRegion:
             raise ValueError("sparse Newton steps pin the translations: the cell must be "
                              "periodic in all its in-plane (2D) or all (3D) directions")
         self.sparse = sparse
+        self.large = system.ndof >= LARGE_SCENE  # (see LARGE_SCENE)
         self._take(forces, hess)
+        self.scale = self._scaling()  # the trust region's scale D of the next step
         self.radius = self._newton_norm() if radius is None else float(radius)
         self.rejections = 0
         self.failed = np.inf  # the last rejected step's length, Å
-        self.large = system.ndof >= LARGE_SCENE  # (see LARGE_SCENE)
         self.alpha = 1.0
         self.mu = None  # the subproblem's last multiplier: the next one starts from it
 
@@ -623,11 +633,13 @@ class NewtonTrustRegion:
             s.set_pivots(np.concatenate([self.contacts.i_c, self.contacts.j_c]))
         arms = s.arms()
         self.g = s.gradient(forces, arms)
-        self.h = s.hessian(hess, forces, arms, dense=self.sparse is False)
+        convex = s.contact_gap if self.large and CONVEX_APPROACH and self.curved and \
+            float(np.linalg.norm(self.g)) > CONVEX_APPROACH else None
+        self.h = s.hessian(hess, forces, arms, dense=self.sparse is False, convex_gap=convex)
         if self.sparse is None:
             self.sparse = self.h.nnz <= SPARSE_DENSITY * s.ndof**2
             if not self.sparse:
-                self.h = s.hessian(hess, forces, arms)
+                self.h = s.hessian(hess, forces, arms, convex_gap=convex)
         self.sparse = bool(self.sparse)
         self.model = self.h
         if self.contacts is not None and len(self.contacts):
@@ -639,8 +651,9 @@ class NewtonTrustRegion:
         self._lowest = None
 
     def _newton_norm(self):
-        """‖Newton step‖ (Å) when the model is positive definite — a start near a minimum,
-        whose first trial is then the Newton step — else :data:`TRUST_RADIUS`."""
+        """‖D × Newton step‖ (Å; D the trust region's scale, :meth:`_scaling`) when the model
+        is positive definite — a start near a minimum, whose first trial is then the Newton
+        step — else :data:`TRUST_RADIUS`."""
         if self.sparse:
             keep = self.keep
             lu = sparse_definite_factor(self.model.tocsr()[keep][:, keep].tocsc())
@@ -650,7 +663,7 @@ class NewtonTrustRegion:
             return min(max(norm * (1.0 + 1e-9), 1e-3), self.max_radius) if np.isfinite(norm) \
                 else TRUST_RADIUS
         try:
-            norm = float(np.linalg.norm(newton_step(self.model, self.g, self.zero)))
+            norm = self._norm(newton_step(self.model, self.g, self.zero))
         except np.linalg.LinAlgError:
             return TRUST_RADIUS
         return min(max(norm * (1.0 + 1e-9), 1e-3), self.max_radius) if np.isfinite(norm) \
@@ -679,6 +692,21 @@ class NewtonTrustRegion:
 
     def _model_value(self, q):
         return float(self.g @ q + 0.5 * q @ (self.model @ q))
+
+    def _scaling(self):
+        """The trust region's scale D (ndof,) per aggregate (:data:`SCALED_TRUST`), or None."""
+        if not (self.large and SCALED_TRUST > 0) or self.sparse:
+            return None
+        agg = self.system.dof_aggregate
+        per = np.bincount(agg, np.abs(np.diag(self.model))) / np.bincount(agg)
+        ref = float(np.median(per))
+        if not ref > 0:
+            return None
+        c = float(SCALED_TRUST) ** 2
+        return np.sqrt(np.clip(per / ref, 1.0 / c, c))[agg]
+
+    def _norm(self, q):  # the trust region's norm ‖D q‖
+        return float(np.linalg.norm(q if self.scale is None else self.scale * q))
 
     def _land(self, p, alpha, projected, solve, gz=None, mu=None, factorise=None):
         """Land approaching pairs on the well instead of cutting the whole step where the
@@ -732,7 +760,7 @@ class NewtonTrustRegion:
         end = ""  # why the landing ended (for profiles: last_step["landing_end"])
         while True:
             if a >= 1.0 or over or cut:  # free: move μ while the step misses the radius
-                qn = float(np.linalg.norm(q))
+                qn = self._norm(q)
                 if not sel or resolves <= 0:
                     end = "resolves spent" if sel else "free"
                     break
@@ -745,9 +773,10 @@ class NewtonTrustRegion:
                 else:
                     end = "on the radius"
                     break
-                y = apply(solve, q)
+                dq = q if self.scale is None else self.scale**2 * q
+                y = apply(solve, dq)
                 y = onto_rows(y, np.array(rows) @ y)  # −dq/dμ of the constrained step
-                qy = float(q @ y)
+                qy = float(dq @ y)
                 trial = mu - (1.0 / qn - 1.0 / self.radius) * qn**3 / qy if qy > 0 else lo
                 trial = trial if lo < trial < hi and not cut else 0.5 * (lo + hi)
                 cut = False
@@ -772,14 +801,14 @@ class NewtonTrustRegion:
                 except np.linalg.LinAlgError:
                     end = "singular"
                     break
-                over = np.linalg.norm(q) > (1.0 + SUBPROBLEM_RTOL) * self.radius
+                over = self._norm(q) > (1.0 + SUBPROBLEM_RTOL) * self.radius
                 if over:
                     continue  # (beyond the radius: not a candidate)
                 a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
                 m = self._model_value(a * q)
                 if m < best[5]:
                     on = a >= 1.0 - LANDED_ROUNDING and \
-                        np.linalg.norm(q) >= (1.0 - SUBPROBLEM_RTOL) * self.radius
+                        self._norm(q) >= (1.0 - SUBPROBLEM_RTOL) * self.radius
                     best = (q, a, list(sel), len(chosen), bool(on), m, s.bound_limit)
                 continue
             if len(chosen) >= self.landings:
@@ -872,20 +901,40 @@ class NewtonTrustRegion:
         z = self.zero
         info = {"indefinite": True}
         gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
+        self.scale = d = self._scaling()
         if self.sparse:
             p, boundary = self._sparse_step(gz, info)
         else:
             hz = lifted(self.model, z)
-            sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=SUBPROBLEM_RTOL, shift=0.0,
+            gs = gz
+            if d is not None:  # the subproblem in the scaled coordinates D p
+                hz = hz / d[:, None] / d[None, :]
+                gs = gz / d
+            sol = trust_region_step_cholesky(hz, gs, self.radius, rtol=SUBPROBLEM_RTOL, shift=0.0,
                                              info=info, mu0=self.mu,
                                              single=self.large and SINGLE_PRECISION)
             self.mu = info.get("mu")
             if sol is None:  # the factorisations failed: the eigendecomposition always works
                 lam, vecs = np.linalg.eigh(hz)
-                sol = trust_region_step(lam, vecs, gz, self.radius)
+                sol = trust_region_step(lam, vecs, gs, self.radius)
             p, _, boundary = sol
+            if d is not None:  # back: (M + μD²)⁻¹ for the solves the landing takes
+                p = p / d
+                solve, factorise = info.get("solve"), info.get("factorise")
+                dc = d[:, None]
+
+                def unscaled(f):  # b (ndof,) or (ndof, k) ↦ D⁻¹ f(D⁻¹ b)
+                    return lambda b: f(b / d) / d if b.ndim == 1 else f(b / dc) / dc
+                if solve is not None:
+                    info["solve"] = unscaled(solve)
+                if factorise is not None:
+                    def scaled(mu, rows=None, rho=0.0, f=factorise):
+                        c = f(mu, None if rows is None else rows / d[None, :], rho)
+                        return None if c is None else unscaled(c)
+                    info["factorise"] = scaled
         if direction is not None and not info["indefinite"]:
-            p = (-1.0 if g @ direction > 0 else 1.0) * self.radius * direction
+            length = self.radius if d is None else self.radius / self._norm(direction)
+            p = (-1.0 if g @ direction > 0 else 1.0) * length * direction
             boundary = True
         else:
             direction = None
@@ -900,7 +949,7 @@ class NewtonTrustRegion:
             # a landing step is shaped by its pairs: it counts as a boundary step (the
             # radius may grow) when its μ was lowered onto the radius, or when it still spans
             # a good part of the radius
-            boundary = on or boundary and (not nland or float(np.linalg.norm(p)) >=
+            boundary = on or boundary and (not nland or self._norm(p) >=
                                            LANDING_GROWTH * self.radius)
         self.alpha = alpha
         if alpha < 1.0:
@@ -951,7 +1000,7 @@ class NewtonTrustRegion:
             rho = actual / pred if pred < 0 else -1.0
         self.last_step.update(rho=rho, actual=actual, accepted=bool(rho > 1e-4 and
                                                                      np.isfinite(e_new)))
-        self.radius, self.failed = next_radius(self.radius, float(np.linalg.norm(p)), rho,
+        self.radius, self.failed = next_radius(self.radius, self._norm(p), rho,
                                                boundary, self.failed, self.max_radius,
                                                RADIUS_MEMORY if self.large else np.inf)
         if rho > 1e-4 and np.isfinite(e_new):

@@ -5,6 +5,8 @@ and the calculator's terms; it evaluates energy, reduced gradient and Hessian in
 coordinates of ``jacobian.py`` (rotations scaled by a length L, so the gradient is in eV/Å), and
 bounds steps so that no pair of particles can close its gap along the whole path of the step.
 """
+import copy
+
 import numpy as np
 import scipy.sparse
 
@@ -230,6 +232,8 @@ class RigidSystem:
         self.dof_ak = np.full(mask.shape, -1, dtype=np.int64)
         self.dof_ak[mask] = np.arange(mask.sum())
         self.ndof = int(mask.sum())
+        #: The aggregate of every reduced coordinate (ndof,).
+        self.dof_aggregate = np.nonzero(mask)[0]
         self.nevaluations = 0
         self.nhessians = 0
         self._positions = []
@@ -442,11 +446,15 @@ class RigidSystem:
         return rigid_gradient(forces, arms, self.bodies.agg_n, self.dof_ak, self.length,
                               self.ndof)
 
-    def hessian(self, hess, forces, arms, dense=True):
-        """Reduced Hessian, eV/Å²: dense (ndof, ndof) array or scipy CSR."""
+    def hessian(self, hess, forces, arms, dense=True, convex_gap=None):
+        """Reduced Hessian, eV/Å²: dense (ndof, ndof) array or scipy CSR.  ``convex_gap`` (Å):
+        pairs of a pair term with a wider surface gap count with their radial curvature U''
+        clipped at 0 (an attraction's model without its negative curvature)."""
         agg = self.bodies.agg_n
         levers = arms - self.pivots[agg]
         pairs = [h for h in hess if isinstance(h, PairHessian)]
+        if convex_gap is not None:
+            pairs = [self._convex(h, convex_gap) for h in pairs]
         hess = [h for h in hess if not isinstance(h, PairHessian)]
         if dense:
             out = np.zeros((self.ndof, self.ndof))
@@ -476,6 +484,18 @@ class RigidSystem:
         vals = np.concatenate([p[2] for p in parts])
         return scipy.sparse.coo_matrix((vals, (rows, cols)),
                                        shape=(self.ndof, self.ndof)).tocsr()
+
+    def _convex(self, h, gap):
+        """A PairHessian whose pairs beyond the surface ``gap`` (Å) have U'' ≥ 0."""
+        close = _close_pairs(self.positions() - h.wrap_nc, h.indptr_n, h.j_p, h.sid_p,
+                             h.shift_sc, self.contact_distance + gap)
+        values = h.values.copy()
+        kept = values[close, 0, 1]
+        np.maximum(values[:, 0, 1], 0.0, out=values[:, 0, 1])
+        values[close, 0, 1] = kept
+        out = copy.copy(h)
+        out.values = values
+        return out
 
     # --- safety ------------------------------------------------------------------------------
     def step_bound(self, q, fraction=0.5, landing=np.inf, projected=0.0, safe_fraction=0.5,
