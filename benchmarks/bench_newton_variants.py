@@ -20,7 +20,9 @@ restored after each run):
   that limits the step ends the landing; ``contacts.CHORD_RATE = 0.1`` and
   ``CHORD_ITERATIONS = 8``: stop 23's rules), ``stop24-landing`` (the landing change alone),
   ``no-backup`` and ``chord-0.3-cap8`` (the chord iteration within the 8-iteration cap:
-  ~5e-7 Å short of the projection's tolerance).
+  ~5e-7 Å short of the projection's tolerance); stop 25: ``stop24`` (``CONVEX_APPROACH = 0``:
+  the model keeps the negative curvature of approaching pairs) and ``scaled``
+  (``SCALED_TRUST = 10``: the trust region scaled per aggregate, an option).
 
 A second table counts the trial steps that landed pairs, the median fraction of the trust
 radius they used, and why their landing ended (``last_step["landing_end"]``: ``on the
@@ -79,6 +81,8 @@ VARIANTS = {
                "contacts.CHORD_ITERATIONS": 8},
     "stop24-landing": {"contacts.CHORD_RATE": 0.1, "contacts.CHORD_ITERATIONS": 8},
     "no-backup": {"LANDED_BACKUP": False},
+    "scaled": {"SCALED_TRUST": 10.0},
+    "stop24": {"CONVEX_APPROACH": 0.0},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},
