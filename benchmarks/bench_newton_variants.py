@@ -22,7 +22,8 @@ restored after each run):
   ``no-backup`` and ``chord-0.3-cap8`` (the chord iteration within the 8-iteration cap:
   ~5e-7 Å short of the projection's tolerance); stop 25: ``stop24`` (``CONVEX_APPROACH = 0``:
   the model keeps the negative curvature of approaching pairs) and ``scaled``
-  (``SCALED_TRUST = 10``: the trust region scaled per aggregate, an option).
+  (``SCALED_TRUST = 10``: the trust region scaled per aggregate, an option) and ``scaled3``
+  (its clip narrowed to [1/9, 9]).
 
 A second table counts the trial steps that landed pairs, the median fraction of the trust
 radius they used, and why their landing ended (``last_step["landing_end"]``: ``on the
@@ -82,6 +83,7 @@ VARIANTS = {
     "stop24-landing": {"contacts.CHORD_RATE": 0.1, "contacts.CHORD_ITERATIONS": 8},
     "no-backup": {"LANDED_BACKUP": False},
     "scaled": {"SCALED_TRUST": 10.0},
+    "scaled3": {"SCALED_TRUST": 3.0},
     "stop24": {"CONVEX_APPROACH": 0.0},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
