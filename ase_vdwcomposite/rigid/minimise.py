@@ -121,6 +121,11 @@ MAX_ESCAPES = 200
 POLISH_LIMIT = 30
 
 
+def _full(alpha):
+    """Whether a step cut to ``alpha`` is a full one but for rounding (LANDED_ROUNDING)."""
+    return alpha >= 1.0 - LANDED_ROUNDING
+
+
 def blas_single_thread():
     """Context limiting BLAS to one thread (the controller, whose library scan costs ~2 ms, is
     made once)."""
@@ -807,8 +812,7 @@ class NewtonTrustRegion:
                 a, _ = s.step_bound(q, self.fraction, self.landing, projected, landed=mask)
                 m = self._model_value(a * q)
                 if m < best[5]:
-                    on = a >= 1.0 - LANDED_ROUNDING and \
-                        self._norm(q) >= (1.0 - SUBPROBLEM_RTOL) * self.radius
+                    on = _full(a) and self._norm(q) >= (1.0 - SUBPROBLEM_RTOL) * self.radius
                     best = (q, a, list(sel), len(chosen), bool(on), m, s.bound_limit)
                 continue
             if len(chosen) >= self.landings:
@@ -816,7 +820,7 @@ class NewtonTrustRegion:
                 break
             lim = s.bound_limit
             if resolves > 0 and lim in chosen:  # a landed pair limits the step
-                if a >= 1.0 - LANDED_ROUNDING:
+                if _full(a):
                     a = 1.0  # (by rounding: the candidate keeps its α)
                     continue
                 if lowered and LANDED_BACKUP:  # by its path's curvature, after a lowered μ
@@ -955,7 +959,7 @@ class NewtonTrustRegion:
         if alpha < 1.0:
             p = alpha * p
             # (a large scene's step a hair short of α = 1 is a full one: LANDED_ROUNDING)
-            boundary = boundary and self.large and alpha >= 1.0 - LANDED_ROUNDING
+            boundary = boundary and self.large and _full(alpha)
         pred = float(g @ p + 0.5 * p @ (self.model @ p))
         #: What the last trial step was limited by (for profiles, benchmarks/profile_newton.py)
         limit_gap = np.nan
