@@ -25,6 +25,10 @@ restored after each run):
   (``SCALED_TRUST = 10``: the trust region scaled per aggregate, an option) and ``scaled3``
   (its clip narrowed to [1/9, 9]).
 
+``--first N`` adds a third table: over the first N trial steps of each run, the median ‖q‖/Δ
+and μ, the pairs landed, the ratio's 10th percentile and the median radius (stop 25's trace of
+the collapse: ``--scene 3d --seeds 1 --variants default,stop24 --first 100``).
+
 A second table counts the trial steps that landed pairs, the median fraction of the trust
 radius they used, and why their landing ended (``last_step["landing_end"]``: ``on the
 radius``; ``resolves spent`` — μ still to lower, :data:`LANDING_RESOLVES` used, or 0 in a
@@ -109,15 +113,19 @@ def scenes(a):
                 CompositeCalculator, 1e-5
 
 
-def run(atoms, calc, gtol, settings):
+def run(atoms, calc, gtol, settings, first=0):
     saved = {k: getattr(*_where(k)) for k in settings}
     calls = [0]
     landed = []  # (‖q‖ / Δ, why the landing ended) of every trial step that landed pairs
+    steps = []  # (‖q‖ / Δ, μ, pairs landed, ρ, Δ) of the first ``first`` trial steps
 
     def trial(opt):
         last = opt.last_step
         if last["landed"]:
             landed.append((last["norm"] / last["radius"], last["landing_end"]))
+        if len(steps) < first:
+            steps.append((last["norm"] / last["radius"], opt.mu or 0.0, last["landed"],
+                          last["rho"], last["radius"]))
     potrf, spotrf = M._POTRF, M._SPOTRF
 
     def counting(f):
@@ -134,7 +142,7 @@ def run(atoms, calc, gtol, settings):
         work.calc = calc()
         t0 = time.perf_counter()
         res = M.minimise(work, gtol=gtol, maxiter=30000, trial_callback=trial)
-        return res, time.perf_counter() - t0, calls[0], landed
+        return res, time.perf_counter() - t0, calls[0], landed, steps
     finally:
         M._POTRF, M._SPOTRF = potrf, spotrf
         for k, v in saved.items():
@@ -146,6 +154,8 @@ def main():
     ap.add_argument("--scene", choices=("system1", "3d"), default="system1")
     ap.add_argument("--fractions", default="0.30")
     ap.add_argument("--seeds", default="1")
+    ap.add_argument("--first", type=int, default=0, metavar="N",
+                    help="a third table: the first N trial steps of each run")
     ap.add_argument("--variants", default=",".join(VARIANTS),
                     help=f"comma-separated, of {', '.join(VARIANTS)}")
     a = ap.parse_args()
@@ -155,7 +165,7 @@ def main():
         ap.error(f"unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
     from threadpoolctl import threadpool_limits
     totals = {n: [0, 0.0] for n in names}
-    landings = []
+    landings, firsts = [], []
     with threadpool_limits(1):
         import bench_equilibrium as be
         be.warm()  # numba compilation outside the timings
@@ -163,8 +173,9 @@ def main():
               "/ iteration |\n|---|---|---|---|---|---|---|")
         for label, atoms, calc, gtol in scenes(a):
             for n in names:
-                res, wall, nf, landed = run(atoms, calc, gtol, VARIANTS[n])
+                res, wall, nf, landed, steps = run(atoms, calc, gtol, VARIANTS[n], a.first)
                 landings.append((label, n, landed))
+                firsts.append((label, n, np.array(steps).reshape(-1, 5)))
                 totals[n][0] += res.nit
                 totals[n][1] += wall
                 print(f"| {label} | {n} | {res.converged} | {res.nit} | {wall:.2f} | "
@@ -184,6 +195,16 @@ def main():
         med = np.median([r for r, _ in landed]) if landed else np.nan
         print(f"| {label} | {n} | {len(landed)} | {med:.2f} | " +
               " | ".join(str(count[e]) for e in ends) + " |")
+
+    if a.first:
+        # the start of each run (stop 25 found this way that the collapse's first steps used a
+        # fifth of the trust radius: μ set by approaching pairs' negative curvature)
+        print(f"\n| scene | variant | first {a.first} steps: median ‖q‖ / Δ | median μ eV/Å² | "
+              "pairs landed | ρ 10th percentile | median Δ Å |\n|---|---|---|---|---|---|---|")
+        for label, n, st in firsts:
+            print(f"| {label} | {n} | {np.median(st[:, 0]):.2f} | {np.median(st[:, 1]):.2f} | "
+                  f"{int(st[:, 2].sum())} | {np.percentile(st[:, 3], 10):.2f} | "
+                  f"{np.median(st[:, 4]):.1f} |")
 
 
 if __name__ == "__main__":
