@@ -274,3 +274,33 @@ def test_the_path_model_is_exact_to_second_order_with_redundant_contacts():
     assert abs(change[1]) > 1e-6  # (straight, the same slide costs 2e-2 eV)
     assert err[1] < 1e-3 * abs(change[1]), (err, change)
     assert err[0] / err[1] > 6.0, err
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_step_bound_over_the_pairs_within_reach_is_the_bound_over_all_pairs(dim):
+    # step_bound keeps the pairs within reach of a pose's steps (RigidSystem._near_pairs) for
+    # the next steps from the same pose: α, the smallest gap and the limiting pair must be
+    # those of the loop over every listed pair — for short and long steps (which outgrow the
+    # kept reach), landing masks, and after a move to another pose
+    system = RigidSystem(touching(dim))
+    system.evaluate()
+    rng = np.random.default_rng(1)
+    i_p, _, _ = system.pair_vectors()
+    mask = np.zeros(system.pair_count(), dtype=np.bool_)
+    mask[rng.choice(len(mask), size=5, replace=False)] = True
+    full = RigidSystem(system.atoms)
+    full._near_pairs = lambda *a: None  # (every pair, every call)
+    cases = 0
+    for pose in range(2):
+        full.accept(system.centres, system.rotations)
+        full.pivots = system.pivots
+        for scale in (0.5, 5.0, 50.0, 2.0, 500.0):
+            q = scale * rng.normal(size=system.ndof)
+            for args in ((0.5,), (0.1, system.well_gap, system.contact_gap)):
+                for landed in (None, mask):
+                    got = system.step_bound(q, *args, landed=landed)
+                    want = full.step_bound(q, *args, landed=landed)
+                    assert got == want and system.bound_limit == full.bound_limit
+                    cases += system.bound_limit >= 0
+        system.accept(*system.moved(system.step_bound(q, 0.5)[0] * q))
+    assert cases > 10  # pairs did limit the steps

@@ -244,6 +244,7 @@ class RigidSystem:
         #: Pivot of every aggregate's rotation in a step, as an offset from its centre (A, d),
         #: Å: a step rotates each aggregate about its pivot (first order: the same motion).
         self.pivots = np.zeros((self.bodies.naggregates, self.dim))
+        self._near = []  # [(pose and list, reach Å, pairs within it)]: step_bound's subsets
         #: Centre distance of touching particles, 2R, Å.
         self.contact_distance = 2.0 * self.radius
         #: Surface gap of the van der Waals well's minimum, Å (inf without a vdW term): the
@@ -542,10 +543,19 @@ class RigidSystem:
             close = 2.0 * float((np.linalg.norm(v, axis=1) + c).max(initial=0.0))
             least = min(fraction, safe_fraction) if projected > 0 else fraction
             far = self.contact_distance + min(close / least, close + landing) * 1.01 + 1e-9
-            alpha, gmin, limit = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, v,
-                                             perp, tang, th, self.contact_distance, fraction,
-                                             landing, projected, safe_fraction, far,
-                                             _NO_LANDING if landed is None else landed)
+            near = self._near_pairs(nl, w, far)
+            if near is None:
+                alpha, gmin, limit = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc,
+                                                 v, perp, tang, th, self.contact_distance,
+                                                 fraction, landing, projected, safe_fraction,
+                                                 far, _NO_LANDING if landed is None else landed)
+            else:  # the same bound over the pairs within reach (the rest are only measured)
+                sel, indptr, j_s, sid_s = near
+                alpha, gmin, limit = _step_bound(w, indptr, j_s, sid_s, nl.shift_sc, v, perp,
+                                                 tang, th, self.contact_distance, fraction,
+                                                 landing, projected, safe_fraction, far,
+                                                 _NO_LANDING if landed is None else landed[sel])
+                limit = int(sel[limit]) if limit >= 0 else limit
         if nl is not None:
             reach = 0.25 * (nl.cutoff - 2 * self.radius)
             move = (np.linalg.norm(v, axis=1) + c).max(initial=0.0)
@@ -555,6 +565,22 @@ class RigidSystem:
         #: What set the last bound: the listed pair's index, −2 the reach, −1 nothing.
         self.bound_limit = int(limit)
         return alpha, gmin
+
+    def _near_pairs(self, nl, w, far):
+        """The listed pairs within a centre distance of at least ``far`` (Å) at the current
+        pose, as (indices, indptr, j, image ids), kept for the pose's further calls; None where
+        there are none (the smallest gap is then a farther pair's).  The trial steps of one
+        iteration all start at its pose: ~2 000 of 190 000 pairs on the 3D 200 × 50 scene."""
+        key = (self.centres, self.rotations, nl.j_p, nl.wrap_nc, nl.shift_sc)
+        cached = next((c for c in self._near if all(a is b for a, b in zip(c[0], key))), None)
+        if cached is None or cached[1] < far:
+            reach = 1.5 * far
+            sel = _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, reach)
+            indptr = np.searchsorted(nl.i_p[sel], np.arange(len(w) + 1)).astype(np.int64)
+            cached = (key, reach, (sel, indptr, nl.j_p[sel], nl.sid_p[sel]))
+            # (two poses: an iteration's start, and the end point its projection checks)
+            self._near = [cached] + [c for c in self._near if c[0] is not key][:1]
+        return cached[2] if len(cached[2][0]) else None
 
     def smallest_gap(self):
         """Smallest surface gap between listed pairs at the current pose, Å."""
