@@ -23,7 +23,8 @@ restored after each run):
   ~5e-7 Å short of the projection's tolerance); stop 25: ``stop24`` (``CONVEX_APPROACH = 0``:
   the model keeps the negative curvature of approaching pairs) and ``scaled``
   (``SCALED_TRUST = 10``: the trust region scaled per aggregate, an option) and ``scaled3``
-  (its clip narrowed to [1/9, 9]).
+  (its clip narrowed to [1/9, 9]); stop 26: ``stop25`` (``MODEL_CURVATURE = 0``: the approach
+  model keeps the far field's pairs) and ``model-1e-6`` (it leaves out pairs up to 1e-6 eV/Å²).
 
 ``--first N`` adds a third table: over the first N trial steps of each run, the median ‖q‖/Δ
 and μ, the pairs landed, the ratio's 10th percentile and the median radius (stop 25's trace of
@@ -89,6 +90,8 @@ VARIANTS = {
     "scaled": {"SCALED_TRUST": 10.0},
     "scaled3": {"SCALED_TRUST": 3.0},
     "stop24": {"CONVEX_APPROACH": 0.0},
+    "model-1e-6": {"MODEL_CURVATURE": 1e-6},
+    "stop25": {"MODEL_CURVATURE": 0.0},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},

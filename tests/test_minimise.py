@@ -647,6 +647,39 @@ def test_the_approach_model_drops_only_the_negative_radial_curvature_of_far_pair
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+def test_the_model_leaves_out_only_the_pairs_below_its_curvature_floor(dim):
+    # pair A at 40 Å (|U'/r|, |U''| < 1e-3 eV/Å²) and pair B in the well (U'' ≈ 22 eV/Å²):
+    # with drop = 1e-3 the model loses exactly A's block K_A = U'' n⊗n + U'/r (I − n⊗n),
+    # U'' and U'/r measured by finite differences of the energy; B stays
+    atoms = two_approaching(dim, (40.0, 2.0))
+    system = RigidSystem(atoms)
+    _, f, hess = system.evaluate(hessian=True)
+    arms = system.arms()
+    h = system.hessian(hess, f, arms)
+    hd = system.hessian(hess, f, arms, drop=1e-3)
+    hds = system.hessian(hess, f, arms, dense=False, drop=1e-3).toarray()
+    assert np.allclose(hds, hd, rtol=1e-12, atol=1e-12 * np.abs(hd).max())
+    step = 0.05
+
+    def curvature(k):
+        e = np.zeros(system.ndof)
+        e[system.dof_ak[1, k]] = 1.0
+        energy = [system.evaluate(*system.moved(t * e))[0] for t in (-step, 0.0, step)]
+        return (energy[0] - 2 * energy[1] + energy[2]) / step**2
+
+    upp, upr = curvature(0), curvature(1)  # along A's line of centres (x), across it (y)
+    assert -1e-3 < upp < -1e-4 and 0 < upr < 1e-3
+    d = system.dim
+    k_a = np.diag([upp, upr, upr][:d])
+    expect = np.zeros_like(h)
+    a, b = system.dof_ak[0, :d], system.dof_ak[1, :d]
+    for r, c, sign in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+        expect[np.ix_(r, c)] = sign * k_a
+    assert np.allclose(h - hd, expect, rtol=2e-3, atol=1e-9 * np.abs(h).max())
+    assert np.array_equal(system.hessian(hess, f, arms, drop=1e-30), h)  # nothing that small
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_an_approach_step_lands_with_a_majorising_model(dim, monkeypatch):
     # two attracting pairs far from the well: the approach model (a large scene's, while ‖g‖
     # > CONVEX_APPROACH) drops their negative radial curvature, so it overestimates the energy
@@ -670,6 +703,46 @@ def test_an_approach_step_lands_with_a_majorising_model(dim, monkeypatch):
     assert mu_h > -lam_h.min() and mu_a < mu_h
     assert approach["rho"] >= 1.0 and approach["accepted"]
     assert approach["pred"] < 0 and approach["actual"] <= approach["pred"]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_approach_model_without_the_far_field_reaches_the_same_verified_minimum(
+        dim, monkeypatch):
+    # MODEL_CURVATURE (a large scene's approach model leaves out the pairs with |U'/r|, |U''|
+    # at most it): while ‖g‖ > CONVEX_APPROACH the model is the Hessian with the convex clip
+    # and without those pairs; the end game's model is the whole Hessian again, and the
+    # minimisation ends in the same verified minimum (both pairs in the well) as without it
+    import importlib
+    from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+    mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    monkeypatch.setattr(mod, "LARGE_SCENE", 0)
+    monkeypatch.setattr(mod, "SCALED_TRUST", 0.0)
+    monkeypatch.setattr(mod, "CONVEX_APPROACH", 1e-3)  # (‖g‖ = 0.02 eV/Å at the start)
+    monkeypatch.setattr(mod, "MODEL_CURVATURE", 1e-3)  # pair A's (~1e-4, 1e-5 eV/Å²)
+    system = RigidSystem(two_approaching(dim, (40.0, 150.0)))
+    opt = NewtonTrustRegion(system, radius=10.0)
+    _, f, hess = system.evaluate(hessian=True)
+    arms = system.arms()
+    expect = system.hessian(hess, f, arms, convex_gap=system.contact_gap, drop=1e-3)
+    assert np.array_equal(opt.h, expect)
+    assert np.abs(expect).max() == 0.0  # both pairs are far: no curvature left in the model
+    energies = {}
+    for floor in (1e-3, 0.0):
+        monkeypatch.setattr(mod, "MODEL_CURVATURE", floor)
+        atoms = two_approaching(dim, (40.0, 150.0))
+        res = minimise(atoms, gtol=1e-6)
+        assert res.converged
+        p = atoms.get_positions()
+        gaps = [np.linalg.norm(p[1] - p[0]) - 2 * R, np.linalg.norm(p[3] - p[2]) - 2 * R]
+        assert np.allclose(gaps, system.well_gap, atol=1e-4)
+        energies[floor] = res.energy
+    assert energies[1e-3] == pytest.approx(energies[0.0], rel=1e-10)
+    # the end game's model: the whole Hessian (here at the minimum)
+    end = RigidSystem(atoms)
+    opt = NewtonTrustRegion(end, radius=10.0)
+    assert opt.gradient_norm < 1e-3
+    _, f, hess = end.evaluate(hessian=True)
+    assert np.array_equal(opt.h, end.hessian(hess, f, end.arms()))
 
 
 @pytest.mark.parametrize("dim", [2, 3])

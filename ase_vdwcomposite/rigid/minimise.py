@@ -114,6 +114,11 @@ SCALED_TRUST = 0.0
 #: of the pairs that are not contacts: the approach model (0: never; docs/minimiser.md).  On
 #: the 3D 200 × 50 scene's eight seeds: 5 702 → 4 656 iterations, 1 241 → 871 s.
 CONVEX_APPROACH = 1.0
+#: The approach model (CONVEX_APPROACH) also leaves out the pairs whose |U'/r| and |U''| are
+#: both at most this, eV/Å² (0: none): the cutoff's far field, ~190 000 of 194 000 pairs on the
+#: 3D 200 × 50 scene, 2e-5 eV/Å² in ‖ΔH‖₂ (1e-6: 5e-4, and more iterations).  The end game's
+#: model and the equilibrium test keep every pair (docs/minimiser.md).
+MODEL_CURVATURE = 1e-8
 #: Negative-curvature steps (saddle escapes) of one minimisation at most.
 MAX_ESCAPES = 200
 #: Newton steps that try to resolve a negative curvature within the Hessian's uncertainty
@@ -640,11 +645,13 @@ class NewtonTrustRegion:
         self.g = s.gradient(forces, arms)
         convex = s.contact_gap if self.large and CONVEX_APPROACH and self.curved and \
             float(np.linalg.norm(self.g)) > CONVEX_APPROACH else None
-        self.h = s.hessian(hess, forces, arms, dense=self.sparse is False, convex_gap=convex)
+        drop = MODEL_CURVATURE if convex is not None and MODEL_CURVATURE > 0 else None
+        self.h = s.hessian(hess, forces, arms, dense=self.sparse is False, convex_gap=convex,
+                           drop=drop)
         if self.sparse is None:
             self.sparse = self.h.nnz <= SPARSE_DENSITY * s.ndof**2
             if not self.sparse:
-                self.h = s.hessian(hess, forces, arms, convex_gap=convex)
+                self.h = s.hessian(hess, forces, arms, convex_gap=convex, drop=drop)
         self.sparse = bool(self.sparse)
         self.model = self.h
         if self.contacts is not None and len(self.contacts):

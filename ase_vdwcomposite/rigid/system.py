@@ -447,15 +447,17 @@ class RigidSystem:
         return rigid_gradient(forces, arms, self.bodies.agg_n, self.dof_ak, self.length,
                               self.ndof)
 
-    def hessian(self, hess, forces, arms, dense=True, convex_gap=None):
+    def hessian(self, hess, forces, arms, dense=True, convex_gap=None, drop=None):
         """Reduced Hessian, eV/Å²: dense (ndof, ndof) array or scipy CSR.  ``convex_gap`` (Å):
         pairs of a pair term with a wider surface gap count with their radial curvature U''
-        clipped at 0 (an attraction's model without its negative curvature)."""
+        clipped at 0 (an attraction's model without its negative curvature).  ``drop``
+        (eV/Å²): pairs whose |U'/r| and |U''| are both at most this are left out (a model's
+        far field)."""
         agg = self.bodies.agg_n
         levers = arms - self.pivots[agg]
         pairs = [h for h in hess if isinstance(h, PairHessian)]
-        if convex_gap is not None:
-            pairs = [self._convex(h, convex_gap) for h in pairs]
+        if convex_gap is not None or drop is not None:
+            pairs = [self._model_pairs(h, convex_gap, drop) for h in pairs]
         hess = [h for h in hess if not isinstance(h, PairHessian)]
         if dense:
             out = np.zeros((self.ndof, self.ndof))
@@ -486,14 +488,19 @@ class RigidSystem:
         return scipy.sparse.coo_matrix((vals, (rows, cols)),
                                        shape=(self.ndof, self.ndof)).tocsr()
 
-    def _convex(self, h, gap):
-        """A PairHessian whose pairs beyond the surface ``gap`` (Å) have U'' ≥ 0."""
-        close = _close_pairs(self.positions() - h.wrap_nc, h.indptr_n, h.j_p, h.sid_p,
-                             h.shift_sc, self.contact_distance + gap)
+    def _model_pairs(self, h, gap=None, drop=None):
+        """A PairHessian whose pairs beyond the surface ``gap`` (Å) have U'' ≥ 0, and whose
+        pairs with |U'/r|, |U''| ≤ ``drop`` (eV/Å²) have none (0: the reductions skip them)."""
         values = h.values.copy()
-        kept = values[close, 0, 1]
-        np.maximum(values[:, 0, 1], 0.0, out=values[:, 0, 1])
-        values[close, 0, 1] = kept
+        if gap is not None:
+            close = _close_pairs(self.positions() - h.wrap_nc, h.indptr_n, h.j_p, h.sid_p,
+                                 h.shift_sc, self.contact_distance + gap)
+            kept = values[close, 0, 1]
+            np.maximum(values[:, 0, 1], 0.0, out=values[:, 0, 1])
+            values[close, 0, 1] = kept
+        if drop is not None:
+            v = values[:, 0]
+            values[(np.abs(v[:, 0]) <= drop) & (np.abs(v[:, 1]) <= drop)] = 0.0
         out = copy.copy(h)
         out.values = values
         return out
