@@ -574,14 +574,14 @@ class RigidSystem:
         return alpha, gmin
 
     def _near_pairs(self, nl, w, far):
-        """The listed pairs within a centre distance of at least ``far`` (Å) at the current
-        pose, as (indices, indptr, j, image ids), kept for the pose's further calls; None where
-        there are none (the smallest gap is then a farther pair's).  The trial steps of one
+        """The listed pairs within a centre distance of at least ``far`` (Å; kept: 1.5 × its
+        gap) at the current pose, as (indices, indptr, j, image ids), kept for the pose's
+        further calls; None where there are none (the smallest gap is then a farther pair's).  The trial steps of one
         iteration all start at its pose: ~2 000 of 190 000 pairs on the 3D 200 × 50 scene."""
         key = (self.centres, self.rotations, nl.j_p, nl.wrap_nc, nl.shift_sc)
         cached = next((c for c in self._near if all(a is b for a, b in zip(c[0], key))), None)
         if cached is None or cached[1] < far:
-            reach = 1.5 * far
+            reach = self.contact_distance + 1.5 * (far - self.contact_distance)
             sel = _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, reach)
             indptr = np.searchsorted(nl.i_p[sel], np.arange(len(w) + 1)).astype(np.int64)
             cached = (key, reach, (sel, indptr, nl.j_p[sel], nl.sid_p[sel]))
