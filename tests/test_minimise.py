@@ -614,31 +614,40 @@ def test_any_ase_calculator_with_forces_and_a_hessian_minimises():
         minimise(plain, method="newton")
 
 
+def pair_models(dim, model):
+    """Pair A at 40 Å, pair B in the well (:func:`two_approaching`): the system, its reduced
+    Hessian, and the model's with the keywords ``model(system)`` of RigidSystem.hessian, whose
+    dense and sparse forms must agree; and the state's (Hessian terms, forces, arms)."""
+    system = RigidSystem(two_approaching(dim, (40.0, 2.0)))
+    _, f, hess = system.evaluate(hessian=True)
+    arms = system.arms()
+    h = system.hessian(hess, f, arms)
+    model = model(system)
+    hm = system.hessian(hess, f, arms, **model)
+    hms = system.hessian(hess, f, arms, dense=False, **model).toarray()
+    assert np.allclose(hms, hm, rtol=1e-12, atol=1e-12 * np.abs(hm).max())
+    return system, h, hm, (hess, f, arms)
+
+
+def fd_curvature(system, coordinate, step=0.05):
+    """The energy's second derivative along one reduced coordinate, eV/Å² (central
+    differences)."""
+    e = np.zeros(system.ndof)
+    e[coordinate] = 1.0
+    energy = [system.evaluate(*system.moved(t * e))[0] for t in (-step, 0.0, step)]
+    return (energy[0] - 2 * energy[1] + energy[2]) / step**2
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_the_approach_model_drops_only_the_negative_radial_curvature_of_far_pairs(dim):
     # pair A at 40 Å attracts (U'' < 0 along the line of centres), pair B sits in the well
     # (2 Å, U'' > 0): the approach model (convex_gap) differs from the Hessian only by
     # −U''_A on A's radial coordinates, U''_A measured by finite differences of the energy
-    atoms = two_approaching(dim, (40.0, 2.0))
-    system = RigidSystem(atoms)
-    _, f, hess = system.evaluate(hessian=True)
-    arms = system.arms()
-    h = system.hessian(hess, f, arms)
-    hc = system.hessian(hess, f, arms, convex_gap=system.contact_gap)
-    hcs = system.hessian(hess, f, arms, dense=False, convex_gap=system.contact_gap).toarray()
-    assert np.allclose(hcs, hc, rtol=1e-12, atol=1e-12 * np.abs(hc).max())
-    x1 = system.dof_ak[1, 0]  # particle 1's x: along A's line of centres
-    e = np.zeros(system.ndof)
-    e[x1] = 1.0
-    step = 0.05
-
-    def energy(t):
-        return system.evaluate(*system.moved(t * e))[0]
-
-    upp = (energy(step) - 2 * energy(0.0) + energy(-step)) / step**2
+    system, h, hc, (hess, f, arms) = pair_models(dim, lambda s: dict(convex_gap=s.contact_gap))
+    x0, x1 = system.dof_ak[0, 0], system.dof_ak[1, 0]  # along A's line of centres
+    upp = fd_curvature(system, x1)
     assert upp < -1e-4  # attracting from afar (−7.5e-4 eV/Å² at 40 Å)
     expect = np.zeros_like(h)
-    x0 = system.dof_ak[0, 0]
     expect[np.ix_([x0, x1], [x0, x1])] = -upp * np.array([[1.0, -1.0], [-1.0, 1.0]])
     assert np.allclose(hc - h, expect, rtol=1e-4, atol=1e-9 * np.abs(h).max())
     assert np.linalg.eigvalsh(hc - h).min() > -1e-9 * np.abs(h).max()  # a PSD change
@@ -651,23 +660,9 @@ def test_the_model_leaves_out_only_the_pairs_below_its_curvature_floor(dim):
     # pair A at 40 Å (|U'/r|, |U''| < 1e-3 eV/Å²) and pair B in the well (U'' ≈ 22 eV/Å²):
     # with drop = 1e-3 the model loses exactly A's block K_A = U'' n⊗n + U'/r (I − n⊗n),
     # U'' and U'/r measured by finite differences of the energy; B stays
-    atoms = two_approaching(dim, (40.0, 2.0))
-    system = RigidSystem(atoms)
-    _, f, hess = system.evaluate(hessian=True)
-    arms = system.arms()
-    h = system.hessian(hess, f, arms)
-    hd = system.hessian(hess, f, arms, drop=1e-3)
-    hds = system.hessian(hess, f, arms, dense=False, drop=1e-3).toarray()
-    assert np.allclose(hds, hd, rtol=1e-12, atol=1e-12 * np.abs(hd).max())
-    step = 0.05
-
-    def curvature(k):
-        e = np.zeros(system.ndof)
-        e[system.dof_ak[1, k]] = 1.0
-        energy = [system.evaluate(*system.moved(t * e))[0] for t in (-step, 0.0, step)]
-        return (energy[0] - 2 * energy[1] + energy[2]) / step**2
-
-    upp, upr = curvature(0), curvature(1)  # along A's line of centres (x), across it (y)
+    system, h, hd, (hess, f, arms) = pair_models(dim, lambda s: dict(drop=1e-3))
+    # along A's line of centres (x), across it (y)
+    upp, upr = fd_curvature(system, system.dof_ak[1, 0]), fd_curvature(system, system.dof_ak[1, 1])
     assert -1e-3 < upp < -1e-4 and 0 < upr < 1e-3
     d = system.dim
     k_a = np.diag([upp, upr, upr][:d])
