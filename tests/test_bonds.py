@@ -188,6 +188,9 @@ def test_rigid_body_gradient_and_hessian_with_bonds(dim):
     arms = system.arms()
     g = system.gradient(f, arms)
     h = system.hessian(hess, f, arms)
+    # the sparse form (the bonds' particle blocks summed per pair of aggregates) is the same
+    hs = system.hessian(hess, f, arms, dense=False).toarray()
+    assert np.allclose(hs, h, rtol=1e-12, atol=1e-12 * np.abs(h).max())
 
     def energy(q):
         return system.evaluate(*system.moved(q))[0]

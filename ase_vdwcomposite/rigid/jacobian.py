@@ -135,42 +135,86 @@ def _block(ji, blk, jm, kj, out):
 @jit
 def rigid_hessian_coo(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, forces_n,
                       with_curvature, levers_n):
-    """Jᵀ H J (and the rotation curvature) as COO triplets (duplicates to be summed)."""
+    """Jᵀ H J (and the rotation curvature) as COO triplets (duplicates to be summed).  The
+    particle blocks' k × k images are summed per pair of aggregates first: a strain step's
+    bonds give 170 000 particle blocks on 2 500 aggregates, and scipy's COO → CSR conversion
+    of their 1.5 million triplets cost more than the reduction itself."""
     n, d = arms_n.shape
     k = dof_ak.shape[1]
     nb = indices.shape[0]
-    size = nb * k * k + (n * 9 if with_curvature else 0)
-    rows = np.empty(size, dtype=np.int64)
-    cols = np.empty(size, dtype=np.int64)
-    vals = np.empty(size)
     ji = np.empty((d, k))
     jm = np.empty((d, k))
     kj = np.empty((d, k))
-    hk = np.empty((k, k))
+    hk = np.empty((nb, k, k))
+    agg_b = np.empty((nb, 2), dtype=np.int64)
     inv_l = 1.0 / length
-    pos = 0
     for i in range(n):
         _jacobian(arms_n[i], inv_l, d, ji)
-        ai = agg_n[i]
         for b in range(indptr[i], indptr[i + 1]):
             m = indices[b]
-            am = agg_n[m]
             _jacobian(arms_n[m], inv_l, d, jm)
-            _block(ji, blocks[b], jm, kj, hk)
-            for p in range(k):
-                qp = dof_ak[ai, p]
-                if qp < 0:
-                    continue
-                for c in range(k):
-                    qc = dof_ak[am, c]
-                    if qc >= 0 and hk[p, c] != 0.0:
-                        rows[pos] = qp
-                        cols[pos] = qc
-                        vals[pos] = hk[p, c]
-                        pos += 1
+            _block(ji, blocks[b], jm, kj, hk[b])
+            agg_b[b, 0], agg_b[b, 1] = agg_n[i], agg_n[m]
+    pairs, summed = _summed_blocks(agg_b, hk, dof_ak.shape[0])
+    size = pairs.shape[0] * k * k + (n * 9 if with_curvature else 0)
+    rows = np.empty(size, dtype=np.int64)
+    cols = np.empty(size, dtype=np.int64)
+    vals = np.empty(size)
+    pos = 0
+    for t in range(pairs.shape[0]):
+        ai, am = pairs[t, 0], pairs[t, 1]
+        for p in range(k):
+            qp = dof_ak[ai, p]
+            if qp < 0:
+                continue
+            for c in range(k):
+                qc = dof_ak[am, c]
+                if qc >= 0 and summed[t, p, c] != 0.0:
+                    rows[pos] = qp
+                    cols[pos] = qc
+                    vals[pos] = summed[t, p, c]
+                    pos += 1
     if with_curvature:
         pos = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, pos)
     return rows[:pos], cols[:pos], vals[:pos]
+
+
+@jit
+def _summed_blocks(agg_b, blocks, naggregates):
+    """The k × k ``blocks`` at the (ordered) aggregate pairs ``agg_b`` (nb, 2), summed per
+    pair: (pairs (m, 2), blocks (m, k, k)), by row aggregate and then first appearance."""
+    nb = blocks.shape[0]
+    start = np.zeros(naggregates + 1, dtype=np.int64)
+    for t in range(nb):
+        start[agg_b[t, 0] + 1] += 1
+    for a in range(naggregates):
+        start[a + 1] += start[a]
+    order = np.empty(nb, dtype=np.int64)
+    fill = start[:-1].copy()
+    for t in range(nb):
+        a = agg_b[t, 0]
+        order[fill[a]] = t
+        fill[a] += 1
+    slot = np.full(naggregates, -1, dtype=np.int64)
+    pairs = np.empty((nb, 2), dtype=np.int64)
+    out = np.empty_like(blocks)
+    m = 0
+    for a in range(naggregates):
+        first = m
+        for s in range(start[a], start[a + 1]):
+            t = order[s]
+            b = agg_b[t, 1]
+            j = slot[b]
+            if j < 0:
+                slot[b] = m
+                pairs[m, 0], pairs[m, 1] = a, b
+                out[m] = blocks[t]
+                m += 1
+            else:
+                out[j] += blocks[t]
+        for j in range(first, m):
+            slot[pairs[j, 1]] = -1
+    return pairs[:m], out[:m]
 
 
 @jit(inline="always")
@@ -422,15 +466,21 @@ def rigid_hessian_pairs_coo(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, 
     blocks, agg_b, ncross = _pair_blocks(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n,
                                          agg_n, dof_ak, length)
     k = dof_ak.shape[1]
-    size = (2 * ncross + blocks.shape[0] - ncross) * k * k
+    na = dof_ak.shape[0]
+    # (summed per pair of aggregates first: fewer triplets for scipy's COO → CSR)
+    cross_b, cross = _summed_blocks(agg_b[:ncross], blocks[:ncross], na)
+    diag_b, diag = _summed_blocks(agg_b[ncross:], blocks[ncross:], na)
+    size = (2 * cross.shape[0] + diag.shape[0]) * k * k
     rows = np.empty(size, dtype=np.int64)
     cols = np.empty(size, dtype=np.int64)
     vals = np.empty(size)
     pos = 0
-    for t in range(blocks.shape[0]):
-        cross = t < ncross
-        pos = _emit(rows, cols, vals, pos, dof_ak[agg_b[t, 0]], dof_ak[agg_b[t, 1]], blocks[t],
-                    -1.0 if cross else 1.0, cross)
+    for t in range(cross.shape[0]):
+        pos = _emit(rows, cols, vals, pos, dof_ak[cross_b[t, 0]], dof_ak[cross_b[t, 1]],
+                    cross[t], -1.0, True)
+    for t in range(diag.shape[0]):
+        pos = _emit(rows, cols, vals, pos, dof_ak[diag_b[t, 0]], dof_ak[diag_b[t, 1]], diag[t],
+                    1.0, False)
     return rows[:pos], cols[:pos], vals[:pos]
 
 
