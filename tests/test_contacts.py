@@ -304,3 +304,37 @@ def test_the_step_bound_over_the_pairs_within_reach_is_the_bound_over_all_pairs(
                     cases += system.bound_limit >= 0
         system.accept(*system.moved(system.step_bound(q, 0.5)[0] * q))
     assert cases > 10  # pairs did limit the steps
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_step_bounds_particle_motion_is_the_rigid_motion_of_the_step(dim):
+    # _particle_motion (one numba pass) against numpy: v = δc + θ × arm, the lever (arm from
+    # the pivot) split about the rotation axis, |θ| and the remainder bound (θ²/2 + θ³/6)|lever|
+    from ase_vdwcomposite.rigid.system import _particle_motion
+    system = RigidSystem(touching(dim))
+    rng = np.random.default_rng(2)
+    system.pivots = rng.normal(size=system.pivots.shape) * 300.0
+    q = rng.normal(size=system.ndof) * 20.0
+    dc, rot = system.split(q)
+    arms = system.arms()
+    agg = system.bodies.agg_n
+    lev = arms - system.pivots[agg]
+    if dim == 2:
+        ang = np.abs(rot)
+        v = dc[agg] + rot[agg][:, None] * np.stack([-arms[:, 1], arms[:, 0]], -1)
+        perp, tang = lev, np.stack([-lev[:, 1], lev[:, 0]], -1)
+    else:
+        ang = np.linalg.norm(rot, axis=1)
+        v = dc[agg] + np.cross(rot[agg], arms)
+        k = (rot / np.where(ang > 0, ang, 1.0)[:, None])[agg]
+        perp = lev - k * np.einsum("nc,nc->n", k, lev)[:, None]
+        tang = np.cross(k, lev)
+    th = ang[agg]
+    c = (0.5 * th**2 + th**3 / 6.0) * np.linalg.norm(lev, axis=1)
+    got = _particle_motion(dc, rot.reshape(len(dc), -1), arms, system.pivots, agg)
+    for a, b in zip(got, (v, perp, tang, th, c)):
+        assert np.allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
+    # the motion it bounds: a particle's first-order displacement is v
+    t = 1e-6
+    moved = system.positions(*system.moved(t * q)) - system.positions()
+    assert np.allclose(moved / t, got[0], rtol=1e-5, atol=1e-5 * np.abs(got[0]).max())

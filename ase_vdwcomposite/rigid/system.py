@@ -126,6 +126,65 @@ _NO_LANDING = np.zeros(0, dtype=np.bool_)
 
 
 @jit
+def _particle_motion(dc, rot, arms_n, pivots, agg_n):
+    """Per particle, for :func:`_step_bound`: the linear velocity v = δc + θ × arm, the
+    lever's part P perpendicular to the rotation axis and Q = axis × lever (the lever is the
+    arm from the pivot; 2D: P the lever, Q its quarter turn), the angle |θ| and the bound
+    (θ²/2 + θ³/6)·|lever| of the rotation's remainder.  ``rot`` (A, 1) in 2D, (A, 3) in 3D."""
+    n, d = arms_n.shape
+    v = np.empty((n, d))
+    perp = np.empty((n, d))
+    tang = np.empty((n, d))
+    th = np.empty(n)
+    c = np.empty(n)
+    lev = np.empty(d)
+    for i in range(n):
+        a = agg_n[i]
+        for e in range(d):
+            lev[e] = arms_n[i, e] - pivots[a, e]
+        if d == 2:
+            w = rot[a, 0]
+            ang = abs(w)
+            v[i, 0] = dc[a, 0] + w * -arms_n[i, 1]
+            v[i, 1] = dc[a, 1] + w * arms_n[i, 0]
+            perp[i, 0], perp[i, 1] = lev[0], lev[1]
+            tang[i, 0], tang[i, 1] = -lev[1], lev[0]
+        else:
+            r0, r1, r2 = rot[a, 0], rot[a, 1], rot[a, 2]
+            ang = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+            v[i, 0] = dc[a, 0] + (r1 * arms_n[i, 2] - r2 * arms_n[i, 1])
+            v[i, 1] = dc[a, 1] + (r2 * arms_n[i, 0] - r0 * arms_n[i, 2])
+            v[i, 2] = dc[a, 2] + (r0 * arms_n[i, 1] - r1 * arms_n[i, 0])
+            s = ang if ang > 0 else 1.0
+            k0, k1, k2 = r0 / s, r1 / s, r2 / s
+            kl = k0 * lev[0] + k1 * lev[1] + k2 * lev[2]
+            perp[i, 0] = lev[0] - k0 * kl
+            perp[i, 1] = lev[1] - k1 * kl
+            perp[i, 2] = lev[2] - k2 * kl
+            tang[i, 0] = k1 * lev[2] - k2 * lev[1]
+            tang[i, 1] = k2 * lev[0] - k0 * lev[2]
+            tang[i, 2] = k0 * lev[1] - k1 * lev[0]
+        th[i] = ang
+        ln = 0.0
+        for e in range(d):
+            ln += lev[e] * lev[e]
+        c[i] = (0.5 * ang**2 + ang**3 / 6.0) * np.sqrt(ln)
+    return v, perp, tang, th, c
+
+
+@jit
+def _largest_move(v, c):
+    """max over particles of |v| + c, Å (0 for none)."""
+    out = 0.0
+    for i in range(v.shape[0]):
+        s = 0.0
+        for e in range(v.shape[1]):
+            s += v[i, e] * v[i, e]
+        out = max(out, np.sqrt(s) + c[i])
+    return out
+
+
+@jit
 def _close_pairs(w_nc, indptr, j_p, sid_p, shift_sc, below):
     """Indices of listed pairs with a centre distance below ``below``, Å."""
     n, d = w_nc.shape
@@ -526,28 +585,17 @@ class RigidSystem:
         dc, rot = self.split(q)
         arms = self.arms()
         agg = self.bodies.agg_n
-        levers = arms - self.pivots[agg]  # the remainder of the rotation is about the pivot
-        if self.dim == 2:
-            ang = np.abs(rot)
-            v = dc[agg] + rot[agg][:, None] * np.stack([-arms[:, 1], arms[:, 0]], -1)
-            perp = levers
-            tang = np.stack([-levers[:, 1], levers[:, 0]], -1)
-        else:
-            ang = np.linalg.norm(rot, axis=1)
-            v = dc[agg] + np.cross(rot[agg], arms)
-            axis = rot / np.where(ang > 0, ang, 1.0)[:, None]
-            k = axis[agg]
-            perp = levers - k * np.einsum("nc,nc->n", k, levers)[:, None]
-            tang = np.cross(k, levers)
-        th = ang[agg]
-        c = (0.5 * th**2 + th**3 / 6.0) * np.linalg.norm(levers, axis=1)
+        # (one numba pass over the particles: the numpy form cost ~2 ms a call at 25 000)
+        v, perp, tang, th, c = _particle_motion(dc, rot.reshape(len(dc), -1), arms,
+                                                self.pivots, agg)
         nl = self._vdw.pair_list() if self._vdw is not None else None
         alpha, gmin, limit = 1.0, np.inf, -1
         if nl is not None and getattr(nl, "i_p", None) is not None and nl.npairs:
             w = self.positions() - nl.wrap_nc
             # no pair closes by more than twice the largest move; beyond the gap whose budget
             # exceeds that, pairs cannot limit the step
-            close = 2.0 * float((np.linalg.norm(v, axis=1) + c).max(initial=0.0))
+            move = _largest_move(v, c)
+            close = 2.0 * move
             least = min(fraction, safe_fraction) if projected > 0 else fraction
             far = self.contact_distance + min(close / least, close + landing) * 1.01 + 1e-9
             near = self._near_pairs(nl, w, far)
@@ -565,7 +613,7 @@ class RigidSystem:
                 limit = int(sel[limit]) if limit >= 0 else limit
         if nl is not None:
             reach = 0.25 * (nl.cutoff - 2 * self.radius)
-            move = (np.linalg.norm(v, axis=1) + c).max(initial=0.0)
+            move = _largest_move(v, c)
             if move * alpha > reach:
                 alpha = reach / move
                 limit = -2
@@ -576,8 +624,8 @@ class RigidSystem:
     def _near_pairs(self, nl, w, far):
         """The listed pairs within a centre distance of at least ``far`` (Å; kept: 1.5 × its
         gap) at the current pose, as (indices, indptr, j, image ids), kept for the pose's
-        further calls; None where there are none (the smallest gap is then a farther pair's).  The trial steps of one
-        iteration all start at its pose: ~2 000 of 190 000 pairs on the 3D 200 × 50 scene."""
+        further calls; None where there are none (the smallest gap is then a farther pair's).
+        The trial steps of one iteration all start at its pose."""
         key = (self.centres, self.rotations, nl.j_p, nl.wrap_nc, nl.shift_sc)
         cached = next((c for c in self._near if all(a is b for a, b in zip(c[0], key))), None)
         if cached is None or cached[1] < far:
