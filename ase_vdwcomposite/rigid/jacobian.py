@@ -162,18 +162,8 @@ def rigid_hessian_coo(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, fo
     vals = np.empty(size)
     pos = 0
     for t in range(pairs.shape[0]):
-        ai, am = pairs[t, 0], pairs[t, 1]
-        for p in range(k):
-            qp = dof_ak[ai, p]
-            if qp < 0:
-                continue
-            for c in range(k):
-                qc = dof_ak[am, c]
-                if qc >= 0 and summed[t, p, c] != 0.0:
-                    rows[pos] = qp
-                    cols[pos] = qc
-                    vals[pos] = summed[t, p, c]
-                    pos += 1
+        pos = _emit(rows, cols, vals, pos, dof_ak[pairs[t, 0]], dof_ak[pairs[t, 1]], summed[t],
+                    1.0, False)
     if with_curvature:
         pos = _curvature(forces_n, levers_n, agg_n, dof_ak, length, rows, cols, vals, pos)
     return rows[:pos], cols[:pos], vals[:pos]
