@@ -627,14 +627,16 @@ class RigidSystem:
         further calls; None where there are none (the smallest gap is then a farther pair's).
         The trial steps of one iteration all start at its pose."""
         key = (self.centres, self.rotations, nl.j_p, nl.wrap_nc, nl.shift_sc)
-        cached = next((c for c in self._near if all(a is b for a, b in zip(c[0], key))), None)
+        same = [all(a is b for a, b in zip(c[0], key)) for c in self._near]
+        others = [c for c, m in zip(self._near, same) if not m]
+        cached = next((c for c, m in zip(self._near, same) if m), None)
         if cached is None or cached[1] < far:
             reach = self.contact_distance + 1.5 * (far - self.contact_distance)
             sel = _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, reach)
             indptr = np.searchsorted(nl.i_p[sel], np.arange(len(w) + 1)).astype(np.int64)
             cached = (key, reach, (sel, indptr, nl.j_p[sel], nl.sid_p[sel]))
             # (two poses: an iteration's start, and the end point its projection checks)
-            self._near = [cached] + [c for c in self._near if c[0] is not key][:1]
+            self._near = [cached] + others[:1]
         return cached[2] if len(cached[2][0]) else None
 
     def smallest_gap(self):
