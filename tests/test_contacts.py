@@ -334,6 +334,7 @@ def test_the_step_bounds_particle_motion_is_the_rigid_motion_of_the_step(dim):
     got = _particle_motion(dc, rot.reshape(len(dc), -1), arms, system.pivots, agg)
     for a, b in zip(got, (v, perp, tang, th, c)):
         assert np.allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
+    assert got[5] == pytest.approx((np.linalg.norm(v, axis=1) + c).max(), rel=1e-13)
     # the motion it bounds: a particle's first-order displacement is v
     t = 1e-6
     moved = system.positions(*system.moved(t * q)) - system.positions()

@@ -643,8 +643,9 @@ class NewtonTrustRegion:
             s.set_pivots(np.concatenate([self.contacts.i_c, self.contacts.j_c]))
         arms = s.arms()
         self.g = s.gradient(forces, arms)
+        self.gradient_norm = float(np.linalg.norm(self.g))
         convex = s.contact_gap if self.large and CONVEX_APPROACH and self.curved and \
-            float(np.linalg.norm(self.g)) > CONVEX_APPROACH else None
+            self.gradient_norm > CONVEX_APPROACH else None
         drop = MODEL_CURVATURE if convex is not None and MODEL_CURVATURE > 0 else None
         self.h = s.hessian(hess, forces, arms, dense=self.sparse is False, convex_gap=convex,
                            drop=drop)
@@ -659,7 +660,6 @@ class NewtonTrustRegion:
             w = self.contacts.forces(self.g)
             self.model = self.h + self.contacts.curvature(-w) if self.sparse else \
                 self.contacts.curvature(-w, out=self.h.copy())
-        self.gradient_norm = float(np.linalg.norm(self.g))
         self._lowest = None
 
     def _newton_norm(self):

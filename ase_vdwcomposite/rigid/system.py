@@ -130,8 +130,10 @@ def _particle_motion(dc, rot, arms_n, pivots, agg_n):
     """Per particle, for :func:`_step_bound`: the linear velocity v = δc + θ × arm, the
     lever's part P perpendicular to the rotation axis and Q = axis × lever (the lever is the
     arm from the pivot; 2D: P the lever, Q its quarter turn), the angle |θ| and the bound
-    (θ²/2 + θ³/6)·|lever| of the rotation's remainder.  ``rot`` (A, 1) in 2D, (A, 3) in 3D."""
+    (θ²/2 + θ³/6)·|lever| of the rotation's remainder; and the largest move max |v| + that
+    bound, Å (0 for none).  ``rot`` (A, 1) in 2D, (A, 3) in 3D."""
     n, d = arms_n.shape
+    move = 0.0
     v = np.empty((n, d))
     perp = np.empty((n, d))
     tang = np.empty((n, d))
@@ -169,19 +171,11 @@ def _particle_motion(dc, rot, arms_n, pivots, agg_n):
         for e in range(d):
             ln += lev[e] * lev[e]
         c[i] = (0.5 * ang**2 + ang**3 / 6.0) * np.sqrt(ln)
-    return v, perp, tang, th, c
-
-
-@jit
-def _largest_move(v, c):
-    """max over particles of |v| + c, Å (0 for none)."""
-    out = 0.0
-    for i in range(v.shape[0]):
-        s = 0.0
-        for e in range(v.shape[1]):
-            s += v[i, e] * v[i, e]
-        out = max(out, np.sqrt(s) + c[i])
-    return out
+        vv = 0.0
+        for e in range(d):
+            vv += v[i, e] * v[i, e]
+        move = max(move, np.sqrt(vv) + c[i])
+    return v, perp, tang, th, c, move
 
 
 @jit
@@ -586,34 +580,30 @@ class RigidSystem:
         arms = self.arms()
         agg = self.bodies.agg_n
         # (one numba pass over the particles: the numpy form cost ~2 ms a call at 25 000)
-        v, perp, tang, th, c = _particle_motion(dc, rot.reshape(len(dc), -1), arms,
-                                                self.pivots, agg)
+        v, perp, tang, th, _, move = _particle_motion(dc, rot.reshape(len(dc), -1), arms,
+                                                      self.pivots, agg)
         nl = self._vdw.pair_list() if self._vdw is not None else None
         alpha, gmin, limit = 1.0, np.inf, -1
         if nl is not None and getattr(nl, "i_p", None) is not None and nl.npairs:
             w = self.positions() - nl.wrap_nc
             # no pair closes by more than twice the largest move; beyond the gap whose budget
             # exceeds that, pairs cannot limit the step
-            move = _largest_move(v, c)
             close = 2.0 * move
             least = min(fraction, safe_fraction) if projected > 0 else fraction
             far = self.contact_distance + min(close / least, close + landing) * 1.01 + 1e-9
+            # the pairs within reach of this pose's steps (None: all; the rest are only
+            # measured, and give the smallest gap only when no pair is within reach)
             near = self._near_pairs(nl, w, far)
-            if near is None:
-                alpha, gmin, limit = _step_bound(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc,
-                                                 v, perp, tang, th, self.contact_distance,
-                                                 fraction, landing, projected, safe_fraction,
-                                                 far, _NO_LANDING if landed is None else landed)
-            else:  # the same bound over the pairs within reach (the rest are only measured)
-                sel, indptr, j_s, sid_s = near
-                alpha, gmin, limit = _step_bound(w, indptr, j_s, sid_s, nl.shift_sc, v, perp,
-                                                 tang, th, self.contact_distance, fraction,
-                                                 landing, projected, safe_fraction, far,
-                                                 _NO_LANDING if landed is None else landed[sel])
-                limit = int(sel[limit]) if limit >= 0 else limit
+            sel, indptr, j_s, sid_s = (None, nl.indptr_n, nl.j_p, nl.sid_p) if near is None \
+                else near
+            mask = _NO_LANDING if landed is None else landed if sel is None else landed[sel]
+            alpha, gmin, limit = _step_bound(w, indptr, j_s, sid_s, nl.shift_sc, v, perp, tang,
+                                             th, self.contact_distance, fraction, landing,
+                                             projected, safe_fraction, far, mask)
+            if sel is not None and limit >= 0:
+                limit = int(sel[limit])
         if nl is not None:
             reach = 0.25 * (nl.cutoff - 2 * self.radius)
-            move = _largest_move(v, c)
             if move * alpha > reach:
                 alpha = reach / move
                 limit = -2
