@@ -190,6 +190,100 @@ def test_cholesky_subproblem_matches_the_eigendecomposition(kind, single):
             assert np.linalg.norm(p) == pytest.approx(radius, rel=1e-6)
 
 
+def _recording_solve(h, g):
+    """solve(μ) → (factor or None, p(μ)) of H + μI, recording every μ it is asked for."""
+    asked = []
+
+    def solve(mu):
+        asked.append(mu)
+        if np.linalg.eigvalsh(h + mu * np.eye(len(h)))[0] <= 0:
+            return None, None
+        return ("factor", mu), -np.linalg.solve(h + mu * np.eye(len(h)), g)
+    return solve, asked
+
+
+@pytest.mark.parametrize("definite", [False, True])
+def test_a_warm_start_beyond_the_radius_skips_the_newton_factorisation(definite):
+    """A warm start μ₀ whose step reaches beyond Δ puts μ* > μ₀ > 0, so the Newton step (μ = 0)
+    is never factorised; one inside Δ still asks for it, and returns it where it is interior;
+    a warm start that is not definite climbs the ladder and marks H indefinite."""
+    from ase_vdwcomposite.rigid.minimise import MU_LADDER, _warm_start
+    rng = np.random.default_rng(5)
+    n = 30
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    lam = np.geomspace(0.1, 50.0, n)
+    if not definite:
+        lam[:2] = [-2.0, -0.5]
+    h = (vecs * lam) @ vecs.T
+    g = rng.normal(size=n)
+
+    def done(p, boundary, mu):
+        return ("done", boundary, mu)
+
+    def norm(mu):
+        return np.linalg.norm(np.linalg.solve(h + mu * np.eye(n), g))
+
+    mu0 = 3.0
+    for radius, skips in ((0.5 * norm(mu0), True), (2.0 * norm(mu0), False)):
+        solve, asked = _recording_solve(h, g)
+        info, last = {}, [None]
+        factor, p, mu, lo = _warm_start(solve, mu0, radius, MU_LADDER, last, done, info)
+        assert (0.0 not in asked) == skips
+        if skips:
+            assert asked == [mu0] and factor == ("factor", mu0) and lo == 0.0
+            assert info["indefinite"] is None  # (not tested)
+        else:
+            assert info["indefinite"] == (not definite)
+            if definite and norm(0.0) <= radius:
+                assert factor == ("done", False, 0.0) and p is None
+            else:  # on from the warm start's factor, μ* in [0, μ₀]
+                assert factor == ("factor", mu0) and mu == mu0 and lo == 0.0
+    if not definite:  # below −λ₁ = 2: the ladder climbs, and μ = 0 is never tried
+        solve, asked = _recording_solve(h, g)
+        info = {}
+        factor, p, mu, lo = _warm_start(solve, 1.0, 1e-3, MU_LADDER, [None], done, info)
+        assert asked == [1.0, 1.5, 2.25] and factor == ("factor", 2.25) and lo == 1.5
+        assert info["indefinite"] is True
+
+
+@pytest.mark.parametrize("kind", ["definite", "indefinite"])
+def test_the_warm_multiplier_after_a_rejection_lands_in_the_subproblems_tolerance(kind):
+    """After a rejected step only Δ changes: one secular Newton step from the last μ with the
+    last factorisation puts ‖p(μ)‖ within SUBPROBLEM_RTOL of Δ for Δ/4 (a rejection) … 2Δ (a
+    growth) where μ dominates the small eigenvalues, so the subproblem needs one
+    factorisation, not the ladder's several; elsewhere it is still closer than the last μ."""
+    from types import SimpleNamespace
+
+    from ase_vdwcomposite.rigid.minimise import SUBPROBLEM_RTOL, NewtonTrustRegion
+    rng = np.random.default_rng(11)
+    n = 50
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    lam = np.geomspace(1e-3, 1e3, n)
+    if kind == "indefinite":
+        lam[:3] = [-0.2, -0.05, 0.01]
+    h = (vecs * lam) @ vecs.T
+    g = rng.normal(size=n)
+
+    def step(mu):
+        return np.linalg.solve(h + mu * np.eye(n), g)
+
+    for mu_old in (0.3, 0.5, 5.0, 50.0):
+        radius_old = np.linalg.norm(step(mu_old))
+        for factor in (0.25, 0.5, 2.0, 4.0):
+            state = SimpleNamespace(mu=mu_old, radius=factor * radius_old,
+                                    _mu_solve=lambda b, m=mu_old: np.linalg.solve(
+                                        h + m * np.eye(n), b))
+            guess = NewtonTrustRegion._warm_mu(state, g)
+            if guess <= -lam[0]:  # (a growth ×4 near the pole may overshoot: the ladder's)
+                assert factor == 4.0 and mu_old < 1.0
+                continue
+            ratio = np.linalg.norm(step(guess)) / state.radius
+            assert abs(np.log(ratio)) < abs(np.log(factor)), (mu_old, factor)  # closer
+            if factor <= 2.0 and (mu_old >= 5.0 or kind == "definite"):  # (μ dominates)
+                assert 1.0 - SUBPROBLEM_RTOL <= ratio <= 1.0 + SUBPROBLEM_RTOL, (mu_old, factor)
+    state = SimpleNamespace(mu=None, radius=1.0, _mu_solve=None)
+    assert NewtonTrustRegion._warm_mu(state, g) is None  # nothing to start from
+
 def test_single_precision_newton_steps_stay_accurate_when_ill_conditioned():
     # eigenvalues 1e-2 or 1e-6 … 1e4 eV/Å² (a floppy mode beside stiff contacts): the second
     # is beyond what a single-precision factorisation resolves (it may even fail on a definite

@@ -315,6 +315,8 @@ def trust_region_step(lam, vecs, g, radius):
 #: Multiples of the last step's multiplier tried when the model is indefinite: the first
 #: definite one close above −λ₁ puts |p| ≥ Δ, where the secular Newton iteration converges
 #: from below without failed factorisations.
+#: The warm start's multiplier goes down at most to this fraction of the last one
+CLIP_LO = 1e-4
 MU_LADDER = np.array([1.0, 1.5, 2.25, 4.0, 16.0])
 _POTRF, _POTRS, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
                                   for name in ("potrf", "potrs", "trtrs", "syevr"))
@@ -348,7 +350,8 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     ``shift`` (relative to the largest diagonal entry) is added to H: a small one makes a
     periodic system's exact zero mode definite; 0 when the caller has lifted its zero modes
     (a shift also hides negative curvature smaller than itself).  ``info`` (a dict), if
-    given, gets ``indefinite`` (whether H + shift was not positive definite), ``mu``,
+    given, gets ``indefinite`` (whether H + shift was not positive definite; None when a warm
+    start made the test needless: :func:`_warm_start`), ``mu``,
     ``solve`` (b ↦ (H + μI)⁻¹b with the last factorisation, or None) and ``factorise``
     ((μ, R, ρ) ↦ a solve of H + μI + ρRᵀR, or None where it is not definite).  ``single``:
     factorise in single precision (2× faster at n = 1 200) and refine each step once in
@@ -427,17 +430,9 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
         info["solve"] = None if f is None else applier(f)
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
-    factor, p = solve(0.0)
-    info["indefinite"] = factor is None
-    lo = mu = 0.0
-    if factor is not None and np.linalg.norm(p) <= radius:
-        return done(p, False, 0.0)
-    if factor is None and mu0 is not None and mu0 > 0:
-        for mu in float(mu0) * MU_LADDER:
-            factor, p = solve(mu)  # definite: −λ₁ < μ, and the failed ones bound μ* below
-            if factor is not None:
-                break
-            lo = mu
+    factor, p, mu, lo = _warm_start(solve, mu0, radius, MU_LADDER, last, done, info)
+    if factor is not None and p is None:  # (the interior Newton step)
+        return factor
     if factor is None:
         lam, v = _lowest_eigenpair(h)
         lo = max(0.0, -lam)
@@ -462,6 +457,48 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     return _secular_newton(solve, qnorm,
                            factor, p, mu, lo, max(lo, mu) + gnorm / radius + 1e-300, radius,
                            rtol, maxiter, scale, done, again)
+
+
+def _warm_start(solve, mu0, radius, ladder, last, done, info):
+    """The start of the Moré–Sorensen iteration shared by the dense and the sparse subproblem.
+
+    Without a warm start (``mu0`` None or ≤ 0) it tries the Newton step, μ = 0.  With one it
+    tries the multipliers ``mu0 × ladder`` first, from below, until H + μI is definite.  If
+    that step reaches beyond Δ, μ* > μ > 0, and the Newton step cannot be the answer: it is
+    not factorised.  (On the 3D target scene it failed on nine steps in ten, an indefinite
+    model, and a sparse failure is a whole SuperLU factorisation.)  Otherwise μ = 0 is tried
+    as well, and the iteration goes on from the warm start's factor, μ* ≤ μ.
+    ``info["indefinite"]`` becomes whether H was found indefinite, None when not tested.
+    ``last`` (a one-item list) holds the factor the solves hand out.
+
+    Returns ``(factor, p, mu, lo)``: a definite factor of H + μI and its step with ``lo`` ≤ μ*,
+    or factor None when neither start is definite (``lo``: the highest μ that was not), or
+    ``(done(...), None, 0, 0)`` for an interior Newton step."""
+    lo = mu = 0.0
+    factor = p = None
+    warm = mu0 is not None and mu0 > 0
+    if warm:
+        for mu in float(mu0) * ladder:
+            factor, p = solve(mu)
+            if factor is not None:
+                break
+            lo = mu  # H + μI not definite: neither is H, and μ* > μ
+        if factor is None:
+            mu = lo
+    info["indefinite"] = True if lo > 0 else None
+    if warm and (factor is None or np.linalg.norm(p) > radius):
+        return factor, p, mu, lo
+    kept = (factor, p, mu, last[0])
+    f0, p0 = solve(0.0)
+    info["indefinite"] = f0 is None
+    if f0 is not None and np.linalg.norm(p0) <= radius:
+        return done(p0, False, 0.0), None, 0.0, 0.0
+    if f0 is not None and kept[0] is None:
+        return f0, p0, 0.0, 0.0
+    if kept[0] is None:
+        return None, None, 0.0, 0.0
+    last[0] = kept[3]  # on from the warm start, μ* in [0, μ]
+    return kept[0], kept[1], kept[2], 0.0
 
 
 def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, scale, done,
@@ -537,13 +574,11 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
         info["solve"] = None if last[0] is None else last[0].solve
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
-    lu, p = solve(0.0)
-    info["indefinite"] = lu is None
-    lo = mu = 0.0
-    if lu is not None and np.linalg.norm(p) <= radius:
-        return done(p, False, 0.0)
+    lu, p, mu, lo = _warm_start(solve, mu0, radius, np.ones(1), last, done, info)
+    if lu is not None and p is None:  # (the interior Newton step)
+        return lu
     if lu is None:
-        start = float(mu0) if mu0 is not None and mu0 > 0 else gnorm / radius + 1e-12 * scale
+        start = 4.0 * lo if lo > 0 else gnorm / radius + 1e-12 * scale
         for mu in start * 4.0 ** np.arange(40):
             lu, p = solve(mu)
             if lu is not None:
@@ -633,6 +668,7 @@ class NewtonTrustRegion:
         self.failed = np.inf  # the last rejected step's length, Å
         self.alpha = 1.0
         self.mu = None  # the subproblem's last multiplier: the next one starts from it
+        self._mu_solve = None  # and the solve of its factorisation (_warm_mu)
 
     def _take(self, forces, hess):
         s = self.system
@@ -889,13 +925,32 @@ class NewtonTrustRegion:
         s.pivots = pivots
         return (centres, rotations) if alpha >= 1.0 else None
 
-    def _sparse_step(self, gz, info):
+    def _warm_mu(self, g):
+        """The next subproblem's warm start (``mu0``), from the last one's multiplier μ and
+        factorisation: one secular Newton step on 1/‖p(μ)‖ − 1/Δ with the new gradient ``g``
+        (in the subproblem's coordinates).  After a rejected step only Δ has changed, and
+        the step lands within the subproblem's tolerance for Δ/4 … 2Δ where μ dominates the
+        small eigenvalues (from below, ‖p‖ ≥ Δ, where μ = 0 need not be tried:
+        :func:`_warm_start`); after an accepted one the model has moved, and a poor guess
+        costs a factorisation or two.  The plain μ when there is nothing to start from."""
+        mu, solve = self.mu, self._mu_solve
+        if not mu or solve is None:
+            return mu
+        p = solve(g)
+        pn, q2 = float(np.linalg.norm(p)), float(p @ solve(p))
+        if not (q2 > 0 and np.isfinite(pn) and pn > 0):
+            return mu
+        radius = self.radius
+        return float(np.clip(mu + pn**2 / q2 * (pn - radius) / radius, mu * CLIP_LO, 8.0 * mu))
+
+    def _sparse_step(self, gz, info, warm=True):
         """The trust-region step with the translations pinned (sparse factorisations), or —
         should the iteration fail — a gradient step to the boundary.  Returns (p, boundary)."""
         keep = self.keep
+        mu0 = self._warm_mu(gz[keep]) if warm else None
         sol = trust_region_step_sparse(self.model.tocsr()[keep][:, keep], gz[keep],
-                                       self.radius, rtol=SUBPROBLEM_RTOL, info=info, mu0=self.mu)
-        self.mu = info.get("mu")
+                                       self.radius, rtol=SUBPROBLEM_RTOL, info=info, mu0=mu0)
+        self.mu, self._mu_solve = info.get("mu"), info.get("solve")
         p = np.zeros(self.system.ndof)
         if sol is None:
             p[keep] = -self.radius * gz[keep] / max(np.linalg.norm(gz[keep]), 1e-300)
@@ -913,18 +968,20 @@ class NewtonTrustRegion:
         info = {"indefinite": True}
         gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
         self.scale = d = self._scaling()
+        # (an escape along ``direction`` asks whether the model is definite: μ = 0 is tried)
         if self.sparse:
-            p, boundary = self._sparse_step(gz, info)
+            p, boundary = self._sparse_step(gz, info, warm=direction is None)
         else:
             hz = lifted(self.model, z)
             gs = gz
             if d is not None:  # the subproblem in the scaled coordinates D p
                 hz = hz / d[:, None] / d[None, :]
                 gs = gz / d
+            mu0 = self._warm_mu(gs) if direction is None else None
             sol = trust_region_step_cholesky(hz, gs, self.radius, rtol=SUBPROBLEM_RTOL, shift=0.0,
-                                             info=info, mu0=self.mu,
+                                             info=info, mu0=mu0,
                                              single=self.large and SINGLE_PRECISION)
-            self.mu = info.get("mu")
+            self.mu, self._mu_solve = info.get("mu"), info.get("solve")
             if sol is None:  # the factorisations failed: the eigendecomposition always works
                 lam, vecs = np.linalg.eigh(hz)
                 sol = trust_region_step(lam, vecs, gs, self.radius)
@@ -976,7 +1033,8 @@ class NewtonTrustRegion:
         self.last_step = dict(radius=self.radius, norm=float(np.linalg.norm(p)), alpha=alpha,
                               limit=s.bound_limit, limit_gap=limit_gap, trust=bool(boundary),
                               escape=direction is not None,
-                              indefinite=bool(info["indefinite"]), pred=pred, unsafe=False,
+                              indefinite=None if info["indefinite"] is None else
+                              bool(info["indefinite"]), pred=pred, unsafe=False,
                               landed=nland, landing_end=self.landing_end)
         pose = s.moved(p)
         if nland:
