@@ -1,5 +1,6 @@
-"""The Newton method's options side by side, in one process: iterations, wall time, energy
-and dense factorisations per iteration of ``minimise`` to a verified minimum.
+"""The Newton method's options side by side, in one process: iterations, wall time, energy,
+dense factorisations per iteration of ``minimise`` to a verified minimum, and the minimum's
+network measures k̄ and ρ̄ (``network_measures``, the paper's 3 nm threshold).
 
 Variants (module settings of ``rigid/minimise.py``, ``contacts.NAME`` of ``rigid/contacts.py``,
 restored after each run):
@@ -61,6 +62,7 @@ sys.path.insert(0, HERE)
 sys.path.insert(0, os.path.join(HERE, ".."))
 
 M = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+network_measures = importlib.import_module("ase_vdwcomposite.analysis").network_measures
 MODULES = {"": M, "contacts": importlib.import_module("ase_vdwcomposite.rigid.contacts")}
 
 
@@ -145,7 +147,8 @@ def run(atoms, calc, gtol, settings, first=0):
         work.calc = calc()
         t0 = time.perf_counter()
         res = M.minimise(work, gtol=gtol, maxiter=30000, trial_callback=trial)
-        return res, time.perf_counter() - t0, calls[0], landed, steps
+        wall = time.perf_counter() - t0
+        return res, wall, calls[0], landed, steps, network_measures(work)
     finally:
         M._POTRF, M._SPOTRF = potrf, spotrf
         for k, v in saved.items():
@@ -172,17 +175,20 @@ def main():
     with threadpool_limits(1):
         import bench_equilibrium as be
         be.warm()  # numba compilation outside the timings
+        # (k̄ and ρ̄ of the minimum reached, Threshold(3 nm) as in the paper: the variants
+        # reach other minima from the same start, so their accuracy is compared in mean)
         print("| scene | variant | verified | iterations | wall s | E eV | dense factorisations "
-              "/ iteration |\n|---|---|---|---|---|---|---|")
+              "/ iteration | k̄ | ρ̄ |\n|---|---|---|---|---|---|---|---|---|")
         for label, atoms, calc, gtol in scenes(a):
             for n in names:
-                res, wall, nf, landed, steps = run(atoms, calc, gtol, VARIANTS[n], a.first)
+                res, wall, nf, landed, steps, net = run(atoms, calc, gtol, VARIANTS[n], a.first)
                 landings.append((label, n, landed))
                 firsts.append((label, n, np.array(steps).reshape(-1, 5)))
                 totals[n][0] += res.nit
                 totals[n][1] += wall
                 print(f"| {label} | {n} | {res.converged} | {res.nit} | {wall:.2f} | "
-                      f"{res.energy:.2f} | {nf / max(res.nit, 1):.2f} |", flush=True)
+                      f"{res.energy:.2f} | {nf / max(res.nit, 1):.2f} | {net['kbar']:.3f} | "
+                      f"{net['rhobar']:.4g} |", flush=True)
     print("\n| variant | iterations in all | wall s in all |\n|---|---|---|")
     for n in names:
         print(f"| {n} | {totals[n][0]} | {totals[n][1]:.1f} |")
