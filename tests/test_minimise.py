@@ -360,6 +360,7 @@ def test_sparse_contact_factor_equals_the_dense_one(monkeypatch):
         _, f, _ = system.evaluate()
         g = system.gradient(f, system.arms())
         out = {}
+        monkeypatch.setattr(contacts_module, "PROJECT_KRYLOV", 0.0)  # (the factors compared)
         for limit in (10**9, 0):
             monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", limit)
             contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
@@ -379,6 +380,7 @@ def test_sparse_projection_keeps_its_factor_while_the_chord_iteration_converges(
     from ase_vdwcomposite.rigid import contacts as contacts_module
     from test_contacts import touching
     monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", 0)
+    monkeypatch.setattr(contacts_module, "PROJECT_KRYLOV", 0.0)  # (the chord option)
     for scale in (0.3, 3.0):
         out = {}
         for rate in (0.0, contacts_module.CHORD_RATE):
@@ -396,6 +398,37 @@ def test_sparse_projection_keeps_its_factor_while_the_chord_iteration_converges(
         (plain, plain_res), (chord, chord_res) = out.values()
         assert chord < plain
         assert chord_res <= contacts_module.PROJECT_TOLERANCE and plain_res <= 1e-8
+
+
+def test_the_krylov_projection_reaches_the_refactorised_gauss_newton_pose(monkeypatch):
+    # a sparse projection's corrections by conjugate gradients, preconditioned by the start's
+    # factor: the same end point as Gauss–Newton with a factorisation at every iterate, to the
+    # projection's tolerance, and no factorisation but the start's
+    from ase_vdwcomposite.rigid import contacts as contacts_module
+    from test_contacts import touching
+    monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", 0)
+    for scale in (0.3, 3.0):
+        out = {}
+        for krylov in (0.0, contacts_module.PROJECT_KRYLOV):
+            monkeypatch.setattr(contacts_module, "PROJECT_KRYLOV", krylov)
+            monkeypatch.setattr(contacts_module, "CHORD_RATE", 0.0)
+            system = RigidSystem(touching(3))
+            contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+            calls = []
+            factor = contacts._normal_factor
+            monkeypatch.setattr(contacts, "_normal_factor", lambda *a: calls.append(1) or
+                                factor(*a))
+            p = scale * np.random.default_rng(2).normal(size=system.ndof)
+            centres, rotations, worst = contacts.project((system.centres, system.rotations), p,
+                                                         system.moved(p))
+            out[krylov] = (len(calls), worst, system.positions(centres, rotations))
+        assert len(contacts) > 10
+        (n_gn, res_gn, pos_gn), (n_cg, res_cg, pos_cg) = out.values()
+        assert n_cg == 1 < n_gn  # (the start's factor only)
+        assert res_cg <= contacts_module.PROJECT_TOLERANCE and res_gn <= 1e-8
+        # (the same end point: up to ~1e-5 Å where conjugate gradients stop short along
+        # nearly redundant contacts, a thirty-thousandth of the well's width)
+        assert np.abs(pos_cg - pos_gn).max() <= 1e-4
 
 
 def test_no_accepted_step_overlaps_or_passes_through():

@@ -39,6 +39,13 @@ PROJECT_ITERATIONS = 8
 #: Iterations at most when the factor is sparse and chord steps reuse it (a chord step costs a
 #: solve, ~0.2 ms at 1 200 contacts, a Gauss–Newton one a factorisation, ~10 ms)
 CHORD_ITERATIONS = 3 * PROJECT_ITERATIONS
+#: Relative tolerance of the Gauss–Newton corrections of a sparse projection after its first
+#: (a chord step), solved by conjugate gradients on the iterate's J Jᵀ + εI preconditioned by
+#: the start's factor (stop 27: 2–14 iterations, 1–4 ms, where a factorisation took 2–7 ms and
+#: the chord steps converged slowly); 0: chord steps and refactorisations (CHORD_RATE)
+PROJECT_KRYLOV = 1e-4
+#: Conjugate-gradient iterations at most for one such correction
+KRYLOV_ITERATIONS = 50
 #: Residual of the projected contact distances that ends the iteration, Å.
 PROJECT_TOLERANCE = 1e-8
 
@@ -324,6 +331,22 @@ class Contacts:
         except np.linalg.LinAlgError:
             return np.linalg.pinv(a, hermitian=True)
 
+    def _krylov_solve(self, cols, vals, start_factor, rhs):
+        """(J Jᵀ + εI)⁻¹ rhs for the iterate's rows by conjugate gradients (scipy's ``cg``),
+        preconditioned by the start's factor, to :data:`PROJECT_KRYLOV` relative; what it
+        reaches in :data:`KRYLOV_ITERATIONS` otherwise (the next iterate's residual judges
+        it).  Its error in the J Jᵀ-norm is the correction's error ‖Jᵀ(y − y*)‖."""
+        nc, ndof = len(cols), self.system.ndof
+        eps = 1e-10 * max(float(np.einsum("ij,ij->", vals, vals)) / max(nc, 1), 1e-300)
+        normal = scipy.sparse.linalg.LinearOperator(
+            (nc, nc), matvec=lambda y: _rows_dot(cols, vals, _rows_tdot(cols, vals, y, ndof))
+            + eps * y, dtype=float)
+        pre = scipy.sparse.linalg.LinearOperator((nc, nc), matvec=start_factor.solve,
+                                                 dtype=float)
+        y, _ = scipy.sparse.linalg.cg(normal, rhs, rtol=PROJECT_KRYLOV, atol=0.0,
+                                      maxiter=KRYLOV_ITERATIONS, M=pre)
+        return y
+
     @staticmethod
     def _solve(factor, rhs):
         if isinstance(factor, tuple):
@@ -383,7 +406,9 @@ class Contacts:
         best = (np.inf, centres, rotations)
         last, fresh = np.inf, False
         sparse = isinstance(factor, scipy.sparse.linalg.SuperLU)
-        for it in range(CHORD_ITERATIONS if sparse and CHORD_RATE > 0 else PROJECT_ITERATIONS):
+        krylov = sparse and PROJECT_KRYLOV > 0
+        chord = sparse and CHORD_RATE > 0 and not krylov
+        for it in range(CHORD_ITERATIONS if chord or krylov else PROJECT_ITERATIONS):
             r, cols, vals = self._rows(centres, rotations)
             res = r - target
             worst = float(np.abs(res).max(initial=0.0))
@@ -399,9 +424,15 @@ class Contacts:
             # iteration converges fast enough
             fresh = it > 0 and (not isinstance(factor, scipy.sparse.linalg.SuperLU) or
                                 worst > CHORD_RATE * last)
-            if fresh:
-                factor = self._normal_factor(cols, vals)
             last = worst
-            delta = -_rows_tdot(cols, vals, self._solve(factor, res), s.ndof)
+            if krylov:  # the first correction a chord step, the others Gauss–Newton ones
+                fresh = it > 0
+                y = self._krylov_solve(cols, vals, factor, res) if fresh else \
+                    self._solve(factor, res)
+            else:
+                if fresh:
+                    factor = self._normal_factor(cols, vals)
+                y = self._solve(factor, res)
+            delta = -_rows_tdot(cols, vals, y, s.ndof)
             centres, rotations = s.moved(delta, centres, rotations, pivots=False)
         return best[1], best[2], best[0]
