@@ -374,28 +374,36 @@ def test_sparse_contact_factor_equals_the_dense_one(monkeypatch):
         assert np.allclose(out[0][1], out[10**9][1], rtol=0, atol=1e-7)
 
 
+def _counted_projection(monkeypatch, scale, **settings):
+    """Project a random step of ``scale`` on the 3-aggregate contact scene with a sparse J Jᵀ
+    and the ``contacts`` module ``settings``: (factorisations, largest residual Å, positions)."""
+    from ase_vdwcomposite.rigid import contacts as contacts_module
+    from test_contacts import touching
+    monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", 0)
+    for name, value in settings.items():
+        monkeypatch.setattr(contacts_module, name, value)
+    system = RigidSystem(touching(3))
+    contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
+    assert len(contacts) > 10
+    calls = []
+    factor = contacts._normal_factor
+    monkeypatch.setattr(contacts, "_normal_factor", lambda *a: calls.append(1) or factor(*a))
+    p = scale * np.random.default_rng(2).normal(size=system.ndof)
+    centres, rotations, worst = contacts.project((system.centres, system.rotations), p,
+                                                 system.moved(p))
+    return len(calls), worst, system.positions(centres, rotations)
+
+
 def test_sparse_projection_keeps_its_factor_while_the_chord_iteration_converges(monkeypatch):
     # a sparse J Jᵀ costs ~50 solves to factorise: the projection refactorises only when a
     # chord step shrinks the residual by less than CHORD_RATE, and reaches the same tolerance
     from ase_vdwcomposite.rigid import contacts as contacts_module
-    from test_contacts import touching
-    monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", 0)
-    monkeypatch.setattr(contacts_module, "PROJECT_KRYLOV", 0.0)  # (the chord option)
+    rate = contacts_module.CHORD_RATE
     for scale in (0.3, 3.0):
-        out = {}
-        for rate in (0.0, contacts_module.CHORD_RATE):
-            monkeypatch.setattr(contacts_module, "CHORD_RATE", rate)
-            system = RigidSystem(touching(3))
-            contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
-            calls = []
-            factor = contacts._normal_factor
-            monkeypatch.setattr(contacts, "_normal_factor", lambda *a: calls.append(1) or
-                                factor(*a))
-            p = scale * np.random.default_rng(2).normal(size=system.ndof)
-            worst = contacts.project((system.centres, system.rotations), p, system.moved(p))[2]
-            out[rate] = (len(calls), worst)
-        assert len(contacts) > 10
-        (plain, plain_res), (chord, chord_res) = out.values()
+        plain, plain_res, _ = _counted_projection(monkeypatch, scale, PROJECT_KRYLOV=0.0,
+                                                  CHORD_RATE=0.0)
+        chord, chord_res, _ = _counted_projection(monkeypatch, scale, PROJECT_KRYLOV=0.0,
+                                                  CHORD_RATE=rate)
         assert chord < plain
         assert chord_res <= contacts_module.PROJECT_TOLERANCE and plain_res <= 1e-8
 
@@ -405,25 +413,12 @@ def test_the_krylov_projection_reaches_the_refactorised_gauss_newton_pose(monkey
     # factor: the same end point as Gauss–Newton with a factorisation at every iterate, to the
     # projection's tolerance, and no factorisation but the start's
     from ase_vdwcomposite.rigid import contacts as contacts_module
-    from test_contacts import touching
-    monkeypatch.setattr(contacts_module, "SPARSE_CONTACTS", 0)
+    krylov = contacts_module.PROJECT_KRYLOV
     for scale in (0.3, 3.0):
-        out = {}
-        for krylov in (0.0, contacts_module.PROJECT_KRYLOV):
-            monkeypatch.setattr(contacts_module, "PROJECT_KRYLOV", krylov)
-            monkeypatch.setattr(contacts_module, "CHORD_RATE", 0.0)
-            system = RigidSystem(touching(3))
-            contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
-            calls = []
-            factor = contacts._normal_factor
-            monkeypatch.setattr(contacts, "_normal_factor", lambda *a: calls.append(1) or
-                                factor(*a))
-            p = scale * np.random.default_rng(2).normal(size=system.ndof)
-            centres, rotations, worst = contacts.project((system.centres, system.rotations), p,
-                                                         system.moved(p))
-            out[krylov] = (len(calls), worst, system.positions(centres, rotations))
-        assert len(contacts) > 10
-        (n_gn, res_gn, pos_gn), (n_cg, res_cg, pos_cg) = out.values()
+        n_gn, res_gn, pos_gn = _counted_projection(monkeypatch, scale, PROJECT_KRYLOV=0.0,
+                                                   CHORD_RATE=0.0)
+        n_cg, res_cg, pos_cg = _counted_projection(monkeypatch, scale, PROJECT_KRYLOV=krylov,
+                                                   CHORD_RATE=0.0)
         assert n_cg == 1 < n_gn  # (the start's factor only)
         assert res_cg <= contacts_module.PROJECT_TOLERANCE and res_gn <= 1e-8
         # (the same end point: up to ~1e-5 Å where conjugate gradients stop short along
