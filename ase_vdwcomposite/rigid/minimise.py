@@ -315,9 +315,10 @@ def trust_region_step(lam, vecs, g, radius):
 #: Multiples of the last step's multiplier tried when the model is indefinite: the first
 #: definite one close above −λ₁ puts |p| ≥ Δ, where the secular Newton iteration converges
 #: from below without failed factorisations.
-#: The warm start's multiplier goes down at most to this fraction of the last one
-CLIP_LO = 1e-4
 MU_LADDER = np.array([1.0, 1.5, 2.25, 4.0, 16.0])
+#: The warm start's multiplier (:meth:`NewtonTrustRegion._warm_mu`) goes down at most to this
+#: fraction of the last one
+CLIP_LO = 1e-4
 _POTRF, _POTRS, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
                                   for name in ("potrf", "potrs", "trtrs", "syevr"))
 _SPOTRF, _SPOTRS, _STRTRS = (getattr(scipy.linalg.lapack, f"s{name}")
@@ -465,8 +466,8 @@ def _warm_start(solve, mu0, radius, ladder, last, done, info):
     Without a warm start (``mu0`` None or ≤ 0) it tries the Newton step, μ = 0.  With one it
     tries the multipliers ``mu0 × ladder`` first, from below, until H + μI is definite.  If
     that step reaches beyond Δ, μ* > μ > 0, and the Newton step cannot be the answer: it is
-    not factorised.  (On the 3D target scene it failed on nine steps in ten, an indefinite
-    model, and a sparse failure is a whole SuperLU factorisation.)  Otherwise μ = 0 is tried
+    not factorised.  (On the 3D target scene μ = 0 failed on nine steps in ten, an indefinite
+    model, and a failed sparse one is a whole SuperLU factorisation.)  Otherwise μ = 0 is tried
     as well, and the iteration goes on from the warm start's factor, μ* ≤ μ.
     ``info["indefinite"]`` becomes whether H was found indefinite, None when not tested.
     ``last`` (a one-item list) holds the factor the solves hand out.
