@@ -41,8 +41,9 @@ PROJECT_ITERATIONS = 8
 CHORD_ITERATIONS = 3 * PROJECT_ITERATIONS
 #: Relative tolerance of the Gauss–Newton corrections of a sparse projection after its first
 #: (a chord step), solved by conjugate gradients on the iterate's J Jᵀ + εI preconditioned by
-#: the start's factor (stop 27: 2–14 iterations, 1–4 ms, where a factorisation took 2–7 ms and
-#: the chord steps converged slowly); 0: chord steps and refactorisations (CHORD_RATE)
+#: the start's factor (stop 27: 3–14 iterations for 1e-3 … 1e-6, 1–4 ms, where a
+#: factorisation took 2–7 ms and the chord steps converged slowly); 0: chord steps and
+#: refactorisations (CHORD_RATE)
 PROJECT_KRYLOV = 1e-4
 #: Conjugate-gradient iterations at most for one such correction
 KRYLOV_ITERATIONS = 50
