@@ -422,14 +422,13 @@ class Contacts:
                 break
             # the first correction reuses the start's normal matrix (a chord step); a sparse
             # one (~10 ms at 1 200 contacts, against 0.2 ms a solve) is kept while the chord
-            # iteration converges fast enough
-            fresh = it > 0 and (not isinstance(factor, scipy.sparse.linalg.SuperLU) or
-                                worst > CHORD_RATE * last)
+            # iteration converges fast enough, or for ever, preconditioning conjugate
+            # gradients at the iterate (PROJECT_KRYLOV)
+            fresh = it > 0 and (krylov or not isinstance(factor, scipy.sparse.linalg.SuperLU)
+                                or worst > CHORD_RATE * last)
             last = worst
-            if krylov:  # the first correction a chord step, the others Gauss–Newton ones
-                fresh = it > 0
-                y = self._krylov_solve(cols, vals, factor, res) if fresh else \
-                    self._solve(factor, res)
+            if fresh and krylov:
+                y = self._krylov_solve(cols, vals, factor, res)
             else:
                 if fresh:
                     factor = self._normal_factor(cols, vals)
