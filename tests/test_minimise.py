@@ -238,6 +238,13 @@ def test_a_warm_start_beyond_the_radius_skips_the_newton_factorisation(definite)
                 assert factor == ("done", False, 0.0) and p is None
             else:  # on from the warm start's factor, μ* in [0, μ₀]
                 assert factor == ("factor", mu0) and mu == mu0 and lo == 0.0
+    # a small scene's order (newton_first): μ = 0 always first, the warm start only after it
+    # failed
+    solve, asked = _recording_solve(h, g)
+    info = {}
+    _warm_start(solve, mu0, 0.5 * norm(mu0), MU_LADDER, [None], done, info, newton_first=True)
+    assert asked == ([0.0] if definite else [0.0, mu0])
+    assert info["indefinite"] == (not definite)
     if not definite:  # below −λ₁ = 2: the ladder climbs, and μ = 0 is never tried
         solve, asked = _recording_solve(h, g)
         info = {}

@@ -338,7 +338,7 @@ def _lowest_eigenpair(h):
 
 
 def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10, info=None,
-                               mu0=None, single=False):
+                               mu0=None, single=False, newton_first=False):
     """The trust-region subproblem of :func:`trust_region_step` by Cholesky factorisations
     (Moré–Sorensen): Newton on 1/‖p(μ)‖ − 1/Δ with p(μ) = −(H + μI)⁻¹g, safeguarded by a
     bracket.  An indefinite H costs one extreme eigenpair (for the bound μ > −λ₁ and the hard
@@ -358,6 +358,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     factorise in single precision (2× faster at n = 1 200) and refine each step once in
     double; a Newton step (μ = 0) whose residual stays above :data:`SINGLE_RESIDUAL` × ‖g‖ is
     redone in double, and so is a failed factorisation at μ = 0 unless ``mu0`` > 0.  The
+    ``newton_first``: try μ = 0 before the warm start (:func:`_warm_start`).  The
     solves handed out are single-precision ones (the landings' KKT rows hold their
     constraints exactly whatever the solve's error).
     """
@@ -431,7 +432,8 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
         info["solve"] = None if f is None else applier(f)
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
-    factor, p, mu, lo = _warm_start(solve, mu0, radius, MU_LADDER, last, done, info)
+    factor, p, mu, lo = _warm_start(solve, mu0, radius, MU_LADDER, last, done, info,
+                                    newton_first)
     if factor is not None and p is None:  # (the interior Newton step)
         return factor
     if factor is None:
@@ -460,7 +462,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
                            rtol, maxiter, scale, done, again)
 
 
-def _warm_start(solve, mu0, radius, ladder, last, done, info):
+def _warm_start(solve, mu0, radius, ladder, last, done, info, newton_first=False):
     """The start of the Moré–Sorensen iteration shared by the dense and the sparse subproblem.
 
     Without a warm start (``mu0`` None or ≤ 0) it tries the Newton step, μ = 0.  With one it
@@ -470,7 +472,8 @@ def _warm_start(solve, mu0, radius, ladder, last, done, info):
     model, and a failed sparse one is a whole SuperLU factorisation.)  Otherwise μ = 0 is tried
     as well, and the iteration goes on from the warm start's factor, μ* ≤ μ.
     ``info["indefinite"]`` becomes whether H was found indefinite, None when not tested.
-    ``last`` (a one-item list) holds the factor the solves hand out.
+    ``last`` (a one-item list) holds the factor the solves hand out.  ``newton_first``: μ = 0
+    first, and the warm start only when it is not definite (the order before stop 27).
 
     Returns ``(factor, p, mu, lo)``: a definite factor of H + μI and its step with ``lo`` ≤ μ*,
     or factor None when neither start is definite (``lo``: the highest μ that was not), or
@@ -478,6 +481,18 @@ def _warm_start(solve, mu0, radius, ladder, last, done, info):
     lo = mu = 0.0
     factor = p = None
     warm = mu0 is not None and mu0 > 0
+    if newton_first and warm:
+        factor, p = solve(0.0)
+        info["indefinite"] = factor is None
+        if factor is not None:
+            return (done(p, False, 0.0), None, 0.0, 0.0) if np.linalg.norm(p) <= radius \
+                else (factor, p, 0.0, 0.0)
+        for mu in float(mu0) * ladder:
+            factor, p = solve(mu)
+            if factor is not None:
+                break
+            lo = mu
+        return factor, p, mu, lo
     if warm:
         for mu in float(mu0) * ladder:
             factor, p = solve(mu)
@@ -978,10 +993,14 @@ class NewtonTrustRegion:
             if d is not None:  # the subproblem in the scaled coordinates D p
                 hz = hz / d[:, None] / d[None, :]
                 gs = gz / d
-            mu0 = self._warm_mu(gs) if direction is None else None
+            # (a small scene keeps the plain last μ, tried after μ = 0: on the README's main
+            # job the warm start measured no faster, 60–73 s against 55–63 s alternating)
+            mu0 = None if direction is not None else self._warm_mu(gs) if self.large else \
+                self.mu
             sol = trust_region_step_cholesky(hz, gs, self.radius, rtol=SUBPROBLEM_RTOL, shift=0.0,
                                              info=info, mu0=mu0,
-                                             single=self.large and SINGLE_PRECISION)
+                                             single=self.large and SINGLE_PRECISION,
+                                             newton_first=not self.large)
             self.mu, self._mu_solve = info.get("mu"), info.get("solve")
             if sol is None:  # the factorisations failed: the eigendecomposition always works
                 lam, vecs = np.linalg.eigh(hz)
