@@ -547,14 +547,15 @@ def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, 
     return hard(p, mu)
 
 
-def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0=None):
+def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0=None,
+                             newton_first=False):
     """:func:`trust_region_step_cholesky` for a sparse ``h`` (positive semi-definite or not,
     no exact zero modes: pin them first): Moré–Sorensen with sparse factorisations of
     H + μI, ‖L⁻¹p‖² = pᵀ(H + μI)⁻¹p taken from one more solve.  An indefinite H without a
     usable ``mu0`` is bracketed by raising μ (×4 from ‖g‖/Δ) until H + μI is definite; the
     hard case (and an iteration that does not converge) takes the lowest eigenvector
     (``eigsh``).  Returns ``(p, predicted change, on_boundary)`` or None when the iteration
-    fails; ``info`` as there."""
+    fails; ``info`` and ``newton_first`` as there."""
     h = scipy.sparse.csc_matrix(h)
     n = h.shape[0]
     eye = scipy.sparse.identity(n, format="csc")
@@ -590,7 +591,8 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
         info["solve"] = None if last[0] is None else last[0].solve
         return p, float(g @ p + 0.5 * p @ (h @ p)), boundary
 
-    lu, p, mu, lo = _warm_start(solve, mu0, radius, np.ones(1), last, done, info)
+    lu, p, mu, lo = _warm_start(solve, mu0, radius, np.ones(1), last, done, info,
+                                newton_first)
     if lu is not None and p is None:  # (the interior Newton step)
         return lu
     if lu is None:
@@ -959,13 +961,14 @@ class NewtonTrustRegion:
         radius = self.radius
         return float(np.clip(mu + pn**2 / q2 * (pn - radius) / radius, mu * CLIP_LO, 8.0 * mu))
 
-    def _sparse_step(self, gz, info, warm=True):
+    def _sparse_step(self, gz, info, newton_first=False):
         """The trust-region step with the translations pinned (sparse factorisations), or —
         should the iteration fail — a gradient step to the boundary.  Returns (p, boundary)."""
         keep = self.keep
-        mu0 = self._warm_mu(gz[keep]) if warm else None
+        mu0 = self.mu if newton_first else self._warm_mu(gz[keep])
         sol = trust_region_step_sparse(self.model.tocsr()[keep][:, keep], gz[keep],
-                                       self.radius, rtol=SUBPROBLEM_RTOL, info=info, mu0=mu0)
+                                       self.radius, rtol=SUBPROBLEM_RTOL, info=info, mu0=mu0,
+                                       newton_first=newton_first)
         self.mu, self._mu_solve = info.get("mu"), info.get("solve")
         p = np.zeros(self.system.ndof)
         if sol is None:
@@ -984,23 +987,23 @@ class NewtonTrustRegion:
         info = {"indefinite": True}
         gz = g - z @ (z.T @ g)  # the zero modes carry no gradient but rounding
         self.scale = d = self._scaling()
-        # (an escape along ``direction`` asks whether the model is definite: μ = 0 is tried)
+        # μ = 0 first, and the plain last μ after it, for an escape along ``direction`` (it
+        # asks whether the model is definite) and in a small scene (on the README's main job
+        # the warm start measured no faster: 60–73 s against 55–63 s, alternating)
+        newton_first = direction is not None or not self.large
         if self.sparse:
-            p, boundary = self._sparse_step(gz, info, warm=direction is None)
+            p, boundary = self._sparse_step(gz, info, newton_first)
         else:
             hz = lifted(self.model, z)
             gs = gz
             if d is not None:  # the subproblem in the scaled coordinates D p
                 hz = hz / d[:, None] / d[None, :]
                 gs = gz / d
-            # (a small scene keeps the plain last μ, tried after μ = 0: on the README's main
-            # job the warm start measured no faster, 60–73 s against 55–63 s alternating)
-            mu0 = None if direction is not None else self._warm_mu(gs) if self.large else \
-                self.mu
+            mu0 = self.mu if newton_first else self._warm_mu(gs)
             sol = trust_region_step_cholesky(hz, gs, self.radius, rtol=SUBPROBLEM_RTOL, shift=0.0,
                                              info=info, mu0=mu0,
                                              single=self.large and SINGLE_PRECISION,
-                                             newton_first=not self.large)
+                                             newton_first=newton_first)
             self.mu, self._mu_solve = info.get("mu"), info.get("solve")
             if sol is None:  # the factorisations failed: the eigendecomposition always works
                 lam, vecs = np.linalg.eigh(hz)
