@@ -27,7 +27,8 @@ class RigidAggregates:
         Tags are aggregate ids; the current positions define each aggregate's shape.  Aggregates
         may straddle periodic boundaries (they are unwrapped along their contacts).
     radius : float, optional
-        Particle radius R, Å; contacts are at centre distance 2R.  Default: ``atoms.info['radius']``.
+        Particle radius R, Å; contacts are at centre distance 2R.
+        Default: ``atoms.info['radius']``.
     tolerance : float
         Relative tolerance of a contact distance (default 1e-4).
 

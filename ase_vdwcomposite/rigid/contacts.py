@@ -27,6 +27,7 @@ import scipy.sparse.linalg
 from .._jit import jit
 from .equilibrium import sparse_definite_factor
 from .jacobian import _block, _jacobian, scatter_add
+from .linalg import cholesky_solve
 
 #: Contacts beyond which J Jᵀ is factorised as a sparse matrix.
 SPARSE_CONTACTS = 400
@@ -350,8 +351,8 @@ class Contacts:
 
     @staticmethod
     def _solve(factor, rhs):
-        if isinstance(factor, tuple):
-            return scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+        if isinstance(factor, tuple):  # (c, lower) of scipy.linalg.cho_factor
+            return cholesky_solve(factor[0], np.asarray(rhs, dtype=float), factor[1])
         if isinstance(factor, scipy.sparse.linalg.SuperLU):
             return factor.solve(np.asarray(rhs, dtype=float))
         return factor @ rhs

@@ -51,6 +51,7 @@ from .bodies import left_jacobian, rotation_matrices
 from .contacts import Contacts
 from .equilibrium import (CURVATURE_TOL, DENSE_LIMIT, hessian_uncertainty, lifted, lowest_mode,
                           newton_step, sparse_definite_factor)
+from .linalg import cholesky_solve
 from .system import RigidSystem
 
 _CONTROLLER = []
@@ -319,10 +320,9 @@ MU_LADDER = np.array([1.0, 1.5, 2.25, 4.0, 16.0])
 #: The warm start's multiplier (:meth:`NewtonTrustRegion._warm_mu`) goes down at most to this
 #: fraction of the last one
 CLIP_LO = 1e-4
-_POTRF, _POTRS, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
-                                  for name in ("potrf", "potrs", "trtrs", "syevr"))
-_SPOTRF, _SPOTRS, _STRTRS = (getattr(scipy.linalg.lapack, f"s{name}")
-                             for name in ("potrf", "potrs", "trtrs"))
+_POTRF, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
+                          for name in ("potrf", "trtrs", "syevr"))
+_SPOTRF, _STRTRS = (getattr(scipy.linalg.lapack, f"s{name}") for name in ("potrf", "trtrs"))
 #: The refined Newton step's residual ‖g + Hp‖ / ‖g‖ above which it is redone in double (an
 #: inexact Newton step with this forcing term still converges superlinearly)
 SINGLE_RESIDUAL = 1e-3
@@ -382,8 +382,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
         return c if status == 0 else None
 
     def applier(c):  # b ↦ (H + μI)⁻¹b with a factor (single: ~1e-7 × cond relative error)
-        potrs = _SPOTRS if c.dtype == np.float32 else _POTRS
-        return lambda b: potrs(c, b.astype(c.dtype), lower=1)[0].astype(float)
+        return lambda b: cholesky_solve(c, b).astype(float)
 
     def qnorm(c, p):  # ‖L⁻¹p‖
         trtrs = _STRTRS if c.dtype == np.float32 else _TRTRS
