@@ -291,6 +291,35 @@ def test_the_warm_multiplier_after_a_rejection_lands_in_the_subproblems_toleranc
     state = SimpleNamespace(mu=None, radius=1.0, _mu_solve=None)
     assert NewtonTrustRegion._warm_mu(state, g) is None  # nothing to start from
 
+@pytest.mark.parametrize("kind", ["definite", "indefinite"])
+def test_the_secular_iteration_falls_by_orders_of_magnitude_in_a_few_factorisations(kind):
+    """From μ₀ = 10 down to μ* = 1e-2 … 1.2e-3 (eigenvalues 1e-4 … 1e2, or one of −1e-3: μ*
+    just above −λ₁): Newton from above overshoots below the bracket, and the safeguard
+    (``_inside``) falls geometrically where the midpoint took 9–17 factorisations; the step
+    ends on the radius either way."""
+    from ase_vdwcomposite.rigid.minimise import _secular_newton
+    rng = np.random.default_rng(2)
+    n = 30
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    lam = np.geomspace(1e-4, 1e2, n)
+    if kind == "indefinite":
+        lam[0] = -1e-3
+    h = (vecs * lam) @ vecs.T
+    g = rng.normal(size=n)
+    for target, most in ((1e-2, 2), (3e-3, 4), (1.2e-3, 7)):
+        radius = np.linalg.norm(np.linalg.solve(h + target * np.eye(n), g))
+        solve, asked = _recording_solve(h, g)
+        factor, p = solve(10.0)
+
+        def qnorm(factor, p):
+            return np.sqrt(p @ np.linalg.solve(h + factor[1] * np.eye(n), p))
+        out = _secular_newton(solve, qnorm, factor, p, 10.0, 0.0, 10.0 + np.linalg.norm(g) / radius,
+                              radius, 0.1, 50, 100.0, lambda p, b, mu: ("done", p, mu),
+                              lambda p, mu: ("hard", p, mu))
+        assert out[0] == "done" and abs(np.linalg.norm(out[1]) / radius - 1.0) <= 0.1
+        assert len(asked) - 1 <= most, (target, asked)
+
+
 def test_single_precision_newton_steps_stay_accurate_when_ill_conditioned():
     # eigenvalues 1e-2 or 1e-6 … 1e4 eV/Å² (a floppy mode beside stiff contacts): the second
     # is beyond what a single-precision factorisation resolves (it may even fail on a definite
