@@ -178,7 +178,8 @@ def test_cholesky_subproblem_matches_the_eigendecomposition(kind, single):
     if kind in ("hard", "near-hard"):
         g -= vecs[:, 0] * (vecs[:, 0] @ g) * (1.0 if kind == "hard" else 1 - 1e-7)
     for radius, mu0 in [(r, m) for r in (1e-3, 0.05, 0.5, 5.0, 500.0)
-                        for m in (None, 7.0, 0.5, 1e3)]:  # warm starts: definite or not
+                        for m in (None, 7.0, 0.5, 1e3, 1e-3)]:  # warm starts: definite or
+        # not, and one whose ladder stays below −λ₁ (the climb on)
         ref_p, ref_pred, ref_on = trust_region_step(lam, vecs, g, radius)
         p, pred, on = trust_region_step_cholesky(h, g, radius, mu0=mu0, single=single)
         assert pred == pytest.approx(g @ p + 0.5 * p @ h @ p, rel=1e-12)
@@ -200,6 +201,30 @@ def _recording_solve(h, g):
             return None, None
         return ("factor", mu), -np.linalg.solve(h + mu * np.eye(len(h)), g)
     return solve, asked
+
+
+def test_a_warm_start_far_below_the_lowest_eigenvalue_climbs_instead_of_an_eigenpair(monkeypatch):
+    """μ₀ = 1e-3 with −λ₁ = 5: the ladder (≤ 16 μ₀) stays below −λ₁, and the subproblem climbs
+    on by 4× to a definite factor instead of computing the lowest eigenpair (~0.1 s at
+    n = 1 200); its step is the eigenbasis solver's.  A cold start still asks for it."""
+    import importlib
+    m = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    rng = np.random.default_rng(7)
+    n = 40
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    lam = np.sort(rng.uniform(0.1, 100.0, n))
+    lam[:3] = [-5.0, -1.0, 0.3]
+    h = (vecs * lam) @ vecs.T
+    g = rng.normal(size=n)
+    calls = []
+    eigenpair = m._lowest_eigenpair
+    monkeypatch.setattr(m, "_lowest_eigenpair", lambda a: calls.append(1) or eigenpair(a))
+    for mu0 in (1e-3, None):
+        calls.clear()
+        p, pred, on = m.trust_region_step_cholesky(h, g, 0.05, mu0=mu0)
+        ref_p, ref_pred, _ = trust_region_step(lam, vecs, g, 0.05)
+        assert pred == pytest.approx(ref_pred, rel=1e-6) and on
+        assert len(calls) == (0 if mu0 else 1)
 
 
 @pytest.mark.parametrize("definite", [False, True])

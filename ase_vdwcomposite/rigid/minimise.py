@@ -320,6 +320,11 @@ MU_LADDER = np.array([1.0, 1.5, 2.25, 4.0, 16.0])
 #: The warm start's multiplier (:meth:`NewtonTrustRegion._warm_mu`) goes down at most to this
 #: fraction of the last one
 CLIP_LO = 1e-4
+#: Rungs of 4× the dense subproblem climbs on when the warm start's ladder stays below −λ₁
+#: (the model turned far more indefinite: an approaching pair's U'' < 0) before it asks for
+#: the lowest eigenpair: at n = 1 200 a failed factorisation costs a few ms, the eigenpair
+#: (dsyevr) ~0.1 s
+CLIMB_RUNGS = 8
 _POTRF, _TRTRS, _SYEVR = (getattr(scipy.linalg.lapack, f"d{name}")
                           for name in ("potrf", "trtrs", "syevr"))
 _SPOTRF, _STRTRS = (getattr(scipy.linalg.lapack, f"s{name}") for name in ("potrf", "trtrs"))
@@ -435,6 +440,12 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
                                     newton_first)
     if factor is not None and p is None:  # (the interior Newton step)
         return factor
+    for _ in range(CLIMB_RUNGS if factor is None and lo > 0 else 0):
+        mu = 4.0 * lo  # the warm start's ladder fell short of −λ₁: on up, 4× a rung
+        factor, p = solve(mu)
+        if factor is not None:
+            break
+        lo = mu
     if factor is None:
         lam, v = _lowest_eigenpair(h)
         lo = max(0.0, -lam)
