@@ -1,4 +1,6 @@
 """Rigid-body minimisation: derivatives in rigid-body coordinates, convergence, safety."""
+import sys
+
 import numpy as np
 import pytest
 from ase import Atoms
@@ -225,6 +227,31 @@ def test_a_warm_start_far_below_the_lowest_eigenvalue_climbs_instead_of_an_eigen
         ref_p, ref_pred, _ = trust_region_step(lam, vecs, g, 0.05)
         assert pred == pytest.approx(ref_pred, rel=1e-6) and on
         assert len(calls) == (0 if mu0 else 1)
+
+
+def test_the_hard_case_met_from_a_warm_start_restarts_in_single_precision(monkeypatch):
+    """The hard case (g ⟂ the lowest eigenvector) met from a warm start restarts cold; in
+    single precision that restart factorises in single too: double only for the Newton step's
+    check at μ = 0 (it had fallen back to double for every factorisation)."""
+    import importlib
+    m = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+    rng = np.random.default_rng(7)
+    n = 40
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    lam = np.sort(rng.uniform(0.1, 100.0, n))
+    lam[:3] = [-5.0, -1.0, 0.3]
+    h = (vecs * lam) @ vecs.T
+    g = rng.normal(size=n)
+    g -= vecs[:, 0] * (vecs[:, 0] @ g)
+    doubles = []
+    potrf = m._POTRF
+    monkeypatch.setattr(m, "_POTRF", lambda *a, **k: doubles.append(
+        sys._getframe(1).f_locals.get("mu")) or potrf(*a, **k))
+    for mu0 in (7.0, 1e-3):
+        doubles.clear()
+        p, pred, on = m.trust_region_step_cholesky(h, g, 5.0, mu0=mu0, single=True)
+        assert pred == pytest.approx(trust_region_step(lam, vecs, g, 5.0)[1], rel=1e-6) and on
+        assert doubles == [0.0]
 
 
 @pytest.mark.parametrize("definite", [False, True])

@@ -465,7 +465,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True, mu)
     def again(*_):  # the hard case met from above, or no convergence: without the warm start
         return None if mu0 is None else trust_region_step_cholesky(h, g, radius, rtol, maxiter,
-                                                                   shift, info)
+                                                                   shift, info, single=single)
 
     return _secular_newton(solve, qnorm,
                            factor, p, mu, lo, max(lo, mu) + gnorm / radius + 1e-300, radius,
