@@ -347,8 +347,8 @@ def test_the_warm_multiplier_after_a_rejection_lands_in_the_subproblems_toleranc
 def test_the_secular_iteration_falls_by_orders_of_magnitude_in_a_few_factorisations(kind):
     """From μ₀ = 10 down to μ* = 1e-2 … 1.2e-3 (eigenvalues 1e-4 … 1e2, or one of −1e-3: μ*
     just above −λ₁): Newton from above overshoots below the bracket, and the safeguard
-    (``_inside``) falls geometrically where the midpoint took 9–17 factorisations; the step
-    ends on the radius either way."""
+    (``_inside``) falls geometrically: 1–3 factorisations, 1–9 with −λ₁ near μ*, where the
+    midpoint took 8–16; the step ends on the radius either way."""
     from ase_vdwcomposite.rigid.minimise import _secular_newton
     rng = np.random.default_rng(2)
     n = 30
@@ -358,7 +358,7 @@ def test_the_secular_iteration_falls_by_orders_of_magnitude_in_a_few_factorisati
         lam[0] = -1e-3
     h = (vecs * lam) @ vecs.T
     g = rng.normal(size=n)
-    for target, most in ((1e-2, 2), (3e-3, 4), (1.2e-3, 7)):
+    for target, most in ((1e-2, 2), (3e-3, 4), (1.2e-3, 9)):
         radius = np.linalg.norm(np.linalg.solve(h + target * np.eye(n), g))
         solve, asked = _recording_solve(h, g)
         factor, p = solve(10.0)

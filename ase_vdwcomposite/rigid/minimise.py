@@ -528,11 +528,11 @@ def _warm_start(solve, mu0, radius, ladder, last, done, info, newton_first=False
 
 
 def _inside(lo, hi):
-    """The safeguard of the secular iteration (Moré and Sorensen 1983): max(√(lo·hi),
-    10⁻³·hi) in the bracket [lo, hi], instead of its midpoint.  From above, μ may have to fall
-    by 10³ (an accepted step that formed contacts), which bisection took ten factorisations
-    for; on the 3D 200 × 50 scene (seed 3, first 250 iterations) it cut the secular
-    iteration's factorisations from 1.80 to 1.42 a subproblem."""
+    """The safeguard of the secular iteration for a Newton step that leaves the bracket
+    [lo, hi] (Moré and Sorensen 1983): max(√(lo·hi), 10⁻³·hi) instead of the midpoint.  From
+    above, μ may have to fall by 10³ (after an accepted step that formed contacts), which
+    bisection took ten factorisations for.  (After a failed factorisation the midpoint stays:
+    falling geometrically there too took ~10 % more iterations on the README's main job.)"""
     return max(np.sqrt(lo * hi), 1e-3 * hi)
 
 
@@ -559,7 +559,7 @@ def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, 
         factor, p = solve(mu)
         while factor is None:  # μ ≤ −λ₁ (or rounding just above it): raise the lower end
             lo = mu
-            mu = _inside(lo, hi)
+            mu = 0.5 * (lo + hi)
             if hi - lo <= 1e-13 * (hi + scale):
                 return hard(last, mu)
             factor, p = solve(mu)
