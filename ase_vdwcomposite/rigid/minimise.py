@@ -537,12 +537,15 @@ def _inside(lo, hi):
 
 
 def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, scale, done,
-                    hard):
+                    hard, geometric=True):
     """The Moré–Sorensen iteration shared by the dense and the sparse subproblem: Newton on
     1/‖p(μ)‖ − 1/Δ within the bracket [lo, hi] from a definite ``factor`` of H + μI and its
     step p; ``solve(μ)`` → (factor or None, p), ``qnorm(factor, p)`` = ‖L⁻¹p‖.  Returns
     ``done(p, True, μ)`` once ‖p‖ = Δ to ``rtol``, else ``hard(p, μ)`` when the bracket
-    collapses (the hard case) or after ``maxiter`` steps."""
+    collapses (the hard case) or after ``maxiter`` steps.  ``geometric``: a Newton step that
+    leaves the bracket falls by :func:`_inside`, else to the midpoint (the sparse subproblem,
+    where a failed factorisation costs a whole SuperLU one: the 5 × 5 strain step took 220
+    against 203 ms an iteration with the geometric fall)."""
     for _ in range(maxiter):
         pn = np.linalg.norm(p)
         if abs(pn - radius) <= rtol * radius:
@@ -554,7 +557,10 @@ def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, 
         if hi - lo <= 1e-13 * (hi + scale):
             return hard(p, mu)
         mu_new = mu + (pn / qnorm(factor, p)) ** 2 * (pn - radius) / radius
-        mu = mu_new if lo < mu_new < hi else _inside(lo, hi)
+        if lo < mu_new < hi:
+            mu = mu_new
+        else:
+            mu = _inside(lo, hi) if geometric else 0.5 * (lo + hi)
         last = p
         factor, p = solve(mu)
         while factor is None:  # μ ≤ −λ₁ (or rounding just above it): raise the lower end
@@ -637,7 +643,7 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
 
     return _secular_newton(solve, lambda lu, p: np.sqrt(p @ lu.solve(p)), lu, p, mu, lo,
                            max(lo, mu) + gnorm / radius + 1e-300, radius, rtol, maxiter, scale,
-                           done, hard)
+                           done, hard, geometric=False)
 
 
 def next_radius(radius, norm, rho, boundary, failed=np.inf, max_radius=np.inf, memory=None):
