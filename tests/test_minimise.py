@@ -205,19 +205,26 @@ def _recording_solve(h, g):
     return solve, asked
 
 
+def _indefinite_model(hard=False):
+    """(H, g, λ, V) with λ₁ = −5 (n = 40); ``hard``: g ⟂ the lowest eigenvector."""
+    rng = np.random.default_rng(7)
+    n = 40
+    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    lam = np.sort(rng.uniform(0.1, 100.0, n))
+    lam[:3] = [-5.0, -1.0, 0.3]
+    g = rng.normal(size=n)
+    if hard:
+        g -= vecs[:, 0] * (vecs[:, 0] @ g)
+    return (vecs * lam) @ vecs.T, g, lam, vecs
+
+
 def test_a_warm_start_far_below_the_lowest_eigenvalue_climbs_instead_of_an_eigenpair(monkeypatch):
     """μ₀ = 1e-3 with −λ₁ = 5: the ladder (≤ 16 μ₀) stays below −λ₁, and the subproblem climbs
     on by 4× to a definite factor instead of computing the lowest eigenpair (~0.1 s at
     n = 1 200); its step is the eigenbasis solver's.  A cold start still asks for it."""
     import importlib
     m = importlib.import_module("ase_vdwcomposite.rigid.minimise")
-    rng = np.random.default_rng(7)
-    n = 40
-    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
-    lam = np.sort(rng.uniform(0.1, 100.0, n))
-    lam[:3] = [-5.0, -1.0, 0.3]
-    h = (vecs * lam) @ vecs.T
-    g = rng.normal(size=n)
+    h, g, lam, vecs = _indefinite_model()
     calls = []
     eigenpair = m._lowest_eigenpair
     monkeypatch.setattr(m, "_lowest_eigenpair", lambda a: calls.append(1) or eigenpair(a))
@@ -235,14 +242,7 @@ def test_the_hard_case_met_from_a_warm_start_restarts_in_single_precision(monkey
     check at μ = 0 (it had fallen back to double for every factorisation)."""
     import importlib
     m = importlib.import_module("ase_vdwcomposite.rigid.minimise")
-    rng = np.random.default_rng(7)
-    n = 40
-    vecs = np.linalg.qr(rng.normal(size=(n, n)))[0]
-    lam = np.sort(rng.uniform(0.1, 100.0, n))
-    lam[:3] = [-5.0, -1.0, 0.3]
-    h = (vecs * lam) @ vecs.T
-    g = rng.normal(size=n)
-    g -= vecs[:, 0] * (vecs[:, 0] @ g)
+    h, g, lam, vecs = _indefinite_model(hard=True)
     doubles = []
     potrf = m._POTRF
     monkeypatch.setattr(m, "_POTRF", lambda *a, **k: doubles.append(
