@@ -12,7 +12,9 @@ wall time of the step, s, and the time per iteration, ms.
     python benchmarks/bench_large_strain_step.py --set LARGE_SCENE=10**9 \
         --set contacts.CHORD_RATE=0    # stop 22's Newton method
 
-``--set NAME=VALUE`` (repeatable) sets a module constant of ``rigid/minimise.py`` (or, as
+The base tile's minimum depends on the code that minimises it, so two code versions compare
+on the same problem only with ``--start FILE.npy`` (written by the first run, read by the
+next).  ``--set NAME=VALUE`` (repeatable) sets a module constant of ``rigid/minimise.py`` (or, as
 ``contacts.NAME``, of ``rigid/contacts.py``) in each case's process first (VALUE a Python
 expression), for side-by-side runs of the Newton method's options.
 
@@ -36,18 +38,29 @@ from ase_vdwcomposite.neighbours import aggregate_images
 from ase_vdwcomposite.protocols.runner import run_strain
 from ase_vdwcomposite.protocols.strain import read_frame
 import importlib
-for kv in sys.argv[3:]:
+for kv in sys.argv[4:]:
     key, value = kv.split("=", 1)
     mod, _, name = key.rpartition(".")
     M = importlib.import_module("ase_vdwcomposite.rigid." + (mod or "minimise"))
     if not hasattr(M, name):
         raise SystemExit(f"rigid/{mod or 'minimise'}.py has no setting {name!r}")
     setattr(M, name, eval(value, {"np": np}))
-k, out = int(sys.argv[1]), sys.argv[2]
+k, out, start = int(sys.argv[1]), sys.argv[2], sys.argv[3]
 base = composite([(50, 15), (50, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
-RigidAggregates.attach(base)
-base.calc = CompositeCalculator(cutoff=4000.0)
-assert minimise(base).converged
+if start and os.path.exists(start):  # the base tile's minimum, as an earlier run wrote it
+    pos = np.load(start)
+    if pos.shape != base.positions.shape:
+        raise SystemExit(f"{start}: {pos.shape} positions, the base tile has "
+                         f"{base.positions.shape}")
+    base.positions = pos
+    RigidAggregates.attach(base)
+else:
+    RigidAggregates.attach(base)
+    base.calc = CompositeCalculator(cutoff=4000.0)
+    assert minimise(base).converged
+    if start:
+        with open(start, "wb") as f:
+            np.save(f, base.positions)
 base.set_constraint()
 base.calc = None
 sc = Scene.from_atoms(base)
@@ -70,6 +83,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tiles", type=int, nargs="+", default=[1, 2, 5])
     ap.add_argument("--timeout", type=float, default=1200.0, help="per case, s")
+    ap.add_argument("--start", metavar="FILE.npy",
+                    help="the base tile's verified minimum: read from FILE if it exists, else "
+                         "minimised and written there (the same start for other code versions)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a rigid/minimise.py (contacts.NAME: rigid/contacts.py) constant "
                          "for every case (repeatable)")
@@ -83,8 +99,8 @@ def main(argv=None):
         for k in a.tiles:
             out = os.path.join(tmp, f"t{k}.traj")
             try:
-                p = subprocess.run([sys.executable, "-c", CASE, str(k), out, *a.set], text=True,
-                                   capture_output=True, timeout=a.timeout)
+                p = subprocess.run([sys.executable, "-c", CASE, str(k), out, a.start or "",
+                                    *a.set], text=True, capture_output=True, timeout=a.timeout)
             except subprocess.TimeoutExpired:
                 print(f"| {k} × {k} | {1000 * k * k} | {300 * k * k} | – | > {a.timeout:.0f} "
                       "(timed out) | – |", flush=True)
