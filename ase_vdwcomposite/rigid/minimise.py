@@ -543,9 +543,9 @@ def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, 
     step p; ``solve(μ)`` → (factor or None, p), ``qnorm(factor, p)`` = ‖L⁻¹p‖.  Returns
     ``done(p, True, μ)`` once ‖p‖ = Δ to ``rtol``, else ``hard(p, μ)`` when the bracket
     collapses (the hard case) or after ``maxiter`` steps.  ``geometric``: a Newton step that
-    leaves the bracket falls by :func:`_inside`, else to the midpoint (the sparse subproblem,
-    where a failed factorisation costs a whole SuperLU one: the 5 × 5 strain step took 220
-    against 203 ms an iteration with the geometric fall)."""
+    leaves the bracket falls by :func:`_inside`, else to the midpoint (the sparse subproblem:
+    a failed factorisation there costs a whole SuperLU one, where a failed dense Cholesky
+    stops at its first non-positive pivot)."""
     for _ in range(maxiter):
         pn = np.linalg.norm(p)
         if abs(pn - radius) <= rtol * radius:
