@@ -198,6 +198,29 @@ def _close_pairs(w_nc, indptr, j_p, sid_p, shift_sc, below):
     return out[:count]
 
 
+@jit
+def _model_values(w_nc, indptr, j_p, sid_p, shift_sc, values, below, drop):
+    """A copy of a PairHessian's ``values`` in which pairs at a centre distance of at least
+    ``below`` (Å; ≤ 0: none) have U'' ≥ 0, and pairs with |U'/r|, |U''| ≤ ``drop`` (eV/Å²,
+    < 0: none) have no values — one pass (:meth:`RigidSystem._model_pairs`)."""
+    out = values.copy()
+    n, d = w_nc.shape
+    b2 = below * below
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            if below > 0.0 and out[p, 0, 1] < 0.0:
+                j = j_p[p]
+                r2 = 0.0
+                for c in range(d):
+                    x = w_nc[j, c] + shift_sc[sid_p[p], c] - w_nc[i, c]
+                    r2 += x * x
+                if r2 >= b2:
+                    out[p, 0, 1] = 0.0
+            if drop >= 0.0 and abs(out[p, 0, 0]) <= drop and abs(out[p, 0, 1]) <= drop:
+                out[p] = 0.0
+    return out
+
+
 class CalculatorTerm:
     """Any ASE calculator as the one term of a :class:`RigidSystem`: energy and forces from
     ``get_potential_energy`` / ``get_forces``, the particle Hessian from
@@ -544,18 +567,11 @@ class RigidSystem:
     def _model_pairs(self, h, gap=None, drop=None):
         """A PairHessian whose pairs beyond the surface ``gap`` (Å) have U'' ≥ 0, and whose
         pairs with |U'/r|, |U''| ≤ ``drop`` (eV/Å²) have none (0: the reductions skip them)."""
-        values = h.values.copy()
-        if gap is not None:
-            close = _close_pairs(self.positions() - h.wrap_nc, h.indptr_n, h.j_p, h.sid_p,
-                                 h.shift_sc, self.contact_distance + gap)
-            kept = values[close, 0, 1]
-            np.maximum(values[:, 0, 1], 0.0, out=values[:, 0, 1])
-            values[close, 0, 1] = kept
-        if drop is not None:
-            v = values[:, 0]
-            values[(np.abs(v[:, 0]) <= drop) & (np.abs(v[:, 1]) <= drop)] = 0.0
         out = copy.copy(h)
-        out.values = values
+        out.values = _model_values(self.positions() - h.wrap_nc, h.indptr_n, h.j_p, h.sid_p,
+                                   h.shift_sc, h.values,
+                                   -1.0 if gap is None else self.contact_distance + gap,
+                                   -1.0 if drop is None else float(drop))
         return out
 
     # --- safety ------------------------------------------------------------------------------
