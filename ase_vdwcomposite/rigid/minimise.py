@@ -362,9 +362,9 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     ((μ, R, ρ) ↦ a solve of H + μI + ρRᵀR, or None where it is not definite).  ``single``:
     factorise in single precision (2× faster at n = 1 200) and refine each step once in
     double; a Newton step (μ = 0) whose residual stays above :data:`SINGLE_RESIDUAL` × ‖g‖ is
-    redone in double, and so is a failed factorisation at μ = 0 unless ``mu0`` > 0.  The
-    ``newton_first``: try μ = 0 before the warm start (:func:`_warm_start`).  The
-    solves handed out are single-precision ones (the landings' KKT rows hold their
+    redone in double, and so is a failed factorisation at μ = 0 unless ``mu0`` > 0.
+    ``newton_first``: try μ = 0 before the warm start (:func:`_warm_start`).  The solves
+    handed out are single-precision ones (the landings' KKT rows hold their
     constraints exactly whatever the solve's error).
     """
     n = len(h)
@@ -387,7 +387,7 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
         return c if status == 0 else None
 
     def applier(c):  # b ↦ (H + μI)⁻¹b with a factor (single: ~1e-7 × cond relative error)
-        return lambda b: cholesky_solve(c, b).astype(float)
+        return lambda b: cholesky_solve(c, b).astype(float, copy=False)
 
     def qnorm(c, p):  # ‖L⁻¹p‖
         trtrs = _STRTRS if c.dtype == np.float32 else _TRTRS
@@ -440,12 +440,8 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
                                     newton_first)
     if factor is not None and p is None:  # (the interior Newton step)
         return factor
-    for _ in range(CLIMB_RUNGS if factor is None and lo > 0 else 0):
-        mu = 4.0 * lo  # the warm start's ladder fell short of −λ₁: on up, 4× a rung
-        factor, p = solve(mu)
-        if factor is not None:
-            break
-        lo = mu
+    if factor is None and lo > 0:  # the warm start's ladder fell short of −λ₁: on up, 4× a rung
+        factor, p, mu, lo = _first_definite(solve, lo * 4.0 ** np.arange(1, CLIMB_RUNGS + 1), lo)
     if factor is None:
         lam, v = _lowest_eigenpair(h)
         lo = max(0.0, -lam)
@@ -497,20 +493,9 @@ def _warm_start(solve, mu0, radius, ladder, last, done, info, newton_first=False
         if factor is not None:
             return (done(p, False, 0.0), None, 0.0, 0.0) if np.linalg.norm(p) <= radius \
                 else (factor, p, 0.0, 0.0)
-        for mu in float(mu0) * ladder:
-            factor, p = solve(mu)
-            if factor is not None:
-                break
-            lo = mu
-        return factor, p, mu, lo
-    if warm:
-        for mu in float(mu0) * ladder:
-            factor, p = solve(mu)
-            if factor is not None:
-                break
-            lo = mu  # H + μI not definite: neither is H, and μ* > μ
-        if factor is None:
-            mu = lo
+        return _first_definite(solve, float(mu0) * ladder)
+    if warm:  # (H + μI not definite: neither is H, and μ* > μ)
+        factor, p, mu, lo = _first_definite(solve, float(mu0) * ladder)
     info["indefinite"] = True if lo > 0 else None
     if warm and (factor is None or np.linalg.norm(p) > radius):
         return factor, p, mu, lo
@@ -525,6 +510,20 @@ def _warm_start(solve, mu0, radius, ladder, last, done, info, newton_first=False
         return None, None, 0.0, 0.0
     last[0] = kept[3]  # on from the warm start, μ* in [0, μ]
     return kept[0], kept[1], kept[2], 0.0
+
+
+def _first_definite(solve, mus, lo=0.0):
+    """The first of the rising multipliers ``mus`` with H + μI definite: ``(factor, p, μ,
+    lo)`` from ``solve(μ)``, ``lo`` the last one that was not (the given ``lo`` if none);
+    factor None, and μ = lo, when none is."""
+    factor = p = None
+    mu = lo
+    for mu in mus:
+        factor, p = solve(mu)
+        if factor is not None:
+            break
+        lo = mu
+    return factor, p, mu, lo
 
 
 def _inside(lo, hi):
@@ -622,11 +621,7 @@ def trust_region_step_sparse(h, g, radius, rtol=1e-3, maxiter=50, info=None, mu0
         return lu
     if lu is None:
         start = 4.0 * lo if lo > 0 else gnorm / radius + 1e-12 * scale
-        for mu in start * 4.0 ** np.arange(40):
-            lu, p = solve(mu)
-            if lu is not None:
-                break
-            lo = mu
+        lu, p, mu, lo = _first_definite(solve, start * 4.0 ** np.arange(40), lo)
         if lu is None:
             return None
 
