@@ -97,6 +97,7 @@ VARIANTS = {
     "model-1e-6": {"MODEL_CURVATURE": 1e-6},
     "stop25": {"MODEL_CURVATURE": 0.0},
     "chord": {"contacts.PROJECT_KRYLOV": 0.0},
+    "budget": {"BUDGET_CONTACTS": True},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},

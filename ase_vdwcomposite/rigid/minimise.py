@@ -83,6 +83,12 @@ LANDING_GROWTH = np.inf
 #: gap) that limits a step settles onto the well's minimum in it, as approaching pairs land,
 #: instead of cutting the step (20 ramp steps at 30 %: 1 500 → 1 128 trial steps).
 SETTLE_CONTACTS = True
+#: Whether a projected contact at or inside the well's minimum that limits a step closes by
+#: exactly its budget (fraction·gap, linearly) while the rest of the step is re-solved, as
+#: landing pairs are, instead of cutting the whole step at α < 1 (stop 29: one such contact
+#: anywhere cut every step of a large scene; 3D 200 × 50 at 10 %, eight seeds: 4 401 → 3 839
+#: iterations; the 5 × 5 strain step 838 → 612; docs/minimiser.md)
+BUDGET_CONTACTS = True
 #: Factorisations a landing step may spend lowering the subproblem's μ (NewtonTrustRegion._land)
 LANDING_RESOLVES = 4
 #: A landed pair that limits a step to α ≥ 1 − LANDED_ROUNDING does so by rounding (its linear
@@ -800,11 +806,13 @@ class NewtonTrustRegion:
         becomes the minimiser of the subproblem's model g·q + ½ qᵀ(M + μI)q (``solve`` applies
         its inverse, from the subproblem's last factorisation) with the linear distance of
         every pair in the set on the well — repeated while an approaching pair, or a contact
-        in the well's outer part (:data:`SETTLE_CONTACTS`; it settles onto the minimum), limits
-        the new step, up to :attr:`landings` pairs.  The landed pairs take away the directions
-        the subproblem's μ was chosen for, so a landed step falls well inside the trust radius:
-        while it does (in a large scene, :data:`LARGE_SCENE`), μ is lowered by Newton on
-        1/‖q(μ)‖ − 1/Δ of the constrained problem, up to :data:`LANDING_RESOLVES` times
+        in the well's outer part (:data:`SETTLE_CONTACTS`; it settles onto the minimum), or
+        one at or inside the minimum (:data:`BUDGET_CONTACTS`; its linear distance closes by
+        its budget) limits the new step, up to :attr:`landings` pairs.  The landed pairs take
+        away the directions the subproblem's μ was chosen for, so a landed step falls well
+        inside the trust radius: while it does (in a large scene, :data:`LARGE_SCENE`), μ is
+        lowered by Newton on 1/‖q(μ)‖ − 1/Δ of the constrained problem, up to
+        :data:`LANDING_RESOLVES` times
         (``factorise(μ, R, ρ)`` → a solve of M + μI + ρRᵀR, or None where it is not
         definite; ``gz`` the gradient, ``mu`` the subproblem's μ).
         Returns the step (q, α, landed pair indices, pairs landed or settled, whether q is on
@@ -913,13 +921,14 @@ class NewtonTrustRegion:
             pair = Contacts(s, *start, 0.0, sel=np.array([lim]))
             r0, jc, jv = pair.rows(*start)
             gap = r0[0] - s.contact_distance
+            # a contact in the well's outer part, projected already, settles onto the well's
+            # minimum (holding or settling one at or inside the minimum took more steps on
+            # strain ramps); one there closes by its budget (BUDGET_CONTACTS)
+            settle = SETTLE_CONTACTS and projected and outer < gap < projected
             if gap > first:  # an approaching pair: lands, and joins the projection
                 mask[lim] = True
                 sel.append(lim)
-            elif not (SETTLE_CONTACTS and projected and outer < gap < projected):
-                # (a contact in the well's outer part, projected already, settles onto the
-                # well's minimum; one at or inside the minimum keeps its fractional budget:
-                # holding it there, or settling it, took more steps on strain ramps)
+            elif not (settle or BUDGET_CONTACTS and 0.0 < gap < projected):
                 end = "contact"
                 break
             chosen.add(lim)
@@ -928,8 +937,11 @@ class NewtonTrustRegion:
                 row[~keep] = 0.0
             rows.append(row)
             cols.append(apply(solve, row))
-            # a hair outside the well, so that rounding cannot cut the step at these pairs
-            rhs.append((target - r0[0], 1e-9 * (r0[0] - target)))
+            if gap > first or settle:
+                # a hair outside the well, so that rounding cannot cut the step at these pairs
+                rhs.append((target - r0[0], 1e-9 * (r0[0] - target)))
+            else:  # a contact closes by its budget, a hair less
+                rhs.append((-self.fraction * gap, 1e-6 * self.fraction * gap))
             try:
                 q = constrained(p)
             except np.linalg.LinAlgError:
