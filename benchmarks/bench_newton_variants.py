@@ -27,7 +27,9 @@ restored after each run):
   (its clip narrowed to [1/9, 9]); stop 26: ``stop25`` (``MODEL_CURVATURE = 0``: the approach
   model keeps the far field's pairs) and ``model-1e-6`` (it leaves out pairs up to 1e-6 eV/Å²);
   stop 27: ``chord`` (``contacts.PROJECT_KRYLOV = 0``: a sparse projection's corrections by
-  chord steps and refactorisations, stop 26's, instead of conjugate gradients).
+  chord steps and refactorisations, stop 26's, instead of conjugate gradients); stop 29:
+  ``no-budget`` (``BUDGET_CONTACTS = False``: a contact at or inside the well's minimum that
+  limits a step cuts it, stop 28's rule).
 
 ``--first N`` adds a third table: over the first N trial steps of each run, the median ‖q‖/Δ
 and μ, the pairs landed, the ratio's 10th percentile and the median radius (stop 25's trace of
@@ -97,7 +99,7 @@ VARIANTS = {
     "model-1e-6": {"MODEL_CURVATURE": 1e-6},
     "stop25": {"MODEL_CURVATURE": 0.0},
     "chord": {"contacts.PROJECT_KRYLOV": 0.0},
-    "budget": {"BUDGET_CONTACTS": True},
+    "no-budget": {"BUDGET_CONTACTS": False},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},
