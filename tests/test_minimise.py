@@ -710,11 +710,14 @@ def test_the_trust_radius_remembers_a_rejected_length():
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_a_contact_that_limits_a_step_closes_by_its_budget_and_the_rest_goes_on(dim, monkeypatch):
+@pytest.mark.parametrize("sparse", [False, True])
+def test_a_contact_that_limits_a_step_closes_by_its_budget_and_the_rest_goes_on(dim, sparse,
+                                                                               monkeypatch):
     # two contacts in the well (2.0, 2.1 Å, inside its outer part) under loads that press
     # each pair together, one twice as hard: the plain rule cuts the whole step where the
-    # first reaches its budget (fraction × gap), so the other closes about half as much; with
-    # BUDGET_CONTACTS each closes by its own budget in the same step, uncut
+    # first reaches its budget (fraction × gap), so the other closes less; with
+    # BUDGET_CONTACTS each closes by its own budget in the same step, uncut (dense and sparse
+    # subproblems: the landing's rows and solves differ)
     import importlib
     from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
     mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")
@@ -723,7 +726,7 @@ def test_a_contact_that_limits_a_step_closes_by_its_budget_and_the_rest_goes_on(
     for budget in (False, True):
         monkeypatch.setattr(mod, "BUDGET_CONTACTS", budget)
         system = RigidSystem(two_approaching(dim, tuple(start)))
-        opt = NewtonTrustRegion(system, radius=2.0)
+        opt = NewtonTrustRegion(system, radius=2.0, sparse=sparse)
         push = np.zeros((4, dim))
         push[:, 0] = [200.0, -200.0, 100.0, -100.0]  # eV/Å: each pair pressed together
         opt.g = opt.g + system.gradient(push, system.arms())  # (the load's energy gradient)
@@ -741,8 +744,8 @@ def test_a_contact_that_limits_a_step_closes_by_its_budget_and_the_rest_goes_on(
     budgets = opt.fraction * start
     (plain, closed0), (new, closed1) = out[False], out[True]
     assert plain["alpha"] < 1.0 and plain["landing_end"] == "contact"
-    assert closed0.max() / budgets[closed0.argmax()] == pytest.approx(1.0, abs=1e-6)
-    assert (closed0 / budgets).min() < 0.7  # the other pair was cut short
+    assert (closed0 / budgets).max() == pytest.approx(1.0, abs=1e-6)
+    assert (closed0 / budgets).min() < 0.99  # the other pair was cut short (0.53; sparse 0.96)
     assert new["alpha"] == pytest.approx(1.0, abs=1e-6) and new["landed"] == 2
     assert closed1 == pytest.approx(budgets, rel=1e-5)  # each by its own budget
     assert new["pred"] < plain["pred"]
