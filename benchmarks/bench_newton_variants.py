@@ -28,7 +28,7 @@ restored after each run):
   model keeps the far field's pairs) and ``model-1e-6`` (it leaves out pairs up to 1e-6 eV/Å²);
   stop 27: ``chord`` (``contacts.PROJECT_KRYLOV = 0``: a sparse projection's corrections by
   chord steps and refactorisations, stop 26's, instead of conjugate gradients); stop 29:
-  ``no-budget`` (``BUDGET_CONTACTS = False``: a contact at or inside the well's minimum that
+  ``no-budget`` (``BUDGET_CONTACTS = False``: a contact in the well's inner part that
   limits a step cuts it, stop 28's rule).
 
 ``--first N`` adds a third table: over the first N trial steps of each run, the median ‖q‖/Δ

@@ -713,11 +713,11 @@ def test_the_trust_radius_remembers_a_rejected_length():
 @pytest.mark.parametrize("sparse", [False, True])
 def test_a_contact_that_limits_a_step_closes_by_its_budget_and_the_rest_goes_on(dim, sparse,
                                                                                monkeypatch):
-    # two contacts in the well (2.0, 2.1 Å, inside its outer part) under loads that press
-    # each pair together, one twice as hard: the plain rule cuts the whole step where the
-    # first reaches its budget (fraction × gap), so the other closes less; with
-    # BUDGET_CONTACTS each closes by its own budget in the same step, uncut (dense and sparse
-    # subproblems: the landing's rows and solves differ)
+    # two contacts in the well's inner part (2.0, 2.1 Å; its minimum 1.93 Å, outer part from
+    # 2.14 Å) under loads that press each pair together, one twice as hard: the plain rule
+    # cuts the whole step where the first reaches its budget (fraction × gap), so the other
+    # closes less; with BUDGET_CONTACTS each closes by its own budget in the same step, uncut
+    # (dense and sparse subproblems: the landing's rows and solves differ)
     import importlib
     from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
     mod = importlib.import_module("ase_vdwcomposite.rigid.minimise")

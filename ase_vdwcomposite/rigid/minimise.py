@@ -83,11 +83,12 @@ LANDING_GROWTH = np.inf
 #: gap) that limits a step settles onto the well's minimum in it, as approaching pairs land,
 #: instead of cutting the step (20 ramp steps at 30 %: 1 500 → 1 128 trial steps).
 SETTLE_CONTACTS = True
-#: Whether a projected contact at or inside the well's minimum that limits a step closes by
-#: exactly its budget (fraction·gap, linearly) while the rest of the step is re-solved, as
-#: landing pairs are, instead of cutting the whole step at α < 1 (stop 29: one such contact
-#: anywhere cut every step of a large scene; 3D 200 × 50 at 10 %, eight seeds: 4 401 → 3 839
-#: iterations; the 5 × 5 strain step 838 → 612; docs/minimiser.md)
+#: Whether a projected contact in the well's inner part (gap ≤ landing/(1 − fraction), 2.14 Å:
+#: within one budget of the minimum) that limits a step closes by exactly its budget
+#: (fraction·gap, linearly) while the rest of the step is re-solved, as landing pairs are,
+#: instead of cutting the whole step at α < 1 (stop 29: one such contact anywhere cut every
+#: step of a large scene; 3D 200 × 50 at 10 %, eight seeds: 4 401 → 3 839 iterations; the
+#: 5 × 5 strain step 838 → 612; docs/minimiser.md)
 BUDGET_CONTACTS = True
 #: Factorisations a landing step may spend lowering the subproblem's μ (NewtonTrustRegion._land)
 LANDING_RESOLVES = 4
@@ -807,8 +808,8 @@ class NewtonTrustRegion:
         its inverse, from the subproblem's last factorisation) with the linear distance of
         every pair in the set on the well — repeated while an approaching pair, or a contact
         in the well's outer part (:data:`SETTLE_CONTACTS`; it settles onto the minimum), or
-        one at or inside the minimum (:data:`BUDGET_CONTACTS`; its linear distance closes by
-        its budget) limits the new step, up to :attr:`landings` pairs.  The landed pairs take
+        one in its inner part (:data:`BUDGET_CONTACTS`; its linear distance closes by its
+        budget) limits the new step, up to :attr:`landings` pairs.  The landed pairs take
         away the directions the subproblem's μ was chosen for, so a landed step falls well
         inside the trust radius: while it does (in a large scene, :data:`LARGE_SCENE`), μ is
         lowered by Newton on 1/‖q(μ)‖ − 1/Δ of the constrained problem, up to
@@ -922,8 +923,8 @@ class NewtonTrustRegion:
             r0, jc, jv = pair.rows(*start)
             gap = r0[0] - s.contact_distance
             # a contact in the well's outer part, projected already, settles onto the well's
-            # minimum (holding or settling one at or inside the minimum took more steps on
-            # strain ramps); one there closes by its budget (BUDGET_CONTACTS)
+            # minimum (holding or settling one in the inner part took more steps on strain
+            # ramps); one there closes by its budget (BUDGET_CONTACTS)
             settle = SETTLE_CONTACTS and projected and outer < gap < projected
             if gap > first:  # an approaching pair: lands, and joins the projection
                 mask[lim] = True
