@@ -6,7 +6,9 @@ the tiling is a stationary point of the large system; the minimiser does not kno
 periodic. Each tiling then takes the paper protocol's first ramp step (strain 0.025, bonds
 within 3000 Å, per-step gtol 1e-3 eV/Å, default method). The 1 × 1 row is the baseline,
 measured in the same run. Columns: particles, coordinates, Newton iterations of the step,
-wall time of the step, s, and the time per iteration, ms.
+wall time of the step, s, and the time per iteration, ms; then the trial steps, how many were
+rejected, and how many a contact in the well cut short (``last_step["landing_end"] ==
+"contact"``, with their median α: stop 28's rule, ``--set BUDGET_CONTACTS=False``).
 
     python benchmarks/bench_large_strain_step.py [--tiles 1 2 5] [--timeout 1200]
     python benchmarks/bench_large_strain_step.py --set LARGE_SCENE=10**9 \
@@ -70,12 +72,26 @@ big = base.repeat((k, k, 1))
 nt = int(base.get_tags().max()) + 1
 big.set_tags(np.tile(base.get_tags(), k * k) + nt * np.repeat(np.arange(k * k), len(base)))
 big.info = dict(base.info)
+N = importlib.import_module("ase_vdwcomposite.rigid.minimise").NewtonTrustRegion
+trials, step = [], N.step
+
+
+def counted(self, direction=None):  # what ended each trial step (last_step)
+    accepted = step(self, direction)
+    trials.append((accepted, self.last_step["landing_end"], self.last_step["alpha"]))
+    return accepted
+
+
+N.step = counted
 t0 = time.perf_counter()
 run_strain(big, out, "paper", calculator={"cutoff": 4000.0}, equilibrate=False, stop_after=1,
            progress=False)
 wall = time.perf_counter() - t0
 f = read_frame(out, 1)
-print(len(big), 3 * (nt * k * k), f.info["nit"], f"{wall:.1f}", f"{1e3 * wall / f.info['nit']:.0f}")
+cut = [a for _, end, a in trials if end == "contact"]
+print(len(big), 3 * (nt * k * k), f.info["nit"], f"{wall:.1f}", f"{1e3 * wall / f.info['nit']:.0f}",
+      len(trials), sum(not acc for acc, _, _ in trials), len(cut),
+      f"{np.median(cut):.2f}" if cut else "–")
 '''
 
 
@@ -93,8 +109,9 @@ def main(argv=None):
     for kv in a.set:
         if "=" not in kv:
             ap.error(f"--set takes NAME=VALUE, got {kv!r}")
-    print("| tiles | particles | coordinates | iterations | step s | ms / iteration |")
-    print("|---|---|---|---|---|---|")
+    print("| tiles | particles | coordinates | iterations | step s | ms / iteration | trial steps "
+          "| rejected | cut by a contact (median α) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for k in a.tiles:
             out = os.path.join(tmp, f"t{k}.traj")
@@ -103,13 +120,14 @@ def main(argv=None):
                                     *a.set], text=True, capture_output=True, timeout=a.timeout)
             except subprocess.TimeoutExpired:
                 print(f"| {k} × {k} | {1000 * k * k} | {300 * k * k} | – | > {a.timeout:.0f} "
-                      "(timed out) | – |", flush=True)
+                      "(timed out) | – | – | – | – |", flush=True)
                 continue
             if p.returncode:
                 print(f"| {k} × {k} | failed: {p.stderr.strip().splitlines()[-1][:100]} |")
                 continue
-            n, ndof, nit, wall, per = p.stdout.split()
-            print(f"| {k} × {k} | {n} | {ndof} | {nit} | {wall} | {per} |", flush=True)
+            n, ndof, nit, wall, per, ntrial, nrej, ncut, alpha = p.stdout.split()
+            print(f"| {k} × {k} | {n} | {ndof} | {nit} | {wall} | {per} | {ntrial} | {nrej} | "
+                  f"{ncut} ({alpha}) |", flush=True)
 
 
 if __name__ == "__main__":
