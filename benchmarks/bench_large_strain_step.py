@@ -21,13 +21,21 @@ next).  ``--set NAME=VALUE`` (repeatable) sets a module constant of ``rigid/mini
 expression), for side-by-side runs of the Newton method's options.
 
 (k = 10 is 10⁵ particles; one step there takes far longer than the 60 s target, see the
-README's Speed section.)
+README's Speed section.)  ``--floor`` times, instead of the step, the least one of its
+iterations costs, at the step's start (``bench_newton_floor.py``), and prints how many
+iterations the 60 s target allows at that cost:
+
+    python benchmarks/bench_large_strain_step.py --floor --tiles 2 5 10 --start FILE.npy
 """
 import argparse
+import json
 import os
 import subprocess
 import sys
 import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
 
 CASE = r'''
 import os, sys, time
@@ -40,14 +48,15 @@ from ase_vdwcomposite.neighbours import aggregate_images
 from ase_vdwcomposite.protocols.runner import run_strain
 from ase_vdwcomposite.protocols.strain import read_frame
 import importlib
-for kv in sys.argv[4:]:
+for kv in sys.argv[6:]:
     key, value = kv.split("=", 1)
     mod, _, name = key.rpartition(".")
     M = importlib.import_module("ase_vdwcomposite.rigid." + (mod or "minimise"))
     if not hasattr(M, name):
         raise SystemExit(f"rigid/{mod or 'minimise'}.py has no setting {name!r}")
     setattr(M, name, eval(value, {"np": np}))
-k, out, start = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+k, out, start, floor = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4] == "floor"
+sys.path.insert(0, sys.argv[5])  # (benchmarks/, for --floor)
 base = composite([(50, 15), (50, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
 if start and os.path.exists(start):  # the base tile's minimum, as an earlier run wrote it
     pos = np.load(start)
@@ -77,6 +86,13 @@ trials, step = [], N.step
 
 
 def counted(self, direction=None):  # what ended each trial step (last_step)
+    if floor:  # the least an iteration costs, at the step's start (bench_newton_floor.py)
+        import json
+        from bench_newton_floor import floor_parts
+        parts = floor_parts(self)
+        print(len(big), self.system.ndof, json.dumps(parts))
+        sys.stdout.flush()
+        os._exit(0)
     accepted = step(self, direction)
     trials.append((accepted, self.last_step["landing_end"], self.last_step["alpha"]))
     return accepted
@@ -102,6 +118,10 @@ def main(argv=None):
     ap.add_argument("--start", metavar="FILE.npy",
                     help="the base tile's verified minimum: read from FILE if it exists, else "
                          "minimised and written there (the same start for other code versions)")
+    ap.add_argument("--floor", action="store_true",
+                    help="instead of the step, the least an iteration of it costs, timed at "
+                         "its start (bench_newton_floor.py), and the iterations the 60 s "
+                         "target allows at that cost")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a rigid/minimise.py (contacts.NAME: rigid/contacts.py) constant "
                          "for every case (repeatable)")
@@ -109,21 +129,34 @@ def main(argv=None):
     for kv in a.set:
         if "=" not in kv:
             ap.error(f"--set takes NAME=VALUE, got {kv!r}")
-    print("| tiles | particles | coordinates | iterations | step s | ms / iteration | trial steps "
-          "| rejected | cut by a contact (median α) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    if a.floor:
+        from bench_newton_floor import PARTS, floor_row
+        print("| tiles | evaluation | model | contacts | factorisation | floor ms | particles "
+              "| coordinates | iterations the 60 s target allows at the floor |")
+        print("|---|---|---|---|---|---|---|---|---|")
+    else:
+        print("| tiles | particles | coordinates | iterations | step s | ms / iteration | "
+              "trial steps | rejected | cut by a contact (median α) |")
+        print("|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for k in a.tiles:
             out = os.path.join(tmp, f"t{k}.traj")
             try:
                 p = subprocess.run([sys.executable, "-c", CASE, str(k), out, a.start or "",
-                                    *a.set], text=True, capture_output=True, timeout=a.timeout)
+                                    "floor" if a.floor else "", HERE, *a.set], text=True,
+                                   capture_output=True, timeout=a.timeout)
             except subprocess.TimeoutExpired:
                 print(f"| {k} × {k} | {1000 * k * k} | {300 * k * k} | – | > {a.timeout:.0f} "
                       "(timed out) | – | – | – | – |", flush=True)
                 continue
             if p.returncode:
                 print(f"| {k} × {k} | failed: {p.stderr.strip().splitlines()[-1][:100]} |")
+                continue
+            if a.floor:
+                n, ndof, parts = p.stdout.strip().splitlines()[-1].split(" ", 2)
+                parts = json.loads(parts)
+                allowed = 60.0 / sum(parts[key] for key in PARTS)
+                print(floor_row(f"{k} × {k}", parts, (n, ndof, f"{allowed:.0f}")), flush=True)
                 continue
             n, ndof, nit, wall, per, ntrial, nrej, ncut, alpha = p.stdout.split()
             print(f"| {k} × {k} | {n} | {ndof} | {nit} | {wall} | {per} | {ntrial} | {nrej} | "
