@@ -100,6 +100,8 @@ VARIANTS = {
     "stop25": {"MODEL_CURVATURE": 0.0},
     "chord": {"contacts.PROJECT_KRYLOV": 0.0},
     "no-budget": {"BUDGET_CONTACTS": False},
+    "rtol-0.3": {"SUBPROBLEM_RTOL": 0.3},
+    "rtol-0.5": {"SUBPROBLEM_RTOL": 0.5},
     "large-everywhere": {"LARGE_SCENE": 0},
     "growth": {"LANDING_GROWTH": 0.25},
     "stop21-subproblem": {"SUBPROBLEM_RTOL": 1e-3, "MU_LADDER": np.array([1.0, 4.0, 16.0])},
