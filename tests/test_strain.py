@@ -133,12 +133,41 @@ def test_deform_splits_a_jammed_step_and_relaxes_between_the_halves(contacts):
 
     def relax(a):
         calls.append(minimise(a, gtol=0.1))
+        return calls[-1]
 
     sep = deform(atoms, cell, floor=1.93, max_sweeps=2, relax=relax)
     assert sep.increments > 1 and sep.relaxations == sep.increments - 1 == len(calls)
+    assert sep.last_relaxation is calls[-1]  # (named in the error of a step that still jams)
     assert np.array_equal(atoms.cell.array, cell) and sep.min_gap > 0
     assert min(close_gaps(atoms).values()) > 0
     assert minimise(atoms, gtol=0.1).converged  # a valid start for the minimiser
+
+
+def test_a_jammed_step_names_the_pair_farthest_below_its_target_gap(contacts):
+    """With no sweeps allowed the first pair the affine move pushed too close jams the step:
+    the error names the pair of the moved pose that lies farthest below its target
+    (SLACK × min(its gap before, floor)), with its aggregates, gap and target."""
+    cell = deformed_cell(contacts.cell.array, isochoric_uniaxial(1.1, 2))
+    atoms = contacts.copy()
+    con = RigidAggregates.attach(atoms)
+    with pytest.raises(JammedError) as info:
+        deform(atoms, cell, floor=1.93, max_sweeps=0)
+    m = re.search(r"(\d+) pair\(s\) below their target gap; the farthest, particles (\d+) and "
+                  r"(\d+) \(aggregates (\d+) and (\d+)\), at a gap of (\S+) Å against (\S+) Å "
+                  r"in an increment of 2\^-0 of the step$", str(info.value))
+    assert m, str(info.value)
+    nbad, i, j, a, b = (int(x) for x in m.groups()[:5])
+    gap, target = float(m.group(6)), float(m.group(7))
+    before = close_gaps(contacts)
+    moved = contacts.copy()
+    RigidAggregates.attach(moved).set_cell(moved, cell)
+    after = close_gaps(moved)
+    short = {k: 0.5 * min(before.get(k, np.inf), 1.93) - g for k, g in after.items()}
+    worst = max(short, key=short.get)
+    assert worst[:2] == (i, j) and (a, b) == (con.bodies.agg_n[i], con.bodies.agg_n[j]) and a != b
+    assert gap == pytest.approx(after[worst], abs=2e-3)
+    assert target == pytest.approx(0.5 * min(before.get(worst, np.inf), 1.93), abs=2e-3)
+    assert nbad == sum(v > 1e-9 for v in short.values())
 
 
 def test_linear_response_predicts_the_equilibrium_in_the_deformed_cell(contacts):

@@ -186,6 +186,8 @@ class Separation:
     sweeps: int = 0
     max_shift: float = 0.0
     min_gap: float = np.inf
+    #: What the last ``relax`` between increments returned (None: none, or it returned None)
+    last_relaxation: object = None
 
 
 def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, max_splits=10,
@@ -210,7 +212,8 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
         the gap of the Everaers well for the paper's particles).
     relax : callable, optional
         ``relax(atoms)`` minimises at an intermediate cell; without it a jam raises
-        :class:`JammedError`.
+        :class:`JammedError`.  What it returns (a ``MinimiseResult``, say) is kept as
+        ``Separation.last_relaxation`` and named in the error should the step still jam.
     radius : float, optional
         Particle radius R, Å (default the constraint's).
     max_sweeps : int
@@ -252,16 +255,20 @@ def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, dept
             out.increments += 1
             out.predicted += pred is not None
             return
-        except JammedError:
+        except JammedError as err:
+            jam = err
             con.restore(atoms, pos0, cell0)
     if relax is None or depth >= max_splits:
-        raise JammedError(f"deform: pairs still too close after {max_sweeps} separation sweeps "
-                          f"in an increment of 2^-{depth} of the step")
+        last = "" if out.last_relaxation is None else \
+            f"; the last relaxation between increments: {out.last_relaxation}"
+        raise JammedError(f"{jam} in an increment of 2^-{depth} of the step{last}") from None
     mid = cell0 + 0.5 * (cell - cell0)
     _reach(atoms, con, mid, contact, floor, relax, max_sweeps, max_splits, depth + 1, out,
            predict)
-    relax(atoms)
+    done = relax(atoms)
     out.relaxations += 1
+    if done is not None:
+        out.last_relaxation = done
     _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth + 1, out,
            predict)
 
@@ -306,7 +313,7 @@ def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict
                                "periodic boundary: the cell is too small for it")
         if status == 3 or done >= max_sweeps:
             raise JammedError(f"deform: pairs still too close after {max_sweeps} separation "
-                              "sweeps")
+                              f"sweeps: {_worst_pair(pos, nl, off_pc, target_p, contact, agg_n)}")
         # status 1: moved beyond half the skin — rebuild the list and go on
     out.pairs += pairs
     out.sweeps += sweeps
@@ -377,6 +384,21 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
         if np.sqrt(moved) > max_move:
             return 1, sweep + 1, pushes, gmin
     return 3, max_sweeps, pushes, gmin
+
+
+def _worst_pair(pos, nl, off_pc, target_p, contact, agg_n):
+    """Which listed pairs are below their target gap, and the one farthest below (its
+    particles, aggregates, gap and target, Å), for the error of a jammed increment."""
+    d = pos[nl.j_p] + off_pc - pos[nl.i_p]
+    short = target_p - (np.sqrt(np.einsum("pc,pc->p", d, d)) - contact)
+    bad = np.flatnonzero(short > 1e-9)
+    if not bad.size:
+        return "none below its target now"
+    p = bad[np.argmax(short[bad])]
+    i, j = int(nl.i_p[p]), int(nl.j_p[p])
+    return (f"{bad.size} pair(s) below their target gap; the farthest, particles {i} and {j} "
+            f"(aggregates {int(agg_n[i])} and {int(agg_n[j])}), at a gap of "
+            f"{target_p[p] - short[p]:.3f} Å against {target_p[p]:.3f} Å")
 
 
 def _pair_rows(nl):

@@ -198,6 +198,7 @@ def step_frame(frame, step=None):
         def relax(a):  # between the halves of a step split by deform (jammed contacts)
             relaxations.append(minimise(a, gtol=RELAX_GTOL * settings.gtol,
                                         method=settings.method, maxiter=settings.maxiter))
+            return relaxations[-1]  # (named in deform's error should the step still jam)
 
         radius = TRUST_RADIUS
         if np.array_equal(cell, atoms.cell.array):
