@@ -130,7 +130,7 @@ def main(argv=None):
         if "=" not in kv:
             ap.error(f"--set takes NAME=VALUE, got {kv!r}")
     if a.floor:
-        from bench_newton_floor import PARTS, floor_row
+        from bench_newton_floor import floor_row, floor_total
         print("| tiles | evaluation | model | contacts | factorisation | floor ms | particles "
               "| coordinates | iterations the 60 s target allows at the floor |")
         print("|---|---|---|---|---|---|---|---|---|")
@@ -155,7 +155,7 @@ def main(argv=None):
             if a.floor:
                 n, ndof, parts = p.stdout.strip().splitlines()[-1].split(" ", 2)
                 parts = json.loads(parts)
-                allowed = 60.0 / sum(parts[key] for key in PARTS)
+                allowed = 60.0 / floor_total(parts)
                 print(floor_row(f"{k} × {k}", parts, (n, ndof, f"{allowed:.0f}")), flush=True)
                 continue
             n, ndof, nit, wall, per, ntrial, nrej, ncut, alpha = p.stdout.split()

@@ -15,9 +15,9 @@ It leaves out what an iteration spends beyond that: the subproblem's further fac
 bound.  The floor times the iterations a run takes is what no tuning of an iteration can
 beat; the target divided by the floor is how many iterations it allows.
 
-- ``--scene 3d`` (default): issue 15's 200 × 50 at 10 % in 3D (``--seeds``), minimised to a
-  verified minimum at gtol 1e-3 while the floor is timed at trial steps ``--at``, with
-  LAMMPS ``pair_style colloid`` E+F timed in the same process (target: 2 000 of them).
+- this script: issue 15's 200 × 50 at 10 % in 3D (``--seeds``), minimised to a verified
+  minimum at gtol 1e-3 while the floor is timed at trial steps ``--at``, with LAMMPS
+  ``pair_style colloid`` E+F timed in the same process (target: 2 000 of them);
 - The strain step at 10⁵ particles: ``bench_large_strain_step.py --floor`` (same parts).
 
     python benchmarks/bench_newton_floor.py [--seeds 1,2] [--at 1,150,300]
@@ -86,10 +86,15 @@ def floor_parts(opt, repeat=3):
     return out
 
 
+def floor_total(parts):
+    """The floor, s: the sum of its parts."""
+    return sum(parts[k] for k in PARTS)
+
+
 def floor_row(label, parts, extra=()):
     """A markdown row: label, the parts and their sum, ms, then ``extra`` cells."""
-    total = sum(parts[k] for k in PARTS)
-    cells = [label] + [f"{1e3 * parts[k]:.1f}" for k in PARTS] + [f"**{1e3 * total:.1f}**"]
+    cells = [label] + [f"{1e3 * parts[k]:.1f}" for k in PARTS] + \
+        [f"**{1e3 * floor_total(parts):.1f}**"]
     return "| " + " | ".join(cells + [str(e) for e in extra]) + " |"
 
 
@@ -145,7 +150,7 @@ def main(argv=None):
             if parts is None:
                 print(f"| {seed} | (the run took fewer trial steps than --at) |")
                 continue
-            floor = sum(parts.values())
+            floor = floor_total(parts)
             target = 2.0 * lmp_ms  # 2 000 × ms, s
             print(floor_row(seed, parts, (
                 f"{lmp_ms:.2f}", res.converged, res.nit, f"{wall:.1f}",

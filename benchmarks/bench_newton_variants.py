@@ -29,7 +29,8 @@ restored after each run):
   stop 27: ``chord`` (``contacts.PROJECT_KRYLOV = 0``: a sparse projection's corrections by
   chord steps and refactorisations, stop 26's, instead of conjugate gradients); stop 29:
   ``no-budget`` (``BUDGET_CONTACTS = False``: a contact in the well's inner part that
-  limits a step cuts it, stop 28's rule).
+  limits a step cuts it, stop 28's rule); stop 30: ``rtol-0.3``, ``rtol-0.5``
+  (``SUBPROBLEM_RTOL``: ‖p‖ within 30 or 50 % of the trust radius instead of 10 %).
 
 ``--first N`` adds a third table: over the first N trial steps of each run, the median ‖q‖/Δ
 and μ, the pairs landed, the ratio's 10th percentile and the median radius (stop 25's trace of
