@@ -66,6 +66,8 @@ def register(subparsers):
                    help="system1 checkpoints (the first state below each on the way to the "
                         "verified minimum), eV/Å (default 10,1,0.1,0.01,1e-3,1e-4,1e-5)")
     g = p.add_argument_group("model and minimiser (strain runs)")
+    g.add_argument("--peak-strain", type=float, metavar="S",
+                   help="peak engineering strain of the ramp (0.5: λ = 1.5, the paper's)")
     g.add_argument("--cutoff", type=float, help="vdW cutoff, Å (strain: 4000; system1: 8000)")
     g.add_argument("--area", type=float, help="bond cross-section, Å² (5.23e5)")
     g.add_argument("--horizon", type=float, help="bond horizon, Å (3000)")
@@ -98,6 +100,8 @@ def experiment_from_args(args, name, argv=None):
     seeds = args.seed_list or (tuple(range(1, args.seeds + 1)) if args.seeds else None)
     case = {k: getattr(args, k) for k in ("cutoff", "area", "horizon", "gtol", "method",
                                           "start_gtol") if getattr(args, k) is not None}
+    if getattr(args, "peak_strain", None) is not None:
+        case["strain"] = args.peak_strain
     if getattr(args, "dim", 2) == 3:
         case["dim"] = 3
     command = None
