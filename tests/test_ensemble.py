@@ -106,12 +106,16 @@ def test_retry_and_failures(tmp_path):
         Member("flaky", fail_until, {"path": str(tmp_path / "calls"), "n": 1}, tmp_path / "flaky.json"),
         Member("bad", always_fail, {}, tmp_path / "bad.json")]
     report = run_members(members, workers=2, retries=1, progress=False)
-    assert report.attempts == {"x0": 1, "x1": 1, "flaky": 2, "bad": 2}
+    # the environmental failure (ConnectionError) is retried, the deterministic one is not
+    assert report.attempts == {"x0": 1, "x1": 1, "flaky": 2, "bad": 1}
     assert report.results["flaky"] == {"calls": 2}
     assert json.loads((tmp_path / "flaky.json").read_text())["attempt"] == 2
     assert report.ran == ["x0", "x1", "flaky"] and list(report.failed) == ["bad"]
     assert "ValueError: always fails" in report.failed["bad"]
     assert "Traceback" in report.failed["bad"] and "in always_fail" in report.failed["bad"]
+    assert "not retried: a deterministic error" in report.failed["bad"]
+    assert report.failures["bad"]["attempts"] == 1 and not report.failures["bad"]["retryable"]
+    assert report.failures["bad"]["error"] == "ValueError: always fails"
     assert not (tmp_path / "bad.json").exists() and not report.ok
     assert "bad" in str(report)
     with pytest.raises(EnsembleError, match="bad") as info:

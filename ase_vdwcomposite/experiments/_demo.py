@@ -2,6 +2,7 @@
 
 They live in the package (not in ``tests/``) so that spawned and Dask workers can import them.
 """
+import builtins
 import os
 import time
 from pathlib import Path
@@ -15,7 +16,8 @@ def square(x):
 
 
 def fail_until(path, n, delay=0.0):
-    """Raise on the first `n` calls, counted in the file `path`; then ``{"calls": count}``.
+    """Raise ``ConnectionError`` (an environmental failure, which a retry can change) on the
+    first `n` calls, counted in the file `path`; then ``{"calls": count}``.
 
     Each call sleeps `delay` seconds after counting itself (to keep a member in flight).
     """
@@ -24,13 +26,21 @@ def fail_until(path, n, delay=0.0):
     path.write_text(str(calls))
     time.sleep(delay)
     if calls <= n:
-        raise RuntimeError(f"planned failure {calls} of {n}")
+        raise ConnectionError(f"planned failure {calls} of {n}")
     return {"calls": calls}
 
 
 def always_fail():
     """Always raise ``ValueError("always fails")``."""
     raise ValueError("always fails")
+
+
+def count_and_fail(path, error="ValueError"):
+    """Count the call in the file `path`, then raise the builtin exception named `error`
+    (``"MemoryError"``, ``"OSError"``, ``"ValueError"``, ...) with the message ``"planned"``."""
+    path = Path(path)
+    path.write_text(str(int(path.read_text()) + 1 if path.exists() else 1))
+    raise getattr(builtins, error)("planned")
 
 
 def die(wait_for=None):

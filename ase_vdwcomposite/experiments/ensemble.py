@@ -5,6 +5,7 @@ A :class:`Member` is one simulation (e.g. one seed of one parameter set). It is 
 written by the worker, atomically, so members that finished survive an interrupted parent.
 """
 import json
+import numbers
 import os
 import socket
 import sys
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 
-__all__ = ["Member", "EnsembleReport", "EnsembleError", "run_members"]
+__all__ = ["Member", "EnsembleReport", "EnsembleError", "run_members", "retryable"]
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,11 @@ class EnsembleReport:
 
     ``results``: key -> result dict of every finished member (run now or skipped);
     ``ran``, ``skipped``: keys finished in this call, and keys whose marker existed;
-    ``failed``: key -> error, message and traceback of members that failed every attempt;
+    ``failed``: key -> error, message and traceback of members that failed (after their
+    retries, if the error was retryable: :func:`retryable`);
+    ``failures``: key -> the failure as data: ``error`` (one line, ``Type: message``),
+    ``type`` (the exception's class name), ``attempts`` (made in this call), ``retryable``,
+    ``host``, ``pid``, ``traceback``;
     ``attempts``: key -> attempts made in this call (skipped members are absent);
     ``wall_time``: duration of the call, s. Keys are in member order.
     """
@@ -76,6 +81,7 @@ class EnsembleReport:
     failed: dict = field(default_factory=dict)
     attempts: dict = field(default_factory=dict)
     wall_time: float = 0.0
+    failures: dict = field(default_factory=dict)
 
     @property
     def ok(self):
@@ -94,6 +100,29 @@ class EnsembleReport:
             first = next(iter(self.failed))
             raise EnsembleError(f"{len(self.failed)} member(s) failed: {', '.join(self.failed)}\n"
                                 f"first failure, {first}: {self.failed[first]}", self)
+
+
+#: Exceptions a retry can change: the environment failed, not the member's input.  OSError's
+#: subclasses that name a missing, existing or forbidden path are the member's own doing.
+_ENVIRONMENTAL = (MemoryError, OSError)
+_DETERMINISTIC_OS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+                     PermissionError)
+#: Failures of the worker process rather than of the member's code, by class name (Dask's
+#: KilledWorker need not be importable here).
+_WORKER_DEATHS = ("BrokenProcessPool", "KilledWorker")
+
+
+def retryable(exc):
+    """True if a retry of the member that raised ``exc`` can end otherwise: its worker process
+    died or was killed (``BrokenProcessPool``, Dask's ``KilledWorker``), memory ran out
+    (``MemoryError``) or the environment failed (``OSError`` and its subclasses such as
+    ``ConnectionError`` or ``TimeoutError``, but not ``FileNotFoundError``,
+    ``FileExistsError``, ``IsADirectoryError``, ``NotADirectoryError``, ``PermissionError``).
+    Anything else — ``ValueError``, a jam, a minimiser failure, any ``RuntimeError`` — is a
+    deterministic function of the member's input and is not retried."""
+    if any(c.__name__ in _WORKER_DEATHS for c in type(exc).__mro__):
+        return True
+    return isinstance(exc, _ENVIRONMENTAL) and not isinstance(exc, _DETERMINISTIC_OS)
 
 
 def _execute(member, attempt):
@@ -115,7 +144,8 @@ def _execute(member, attempt):
         tmp.write_text(text)
         os.replace(tmp, member.done)
     except Exception as exc:
-        return {"ok": False, "key": member.key, "error": f"{type(exc).__name__}: {exc}",
+        return {"ok": False, "key": member.key, "error": _one_line(exc),
+                "type": type(exc).__name__, "retryable": retryable(exc),
                 "traceback": traceback.format_exc(), **where}
     return {"ok": True, **json.loads(text)}   # the JSON round trip: same as a later skip loads
 
@@ -126,23 +156,35 @@ class _Book:
     def __init__(self, todo, retries, bar):
         self.queue, self.retries, self.bar = deque(todo), retries, bar
         self.attempts = {m.key: 0 for m in todo}
-        self.results, self.failed, self.suspects = {}, {}, set()
+        self.results, self.failed, self.failures, self.suspects = {}, {}, {}, set()
 
     def settle(self, member, record):
-        """Book one charged attempt (a worker record or an exception); True to resubmit."""
+        """Book one charged attempt (a worker record or an exception); True to resubmit (a
+        :func:`retryable` failure with retries left)."""
         self.attempts[member.key] += 1
         if isinstance(record, BaseException):
             tb = "".join(traceback.format_exception(record))
-            record = {"ok": False, "error": f"{type(record).__name__}: {record}", "traceback": tb,
+            record = {"ok": False, "error": _one_line(record), "type": type(record).__name__,
+                      "retryable": retryable(record), "traceback": tb,
                       "attempt": self.attempts[member.key], "host": "?", "pid": "?"}
+        n = self.attempts[member.key]
         if record["ok"]:
             self.results[member.key] = record["result"]
-        elif self.attempts[member.key] <= self.retries:
+        elif record.get("retryable", True) and n <= self.retries:
             return True
         else:
-            self.failed[member.key] = (f"{record['error']} (attempt {record['attempt']}, host "
-                                       f"{record['host']}, pid {record['pid']})\n"
-                                       f"{record['traceback']}")
+            if n > 1:
+                tried = f"failed {n} attempts"
+            elif not record.get("retryable", True):
+                tried = "not retried: a deterministic error"
+            else:
+                tried = "not retried: no retries left"
+            self.failed[member.key] = (f"{record['error']} ({tried}; host {record['host']}, "
+                                       f"pid {record['pid']})\n{record['traceback']}")
+            self.failures[member.key] = dict(
+                error=record["error"], type=record.get("type", "?"), attempts=n,
+                retryable=bool(record.get("retryable", True)), host=record["host"],
+                pid=record["pid"], traceback=record["traceback"])
         self.bar.update(ran=1, failed=not record["ok"])
         return False
 
@@ -287,7 +329,12 @@ def run_members(members, *, scheduler=None, workers=None, retries=1, progress=Tr
         ``workers=1`` runs the members serially in this process (no pool; handy for debugging,
         but a member that kills its process kills the caller).
     retries : int
-        A member that raises (or whose worker dies) is resubmitted up to `retries` more times.
+        A member whose failure a retry can change is resubmitted up to `retries` more times:
+        its worker process died or was killed, memory ran out, or the environment failed
+        (``OSError`` such as a lost connection; :func:`retryable` has the rule).  A
+        deterministic error (``ValueError``, a jammed deformation, a minimiser failure, any
+        other exception of the member's code) fails the member at once: a retry would repeat
+        it.
     progress : bool or file
         True: progress bar on stderr, False: silent, or a file object to write it to.
     warmup : sequence of callables, optional
@@ -320,8 +367,8 @@ def run_members(members, *, scheduler=None, workers=None, retries=1, progress=Tr
             raise ValueError(f"members {paths[path]!r} and {m.key!r} share the done marker "
                              f"{m.done}")
         keys[m.key], paths[path] = m, m.key
-    if not isinstance(retries, int) or retries < 0 or (workers is not None and workers < 1):
-        raise ValueError(f"need retries >= 0 and workers >= 1, got {retries!r} and {workers!r}")
+    check_execution(retries=retries, workers=workers, scheduler=scheduler, progress=progress,
+                    warmup=warmup)
     skipped = {}
     for m in members:
         if m.done.exists():
@@ -348,9 +395,53 @@ def run_members(members, *, scheduler=None, workers=None, retries=1, progress=Tr
                             ran=[k for k in keys if k in book.results], skipped=list(skipped),
                             failed={k: book.failed[k] for k in keys if k in book.failed},
                             attempts={k: book.attempts[k] for k in keys if k in book.attempts},
-                            wall_time=time.perf_counter() - start)
+                            wall_time=time.perf_counter() - start,
+                            failures={k: book.failures[k] for k in keys if k in book.failures})
     book.bar.close(report)
     return report
+
+
+def check_execution(*, retries=1, workers=None, scheduler=None, progress=True, warmup=()):
+    """Raise ValueError or TypeError, naming the parameter and its value, unless these are
+    valid :func:`run_members` settings: ``retries`` a whole number >= 0, ``workers`` None or a
+    whole number >= 1, ``scheduler`` None, an address string or a Dask client/cluster,
+    ``progress`` a bool or a writable file, ``warmup`` callables."""
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise ValueError(f"retries must be a whole number >= 0, got {_plain(retries)}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ValueError(f"workers must be a whole number >= 1 (processes), got "
+                         f"{_plain(workers)}")
+    if isinstance(scheduler, str) and not scheduler.strip():
+        raise ValueError("scheduler must be a Dask scheduler address such as "
+                         "tcp://host:port, got an empty string")
+    if scheduler is not None and not isinstance(scheduler, str) and \
+            not hasattr(scheduler, "scheduler_address") and not hasattr(scheduler, "submit"):
+        raise TypeError(f"scheduler must be None, an address (tcp://host:port), a Dask client "
+                        f"or a cluster, got {type(scheduler).__name__}")
+    if not isinstance(progress, bool) and not hasattr(progress, "write") and \
+            progress is not None:
+        raise TypeError(f"progress must be True, False or a file, got "
+                        f"{type(progress).__name__}")
+    for w in warmup:
+        if not callable(w):
+            raise TypeError(f"warmup must hold callables, got {w!r}")
+
+
+def _plain(x):
+    """A value as an error message shows it: numbers plain (0.0, not np.float64(0.0))."""
+    if isinstance(x, numbers.Integral) and not isinstance(x, bool):
+        return str(int(x))
+    if isinstance(x, numbers.Real):
+        return repr(float(x))
+    return repr(x)
+
+
+def _one_line(exc):
+    """``Type: first line of the message``, its notes appended in brackets."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    notes = "".join(f" ({n})" for n in getattr(exc, "__notes__", []))
+    return f"{type(exc).__name__}: {text}{notes}" if text else f"{type(exc).__name__}{notes}"
 
 
 def _clock(seconds):
