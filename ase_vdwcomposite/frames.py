@@ -4,10 +4,13 @@ A frame is a plain :class:`ase.Atoms` — positions (Å), cell, pbc, tags (aggre
 the structure record in ``info`` (``radius`` Å, ``dimension``, ``fraction``, ``seed``, ``units``,
 ``builder``), the step's scalars :data:`FIELDS` in ``info``, and a
 ``SinglePointCalculator`` with ``energy`` / ``free_energy`` (vdW + the bonds' incremental
-potential, eV), ``forces`` (eV/Å, particle forces before the rigid projection) and ``stress``
-(the virial stress, Voigt, eV/Å³; 2D: V = area × |a₃|).  No ``info`` key collides with a
-calculator property, so ``ase.io`` writes a frame to ``.traj``, extxyz or an ``ase db`` and
-reads it back unchanged, with only ASE installed.
+potential, eV), ``forces`` and ``stress`` (the virial stress, Voigt, eV/Å³; 2D: V = area ×
+|a₃|).  ``forces`` (eV/Å) are the residual forces: the particle forces projected onto the
+aggregates' rigid-body modes (:func:`residual_forces`), ~0 at a minimum, so the ``fmax`` of
+``ase db`` and ``ase gui`` judges convergence.  The particle forces before that projection
+(N × 3, eV/Å) are ``info['particle_forces']`` (:data:`PARTICLE_FORCES`).  No ``info`` key
+collides with a calculator property, so ``ase.io`` writes a frame to ``.traj``, extxyz or an
+``ase db`` and reads it back unchanged, with only ASE installed.
 
 The step's state — the bond state (:class:`~ase_vdwcomposite.BondState`, arrays) and the run's
 settings — is what the next step needs besides the atoms.  In memory it sits in ``info`` under
@@ -15,6 +18,12 @@ settings — is what the next step needs besides the atoms.  In memory it sits i
 ``.traj`` frame as binary arrays beside the atoms (a ``strain`` entry that ``ase.io.read``,
 ``ase gui`` and ``ase db`` skip); :func:`read_frame` with ``state=True`` puts it back.  Files
 written before (format 1) held it as JSON in ``info``; they read the same.
+
+Every frame a reader here gives (:func:`read_frames`, :func:`read_frame`,
+:func:`read_traj_frame`, or ``ase.io.read``) goes to every writer: :func:`write` (``.traj``,
+with the state), :func:`to_db` (with the state as row data) and :func:`write_extxyz` (without
+the state, which is no scalar).  A file that is not an ASE trajectory, or is truncated, raises
+``ValueError`` naming the file (:func:`check_trajectory`).
 """
 import json
 import warnings
@@ -22,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 from ase import Atoms
+from ase.calculators.calculator import all_properties
 from ase.calculators.singlepoint import SinglePointCalculator
 from ase.io import Trajectory, read
 
@@ -56,6 +66,8 @@ FIELDS = {
 STATE_KEYS = ("bonds", "strain_run")
 #: Frame fields of format 1 under their old names.
 RENAMED = {"stress": "bond_stress_sum"}
+#: ``info`` key of the particle forces before the rigid projection (N × 3, eV/Å).
+PARTICLE_FORCES = "particle_forces"
 
 
 def _bare(atoms):
@@ -79,12 +91,22 @@ def frame(atoms, info, results):
     return out
 
 
+def residual_forces(atoms, forces):
+    """``forces`` (N × 3, eV/Å) as the constraints of ``atoms`` leave them (a copy): with
+    :class:`~ase_vdwcomposite.RigidAggregates`, projected onto the rigid-body modes — the
+    residual a minimiser drives to 0."""
+    out = np.array(forces, dtype=float)
+    for constraint in atoms.constraints:
+        constraint.adjust_forces(atoms, out)
+    return out
+
+
 def structure(frame_atoms, rigid=True):
     """The atoms of a frame without the step: positions, cell, pbc, tags, masses, structure
     ``info``, and (``rigid``) a fresh :class:`~ase_vdwcomposite.RigidAggregates` — the same
     whether the frame is in memory or read back."""
     atoms = _bare(frame_atoms)
-    skip = set(FIELDS) | set(STATE_KEYS) | set(RENAMED)
+    skip = set(FIELDS) | set(STATE_KEYS) | set(RENAMED) | {PARTICLE_FORCES}
     atoms.info.update({k: v for k, v in frame_atoms.info.items() if k not in skip})
     if rigid:
         RigidAggregates.attach(atoms)
@@ -170,24 +192,95 @@ def read_traj_frame(traj, index=-1, state=True):
     return atoms
 
 
+# --- files that cannot be read ---------------------------------------------------------------
+#: Errors of a file that is not there (or not to be read), passed on as they are.
+_NO_FILE = (FileNotFoundError, PermissionError, IsADirectoryError)
+#: The first bytes of an ASE trajectory (a ULM file with the ``ASE-Trajectory`` tag).
+ULM_MAGIC, TRAJECTORY_TAG = b"- of Ulm", b"ASE-Trajectory"
+
+
+def unreadable(path, err, frame=None):
+    """The ``ValueError`` for the file ``path`` that failed to read with ``err``: it names the
+    file and says whether it is not an ASE trajectory or a truncated one (``frame``: the frame
+    that failed)."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as fd:
+            head = fd.read(len(ULM_MAGIC) + 16)
+    except OSError:
+        return err
+    magic, tag = head[:len(ULM_MAGIC)], head[len(ULM_MAGIC):]
+    if len(head) < len(ULM_MAGIC) + 16 and ULM_MAGIC.startswith(magic) \
+            and TRAJECTORY_TAG.startswith(tag.rstrip()[:len(TRAJECTORY_TAG)]):
+        return ValueError(f"{path}: truncated ASE trajectory ({size} bytes, not even a whole "
+                          "header)")
+    if magic != ULM_MAGIC or not tag.startswith(TRAJECTORY_TAG):
+        what = "a ULM file tagged " + repr(tag.decode("ascii", "replace").strip()) \
+            if magic == ULM_MAGIC else "no ULM header"
+        return ValueError(f"{path}: not an ASE trajectory ({what}; {size} bytes)")
+    at = "" if frame is None else f" at frame {frame}"
+    return ValueError(f"{path}: truncated (or damaged) ASE trajectory: reading failed{at} "
+                      f"({size} bytes; {type(err).__name__}: {err})")
+
+
+def open_trajectory(path):
+    """``ase.io.Trajectory(path)`` for reading; :func:`unreadable`'s error when ``path`` is
+    not an ASE trajectory or its header is truncated."""
+    try:
+        return Trajectory(str(path))
+    except _NO_FILE:
+        raise
+    except Exception as err:
+        raise unreadable(path, err) from err
+
+
+def check_trajectory(path):
+    """Number of frames of the ASE trajectory ``path`` after reading its header and its last
+    frame completely; :func:`unreadable`'s error when it is not an ASE trajectory or
+    truncated."""
+    with open_trajectory(path) as traj:
+        n = len(traj)
+        if n:
+            try:
+                atoms = traj[n - 1]
+                _touch(atoms.info)
+                if atoms.calc is not None:
+                    _touch(atoms.calc.results)
+            except Exception as err:
+                raise unreadable(path, err, n - 1) from err
+    return n
+
+
 # --- any file ------------------------------------------------------------------------------------
 def read_frames(path, index=":", rigid=True, state=False):
     """Frames of a file that ``ase.io.read`` reads (``.traj``, extxyz, an ``ase db``, …) as a
     list, each with :class:`~ase_vdwcomposite.RigidAggregates` attached unless ``rigid=False``.
-    ``index`` is an ``ase.io.read`` index (string, int or slice).  From a ``.traj``,
-    ``state=True`` adds each frame's bond state and run settings to ``info``; from an
-    ``ase db``, the rows' key-value pairs and data become ``info`` (as :func:`to_db` wrote
-    them).  Format-1 frames read with today's field names (``bond_stress_sum``)."""
+    ``index`` is an ``ase.io.read`` index (string, int or slice).  From an ``ase db``, the
+    rows' key-value pairs and data become ``info`` (as :func:`to_db` wrote them).  From a
+    ``.traj`` or an ``ase db``, ``state=True`` adds each frame's bond state and run settings
+    to ``info``.  Format-1 frames read with today's field names (``bond_stress_sum``)."""
     path = Path(path)
     if path.suffix == ".traj":
-        with Trajectory(str(path)) as traj:
+        with open_trajectory(path) as traj:
             ids = range(len(traj))[_slice(index)]
             ids = [ids] if isinstance(ids, int) else list(ids)
-            frames = [read_traj_frame(traj, k, state) for k in ids]
+            frames = []
+            for k in ids:
+                try:
+                    frames.append(read_traj_frame(traj, k, state))
+                except Exception as err:
+                    raise unreadable(path, err, k) from err
     elif path.suffix == ".db":
-        frames = _read_db(path, index)
+        frames = _read_db(path, index, state)
     else:
-        frames = read(str(path), index=index)
+        try:
+            frames = read(str(path), index=index)
+        except _NO_FILE:
+            raise
+        except Exception as err:
+            raise ValueError(f"{path}: ase.io.read cannot read it ({type(err).__name__}: "
+                             f"{err})") from err
         frames = [frames] if isinstance(frames, Atoms) else list(frames)
         frames = [_upgrade(f) for f in frames]
     if rigid:
@@ -217,7 +310,8 @@ def _db_reserved():
 def to_db(db, atoms, **key_value_pairs):
     """Write the frame ``atoms`` to the open ``ase db`` ``db`` (``ase.db.connect``): scalar
     ``info`` as key-value pairs, the rest (arrays, dicts, strings ASE does not take as keys) as
-    row data; returns the row id.  :func:`read_frames` puts them back into ``info``."""
+    row data; returns the row id.  :class:`~ase_vdwcomposite.RigidAggregates` is left out (it
+    is rebuilt on reading); :func:`read_frames` puts ``info`` back."""
     reserved = _db_reserved()
     kvp, data = {}, {}
     for key, value in atoms.info.items():
@@ -230,10 +324,38 @@ def to_db(db, atoms, **key_value_pairs):
         else:
             data[key] = json.dumps(value, default=_plain) if isinstance(value, dict) else value
     kvp.update(key_value_pairs)
-    plain = atoms.copy()
+    plain = _unconstrained(atoms)
     plain.info = {}
     plain.calc = atoms.calc
     return db.write(plain, key_value_pairs=kvp, data={"info": data})
+
+
+def _unconstrained(atoms):
+    """A copy of ``atoms`` without :class:`~ase_vdwcomposite.RigidAggregates` (other
+    constraints kept)."""
+    out = atoms.copy()
+    out.set_constraint([c for c in out.constraints if not isinstance(c, RigidAggregates)])
+    return out
+
+
+def write_extxyz(path, images):
+    """Write the frames ``images`` (one ``Atoms`` or a sequence) to the extxyz file ``path``:
+    atoms, the step's scalars, the particle forces and the calculator results; not the
+    state (:data:`STATE_KEYS`, kept by :func:`write` and :func:`to_db`) nor
+    :class:`~ase_vdwcomposite.RigidAggregates` (:func:`read_frames` rebuilds it)."""
+    from ase.io import write as ase_write
+
+    images = [images] if isinstance(images, Atoms) else list(images)
+    out = []
+    for atoms in images:
+        plain = _unconstrained(atoms)
+        plain.info = {k: v for k, v in atoms.info.items() if k not in STATE_KEYS}
+        results = getattr(atoms.calc, "results", {})
+        plain.calc = SinglePointCalculator(
+            plain, **{k: v for k, v in results.items() if k in all_properties}) \
+            if results else None
+        out.append(plain)
+    ase_write(str(path), out, format="extxyz")
 
 
 def _plain(x):
@@ -244,7 +366,7 @@ def _plain(x):
     raise TypeError(f"cannot store {type(x).__name__} in an ase db row")
 
 
-def _read_db(path, index):
+def _read_db(path, index, state):
     from ase.db import connect
     db = connect(str(path))
     rows = list(db.select(sort="id"))
@@ -257,7 +379,8 @@ def _read_db(path, index):
         for key, value in row.data.get("info", {}).items():
             if isinstance(value, str) and value[:1] == "{":
                 value = json.loads(value)
-            info[key] = value
+            if state or key not in STATE_KEYS:
+                info[key] = value
         atoms.info.update(info)
         out.append(atoms)
     return out
@@ -275,11 +398,7 @@ def readable_frames(path, repair=True):
         warnings.warn(f"{path}: {path.stat().st_size} bytes, an incomplete header; no frames",
                       RuntimeWarning, stacklevel=2)
         return 0
-    try:
-        traj = Trajectory(str(path))
-    except Exception as err:  # the header itself is gone: nothing to resume from
-        raise ValueError(f"{path}: not a readable ASE trajectory ({err})") from err
-    with traj:
+    with open_trajectory(path) as traj:  # a header that is gone: nothing to resume from
         n = len(traj)
         good = n
         while good > 0:
@@ -323,5 +442,8 @@ def read_state_frame(path, index=-1):
     """One frame of a strain-run trajectory with its state (bond state and run settings) in
     ``info`` — the input of :func:`~ase_vdwcomposite.protocols.runner.step_frame`; no
     constraint attached (:func:`read_frames` for frames to analyse)."""
-    with Trajectory(str(path)) as traj:
-        return read_traj_frame(traj, index)
+    with open_trajectory(path) as traj:
+        try:
+            return read_traj_frame(traj, index)
+        except Exception as err:
+            raise unreadable(path, err, range(len(traj))[index]) from err

@@ -43,12 +43,13 @@ from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, 
 from ..calculators.composite import CompositeCalculator
 from ..potentials.everaers import Everaers
 from ..rigid.constraint import RigidAggregates
-from ..rigid.minimise import DEFAULT_GTOL, TRUST_RADIUS, blas_single_thread, minimise
+from ..potentials.prony import Prony
+from ..rigid.minimise import DEFAULT_GTOL, METHODS, TRUST_RADIUS, blas_single_thread, minimise
 from .deformation import Separation, deform, deformed_cell
 from ..frames import read_state_frame as read_frame
 from ..frames import readable_frames
 from . import response
-from .schedule import Protocol
+from .schedule import Protocol, check_number, plain
 
 FORMAT = "ase_vdwcomposite.strain/2"
 #: Formats :meth:`RunSettings.fromdict` reads (1: the state as JSON in ``info``).
@@ -162,9 +163,13 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
                 separation_shift=float(sep.max_shift) if sep is not None else 0.0,
                 deform_increments=int(sep.increments) if sep is not None else 0,
                 bonds=state_after.todict(), strain_run=settings.todict())
+    # forces: the residual after the rigid projection (what ASE's fmax judges); the particle
+    # forces beside them in info
+    info[frames.PARTICLE_FORCES] = calc.get_forces(atoms).copy()
     results = dict(energy=float(calc.get_potential_energy(atoms)),
                    free_energy=float(calc.get_potential_energy(atoms)),
-                   forces=calc.get_forces(atoms).copy(), stress=calc.get_stress(atoms).copy())
+                   forces=frames.residual_forces(atoms, info[frames.PARTICLE_FORCES]),
+                   stress=calc.get_stress(atoms).copy())
     return frames.frame(atoms, info, results)
 
 
@@ -243,7 +248,146 @@ def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
     return frame, res
 
 
-# --- trajectory files --------------------------------------------------------------------------
+# --- checks before any work ----------------------------------------------------------------------
+def _name(label, name):
+    return name if label is None else label(name)
+
+
+def check_strain(atoms=None, path=None, protocol="paper", *, horizon=DEFAULT_HORIZON,
+                 prony=None, area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL,
+                 method="newton", maxiter=10000, equilibrate=True, resume=False,
+                 stop_after=None, progress=True, start_gtol=None, predictor=True, dim=None,
+                 label=None):
+    """Check every setting of :func:`run_strain` before any work; returns the
+    :class:`Protocol`.  Raises ValueError or TypeError in one line naming the parameter
+    (``label(name)`` if given, e.g. the command-line option), its value and unit.
+
+    ``atoms`` may be None (the structure is not built yet): then ``dim`` (2 or 3, default 2)
+    is the dimension the protocol is checked in, and the calculator's radius is its own (or
+    500 Å)."""
+    n = functools.partial(_name, label)
+    if atoms is not None:
+        from ase import Atoms
+        if not isinstance(atoms, Atoms):
+            raise TypeError(f"atoms must be an ase.Atoms, got {type(atoms).__name__}")
+        if len(atoms) == 0:
+            raise ValueError("atoms has no particles")
+        if "radius" in atoms.info:
+            check_number("atoms.info['radius']", atoms.info["radius"], "Å", "a particle radius")
+        if dim is None:
+            dim = int(atoms.info.get("dimension", 2 if not atoms.pbc[2] else 3))
+    dim = 2 if dim is None else dim
+    if path is not None:
+        path = Path(path)
+        if path.is_dir():
+            raise IsADirectoryError(f"{n('path')} {path} is a folder, not a trajectory file")
+        parent = next((p for p in path.absolute().parents if p.exists()), None)
+        if parent is not None and not parent.is_dir():
+            raise NotADirectoryError(f"{n('path')} {path}: {parent} is a file, not a folder")
+    if isinstance(protocol, str):
+        protocol = Protocol.parse(protocol)
+    if not isinstance(protocol, Protocol):
+        raise TypeError(f"{n('protocol')} must be a Protocol or a spec string, got "
+                        f"{type(protocol).__name__}")
+    protocol.check(dim)
+    check_number(n("horizon"), horizon, "Å", "a bond horizon (centre distance)")
+    check_number(n("area"), area, "Å²", "a bond cross-section")
+    if prony is not None and not isinstance(prony, Prony):
+        raise TypeError(f"{n('prony')} must be a Prony series, got {type(prony).__name__}")
+    check_number(n("gtol"), gtol, "eV/Å", "a gradient norm")
+    if start_gtol is not None:
+        check_number(n("start_gtol"), start_gtol, "eV/Å", "a gradient norm")
+    if method not in METHODS:
+        raise ValueError(f"{n('method')} must be one of {', '.join(METHODS)}, got {method!r}")
+    check_number(n("maxiter"), maxiter, "", "a whole number of iterations", minimum=1,
+                 inclusive=True, whole=True)
+    if stop_after is not None:
+        check_number(n("stop_after"), stop_after, "", "a step number", inclusive=True,
+                     whole=True)
+    for name, flag in (("equilibrate", equilibrate), ("resume", resume),
+                       ("predictor", predictor)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise TypeError(f"{n(name)} must be True or False, got {flag!r}")
+    if progress is not None and not isinstance(progress, bool) and \
+            not hasattr(progress, "write"):
+        raise TypeError(f"{n('progress')} must be True, False or a file, got "
+                        f"{type(progress).__name__}")
+    if calculator is not None and not isinstance(calculator, (dict, CompositeCalculator)):
+        raise TypeError(f"{n('calculator')} must be a dict of CompositeCalculator parameters "
+                        f"or a CompositeCalculator, got {type(calculator).__name__}")
+    params = _calculator_parameters(calculator)
+    if "cutoff" in params:
+        check_number(n("cutoff"), params["cutoff"], "Å", "a cutoff (centre distance)")
+    if "radius" not in params and atoms is not None and "radius" in atoms.info:
+        params["radius"] = float(atoms.info["radius"])
+    calc = CompositeCalculator(**params)  # the parameters' own checks (cutoff > 2R, ...)
+    if atoms is not None:
+        calc.radius_for(atoms)
+    return protocol
+
+
+#: Units of the settings :func:`stored_differences` compares.
+_UNITS = dict(gtol="eV/Å", start_gtol="eV/Å", horizon="Å", area="Å²", cutoff="Å", radius="Å",
+              hamaker="eV", sigma="Å", switch_width="Å", skin="Å", contact_tolerance="Å")
+
+
+def stored_differences(path, *, protocol=None, calculator=None, gtol=None, method=None,
+                       maxiter=None, predictor=None, horizon=None, area=None, prony=None,
+                       equilibrate=None, start_gtol=None):
+    """The given settings (None: not given) that differ from those stored in the strain run
+    ``path``, as (name, given, stored) triples.  ``calculator`` is compared key by key for the
+    keys it has; ``start_gtol`` differs when the stored start's ‖g‖ (its ``stored``) lies above
+    it."""
+    first = read_frame(path, 0)
+    theirs = RunSettings.fromdict(read_frame(path, -1).info["strain_run"])
+    bonds = BondState.fromdict(first.info["bonds"])
+    out = []
+
+    def differ(name, given, stored):
+        if given is not None and given != stored:
+            out.append((name, given, stored))
+
+    if protocol is not None:
+        protocol = Protocol.parse(protocol) if isinstance(protocol, str) else protocol
+        if json.dumps(_plain(protocol.todict()), sort_keys=True) != \
+                json.dumps(_plain(theirs.protocol.todict()), sort_keys=True):
+            out.append(("protocol", str(protocol), str(theirs.protocol)))
+    if calculator is not None:
+        mine = _calculator_parameters(calculator)
+        stored = dict(CompositeCalculator.default_parameters) | theirs.calculator
+        for key in sorted(mine):
+            differ(key, mine[key], stored.get(key))
+    differ("gtol", None if gtol is None else float(gtol), theirs.gtol)
+    differ("method", method, theirs.method)
+    differ("maxiter", None if maxiter is None else int(maxiter), theirs.maxiter)
+    differ("predictor", None if predictor is None else bool(predictor), theirs.predictor)
+    differ("horizon", None if horizon is None else float(horizon), float(bonds.horizon))
+    differ("area", None if area is None else float(area), float(bonds.area))
+    if prony is not None and prony.todict() != bonds.prony.todict():
+        out.append(("prony", prony, bonds.prony))
+    equilibrated = first.info.get("minimise_status", "") != "not run"
+    differ("equilibrate", None if equilibrate is None else bool(equilibrate), equilibrated)
+    if start_gtol is not None and equilibrated and \
+            float(first.info["gradient_norm"]) > float(start_gtol):
+        out.append(("start_gtol", float(start_gtol), float(first.info["gradient_norm"])))
+    return out
+
+
+def differences_text(differences, path, label=None):
+    """One line naming every difference of :func:`stored_differences` (given and stored)."""
+    parts = []
+    for name, given, stored in differences:
+        u = f" {_UNITS[name]}" if name in _UNITS else ""
+        if name == "start_gtol":
+            parts.append(f"{_name(label, name)} {plain(given)}{u} lies below the ‖g‖ "
+                         f"{plain(stored)}{u} of the stored start of {path}")
+            continue
+        show = (lambda v: str(v)) if name in ("protocol", "prony") else plain
+        parts.append(f"{_name(label, name)} {show(given)}{u} differs from the stored {name} "
+                     f"{show(stored)}{u} of {path}")
+    return "; ".join(parts)
+
+
 # --- the runner --------------------------------------------------------------------------------
 @dataclass
 class StrainResult:
@@ -316,25 +460,40 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
     Returns
     -------
     StrainResult
+
+    Every setting is checked (:func:`check_strain`) before the equilibration, so a refused run
+    leaves no file; resuming refuses settings that differ from the stored ones, naming both.
+    A step that fails leaves the frames before it in ``path`` (its error names the step).
     """
     path = Path(path)
-    if isinstance(protocol, str):
-        protocol = Protocol.parse(protocol)
-    out = _stream(progress)
-    have = readable_frames(path) if path.exists() else 0
+    settings = dict(horizon=horizon, prony=prony, area=area, calculator=calculator, gtol=gtol,
+                    method=method, maxiter=maxiter, equilibrate=equilibrate, resume=resume,
+                    stop_after=stop_after, progress=progress, start_gtol=start_gtol,
+                    predictor=predictor)
+    check_strain(None, path, "paper", **settings)  # the path first: is it a run?
+    have = readable_frames(path) if path.is_file() else 0
     if have and not resume:
         raise FileExistsError(f"{path} exists with {have} frames; pass resume=True (--resume) "
                               "to continue it, or remove it")
     if have:
-        mine = _settings(read_frame(path, 0), protocol, calculator, gtol, method, maxiter,
-                         predictor)
-        theirs = RunSettings.fromdict(read_frame(path, -1).info["strain_run"])
-        if not mine.same_as(theirs):
-            raise ValueError(f"{path} was written with other settings ({theirs.protocol}, gtol "
-                             f"{theirs.gtol:g}, {theirs.method}); resume it with "
+        first = read_frame(path, 0)
+        protocol = check_strain(None, path, protocol, **settings,
+                                dim=int(first.info.get("dimension", 2)))
+        mine = _settings(first, protocol, calculator, gtol, method, maxiter, predictor)
+        differences = stored_differences(
+            path, protocol=protocol,
+            calculator=dict(CompositeCalculator.default_parameters) | mine.calculator,
+            gtol=gtol, method=method, maxiter=maxiter, predictor=predictor, horizon=horizon,
+            area=area, prony=Prony.paper() if prony is None else prony,
+            equilibrate=equilibrate, start_gtol=start_gtol)
+        if differences:
+            raise ValueError(f"{path} was written with other settings: "
+                             f"{differences_text(differences, path)}; resume it with "
                              "resume_strain(path) or vdwcomposite strain --resume without "
-                             "changing the protocol or minimiser options")
+                             "changing the protocol, bond or minimiser options")
         return resume_strain(path, stop_after=stop_after, progress=progress)
+    protocol = check_strain(atoms, path, protocol, **settings)
+    out = _stream(progress)
     t0 = time.perf_counter()
     if out:
         print(f"strain: {len(atoms)} particles, protocol {protocol}, {protocol.nsteps} steps "
@@ -360,12 +519,28 @@ def resume_strain(path, *, stop_after=None, progress=True):
     one with a warning) to the end of its protocol, or to step ``stop_after``.  The frames are
     those an uninterrupted run writes, to the last bit (except ``minimise_time``)."""
     path = Path(path)
+    if stop_after is not None:
+        check_number("stop_after", stop_after, "", "a step number", inclusive=True, whole=True)
+    if progress is not None and not isinstance(progress, bool) and \
+            not hasattr(progress, "write"):
+        raise TypeError(f"progress must be True, False or a file, got {type(progress).__name__}")
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a folder, not a trajectory file")
     n = readable_frames(path)
     if n == 0:
         raise ValueError(f"{path}: no frames to resume from (start the run with run_strain)")
     out = _stream(progress)
     frame = read_frame(path, n - 1)
     settings = RunSettings.fromdict(frame.info["strain_run"])
+    try:  # a file written by hand or by other code: its settings are checked before a step
+        check_number("gtol", settings.gtol, "eV/Å", "a gradient norm")
+        check_number("maxiter", settings.maxiter, "", "a whole number of iterations",
+                     minimum=1, inclusive=True, whole=True)
+        if settings.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got "
+                             f"{settings.method!r}")
+    except ValueError as err:
+        raise ValueError(f"{path} stores a setting no step can run with: {err}") from None
     total = settings.protocol.nsteps
     last = total if stop_after is None else min(int(stop_after), total)
     k = int(frame.info["step"])
@@ -383,7 +558,13 @@ def resume_strain(path, *, stop_after=None, progress=True):
             ts = time.perf_counter()
             # the frame just written is the next step's only input: the same numbers reading
             # it back gives (binary float64), so a resumed run makes the same frames
-            frame = step_frame(frame, k + 1)
+            try:
+                frame = step_frame(frame, k + 1)
+            except Exception as err:  # where it failed; the frames before it stay in the file
+                prot = settings.protocol
+                err.add_note(f"at step {k + 1} of {total}: t = {plain(prot.time(k + 1))} s, "
+                             f"strain {plain(prot.strain(k + 1))}; {path} keeps steps 0–{k}")
+                raise
             frames.write(traj, frame)
             k += 1
             times.append(time.perf_counter() - ts)
