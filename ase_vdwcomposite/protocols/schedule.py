@@ -7,11 +7,43 @@ uniaxial stretch λ = 1 + s).  :meth:`Protocol.paper` is the paper's: 50 % (λ =
 hold 120, back to 0 in 20, hold 120, Δt = 1 s.
 """
 import functools
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .deformation import Deformation
+
+
+def plain(x):
+    """A value as an error message shows it: numbers plain (``0.0``, never
+    ``np.float64(0.0)``), anything else by its repr."""
+    if isinstance(x, numbers.Integral) and not isinstance(x, bool):
+        return str(int(x))
+    if isinstance(x, numbers.Real) and not isinstance(x, bool):
+        return repr(float(x))
+    return repr(x)
+
+
+def check_number(name, value, unit="", what="a number", *, minimum=0.0, inclusive=False,
+                 whole=False, maximum=None):
+    """``value`` as a float (int if ``whole``) if it is a finite number above ``minimum``
+    (or equal to it, if ``inclusive``; below ``maximum`` if given) and whole if ``whole``;
+    else ValueError naming ``name``, the value and its ``unit``, e.g. ``gtol must be a
+    gradient norm > 0 eV/Å, got 0.0 eV/Å``."""
+    u = f" {unit}" if unit else ""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if ok:
+        v = float(value)
+        ok = bool(np.isfinite(v) and (v >= minimum if inclusive else v > minimum)
+                  and (maximum is None or v < maximum) and (not whole or v == int(v)))
+    if not ok:
+        bound = f"{'>=' if inclusive else '>'} {minimum:g}" + \
+            (f" and < {maximum:g}" if maximum is not None else "")
+        got = plain(value) + (u if isinstance(value, numbers.Real) and
+                              not isinstance(value, bool) else "")
+        raise ValueError(f"{name} must be {what} {bound}{u}, got {got}")
+    return int(value) if whole else float(value)
 
 
 # --- protocols ---------------------------------------------------------------------------------
@@ -23,10 +55,14 @@ class Segment:
     to: float = None
 
     def __post_init__(self):
-        if int(self.steps) != self.steps or self.steps < 1:
-            raise ValueError(f"a segment needs a whole number of steps >= 1, got {self.steps!r}")
+        if isinstance(self.steps, bool) or not isinstance(self.steps, numbers.Real) or \
+                int(self.steps) != self.steps or self.steps < 1:
+            raise ValueError(f"a segment needs a whole number of steps >= 1, got "
+                             f"{plain(self.steps)}")
         object.__setattr__(self, "steps", int(self.steps))
         if self.to is not None:
+            if not np.isfinite(float(self.to)):
+                raise ValueError(f"a ramp needs a finite target strain, got {plain(self.to)}")
             object.__setattr__(self, "to", float(self.to))
 
     @property
@@ -62,13 +98,37 @@ class Protocol:
         object.__setattr__(self, "segments", segs)
         dt = float(self.dt)
         if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive time step in s, got {self.dt!r}")
+            raise ValueError(f"dt must be a positive time step in s, got {plain(self.dt)} s")
         object.__setattr__(self, "dt", dt)
+        if not isinstance(self.deformation, Deformation):
+            raise TypeError(f"deformation must be a Deformation, got "
+                            f"{type(self.deformation).__name__}")
+
+    def check(self, dim):
+        """Raise ValueError, naming the step and its strain, unless every step's deformation
+        gradient exists in ``dim`` dimensions (e.g. an isochoric stretch needs λ = 1 + s > 0);
+        returns the protocol."""
+        for k in range(self.nsteps + 1):
+            try:
+                f = self.gradient(k, dim)
+            except ValueError as err:
+                raise ValueError(f"protocol step {k} (strain {plain(self.strain(k))}, "
+                                 f"{self.deformation.mode}): {err}") from None
+            if not np.all(np.isfinite(f)) or not np.linalg.det(f) > 0:
+                raise ValueError(f"protocol step {k} (strain {plain(self.strain(k))}, "
+                                 f"{self.deformation.mode}): the deformation gradient is not "
+                                 "invertible with a positive determinant")
+        return self
 
     @classmethod
     def paper(cls, strain=0.5, dt=1.0, steps=(20, 120, 20, 120), deformation=None):
         """The paper's protocol: ramp to ``strain`` (50 %: λ = 1.5), hold, ramp back to 0,
         hold, with ``steps`` = (20, 120, 20, 120) and Δt = 1 s; isochoric uniaxial."""
+        if len(tuple(steps)) != 4:
+            raise ValueError(f"steps must be four step counts (ramp, hold, release, hold), got "
+                             f"{tuple(steps)!r}")
+        if not np.isfinite(float(strain)):
+            raise ValueError(f"the peak strain must be finite, got {plain(strain)}")
         a, b, c, d = steps
         return cls((ramp(strain, a), hold(b), ramp(0.0, c), hold(d)), dt,
                    deformation or Deformation())
