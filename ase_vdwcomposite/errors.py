@@ -1,4 +1,21 @@
-"""Exceptions that name the culprit (atom, pair, parameter or axis)."""
+"""Exceptions that name the culprit (atom, pair, parameter or axis), and :func:`plain`, the
+text of a value in their messages."""
+import numbers
+
+
+def plain(x):
+    """A value as an error message shows it: numbers plain (``0.0``, never
+    ``np.float64(0.0)``), tuples and lists of them likewise, anything else by its repr."""
+    if isinstance(x, bool):
+        return repr(x)
+    if isinstance(x, numbers.Integral):
+        return str(int(x))
+    if isinstance(x, numbers.Real):
+        return repr(float(x))
+    if isinstance(x, (tuple, list)):
+        inner = ", ".join(plain(v) for v in x)
+        return f"({inner}{',' if len(x) == 1 else ''})" if isinstance(x, tuple) else f"[{inner}]"
+    return repr(x)
 
 
 class OverlapError(ValueError):

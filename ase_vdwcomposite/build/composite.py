@@ -9,6 +9,7 @@ import numpy as np
 from ase import Atoms
 
 from .. import __version__, units
+from ..errors import plain
 from .compress import compress
 from .rsa import PlacementError, cell_for_fraction, particle_measure, place, spatial_order
 
@@ -28,8 +29,9 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
 
     Parameters
     ----------
-    mixture : list of (int, int)
-        (count, particles per aggregate) pairs; the paper's System 1 is ``[(25, 15), (25, 5)]``.
+    mixture : list of (int, int), or str
+        (count, particles per aggregate) pairs; the paper's System 1 is ``[(25, 15), (25, 5)]``,
+        or as the command line writes it, ``"25x15,25x5"`` (:func:`parse_mixture`).
     radius : float
         Particle radius R, Å (default 500 Å = 50 nm).
     fraction : float, optional
@@ -84,6 +86,7 @@ def composite(mixture, radius=units.PAPER_RADIUS, fraction=None, cell=None, dim=
     """
     dim = _check_dim(dim)
     radius = _positive("radius", radius)
+    mixture = _pairs(mixture)
     sizes = _sizes(mixture)
     if order not in ORDERS:
         raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
@@ -196,7 +199,7 @@ def _adsorb(sizes, radius, dim, rng, lattice, min_gap, max_attempts, restarts, a
 
 def _check_dim(dim):
     if dim not in (2, 3):
-        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+        raise ValueError(f"dim must be 2 or 3, got {plain(dim)}")
     return int(dim)
 
 
@@ -204,30 +207,55 @@ def _positive(name, value):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number (Å), got {value!r}") from None
+        raise ValueError(f"{name} must be a positive number (Å), got {plain(value)}") from None
     if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a positive length in Å, got {value!r}")
+        raise ValueError(f"{name} must be a positive length in Å, got {plain(value)}")
     return v
 
 
-def _sizes(mixture):
+#: The forms of a mixture, for error messages.
+MIXTURE_FORMS = ("a list of (count, particles per aggregate) pairs, e.g. [(25, 15), (25, 5)], "
+                 "or a string COUNTxSIZE,..., e.g. '25x15,25x5'")
+
+
+def parse_mixture(text):
+    """``"25x15,25x5"`` → [(25, 15), (25, 5)]: comma-separated COUNTxSIZE entries (count ×
+    particles per aggregate; ``×`` and ``X`` also separate).  ValueError naming the entry."""
+    out = []
+    for part in str(text).split(","):
+        try:
+            count, size = part.strip().lower().replace("×", "x").split("x")
+            out.append((int(count), int(size)))
+        except ValueError:
+            raise ValueError(f"mixture entry {part.strip()!r} of {text!r}: expected COUNTxSIZE "
+                             "(count x particles per aggregate), e.g. '25x15,25x5'") from None
+    return out
+
+
+def _pairs(mixture):
+    """The (count, particles per aggregate) pairs of ``mixture`` (pairs or a string)."""
+    if isinstance(mixture, str):
+        return parse_mixture(mixture)
     try:
         pairs = [tuple(m) for m in mixture]
     except TypeError:
-        raise ValueError(f"mixture must be a list of (count, particles per aggregate) pairs, "
-                         f"got {mixture!r}") from None
-    sizes = []
+        raise ValueError(f"mixture must be {MIXTURE_FORMS}; got {plain(mixture)}") from None
     for i, m in enumerate(pairs):
         if len(m) != 2 or not all(isinstance(x, numbers.Integral) for x in m):
-            raise ValueError(f"mixture entry {i} is {m!r}; expected (count, particles per "
-                             "aggregate), two integers")
-        count, k = int(m[0]), int(m[1])
+            raise ValueError(f"mixture entry {i} is {plain(m)}; expected (count, particles "
+                             f"per aggregate), two integers (mixture: {MIXTURE_FORMS})")
+    return [(int(c), int(k)) for c, k in pairs]
+
+
+def _sizes(pairs):
+    sizes = []
+    for i, (count, k) in enumerate(pairs):
         if count < 0 or k < 1:
-            raise ValueError(f"mixture entry {i} is {m!r}: count must be >= 0 and particles "
-                             "per aggregate >= 1")
+            raise ValueError(f"mixture entry {i} is {(count, k)}: count must be >= 0 and "
+                             "particles per aggregate >= 1")
         sizes += [k] * count
     if not sizes:
-        raise ValueError(f"mixture {mixture!r} has no aggregates")
+        raise ValueError(f"mixture {pairs} has no aggregates")
     return sizes
 
 

@@ -3,16 +3,14 @@ import argparse
 
 
 def mixture(text):
-    """``25x15,25x5`` → [(25, 15), (25, 5)] (count × particles per aggregate)."""
-    out = []
-    for part in text.split(","):
-        try:
-            count, size = part.lower().replace("×", "x").split("x")
-            out.append((int(count), int(size)))
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"mixture entry {part!r}: expected COUNTxSIZE, e.g. 25x15,25x5") from None
-    return out
+    """``25x15,25x5`` → [(25, 15), (25, 5)] (count × particles per aggregate), as
+    :func:`~ase_vdwcomposite.build.composite.parse_mixture` reads it."""
+    from ..build.composite import parse_mixture
+
+    try:
+        return parse_mixture(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def lengths(text):
