@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import jit
-from .errors import GeometryError
+from .errors import AggregateError, GeometryError
 
 #: Relative tolerance on the contact distance 2R that joins particles of one aggregate (the
 #: builders place them at 2R to rounding; beyond it a contact is broken, docs/model.md §5).
@@ -132,5 +132,36 @@ def particle_radius(atoms, radius=None):
                              "atoms.info['radius']")
     radius = float(radius)
     if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
+        raise ValueError(f"radius must be a positive length in Å, got {radius:g}")
     return radius
+
+
+def aggregate_overlap(scene, contact, tolerance=CONTACT_TOLERANCE):
+    """The :class:`~ase_vdwcomposite.AggregateError` for the closest pair of particles of one
+    aggregate that overlap (centre distance below ``contact · (1 − tolerance)``, ``contact`` =
+    2R, Å), naming the tag, both atoms and the surface gap; None when no two do.  The
+    aggregates are unwrapped with overlapping particles joined like touching ones."""
+    from scipy.spatial import cKDTree
+
+    from .neighbours import aggregate_images
+
+    lo, hi = contact * (1.0 - tolerance), contact * (1.0 + tolerance)
+    eps = 1e-9  # joins pairs from eps · contact (coincident particles aside) up to hi
+    try:
+        images = aggregate_images(scene.positions, scene.cell, scene.pbc, scene.tags,
+                                  hi / (2.0 - eps), 1.0 - eps)
+    except AggregateError:
+        return None
+    u = scene.positions + images @ scene.cell
+    pairs = cKDTree(u).query_pairs(lo, output_type="ndarray")
+    pairs = pairs[scene.tags[pairs[:, 0]] == scene.tags[pairs[:, 1]]]
+    if not len(pairs):
+        return None
+    r = np.linalg.norm(u[pairs[:, 0]] - u[pairs[:, 1]], axis=1)
+    k = int(np.argmin(r))
+    i, j = sorted(int(x) for x in pairs[k])
+    return AggregateError(
+        f"aggregate with tag {int(scene.tags[i])}: its atoms {i} and {j} overlap: surface gap "
+        f"{float(r[k]) - contact:.6g} Å (centre distance {float(r[k]):.6g} Å < 2R = "
+        f"{contact:.6g} Å)" + (f"; {len(pairs)} overlapping pairs inside aggregates"
+                               if len(pairs) > 1 else ""))

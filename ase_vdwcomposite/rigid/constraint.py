@@ -13,7 +13,7 @@ every frame, and :meth:`RigidAggregates.attach` rebuilds it with one call.
 import numpy as np
 
 from ..errors import AggregateError
-from ..geometry import CONTACT_TOLERANCE, Scene, equal_arrays
+from ..geometry import CONTACT_TOLERANCE, Scene, aggregate_overlap, equal_arrays
 from ..neighbours import aggregate_images
 from .bodies import RigidBodies
 
@@ -64,8 +64,14 @@ class RigidAggregates:
         return con
 
     def _unwrap(self, scene):
-        return aggregate_images(scene.positions, scene.cell, scene.pbc, scene.tags,
-                                2 * self.radius, self.tolerance)
+        try:
+            return aggregate_images(scene.positions, scene.cell, scene.pbc, scene.tags,
+                                    2 * self.radius, self.tolerance)
+        except AggregateError as err:  # overlapping members are no contact: say they overlap
+            overlap = aggregate_overlap(scene, 2 * self.radius, self.tolerance)
+            if overlap is None:
+                raise
+            raise overlap from err
 
     @property
     def todict(self):
