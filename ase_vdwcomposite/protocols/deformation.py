@@ -232,9 +232,7 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
     -------
     Separation
     """
-    con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
-    if con is None:
-        con = RigidAggregates.attach(atoms)
+    con = _constraint(atoms)
     R = float(con.radius if radius is None else radius)
     floor = 1.9304 if floor is None else float(floor)
     out = Separation()
@@ -263,19 +261,46 @@ def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, dept
             f"; the last relaxation between increments: {out.last_relaxation}"
         raise JammedError(f"{jam} in an increment of 2^-{depth} of the step{last}") from None
     mid = cell0 + 0.5 * (cell - cell0)
-    _reach(atoms, con, mid, contact, floor, relax, max_sweeps, max_splits, depth + 1, out,
-           predict)
+    _reach(atoms, _constraint(atoms), mid, contact, floor, relax, max_sweeps, max_splits,
+           depth + 1, out, predict)
     done = relax(atoms)
     out.relaxations += 1
     if done is not None:
         out.last_relaxation = done
-    _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth + 1, out,
-           predict)
+    # (a relaxation may split an aggregate at a neck that yields: its constraint is new)
+    _reach(atoms, _constraint(atoms), cell, contact, floor, relax, max_sweeps, max_splits,
+           depth + 1, out, predict)
 
 
-def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict=None):
+def _constraint(atoms):
+    """The :class:`RigidAggregates` of ``atoms`` (attached if missing)."""
+    con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
+    return RigidAggregates.attach(atoms) if con is None else con
+
+
+def open_pair(atoms, i, j, gap, floor=None, *, max_sweeps=500):
+    """Push particles ``i`` and ``j`` of two aggregates apart to the surface gap ``gap`` (Å) in
+    the current cell, keeping every other pair at :data:`SLACK` × min(its gap now, ``floor``)
+    by the separation sweeps of :func:`deform` (the broken neck of an aggregate that yielded
+    becomes a contact at a finite energy this way).  Returns the :class:`Separation`; raises
+    :class:`JammedError` when the sweeps cannot make room."""
+    con = _constraint(atoms)
+    if atoms.get_tags()[i] == atoms.get_tags()[j]:
+        raise ValueError(f"particles {int(i)} and {int(j)} are in one aggregate: no gap to "
+                         "open between them")
+    floor = 1.9304 if floor is None else float(floor)
+    out = Separation()
+    _affine_increment(atoms, con, atoms.cell.array.copy(), 2.0 * con.radius, floor,
+                      max_sweeps, out, pin=(int(i), int(j), float(gap)))
+    out.increments = 1
+    return out
+
+
+def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict=None,
+                      pin=None):
     """Affine move of the centres to ``cell``, then Gauss–Seidel separation sweeps; raises
-    :class:`JammedError` (atoms then half-way: the caller restores them)."""
+    :class:`JammedError` (atoms then half-way: the caller restores them).  ``pin`` = (i, j,
+    gap): the pair of particles i and j is pushed to at least that gap, Å."""
     before = Scene.from_atoms(atoms)
     close = NeighbourList(contact + floor, 0.0, contact, con.tolerance)
     close.update(before.positions, before.cell, before.pbc, before.tags)
@@ -299,6 +324,10 @@ def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict
         nl = NeighbourList(contact + floor, skin, contact, con.tolerance)
         nl.update(pos, scene.cell, scene.pbc, scene.tags)
         target_p = _targets(nl, gaps0, floor, slack)
+        if pin is not None:
+            i, j, gap = pin
+            mask = ((nl.i_p == i) & (nl.j_p == j)) | ((nl.i_p == j) & (nl.j_p == i))
+            target_p[mask] = np.maximum(target_p[mask], gap)
         off_pc = np.ascontiguousarray(nl.S_p @ scene.cell)
         status, n_sw, n_push, gmin = _separate(
             pos, nl.i_p.astype(np.int64), nl.j_p.astype(np.int64), off_pc, agg_n, order,

@@ -50,6 +50,8 @@ from ..frames import read_state_frame as read_frame
 from ..frames import readable_frames
 from . import response
 from .schedule import Protocol, check_number, plain
+from .yielding import settle
+from ..rigid.necks import NECK_STRENGTH
 
 FORMAT = "ase_vdwcomposite.strain/2"
 #: Formats :meth:`RunSettings.fromdict` reads (1: the state as JSON in ``info``).
@@ -81,13 +83,17 @@ class RunSettings:
     #: (``response.py``) and a hold step's minimisation from the Newton step; runs written
     #: before these existed read back False.
     predictor: bool = True
+    #: A neck carrying more than this at a step's minimum yields (:mod:`.yielding`), eV/Å;
+    #: None: necks never yield.
+    neck_strength: float = NECK_STRENGTH
 
     def todict(self):
         return dict(format=FORMAT, protocol=self.protocol.todict(),
                     reference_cell=np.array(self.reference_cell, dtype=float),
                     calculator=json.dumps(self.calculator, sort_keys=True), gtol=self.gtol,
                     method=self.method, maxiter=self.maxiter, nsteps=self.protocol.nsteps,
-                    predictor=self.predictor)
+                    predictor=self.predictor,
+                    neck_strength=-1.0 if self.neck_strength is None else self.neck_strength)
 
     @classmethod
     def fromdict(cls, d):
@@ -97,7 +103,8 @@ class RunSettings:
         return cls(Protocol.fromdict(d["protocol"]),
                    tuple(map(tuple, np.asarray(d["reference_cell"], dtype=float))),
                    json.loads(d["calculator"]), float(d["gtol"]), d["method"],
-                   int(d["maxiter"]), bool(d.get("predictor", False)))
+                   int(d["maxiter"]), bool(d.get("predictor", False)),
+                   _strength(d.get("neck_strength", NECK_STRENGTH)))
 
     def same_as(self, other):
         return json.dumps(_plain(self.todict()), sort_keys=True) == \
@@ -126,14 +133,21 @@ def _calculator_parameters(calculator):
 
 
 # --- frames ------------------------------------------------------------------------------------
-def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True):
+def _strength(stored):
+    """A stored neck strength (−1: necks never yield) as :attr:`RunSettings.neck_strength`."""
+    return None if float(stored) < 0 else float(stored)
+
+
+def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True,
+              neck_strength=NECK_STRENGTH):
     """The settings of a run on ``atoms`` (its cell is the reference cell; the calculator's
     radius defaults to ``atoms.info['radius']``)."""
     params = _calculator_parameters(calculator)
     if "radius" not in params and "radius" in atoms.info:
         params["radius"] = float(atoms.info["radius"])
     return RunSettings(protocol, tuple(map(tuple, atoms.cell.array)), params, float(gtol),
-                       method, int(maxiter), bool(predictor))
+                       method, int(maxiter), bool(predictor),
+                       None if neck_strength is None else float(neck_strength))
 
 
 def _record(atoms, calc, state_after, step, settings, res, sep):
@@ -198,11 +212,17 @@ def step_frame(frame, step=None):
         cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
         calc = CompositeCalculator(bonds=state, **settings.calculator)
         atoms.calc = calc
-        relaxations = []
+        relaxations, yields = [], []
+        floor = _well_gap(settings.calculator)
+
+        def settled(a, **kw):  # minimise; a neck loaded beyond its strength yields
+            done, broke = settle(a, lambda b: minimise(b, **kw), settings.neck_strength, floor)
+            yields.extend(broke)
+            return done
 
         def relax(a):  # between the halves of a step split by deform (jammed contacts)
-            relaxations.append(minimise(a, gtol=RELAX_GTOL * settings.gtol,
-                                        method=settings.method, maxiter=settings.maxiter))
+            relaxations.extend(settled(a, gtol=RELAX_GTOL * settings.gtol,
+                                       method=settings.method, maxiter=settings.maxiter))
             return relaxations[-1]  # (named in deform's error should the step still jam)
 
         radius = TRUST_RADIUS
@@ -211,15 +231,18 @@ def step_frame(frame, step=None):
             if settings.predictor:  # near the last minimum: the Newton step first
                 radius = None
         else:
-            sep = deform(atoms, cell, floor=_well_gap(settings.calculator), relax=relax,
+            sep = deform(atoms, cell, floor=floor, relax=relax,
                          predict=response.predictor if settings.predictor else None)
-        res = minimise(atoms, gtol=settings.gtol, method=settings.method,
-                       maxiter=settings.maxiter, trust_radius=radius)
+        *more, res = settled(atoms, gtol=settings.gtol, method=settings.method,
+                             maxiter=settings.maxiter, trust_radius=radius)
+        relaxations.extend(more)
         res.nit += sum(r.nit for r in relaxations)
         res.nfev += sum(r.nfev for r in relaxations)
         res.wall_time += sum(r.wall_time for r in relaxations)
         after = advance(state, atoms)
-        return _record(atoms, calc, after, step, settings, res, sep)
+        out = _record(atoms, calc, after, step, settings, res, sep)
+        out.info["necks_yielded"] = len(yields)
+        return out
 
 
 def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
