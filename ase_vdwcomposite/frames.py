@@ -199,6 +199,21 @@ _NO_FILE = (FileNotFoundError, PermissionError, IsADirectoryError)
 ULM_MAGIC, TRAJECTORY_TAG = b"- of Ulm", b"ASE-Trajectory"
 
 
+def _foreign(path):
+    """Why ``path`` is not an ASE trajectory (its first bytes are no ULM header with the
+    trajectory tag, nor the start of one), or None."""
+    with open(path, "rb") as fd:
+        head = fd.read(len(ULM_MAGIC) + 16)  # the magic and the tag, padded to 16 bytes
+    if len(head) < len(ULM_MAGIC) + 16 and (ULM_MAGIC + TRAJECTORY_TAG).startswith(head.rstrip()):
+        return None  # the start of a header
+    if head[:len(ULM_MAGIC)] != ULM_MAGIC:
+        return "no ULM header"
+    tag = head[len(ULM_MAGIC):].rstrip()
+    if tag != TRAJECTORY_TAG:
+        return f"a ULM file tagged {tag.decode('ascii', 'replace')!r}"
+    return None
+
+
 def unreadable(path, err, frame=None):
     """The ``ValueError`` for the file ``path`` that failed to read with ``err``: it names the
     file and says whether it is not an ASE trajectory or a truncated one (``frame``: the frame
@@ -206,19 +221,14 @@ def unreadable(path, err, frame=None):
     path = Path(path)
     try:
         size = path.stat().st_size
-        with open(path, "rb") as fd:
-            head = fd.read(len(ULM_MAGIC) + 16)
+        foreign = _foreign(path)
     except OSError:
         return err
-    magic, tag = head[:len(ULM_MAGIC)], head[len(ULM_MAGIC):]
-    if len(head) < len(ULM_MAGIC) + 16 and ULM_MAGIC.startswith(magic) \
-            and TRAJECTORY_TAG.startswith(tag.rstrip()[:len(TRAJECTORY_TAG)]):
+    if foreign is not None:
+        return ValueError(f"{path}: not an ASE trajectory ({foreign}; {size} bytes)")
+    if size < len(ULM_MAGIC) + 16:
         return ValueError(f"{path}: truncated ASE trajectory ({size} bytes, not even a whole "
                           "header)")
-    if magic != ULM_MAGIC or not tag.startswith(TRAJECTORY_TAG):
-        what = "a ULM file tagged " + repr(tag.decode("ascii", "replace").strip()) \
-            if magic == ULM_MAGIC else "no ULM header"
-        return ValueError(f"{path}: not an ASE trajectory ({what}; {size} bytes)")
     at = "" if frame is None else f" at frame {frame}"
     return ValueError(f"{path}: truncated (or damaged) ASE trajectory: reading failed{at} "
                       f"({size} bytes; {type(err).__name__}: {err})")
@@ -395,6 +405,8 @@ def readable_frames(path, repair=True):
     if not path.is_file() or path.stat().st_size == 0:
         return 0
     if path.stat().st_size < 48:  # killed while the header was written: no frame yet
+        if _foreign(path) is not None:
+            raise unreadable(path, None)
         warnings.warn(f"{path}: {path.stat().st_size} bytes, an incomplete header; no frames",
                       RuntimeWarning, stacklevel=2)
         return 0

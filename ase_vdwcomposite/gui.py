@@ -11,6 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import plain
+
+
 class NoDisplayError(RuntimeError):
     """``ase gui`` cannot open a window (no display)."""
 
@@ -25,7 +28,7 @@ def config_for(radius, directory=None):
     temporary directory)."""
     radius = float(radius)
     if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
+        raise ValueError(f"radius must be a positive length in Å, got {plain(radius)}")
     if radius == 500.0:
         return CONFIG
     text = CONFIG.read_text().replace('{"C": 500.0}', f'{{"C": {radius!r}}}')
@@ -73,13 +76,29 @@ def tag_colours(ntags, cmap="tab20"):
     return [rgb2hex(cm(i % n)[:3]) for i in range(max(int(ntags), 1))]
 
 
+def first_frame(filename):
+    """Frame 0 of ``filename`` (``ase gui`` syntax, ``file@index`` allowed), after checking
+    that every frame of a ``.traj`` reads (``ValueError`` naming a truncated or foreign
+    file)."""
+    from ase.io.formats import parse_filename
+
+    from . import frames
+
+    path, _ = parse_filename(str(filename), None)
+    if str(path).endswith(".traj"):
+        frames.check_trajectory(path)
+    return frames.read_frames(path, 0, rigid=False)[0]
+
+
 def view(filenames, radius=None):
     """Open ``ase gui`` on trajectory/structure files with particles at true size, coloured by
-    aggregate.  ``radius`` (Å) defaults to ``info['radius']`` of the first frame."""
-    from ase.io import read
-
+    aggregate.  ``radius`` (Å) defaults to ``info['radius']`` of the first frame.  Raises
+    ``ValueError`` naming a file that does not read, :class:`NoDisplayError` without a
+    display."""
     filenames = [str(f) for f in filenames]
-    first = read(filenames[0], index=0)
+    first = first_frame(filenames[0])
+    for name in filenames[1:]:
+        first_frame(name)
     if radius is None:
         radius = first.info.get("radius", 500.0)
     config = config_for(radius)

@@ -100,7 +100,7 @@ def test_gui_config_skips_the_slow_cell_outline_and_view_without_display_says_so
     env = {k: v for k, v in __import__("os").environ.items() if k != "DISPLAY"}
     out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view", str(path)],
                          capture_output=True, text=True, env=env)
-    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert out.returncode == 2 and "Traceback" not in out.stderr  # an error, as documented
     assert out.stderr.count("\n") == 1 and "cannot open a window" in out.stderr
 
 

@@ -286,6 +286,10 @@ def analyze_trajectory(path, conduction=None, radius=None, index=":", csv=None):
     """
     import ase.io
 
+    from ..frames import check_trajectory
+
+    if str(path).endswith(".traj"):
+        check_trajectory(path)  # a truncated or foreign file: an error naming it
     try:
         table = analyze_frames(ase.io.iread(str(path), index=index), conduction, radius)
     except ValueError as err:

@@ -18,23 +18,20 @@ def register(sub):
 
 
 def run(args):
-    from ..gui import config_for, view
+    """Handler of ``view``: errors (no file, an unreadable file, no display) propagate to the
+    command's one-line report (exit status 2)."""
+    from ..gui import config_for, first_frame, view
 
     if args.print_config:
-        from ase.io import read
         radius = args.radius
         if radius is None:
-            radius = read(args.files[0], index=0).info.get("radius", 500.0) if args.files \
+            radius = first_frame(args.files[0]).info.get("radius", 500.0) if args.files \
                 else 500.0
-        path = config_for(radius)
-        print(path)
-        return
+        print(config_for(radius))
+        return 0
     if not args.files:
-        raise SystemExit("vdwcomposite view: give a trajectory or structure file")
-    from ..gui import NoDisplayError
-    try:
-        view(args.files, radius=args.radius)
-    except NoDisplayError as exc:
-        raise SystemExit(f"vdwcomposite view: {exc}") from None
+        raise ValueError("give a trajectory or structure file")
+    view(args.files, radius=args.radius)
+    return 0
 
 
