@@ -45,13 +45,14 @@ from ..potentials.everaers import Everaers
 from ..rigid.constraint import RigidAggregates
 from ..potentials.prony import Prony
 from ..rigid.minimise import DEFAULT_GTOL, METHODS, TRUST_RADIUS, blas_single_thread, minimise
-from .deformation import Separation, deform, deformed_cell
+from .deformation import JammedError, Separation, deform, deformed_cell
 from ..frames import read_state_frame as read_frame
 from ..frames import readable_frames
 from . import response
 from .schedule import Protocol, check_number, plain
 from .yielding import settle
-from ..rigid.necks import NECK_STRENGTH
+from ..rigid.necks import NECK_STRENGTH, neck_loads
+from ..geometry import particle_radius
 
 FORMAT = "ase_vdwcomposite.strain/2"
 #: Formats :meth:`RunSettings.fromdict` reads (1: the state as JSON in ``info``).
@@ -200,6 +201,22 @@ def _well_gap_of(radius, sigma, hamaker):
     return pot.minimum()[0] - pot.contact
 
 
+def _neck_need(atoms, strength):
+    """What a jammed step would need, for its error: the most loaded neck and its load."""
+    try:
+        loads = neck_loads(atoms, atoms.calc.get_forces(atoms), particle_radius(atoms))
+    except Exception as err:  # (the error of the jam matters more than this one)
+        return f"the necks' loads could not be computed ({err})"
+    if not loads.load_k.size:
+        return "no aggregate has a neck that could yield"
+    k = int(np.argmax(loads.load_k))
+    held = "necks never yield (neck_strength None)" if strength is None else \
+        f"against a neck strength of {plain(strength)} eV/Å"
+    return (f"the most loaded neck carries {loads.load_k[k]:.4g} eV/Å (particles "
+            f"{int(loads.i_k[k])} and {int(loads.j_k[k])}), {held}: a strength below that "
+            "lets the aggregate yield")
+
+
 def step_frame(frame, step=None):
     """The frame after one step from ``frame`` (a frame of a strain run, step k − 1): the pure
     step function of the runner.  Returns the new frame (step k)."""
@@ -231,8 +248,12 @@ def step_frame(frame, step=None):
             if settings.predictor:  # near the last minimum: the Newton step first
                 radius = None
         else:
-            sep = deform(atoms, cell, floor=floor, relax=relax,
-                         predict=response.predictor if settings.predictor else None)
+            try:
+                sep = deform(atoms, cell, floor=floor, relax=relax,
+                             predict=response.predictor if settings.predictor else None)
+            except JammedError as err:
+                raise JammedError(f"{err}; {_neck_need(atoms, settings.neck_strength)}") \
+                    from None
         *more, res = settled(atoms, gtol=settings.gtol, method=settings.method,
                              maxiter=settings.maxiter, trust_radius=radius)
         relaxations.extend(more)
@@ -247,11 +268,13 @@ def step_frame(frame, step=None):
 
 def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
                 area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL, method="newton",
-                maxiter=10000, equilibrate=True, start_gtol=None, predictor=True):
+                maxiter=10000, equilibrate=True, start_gtol=None, predictor=True,
+                neck_strength=NECK_STRENGTH):
     """Frame 0 of a run: ``atoms`` (if ``equilibrate``, first brought to a verified van der
     Waals minimum with ‖g‖ ≤ ``start_gtol``, eV/Å, default :data:`DEFAULT_GTOL`) with bonds
     created at t = 0.  Returns (frame, MinimiseResult or None)."""
-    settings = _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor)
+    settings = _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor,
+                         neck_strength)
     params = settings.calculator
     with blas_single_thread():
         work = atoms.copy()
@@ -280,7 +303,7 @@ def check_strain(atoms=None, path=None, protocol="paper", *, horizon=DEFAULT_HOR
                  prony=None, area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL,
                  method="newton", maxiter=10000, equilibrate=True, resume=False,
                  stop_after=None, progress=True, start_gtol=None, predictor=True, dim=None,
-                 label=None):
+                 label=None, neck_strength=NECK_STRENGTH):
     """Check every setting of :func:`run_strain` before any work; returns the
     :class:`Protocol`.  Raises ValueError or TypeError in one line naming the parameter
     (``label(name)`` if given, e.g. the command-line option), its value and unit.
@@ -318,6 +341,8 @@ def check_strain(atoms=None, path=None, protocol="paper", *, horizon=DEFAULT_HOR
     if prony is not None and not isinstance(prony, Prony):
         raise TypeError(f"{n('prony')} must be a Prony series, got {type(prony).__name__}")
     check_number(n("gtol"), gtol, "eV/Å", "a gradient norm")
+    if neck_strength is not None:
+        check_number(n("neck_strength"), neck_strength, "eV/Å", "a force")
     if start_gtol is not None:
         check_number(n("start_gtol"), start_gtol, "eV/Å", "a gradient norm")
     if method not in METHODS:
@@ -350,12 +375,13 @@ def check_strain(atoms=None, path=None, protocol="paper", *, horizon=DEFAULT_HOR
 
 
 #: Units of the settings :func:`stored_differences` compares.
-_UNITS = dict(gtol="eV/Å", start_gtol="eV/Å", horizon="Å", area="Å²", cutoff="Å", radius="Å",
+_UNITS = dict(neck_strength="eV/Å", gtol="eV/Å", start_gtol="eV/Å", horizon="Å", area="Å²", cutoff="Å", radius="Å",
               hamaker="eV", sigma="Å", switch_width="Å", skin="Å", contact_tolerance="Å")
 
 
 def stored_differences(path, *, protocol=None, calculator=None, gtol=None, method=None,
-                       maxiter=None, predictor=None, horizon=None, area=None, prony=None,
+                       maxiter=None, predictor=None, neck_strength=None, horizon=None,
+                       area=None, prony=None,
                        equilibrate=None, start_gtol=None):
     """The given settings (None: not given) that differ from those stored in the strain run
     ``path``, as (name, given, stored) triples.  ``calculator`` is compared key by key for the
@@ -384,6 +410,8 @@ def stored_differences(path, *, protocol=None, calculator=None, gtol=None, metho
     differ("method", method, theirs.method)
     differ("maxiter", None if maxiter is None else int(maxiter), theirs.maxiter)
     differ("predictor", None if predictor is None else bool(predictor), theirs.predictor)
+    if neck_strength is not None:  # (−1: necks never yield, stored as None)
+        differ("neck_strength", _strength(neck_strength), theirs.neck_strength)
     differ("horizon", None if horizon is None else float(horizon), float(bonds.horizon))
     differ("area", None if area is None else float(area), float(bonds.area))
     if prony is not None and prony.todict() != bonds.prony.todict():
@@ -401,6 +429,11 @@ def differences_text(differences, path, label=None):
     parts = []
     for name, given, stored in differences:
         u = f" {_UNITS[name]}" if name in _UNITS else ""
+        if name == "equilibrate":
+            parts.append(f"{_name(label, name)} ({'' if given else 'no '}equilibration) differs "
+                         f"from the stored start of {path} ({'' if stored else 'not '}"
+                         "equilibrated)")
+            continue
         if name == "start_gtol":
             parts.append(f"{_name(label, name)} {plain(given)}{u} lies below the ‖g‖ "
                          f"{plain(stored)}{u} of the stored start of {path}")
@@ -434,7 +467,7 @@ class StrainResult:
 def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=None,
                area=DEFAULT_BOND_AREA, calculator=None, gtol=STEP_GTOL, method="newton",
                maxiter=10000, equilibrate=True, resume=False, stop_after=None, progress=True,
-               start_gtol=None, predictor=True):
+               start_gtol=None, predictor=True, neck_strength=NECK_STRENGTH):
     """Run a strain protocol on ``atoms`` and write every step to the trajectory ``path``.
 
     Parameters
@@ -472,6 +505,11 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
         Start each ramp step from the linear response of the previous equilibrium
         (:mod:`.response`) and each hold step's minimisation with the Newton step (default
         True); False: the affine move alone and a 10 Å initial trust radius.
+    neck_strength : float or None
+        A neck of an aggregate that carries more than this force at a step's minimum yields:
+        the aggregate splits there (:mod:`.yielding`), eV/Å (default
+        :data:`~ase_vdwcomposite.rigid.necks.NECK_STRENGTH`, 1e4 eV/Å = 16 μN); None: necks
+        never yield, and a chain the deformation crushes jams the run.
     resume : bool
         If ``path`` has frames, continue it (its settings must equal the ones given) instead
         of refusing to overwrite.
@@ -492,7 +530,7 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
     settings = dict(horizon=horizon, prony=prony, area=area, calculator=calculator, gtol=gtol,
                     method=method, maxiter=maxiter, equilibrate=equilibrate, resume=resume,
                     stop_after=stop_after, progress=progress, start_gtol=start_gtol,
-                    predictor=predictor)
+                    predictor=predictor, neck_strength=neck_strength)
     check_strain(None, path, "paper", **settings)  # the path first: is it a run?
     have = readable_frames(path) if path.is_file() else 0
     if have and not resume:
@@ -502,11 +540,13 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
         first = read_frame(path, 0)
         protocol = check_strain(None, path, protocol, **settings,
                                 dim=int(first.info.get("dimension", 2)))
-        mine = _settings(first, protocol, calculator, gtol, method, maxiter, predictor)
+        mine = _settings(first, protocol, calculator, gtol, method, maxiter, predictor,
+                         neck_strength)
         differences = stored_differences(
             path, protocol=protocol,
             calculator=dict(CompositeCalculator.default_parameters) | mine.calculator,
-            gtol=gtol, method=method, maxiter=maxiter, predictor=predictor, horizon=horizon,
+            gtol=gtol, method=method, maxiter=maxiter, predictor=predictor,
+            neck_strength=-1.0 if neck_strength is None else neck_strength, horizon=horizon,
             area=area, prony=Prony.paper() if prony is None else prony,
             equilibrate=equilibrate, start_gtol=start_gtol)
         if differences:
@@ -524,7 +564,7 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
     frame, res = start_frame(atoms, protocol, horizon=horizon, prony=prony, area=area,
                              calculator=calculator, gtol=gtol, method=method, maxiter=maxiter,
                              equilibrate=equilibrate, start_gtol=start_gtol,
-                             predictor=predictor)
+                             predictor=predictor, neck_strength=neck_strength)
     path.parent.mkdir(parents=True, exist_ok=True)
     with Trajectory(str(path), "w") as traj:
         frames.write(traj, frame)
