@@ -26,6 +26,7 @@ g is the conduction model's unit (``Threshold``: 1, a contact count; ``Simmons``
 import numpy as np
 
 from .._jit import jit
+from ..errors import plain
 from .network import electrical_network, minimum_image
 from .resistance import components, effective_resistances, periodic_conductance
 
@@ -214,7 +215,7 @@ def sigmabar_estimate(net, samples=2000, grounds=50, seed=0):
 
     for name, value in (("samples", samples), ("grounds", grounds)):
         if int(value) != value or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            raise ValueError(f"{name} must be a positive integer, got {plain(value)}")
     if grounds > samples:
         raise ValueError(f"grounds ({grounds}) must not exceed samples ({samples})")
     n = net.n_aggregates

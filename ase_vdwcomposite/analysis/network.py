@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import OverlapError, plain
 from ..geometry import CONTACT_TOLERANCE, Scene, particle_radius
-from ..errors import OverlapError
 from ..neighbours import NeighbourList
 from .tunnelling import DEFAULT_THRESHOLD, GapError, as_conduction
 
@@ -95,7 +95,7 @@ class Contacts:
         """
         radius = particle_radius(atoms, radius)
         if not (np.isfinite(reach) and reach > 0):
-            raise ValueError(f"reach must be a positive gap in Å, got {reach!r}")
+            raise ValueError(f"reach must be a positive gap in Å, got {plain(reach)}")
         scene = Scene.from_atoms(atoms)
         pos, cell, pbc, tags = scene.positions, scene.cell, scene.pbc, scene.tags
         tag_a, aggregate_n = np.unique(tags, return_inverse=True)

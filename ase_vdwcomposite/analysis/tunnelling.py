@@ -13,7 +13,7 @@ conductances) and ``__call__(gap_p) -> g_p`` on an array of gaps in Å.
 import numpy as np
 from ase import units as _u
 
-from ..errors import OverlapError
+from ..errors import OverlapError, plain
 
 #: Default tunnelling threshold, Å (3 nm, the paper's "reasonable maximum distance").
 DEFAULT_THRESHOLD = 30.0
@@ -59,7 +59,8 @@ class Threshold:
 
     def __init__(self, distance=DEFAULT_THRESHOLD):
         if not (np.isfinite(distance) and distance > 0):
-            raise ValueError(f"Threshold distance must be a positive gap in Å, got {distance!r}")
+            raise ValueError("Threshold distance must be a positive gap in Å, got "
+                             f"{plain(distance)}")
         self.threshold = float(distance)
 
     @property
@@ -108,7 +109,7 @@ class Simmons:
     def __init__(self, barrier, area=100.0, threshold=DEFAULT_THRESHOLD):
         for name, value in (("barrier", barrier), ("area", area), ("threshold", threshold)):
             if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"Simmons {name} must be positive and finite, got {value!r}")
+                raise ValueError(f"Simmons {name} must be positive and finite, got {plain(value)}")
         self.barrier = float(barrier)
         self.area = float(area)
         self.threshold = float(threshold)
@@ -164,7 +165,7 @@ class Custom:
         if not callable(func):
             raise TypeError(f"conduction must be a model or a callable g(d), got {func!r}")
         if not (np.isfinite(threshold) and threshold > 0):
-            raise ValueError(f"threshold must be a positive gap in Å, got {threshold!r}")
+            raise ValueError(f"threshold must be a positive gap in Å, got {plain(threshold)}")
         self.func = func
         self.threshold = float(threshold)
         self.label = label or getattr(func, "__name__", "custom")

@@ -23,6 +23,7 @@ import numpy as np
 import scipy.optimize
 
 from .._jit import jit
+from ..errors import plain
 from ..rigid.bodies import left_jacobian, rotation_matrices
 from ..neighbours import lattice_geometry
 from .rsa import (PlacementError, _bin_of, _fits, bin_block, block_bin, needs_own_images,
@@ -275,7 +276,7 @@ def compress(positions, index, cell, fraction, radius, min_gap, *, shrink=0.02, 
     index = np.asarray(index)
     d = len(lattice)
     if lattice.shape != (d, d) or not (np.isfinite(lattice).all() and np.linalg.det(lattice)):
-        raise ValueError(f"cell must be a non-degenerate (d, d) lattice, Å; got {cell!r}")
+        raise ValueError(f"cell must be a non-degenerate (d, d) lattice, Å; got {plain(cell)}")
     if positions.ndim != 2 or positions.shape[1] != d or not np.isfinite(positions).all():
         raise ValueError(f"positions must be finite (N, {d}) Å for a {d}D cell; got shape "
                          f"{positions.shape}")
@@ -284,13 +285,13 @@ def compress(positions, index, cell, fraction, radius, min_gap, *, shrink=0.02, 
         raise ValueError(f"index must be one non-negative aggregate number per particle "
                          f"({len(positions)}); got shape {index.shape}, dtype {index.dtype}")
     if not 0 < fraction < 1:
-        raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
+        raise ValueError(f"fraction must lie in (0, 1), got {plain(fraction)}")
     if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
+        raise ValueError(f"radius must be a positive length in Å, got {plain(radius)}")
     if not (np.isfinite(min_gap) and min_gap >= 0):
-        raise ValueError(f"min_gap must be a non-negative length in Å, got {min_gap!r}")
+        raise ValueError(f"min_gap must be a non-negative length in Å, got {plain(min_gap)}")
     if not 0 < shrink < 1:
-        raise ValueError(f"shrink must lie in (0, 1), got {shrink!r}")
+        raise ValueError(f"shrink must lie in (0, 1), got {plain(shrink)}")
     measure = len(positions) * particle_measure(radius, d)
     current = measure / abs(np.linalg.det(lattice))
     pack = _Packing(positions, index, lattice, 2.0 * radius + min_gap, 1e-3 * radius)

@@ -43,6 +43,7 @@ import numbers
 import numpy as np
 
 from .._jit import jit
+from ..errors import plain
 
 STEP = 0.1
 """Step length near the cluster and threshold of the first-passage jumps, in units of R.
@@ -81,12 +82,12 @@ def dla_aggregate(n, radius, dim=2, rng=None):
     See the module docstring for the algorithm.
     """
     if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be an integer >= 1, got n={n!r}")
+        raise ValueError(f"n must be an integer >= 1, got n={plain(n)}")
     if (isinstance(radius, (bool, np.bool_)) or not isinstance(radius, numbers.Real)
             or not (np.isfinite(radius) and radius > 0)):
-        raise ValueError(f"radius must be a positive finite number (Å), got radius={radius!r}")
+        raise ValueError(f"radius must be a positive finite number (Å), got radius={plain(radius)}")
     if isinstance(dim, (bool, np.bool_)) or dim not in (2, 3):
-        raise ValueError(f"dim must be 2 or 3, got dim={dim!r}")
+        raise ValueError(f"dim must be 2 or 3, got dim={plain(dim)}")
     dim = int(dim)
     if not isinstance(rng, np.random.Generator):
         try:

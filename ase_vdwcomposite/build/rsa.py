@@ -12,6 +12,7 @@ interaction reach wide in perpendicular distance), so one try costs about a micr
 import numpy as np
 
 from .._jit import jit
+from ..errors import plain
 from ..neighbours import lattice_geometry
 
 
@@ -38,7 +39,8 @@ def cell_for_fraction(nparticles, radius, fraction, dim):
     """Side of the square (2D) or cube (3D) cell, Å, in which ``nparticles`` of radius
     ``radius`` (Å) cover the area (volume) fraction ``fraction``."""
     if not (0 < fraction < 1):
-        raise ValueError(f"fraction must be an area/volume fraction in (0, 1), got {fraction!r}")
+        raise ValueError("fraction must be an area/volume fraction in (0, 1), got "
+                         f"{plain(fraction)}")
     return (nparticles * particle_measure(radius, dim) / fraction) ** (1.0 / dim)
 
 
@@ -200,9 +202,9 @@ def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None, regrow=No
     lattice = np.asarray(cell, dtype=float)
     d = lattice.shape[0]
     if not (np.isfinite(min_gap) and min_gap >= 0):
-        raise ValueError(f"min_gap must be a non-negative length in Å, got {min_gap!r}")
+        raise ValueError(f"min_gap must be a non-negative length in Å, got {plain(min_gap)}")
     if int(max_attempts) < 1:
-        raise ValueError(f"max_attempts must be >= 1, got {max_attempts!r}")
+        raise ValueError(f"max_attempts must be >= 1, got {plain(max_attempts)}")
     reach = 2 * radius + min_gap
     _, perp = lattice_geometry(lattice, np.ones(d, bool))
     nbin = np.maximum(1, np.floor(perp / reach)).astype(np.int64)

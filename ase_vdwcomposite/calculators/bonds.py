@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .._jit import jit
+from ..errors import plain
 from ..geometry import CONTACT_TOLERANCE, Scene, particle_radius
 from ..neighbours import NeighbourList
 from ..potentials.prony import Prony, incremental
@@ -118,7 +119,7 @@ class BondState:
             raise ValueError(f"bond atom indices must lie in [0, {n}) (frac_n has {n} atoms)")
         bad = np.flatnonzero(~(arrays["r0_b"] > 0))
         if bad.size:
-            raise ValueError(f"bond {bad[0]} has rest length {arrays['r0_b'][bad[0]]!r}; rest "
+            raise ValueError(f"bond {bad[0]} has rest length {plain(arrays['r0_b'][bad[0]])}; rest "
                              "lengths must be positive (Å)")
         for name, value in arrays.items():
             value.flags.writeable = False
@@ -126,9 +127,9 @@ class BondState:
         for name in ("time", "dt", "area", "horizon"):
             object.__setattr__(self, name, float(getattr(self, name)))
         if not (np.isfinite(self.dt) and self.dt >= 0):
-            raise ValueError(f"dt must be a finite time step >= 0 in s, got {self.dt!r}")
+            raise ValueError(f"dt must be a finite time step >= 0 in s, got {plain(self.dt)}")
         if not (np.isfinite(self.area) and self.area > 0):
-            raise ValueError(f"area must be a positive cross-section in Å², got {self.area!r}")
+            raise ValueError(f"area must be a positive cross-section in Å², got {plain(self.area)}")
 
     # --- shape -----------------------------------------------------------------------------------
     @property
@@ -225,7 +226,7 @@ def create_bonds(atoms, horizon=DEFAULT_HORIZON, prony=None, area=DEFAULT_BOND_A
     """
     horizon = float(horizon)
     if not (np.isfinite(horizon) and horizon > 0):
-        raise ValueError(f"horizon must be a positive distance in Å, got {horizon!r}")
+        raise ValueError(f"horizon must be a positive distance in Å, got {plain(horizon)}")
     prony = Prony.paper() if prony is None else prony
     if not isinstance(prony, Prony):
         raise TypeError(f"prony must be a Prony series, got {type(prony).__name__}")

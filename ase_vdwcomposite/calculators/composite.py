@@ -14,6 +14,7 @@ from ase.calculators.calculator import Calculator, all_changes
 from ase.cell import Cell
 
 from .. import units
+from ..errors import plain
 from ..geometry import CONTACT_TOLERANCE, Scene, equal_arrays
 from ..potentials.cutoff import DEFAULT_MODE, Cutoff
 from ..potentials.everaers import Everaers
@@ -119,16 +120,16 @@ energy, strains and stresses: :meth:`get_bond_results`.
         """
         if not (np.isfinite(p["contact_tolerance"]) and p["contact_tolerance"] >= 0):
             raise ValueError("contact_tolerance must be a non-negative number, got "
-                             f"{p['contact_tolerance']!r}")
+                             f"{plain(p['contact_tolerance'])}")
         if p["skin"] is not None and not (np.isfinite(p["skin"]) and p["skin"] >= 0):
-            raise ValueError(f"skin must be a non-negative distance in Å, got {p['skin']!r}")
+            raise ValueError(f"skin must be a non-negative distance in Å, got {plain(p['skin'])}")
         if radius is None:
             radius = units.PAPER_RADIUS if p["radius"] is None else p["radius"]
         pot = Everaers(radius, p["sigma"], p["hamaker"])
         cut = Cutoff(p["cutoff"], p["cutoff_mode"], p["switch_width"])
         if cut.cutoff <= pot.contact:
-            raise ValueError(f"cutoff {cut.cutoff!r} Å must exceed the contact distance 2R = "
-                             f"{pot.contact!r} Å")
+            raise ValueError(f"cutoff {plain(cut.cutoff)} Å must exceed the contact distance 2R = "
+                             f"{plain(pot.contact)} Å")
         skin = 0.05 * cut.cutoff if p["skin"] is None else p["skin"]
         return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms(), \
             float(radius)

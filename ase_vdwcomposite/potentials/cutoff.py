@@ -20,6 +20,7 @@ the first two modes.  The kernels take that form as a 3-vector ``c = (r_on, r_c,
 import numpy as np
 
 from .._jit import jit
+from ..errors import plain
 
 
 MODES = ("truncate", "shift", "smooth")
@@ -89,11 +90,12 @@ class Cutoff:
         if mode not in MODES:
             raise ValueError(f"unknown cutoff mode {mode!r}; expected one of {MODES}")
         if not (np.isfinite(cutoff) and cutoff > 0):
-            raise ValueError(f"cutoff must be a positive finite distance in Å, got {cutoff!r}")
+            raise ValueError(f"cutoff must be a positive finite distance in Å, got {plain(cutoff)}")
         if width is None:
             width = DEFAULT_WIDTH_FRACTION * cutoff
         if mode == "smooth" and not (0 < width <= cutoff):
-            raise ValueError(f"switching width must be in (0, cutoff={cutoff}] Å, got {width!r}")
+            raise ValueError(f"switching width must be in (0, cutoff={cutoff}] Å, got "
+                             f"{plain(width)}")
         self.cutoff = float(cutoff)
         self.mode = mode
         self.width = float(width) if mode == "smooth" else 0.0

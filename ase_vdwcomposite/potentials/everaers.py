@@ -30,6 +30,7 @@ from math import comb, inf, log, sqrt
 import numpy as np
 
 from .._jit import jit
+from ..errors import plain
 
 # Attraction beyond 4R: U_A = -(A/3) w³ Σ_j W_COEF[j] w²ʲ, W_COEF[j] = 1 − 1/(2j + 3);
 # w² ≤ 1/49 there, so 10 terms leave < 2e-17 relative.  Evaluated by Estrin's scheme (short
@@ -255,7 +256,7 @@ class Everaers:
     def __init__(self, radius, sigma, hamaker):
         radii = np.atleast_1d(np.asarray(radius, dtype=float))
         if radii.size not in (1, 2):
-            raise ValueError(f"radius must be one value or a pair, got {radius!r}")
+            raise ValueError(f"radius must be one value or a pair, got {plain(radius)}")
         if radii.size == 2 and radii[0] != radii[1]:
             raise NotImplementedError(
                 f"unequal radii {tuple(radii)} Å are not implemented yet; "
@@ -325,7 +326,7 @@ class Everaers:
 def _check_positive(**values):
     for name, v in values.items():
         if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+            raise ValueError(f"{name} must be a positive finite number, got {plain(v)}")
 
 
 @functools.lru_cache(maxsize=64)

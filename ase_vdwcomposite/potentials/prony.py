@@ -37,6 +37,7 @@ import numpy as np
 
 from .. import units
 from .._jit import jit
+from ..errors import plain
 
 #: The paper's series: G∞ = 1 MPa, G₁ = 10 MPa, τ₁ = 1 s.
 PAPER_MPA = dict(g_inf=1.0, g=(10.0,), tau=(1.0,))
@@ -61,7 +62,7 @@ def step_coefficients(dt, g_k, tau_k):
     """
     dt = float(dt)
     if not (np.isfinite(dt) and dt >= 0):
-        raise ValueError(f"time step dt must be a finite non-negative time in s, got {dt!r}")
+        raise ValueError(f"time step dt must be a finite non-negative time in s, got {plain(dt)}")
     g_k = np.asarray(g_k, dtype=float)
     x_k = dt / np.asarray(tau_k, dtype=float)  # in [0, inf]
     a_k = np.exp(-x_k)
@@ -117,14 +118,15 @@ class Prony:
             raise ValueError(f"Prony series: {len(g_k)} moduli G_k but {len(tau_k)} relaxation "
                              "times tau_k")
         if not (np.isfinite(self.g_inf) and self.g_inf >= 0):
-            raise ValueError(f"G_inf must be a finite modulus >= 0 (eV/Å³), got {self.g_inf!r}")
+            raise ValueError("G_inf must be a finite modulus >= 0 (eV/Å³), got "
+                             f"{plain(self.g_inf)}")
         for k, (g, tau) in enumerate(zip(g_k, tau_k)):
             if not (np.isfinite(g) and g >= 0):
                 raise ValueError(f"Prony term {k}: G_k must be a finite modulus >= 0 (eV/Å³), "
-                                 f"got {g!r}")
+                                 f"got {plain(g)}")
             if not (tau > 0):  # nan fails too
                 raise ValueError(f"Prony term {k}: tau_k must be a time > 0 in s (inf allowed), "
-                                 f"got {tau!r}")
+                                 f"got {plain(tau)}")
 
     # --- construction at the edges ------------------------------------------------------------
     @classmethod
