@@ -2,10 +2,14 @@
 text of a value in their messages."""
 import numbers
 
+import numpy as np
+
 
 def plain(x):
     """A value as an error message shows it: numbers plain (``0.0``, never
     ``np.float64(0.0)``), tuples and lists of them likewise, anything else by its repr."""
+    if isinstance(x, np.generic):
+        x = x.item()
     if isinstance(x, bool):
         return repr(x)
     if isinstance(x, numbers.Integral):
