@@ -8,7 +8,9 @@ potential, eV), ``forces`` and ``stress`` (the virial stress, Voigt, eV/Å³; 2D
 |a₃|).  ``forces`` (eV/Å) are the residual forces: the particle forces projected onto the
 aggregates' rigid-body modes (:func:`residual_forces`), ~0 at a minimum, so the ``fmax`` of
 ``ase db`` and ``ase gui`` judges convergence.  The particle forces before that projection
-(N × 3, eV/Å) are ``info['particle_forces']`` (:data:`PARTICLE_FORCES`).  No ``info`` key
+(N × 3, eV/Å) are ``info['particle_forces']`` (:data:`PARTICLE_FORCES`; in a ``.traj``
+stored binary beside the atoms, where the readers here find them and ``ase.io.read`` does
+not).  No ``info`` key
 collides with a calculator property, so ``ase.io`` writes a frame to ``.traj``, extxyz or an
 ``ase db`` and reads it back unchanged, with only ASE installed.
 
@@ -61,6 +63,8 @@ FIELDS = {
     "separation_shift": ("Å", "the largest translation of an aggregate by those pushes"),
     "deform_increments": ("", "affine increments of the deformation (1; more when jammed "
                               "contacts split the step; 0 on a hold)"),
+    "necks_yielded": ("", "aggregate necks that yielded in the step (each split an aggregate "
+                          "in two: the tags hold the pieces)"),
 }
 #: The step's state, kept in ``info`` in memory and stored binary in a ``.traj``.
 STATE_KEYS = ("bonds", "strain_run")
@@ -116,19 +120,21 @@ def structure(frame_atoms, rigid=True):
 # --- .traj files -------------------------------------------------------------------------------
 def write(traj, atoms):
     """Append the frame ``atoms`` to the open :class:`ase.io.Trajectory` ``traj``: its state
-    (:data:`STATE_KEYS` in ``info``) as binary arrays beside the atoms, the rest as ASE writes
-    it."""
-    state = {k: atoms.info[k] for k in STATE_KEYS if k in atoms.info}
+    (:data:`STATE_KEYS` in ``info``) and particle forces (:data:`PARTICLE_FORCES`) as binary
+    arrays beside the atoms, the rest as ASE writes it."""
+    aside = [k for k in (*STATE_KEYS, PARTICLE_FORCES) if k in atoms.info]
     info = atoms.info
     try:
-        if state:
-            # the frame without its state, written as it is (a copy would deep-copy the state)
-            atoms.info = {k: v for k, v in info.items() if k not in state}
+        if aside:
+            # the frame without them, written as it is (a copy would deep-copy the state)
+            atoms.info = {k: v for k, v in info.items() if k not in aside}
             child = traj.backend.child("strain")
-            if "bonds" in state:
-                _write_dict(child.child("bonds"), state["bonds"])
-            if "strain_run" in state:
-                _write_dict(child.child("run"), state["strain_run"])
+            if "bonds" in info:
+                _write_dict(child.child("bonds"), info["bonds"])
+            if "strain_run" in info:
+                _write_dict(child.child("run"), info["strain_run"])
+            if PARTICLE_FORCES in info:  # ASE would write them as JSON: 2 ms per 500 particles
+                child.write(PARTICLE_FORCES, np.asarray(info[PARTICLE_FORCES], dtype=float))
         # the results handed over: ASE would otherwise compare the atoms with the calculator's
         # (np.allclose over every array) once per stored property, 1 ms of a 20 ms strain step
         results = dict(atoms.calc.results) if isinstance(atoms.calc, SinglePointCalculator) \
@@ -181,9 +187,12 @@ def _upgrade(atoms):
 
 
 def read_traj_frame(traj, index=-1, state=True):
-    """Frame ``index`` of an open strain-run :class:`ase.io.Trajectory`, with its state in
-    ``info`` (``state=True``) or without it."""
+    """Frame ``index`` of an open strain-run :class:`ase.io.Trajectory`, with its particle
+    forces and (``state=True``) its state in ``info``."""
     atoms = _upgrade(traj[index])
+    item = traj.backend[index]
+    if "strain" in item and PARTICLE_FORCES in item.strain:
+        atoms.info[PARTICLE_FORCES] = np.asarray(item.strain.get(PARTICLE_FORCES))
     if state:
         atoms.info.update(state_of(traj, index))
     else:
