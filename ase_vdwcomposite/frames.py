@@ -10,9 +10,8 @@ aggregates' rigid-body modes (:func:`residual_forces`), ~0 at a minimum, so the 
 ``ase db`` and ``ase gui`` judges convergence.  The particle forces before that projection
 (N × 3, eV/Å) are ``info['particle_forces']`` (:data:`PARTICLE_FORCES`; in a ``.traj``
 stored binary beside the atoms, where the readers here find them and ``ase.io.read`` does
-not).  No ``info`` key
-collides with a calculator property, so ``ase.io`` writes a frame to ``.traj``, extxyz or an
-``ase db`` and reads it back unchanged, with only ASE installed.
+not).  No ``info`` key collides with a calculator property, so ``ase.io`` writes a frame to
+``.traj``, extxyz or an ``ase db`` and reads it back unchanged, with only ASE installed.
 
 The step's state — the bond state (:class:`~ase_vdwcomposite.BondState`, arrays) and the run's
 settings — is what the next step needs besides the atoms.  In memory it sits in ``info`` under

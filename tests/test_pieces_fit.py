@@ -71,16 +71,18 @@ def same_value(a, b, key):
         assert np.array_equal(np.asarray(a), np.asarray(b)), key
 
 
-def same_frame(a, b, *, info=True, state=True, atol=0.0):
+def same_frame(a, b, *, info=True, state=True, particle_forces=True, atol=0.0):
     """b is a read-back a: positions, cell, tags, energy and forces (to ``atol``: extxyz
-    prints 8 decimals), and ``info`` (without the state unless ``state``)."""
+    prints 8 decimals), and ``info`` (without the state unless ``state``, without the particle
+    forces unless ``particle_forces``)."""
     assert np.allclose(a.positions, b.positions, rtol=0, atol=atol)
     assert np.allclose(a.cell, b.cell, rtol=0, atol=atol)
     assert np.array_equal(a.get_tags(), b.get_tags())
     assert b.get_potential_energy() == pytest.approx(a.get_potential_energy(), rel=1e-15)
     assert np.allclose(a.calc.results["forces"], b.calc.results["forces"], rtol=0, atol=atol)
     if info:
-        keys = {k for k in a.info if state or k not in frames.STATE_KEYS}
+        keys = {k for k in a.info if (state or k not in frames.STATE_KEYS)
+                and (particle_forces or k != frames.PARTICLE_FORCES)}
         assert keys <= set(b.info), keys - set(b.info)
         for key in keys:
             same_value(a.info[key], b.info[key], key)
@@ -103,8 +105,10 @@ def test_every_frame_read_goes_to_every_writer_and_reads_back(run, tmp_path, rea
     same_frame(frame, back[0], state=keeps_state, atol=atol)
     assert ("bonds" in back[0].info) == (with_state and keeps_state)
     same_frame(frame, frames.read_frame(out, 0), state=False, atol=atol)
-    # plain ASE reads every file the writers wrote (an ase db row keeps info as row data)
-    same_frame(frame, read(out), info=writer != ".db", state=False, atol=atol)
+    # plain ASE reads every file the writers wrote (an ase db row keeps info as row data; a
+    # .traj keeps the particle forces binary beside the atoms, where ASE does not look)
+    same_frame(frame, read(out), info=writer != ".db", state=False,
+               particle_forces=writer != ".traj", atol=atol)
     if writer == ".traj":
         same_frame(frame, _traj_frame(out, 0), state=keeps_state)
 
@@ -124,11 +128,13 @@ def test_a_frame_passes_the_writers_in_any_order(run, tmp_path, order):
 
 # --- forces: residual and particle ---------------------------------------------------------
 def test_a_converged_frame_reads_as_converged_in_ase_db_and_ase_gui(run, tmp_path):
-    plain_frames = read(run, ":")
+    plain_frames = frames.read_frames(run, rigid=False)
     assert all(f.info["converged"] for f in plain_frames)
     path = tmp_path / "run.db"
     with connect(path) as db:
         ids = [frames.to_db(db, f) for f in frames.read_frames(run)]
+    for f in read(run, ":"):  # what plain ASE reads of the .traj
+        assert np.linalg.norm(f.get_forces(), axis=1).max() <= GTOL
     db = connect(path)
     strained = [f for f in plain_frames if f.info["strain"] > 0]
     assert strained
@@ -151,9 +157,12 @@ def test_a_converged_frame_reads_as_converged_in_ase_db_and_ase_gui(run, tmp_pat
             assert np.linalg.norm(images.get_forces(images[k]), axis=1).max() <= GTOL
 
 
-def test_structure_of_a_frame_leaves_the_particle_forces_out(run):
+def test_particle_forces_are_binary_in_a_traj_and_not_part_of_the_structure(run):
+    with Trajectory(str(run)) as traj:
+        assert frames.PARTICLE_FORCES not in traj.backend[2].info
+        assert traj.backend[2].strain.get(frames.PARTICLE_FORCES).shape == (21, 3)
     frame = frames.read_frame(run, 2)
-    assert frames.PARTICLE_FORCES in frame.info
+    assert frame.info[frames.PARTICLE_FORCES].shape == (21, 3)
     assert frames.PARTICLE_FORCES not in frames.structure(frame).info
 
 
