@@ -78,7 +78,8 @@ class RigidAggregates:
         raise AttributeError(
             "RigidAggregates is not stored in files (ASE cannot rebuild third-party "
             "constraints when reading); it is rebuilt from tags and positions with "
-            "RigidAggregates.attach(atoms). To write an ase.db row, drop it first: "
+            "RigidAggregates.attach(atoms). To write an ase db row, use "
+            "ase_vdwcomposite.frames.to_db(db, atoms), which leaves it out, or drop it first: "
             "atoms.set_constraint()")
 
     # --- geometry of the current state -------------------------------------------------------
