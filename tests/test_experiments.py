@@ -231,13 +231,12 @@ def test_dask_cluster_gives_the_same_tables_as_local_processes(tiny, tmp_path):
     assert (tmp_path / "strain" / "ensemble_f0.30.csv").read_text() == local
 
 
-def test_failed_members_are_retried_reported_and_set_the_exit_status(tmp_path, capsys):
-    status = main(["paper", "strain", "--out", str(tmp_path), "--method", "bogus",
+def test_a_bad_setting_is_refused_before_any_member_runs(tmp_path, capsys):
+    status = main(["paper", "strain", "--out", str(tmp_path / "out"), "--method", "bogus",
                    "--retries", "1", *TINY[:-1]])
-    assert status == 1
-    report = (tmp_path / "strain" / "report.md").read_text()
-    assert "Failed members" in report and "method must be one of" in report
-    assert "2 failed" in capsys.readouterr().err
+    assert status == 2
+    assert "method must be one of" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # no folder, no report: nothing ran
 
 
 @pytest.mark.slow

@@ -56,18 +56,57 @@ def models_from_args(args):
     return models or [Threshold()]
 
 
-def run(args):
-    """Handler of ``analyze``: 0 when done (errors propagate to the command's one-line report)."""
-    from ..analysis.trajectory import analyze_trajectory, ensemble_table
+def check(args):
+    """Every option of ``analyze``, before any frame is read or file written: ValueError
+    naming the option, its value and unit."""
+    from ..analysis.measures import measure_names
+    from ..protocols.schedule import check_number
 
     if args.output is not None and len(args.trajectories) > 1:
         raise ValueError("--output names the CSV of one trajectory; with several use --outdir "
                          "(and --ensemble)")
-    models = models_from_args(args)
-    tables = []
     for path in args.trajectories:
         if not path.is_file():
             raise FileNotFoundError(f"no trajectory {path}")
+    for gap in args.threshold or ():
+        check_number("--threshold", gap, "Å", "a tunnelling gap")
+    for barrier in args.simmons or ():
+        check_number("--simmons", barrier, "eV", "a barrier")
+    check_number("--area", args.area, "Å²", "a contact area")
+    check_number("--simmons-threshold", args.simmons_threshold, "Å", "a gap")
+    if args.radius is not None:
+        check_number("--radius", args.radius, "Å", "a particle radius")
+    if not isinstance(args.index, int):
+        from ase.io.formats import string2index
+        try:
+            ok = isinstance(string2index(args.index), (int, slice))
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"--index {args.index!r}: not an ASE index (e.g. ':', '-1', "
+                             "'0:10:2')")
+    known = set(measure_names(3)) | {"inverse_kbar"}
+    if args.measure not in known:
+        raise ValueError(f"--measure {args.measure!r}: choose one of {', '.join(sorted(known))}")
+    for option, path in (("-o/--output", args.output), ("--ensemble", args.ensemble),
+                         ("--plot", args.plot)):
+        if path is not None and path.is_dir():
+            raise IsADirectoryError(f"{option} {path} is a folder, not a file")
+        if path is not None and not path.absolute().parent.is_dir():
+            raise FileNotFoundError(f"{option} {path}: no folder {path.parent}")
+    if args.outdir is not None and args.outdir.exists() and not args.outdir.is_dir():
+        raise NotADirectoryError(f"--outdir {args.outdir} is a file, not a folder")
+
+
+def run(args):
+    """Handler of ``analyze``: 0 when done (errors propagate to the command's one-line report).
+    Every option and trajectory is checked before the first frame is analysed."""
+    from ..analysis.trajectory import analyze_trajectory, ensemble_table
+
+    check(args)
+    models = models_from_args(args)
+    tables = []
+    for path in args.trajectories:
         out = args.output or (args.outdir or path.parent) / (path.stem + ".csv")
         if args.outdir is not None:
             args.outdir.mkdir(parents=True, exist_ok=True)

@@ -50,6 +50,58 @@ def register(sub):
 
 
 
+def check(args):
+    """Every option of ``build``, before the build: ValueError naming the option, its value
+    and unit."""
+    from pathlib import Path
+
+    from ase.io.formats import UnknownFileTypeError, filetype, ioformats
+
+    from ..protocols.schedule import check_number
+
+    for count, size in args.mixture:
+        if count < 1 or size < 1:
+            raise ValueError(f"--mixture {count}x{size}: counts and sizes must be >= 1")
+    if args.fraction is not None:
+        check_number("--fraction", args.fraction, "", "an area/volume fraction", maximum=1.0)
+    if args.cell is not None:
+        if len(args.cell) != args.dim:
+            raise ValueError(f"--cell needs {args.dim} lengths for --dim {args.dim}, got "
+                             f"{len(args.cell)}")
+        for x in args.cell:
+            check_number("--cell", x, "Å", "a cell length")
+    check_number("--radius", args.radius, "Å", "a particle radius")
+    if args.seed is not None:
+        check_number("--seed", args.seed, "", "a whole number", inclusive=True, whole=True)
+    if args.min_gap is not None:
+        check_number("--min-gap", args.min_gap, "Å", "a gap", inclusive=True)
+    check_number("--max-attempts", args.max_attempts, "", "a whole number of tries",
+                 minimum=1, inclusive=True, whole=True)
+    try:
+        fmt = filetype(args.output, read=False)
+        writable = ioformats[fmt].can_write
+    except (UnknownFileTypeError, KeyError):
+        fmt, writable = None, False
+    if not writable:
+        raise ValueError(f"-o/--output {args.output}: ASE cannot write "
+                         f"{'this format' if fmt is None else repr(fmt)}; use e.g. .traj, "
+                         ".extxyz or .cif")
+    for option, path in (("-o/--output", args.output), ("--png", args.png)):
+        if path is None:
+            continue
+        path = Path(path)
+        if path.is_dir():
+            raise IsADirectoryError(f"{option} {path} is a folder, not a file")
+        if not path.absolute().parent.is_dir():
+            raise FileNotFoundError(f"{option} {path}: no folder {path.parent}")
+    if args.png is not None:
+        from matplotlib.figure import Figure
+        kinds = Figure().canvas.get_supported_filetypes()
+        if Path(args.png).suffix.lstrip(".").lower() not in kinds:
+            raise ValueError(f"--png {args.png}: not a picture format matplotlib writes "
+                             f"({', '.join(sorted(kinds))})")
+
+
 def run(args):
     import sys
 
@@ -59,6 +111,7 @@ def run(args):
 
     if (args.fraction is None) == (args.cell is None):
         raise SystemExit("vdwcomposite build: give exactly one of --fraction and --cell")
+    check(args)
     def progress(step, fraction):
         print(f"vdwcomposite build: compressing, step {step}: {what} fraction {fraction:.4f}",
               file=sys.stderr, flush=True)

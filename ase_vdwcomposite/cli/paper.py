@@ -85,7 +85,11 @@ def register(subparsers):
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:port); default local processes")
     g.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
-    g.add_argument("--retries", type=int, default=1, help="retries of a failed member (1)")
+    g.add_argument("--retries", type=int, default=1,
+                   help="retries of a member whose failure a retry can change: its worker "
+                        "process died or was killed, memory ran out, or the environment "
+                        "failed (OSError such as a lost connection); a deterministic error "
+                        "(bad input, a jam, a minimiser failure) is not retried (1)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
@@ -122,15 +126,34 @@ def run(args):
     from ..experiments.paper import EXPERIMENTS, run_experiment
 
     names = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
+    # every experiment's settings checked before the first one runs
+    exps = [experiment_from_args(args, name, getattr(args, "argv", None)) for name in names]
     status = 0
-    for name in names:
-        exp = experiment_from_args(args, name, getattr(args, "argv", None))
-        path, failed = run_experiment(exp)
-        figures = ", ".join(str(p) for p in sorted(path.parent.glob("*.png")))
-        runs = "" if name == "system1" else f"; trajectories in {exp.out / 'runs'}/"
-        print(f"paper {name}: wrote {path}" + (f" ({len(failed)} member(s) FAILED, listed "
-                                               "there)" if failed else "")
-              + (f", figures {figures}" if figures else "")
-              + f", CSV tables in {path.parent}/{runs}")
+    for name, exp in zip(names, exps):
+        written = []
+        path, failed = run_experiment(exp, written)
+        print(closing_line(name, exp, path, failed, written))
         status = max(status, 1 if failed else 0)
     return status
+
+
+def closing_line(name, exp, path, failed, written):
+    """What ``paper <name>`` wrote: the report, and of the figures, tables and trajectories
+    only those that exist."""
+    from ..experiments.runs import run_path
+
+    written = [p for p in written if p.exists()]
+    figures = [str(p) for p in written if p.suffix == ".png"]
+    tables = [str(p.relative_to(exp.folder)) for p in written if p.suffix == ".csv"]
+    if name == "system1":
+        trajs = sorted((exp.folder / "runs").glob("*/seed*.traj"))
+        where = exp.folder / "runs"
+    else:
+        trajs = [t for t in (run_path(exp.out, c, s) for c in exp.cases() for s in exp.seeds)
+                 if t.exists()]
+        where = exp.out / "runs"
+    return (f"paper {name}: wrote {path}"
+            + (f" ({len(failed)} member(s) FAILED, listed there)" if failed else "")
+            + (f", figures {', '.join(figures)}" if figures else "")
+            + (f", CSV tables {', '.join(tables)} in {exp.folder}/" if tables else "")
+            + (f"; {len(trajs)} trajectories in {where}/" if trajs else ""))

@@ -11,6 +11,7 @@ frame.
 An :class:`Experiment` holds the settings of one invocation; :meth:`Experiment.quick` gives the
 small variant (fewer seeds and steps) for demos and tests.
 """
+import dataclasses
 import hashlib
 import json
 import time
@@ -23,7 +24,8 @@ import numpy as np
 from .. import units
 from ..analysis import Simmons, Table, Threshold, ensemble_table
 from ..analysis.trajectory import model_units
-from .ensemble import Member, run_members
+from ..protocols.schedule import check_number
+from .ensemble import Member, check_execution, run_members
 from .phenomena import Phases, growth_with_density, phenomena, stress_time_constant
 from .runs import (
     FRACTIONS,
@@ -32,12 +34,15 @@ from .runs import (
     StrainCase,
     analysis_member,
     run_path,
+    stopped_at,
     strain_member,
     warm_build,
     warm_strain,
 )
 
 EXPERIMENTS = ("system1", "strain", "stress-vs-resistivity", "conduction-models")
+#: The :class:`~.runs.StrainCase` settings an :class:`Experiment`'s ``case`` may hold.
+_CASE_FIELDS = {f.name for f in dataclasses.fields(StrainCase)} - {"fraction", "steps"}
 #: Conduction model of the strain experiments (the paper's 3 nm threshold).
 DEFAULT_MODEL = Threshold(3 * units.nm)
 
@@ -89,11 +94,39 @@ class Experiment:
             raise ValueError(f"unknown experiment {self.name!r}; choose one of "
                              f"{', '.join(EXPERIMENTS)}")
         object.__setattr__(self, "out", Path(self.out))
+        if self.out.exists() and not self.out.is_dir():
+            raise NotADirectoryError(f"out {self.out} is a file, not a folder")
+        if not isinstance(self.case, dict):
+            raise TypeError(f"case must be a dict of StrainCase settings, got "
+                            f"{type(self.case).__name__}")
+        unknown = sorted(set(self.case) - _CASE_FIELDS)
+        if unknown:
+            raise TypeError(f"case: unknown StrainCase setting {unknown[0]!r}; known: "
+                            f"{', '.join(sorted(_CASE_FIELDS))}")
         if self.seeds is None:
             object.__setattr__(self, "seeds", tuple(range(1, 6 if self.name == "system1" else 21)))
+        for s in self.seeds:
+            check_number("a seed", s, "", "a whole number", inclusive=True, whole=True)
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
         if not self.seeds:
             raise ValueError("an experiment needs at least one seed")
+        object.__setattr__(self, "fractions", tuple(self.fractions))
+        if not self.fractions:
+            raise ValueError("an experiment needs at least one fraction")
+        for f in self.fractions:
+            check_number("a fraction", f, "", "an area/volume fraction", maximum=1.0)
+        gtols = tuple(self.gtols) if isinstance(self.gtols, (tuple, list)) else (self.gtols,)
+        if not gtols:
+            raise ValueError("gtols must hold at least one gtol checkpoint (eV/Å)")
+        for g in gtols:
+            check_number("a gtols checkpoint", g, "eV/Å", "a gradient norm")
+        object.__setattr__(self, "gtols", tuple(float(g) for g in gtols))
+        check_number("system1_maxiter", self.system1_maxiter, "", "a whole number of iterations",
+                     minimum=1, inclusive=True, whole=True)
+        check_execution(retries=self.retries, workers=self.workers, scheduler=self.scheduler,
+                        progress=self.progress)
+        if self.command is not None and not isinstance(self.command, str):
+            raise TypeError(f"command must be a string, got {type(self.command).__name__}")
         for what, values in (("seed", self.seeds), ("fraction", self.fractions)):
             if len(set(values)) != len(values):
                 raise ValueError(f"a {what} is given twice: {values!r}")
@@ -110,6 +143,7 @@ class Experiment:
                 len(self.fractions) != 1:
             raise ValueError(f"{self.name} analyses one density; got fractions "
                              f"{self.fractions!r}")
+        self.cases()  # every strain setting (system1: its cutoff) checked before any work
 
     @classmethod
     def quick(cls, name, **kw):
@@ -161,9 +195,24 @@ def _stream(progress):
     return sys.stderr if progress is True else progress
 
 
-def ensure_runs(exp, log=None):
+def _failure(what, report, key, traj=None, strain=False):
+    """A failed member as the report lists it: ``key``, ``what``, ``error`` (one line),
+    ``attempts``, ``retryable``, ``traj`` (its trajectory, if any) and, for a strain run,
+    where it stopped (:func:`~.runs.stopped_at`: frames kept, step, time s, strain)."""
+    f = report.failures.get(key, {})
+    error = f.get("error") or report.failed[key].splitlines()[0]
+    out = dict(key=key, what=what, error=error, attempts=int(f.get("attempts", 1)),
+               retryable=bool(f.get("retryable", False)),
+               traj=None if traj is None else str(traj))
+    if strain:
+        out.update(stopped_at(traj))
+    return out
+
+
+def ensure_runs(exp, log=None, failures=None):
     """Run (or skip, or continue) every strain member of ``exp``; returns
-    ({(case, seed): trajectory}, failures {key: message})."""
+    ({(case, seed): trajectory}, failures {key: message}).  ``failures``, a list if given,
+    gets each failure as data (:func:`_failure`: error, attempts, the step it stopped at)."""
     members, paths = [], {}
     for case in exp.cases():
         for seed in exp.seeds:
@@ -178,12 +227,15 @@ def ensure_runs(exp, log=None):
     warm = [partial(w, todo[0].kwargs["case"]) for w in (warm_strain, warm_build)] if todo else []
     report = _members_done(members, exp, "strain runs", log, warm)
     failed = dict(report.failed) if report else {}
+    if failures is not None:
+        failures += [_failure("strain run", report, key, paths[key][1], strain=True)
+                     for key in failed]
     return {run: traj for key, (run, traj) in paths.items() if key not in failed}, failed
 
 
-def ensure_tables(exp, runs, models, tag, log=None):
+def ensure_tables(exp, runs, models, tag, log=None, failures=None):
     """Analysis tables of every run under ``models`` (cached as ``seedNN.<tag>.csv``);
-    returns ({(case, seed): Table}, failures)."""
+    returns ({(case, seed): Table}, failures); ``failures`` as in :func:`ensure_runs`."""
     members, csvs = [], {}
     for (case, seed), traj in runs.items():
         csv = traj.with_name(f"{traj.stem}.{tag}.csv")
@@ -194,6 +246,8 @@ def ensure_tables(exp, runs, models, tag, log=None):
                               csv.with_suffix(".done.json")))
     report = _members_done(members, exp, f"analysis ({tag})", log)
     failed = dict(report.failed) if report else {}
+    if failures is not None:
+        failures += [_failure(f"analysis ({tag})", report, key) for key in failed]
     tables = {run: Table.read_csv(csv) for key, (run, csv) in csvs.items() if key not in failed}
     return tables, failed
 
@@ -233,32 +287,40 @@ def summary_table(tables, label, unit=None):
 
 
 # --- the experiments --------------------------------------------------------------------------
-def run_experiment(exp):
-    """Run ``exp`` (an :class:`Experiment`) end to end; returns the report's path and the
-    failures {member key: message} (empty when every member finished)."""
+def run_experiment(exp, written=None):
+    """Run ``exp`` (an :class:`Experiment`, its settings checked when it was made) end to end;
+    returns the report's path and the failures {member key: message} (empty when every member
+    finished).  ``written``, a list if given, gets the path of every file of the experiment's
+    folder this call wrote (the report, figures, tables)."""
     from . import report
     t0 = time.perf_counter()
-    log = []
+    log, failures, files = [], [], []
     exp.folder.mkdir(parents=True, exist_ok=True)
     if exp.name == "system1":
-        result, failed = _system1(exp, log)
+        result, failed = _system1(exp, log, failures)
     else:
-        runs, failed = ensure_runs(exp, log)
+        runs, failed = ensure_runs(exp, log, failures)
         models = paper_models() if exp.name == "conduction-models" else \
             {DEFAULT_MODEL.label: DEFAULT_MODEL}
         tag = "models" if exp.name == "conduction-models" else DEFAULT_MODEL.label
-        tables, failed_analysis = ensure_tables(exp, runs, models, tag, log)
+        tables, failed_analysis = ensure_tables(exp, runs, models, tag, log, failures)
         failed |= failed_analysis
-        result = _strain_results(exp, tables, models)
+        result = _strain_results(exp, tables, models, files)
     result["wall_time"] = time.perf_counter() - t0
     result["members"] = log
     result["failed"] = failed
+    result["failures"] = failures
+    result["written"] = files
     path = report.write(exp, result)
+    if written is not None:
+        written += [path] + [f for f in files if f != path]
     return path, failed
 
 
-def _strain_results(exp, tables, models):
-    """Per case: run tables, summary tables (CSV), phenomena per model."""
+def _strain_results(exp, tables, models, written=None):
+    """Per case: run tables, summary tables (CSV; their paths appended to ``written``),
+    phenomena per model."""
+    written = [] if written is None else written
     phases = Phases.from_steps(exp.steps)
     cases = []
     for case in exp.cases():
@@ -268,12 +330,15 @@ def _strain_results(exp, tables, models):
         entry = dict(case=case, runs=runs, seeds=[s for s in exp.seeds if (case, s) in tables],
                      summaries={}, phenomena={})
         (exp.folder / "full").mkdir(exist_ok=True)  # every column of every model, mean and sem
-        ensemble_table(runs).write_csv(exp.folder / "full" / f"ensemble_f{case.fraction:.2f}.csv")
+        full = exp.folder / "full" / f"ensemble_f{case.fraction:.2f}.csv"
+        ensemble_table(runs).write_csv(full)
+        written.append(full)
         tau_stress = stress_time_constant(runs, phases)  # one stress for every model
         for label in models:
             summ = summary_table(runs, label, getattr(models[label], "unit", None))
             name = f"ensemble_f{case.fraction:.2f}" + ("" if len(models) == 1 else f"_{label}")
             summ.write_csv(exp.folder / f"{name}.csv")
+            written.append(exp.folder / f"{name}.csv")
             entry["summaries"][label] = summ
             entry["phenomena"][label] = [
                 phenomena(runs, f"{label}:rhobar", phases, tau_stress=tau_stress),
@@ -358,7 +423,7 @@ def system1_member(traj, seed, gtols, maxiter, cutoff=None):
     return dict(traj=str(traj), stages=stages, wall_time=time.perf_counter() - t0)
 
 
-def _system1(exp, log):
+def _system1(exp, log, failures=None):
     members, paths = [], {}
     settings = dict(gtols=[float(g) for g in exp.gtols], maxiter=int(exp.system1_maxiter),
                     cutoff=exp.case.get("cutoff"))
@@ -372,6 +437,9 @@ def _system1(exp, log):
                                    cutoff=exp.case.get("cutoff")),
                               traj.with_suffix(".done.json")))
     report = _members_done(members, exp, "system1", log)
+    if failures is not None:
+        failures += [_failure("system1 run", report, key, paths[key][1])
+                     for key in report.failed]
     from ..analysis import analyze_trajectory
     tables, stages = {}, {}
     for key, (seed, traj) in paths.items():

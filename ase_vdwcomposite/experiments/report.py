@@ -1,5 +1,7 @@
 """The Markdown report of an experiment (``<out>/<experiment>/report.md``), with its figures
 (drawn by :mod:`ase_vdwcomposite.plotting`)."""
+from pathlib import Path
+
 import numpy as np
 
 from ..plotting import (models_figure, save_png, strain_figure, stress_figure, system1_columns,
@@ -115,9 +117,7 @@ def write(exp, result):
                      + f"; {seconds:.0f} s of member wall time in all")
     lines.append("")
     if result["failed"]:
-        lines += ["**Failed members** (retried, then left out of every table below):", ""]
-        lines += [f"- `{k}`: {v.splitlines()[0] if v else ''}" for k, v in result["failed"].items()]
-        lines.append("")
+        lines += _failures(exp, result)
     if exp.name == "system1":
         lines += _system1_report(exp, result)
     elif exp.name == "strain":
@@ -129,6 +129,61 @@ def write(exp, result):
     path = folder / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _cell(text):
+    """Text as one Markdown table cell (``|`` escaped, one line)."""
+    return " ".join(str(text).split()).replace("|", r"\|")
+
+
+def _attempts(f, retries):
+    """How often a failed member ran, and why not more often."""
+    n = f["attempts"]
+    if n > 1:
+        return f"{n} (retried {n - 1} time{'s' if n > 2 else ''})"
+    if not f["retryable"]:
+        return "1 (not retried: a deterministic error, which a retry repeats)"
+    return f"1 (not retried: retries {retries})"
+
+
+def _where(f, out):
+    """Failed at, t (s), strain and frames kept: the cells of a failed member's row (its
+    trajectory named relative to the output folder ``out``)."""
+    if "frames" not in f:
+        return "–", "–", "–", "–"
+    if f.get("error_reading"):
+        return "?", "–", "–", _cell(f["error_reading"])
+    step, n = f.get("step"), f["frames"]
+    traj = Path(f["traj"]).absolute()
+    if traj.is_relative_to(Path(out).absolute()):
+        traj = traj.relative_to(Path(out).absolute())
+    kept = "none" if not n else f"{n} (steps 0–{n - 1}) in `{traj}`; a rerun resumes there"
+    if step is None:
+        return "after the last step", "–", "–", kept
+    if step == 0:
+        return "the start (build or equilibration)", "0", "0", kept
+    return (f"step {step} of {f['nsteps']}", f"{f['time']:g}", f"{f['strain']:g}", kept)
+
+
+def _failures(exp, result):
+    """The failed members as a table: where each stopped, its error, its attempts."""
+    failures = result.get("failures") or [
+        dict(key=k, what="member", error=v.splitlines()[0] if v else "", attempts=1,
+             retryable=False) for k, v in result["failed"].items()]
+    rows = ["| member | failed at | t (s) | strain | frames kept | error | attempts |",
+            "|---|---|---|---|---|---|---|"]
+    for f in failures:
+        at, t, strain, kept = _where(f, exp.out)
+        rows.append(f"| `{f['key']}` ({f['what']}) | {at} | {t} | {strain} | {kept} | "
+                    f"{_cell(f['error'])} | {_attempts(f, exp.retries)} |")
+    return ["**Failed members**, left out of every table and figure below:", "",
+            "\n".join(rows), ""]
+
+
+def _save(result, figure, path):
+    """Save ``figure`` to ``path`` and note it among the files written."""
+    save_png(figure, path)
+    result.setdefault("written", []).append(path)
 
 
 def command_line(exp):
@@ -151,7 +206,7 @@ def _strain_report(exp, result):
     cases = result["cases"]
     if not cases:
         return ["No finished runs."]
-    save_png(strain_figure(cases, label), exp.folder / "strain.png")
+    _save(result, strain_figure(cases, label), exp.folder / "strain.png")
     out = _settings(exp, result) + ["![1/k̄ and ρ̄ against time](strain.png)", "",
                                     "Tables: " + ", ".join(f"`ensemble_f{c['case'].fraction:.2f}"
                                                            ".csv`" for c in cases) +
@@ -179,7 +234,8 @@ def _stress_report(exp, result):
     phases = Phases.from_steps(exp.steps)
     fits = {"stress": prony_fits(s["time"], s["stress"], phases),
             "rhobar": prony_fits(s["time"], s["rhobar"], phases)}
-    save_png(stress_figure(case, label, phases, fits), exp.folder / "stress_vs_resistivity.png")
+    _save(result, stress_figure(case, label, phases, fits),
+          exp.folder / "stress_vs_resistivity.png")
     rows = ["| quantity | terms | hold | αᵢ | τᵢ (s) | rms |", "|---|---|---|---|---|---|"]
     for key, name in (("stress", r"Σ\|σ_b\| (MPa)"), ("rhobar", "ρ̄")):  # \| in a cell
         for n, f in fits[key].items():
@@ -205,7 +261,7 @@ def _models_report(exp, result):
     if not result["cases"]:
         return ["No finished runs."]
     case = result["cases"][0]
-    save_png(models_figure(case, result["models"]), exp.folder / "conduction_models.png")
+    _save(result, models_figure(case, result["models"]), exp.folder / "conduction_models.png")
     rows = ["| model | rise of ρ̄ (peak in the ramp) | ρ̄(ramp end)/ρ̄(0) | decay in hold 1 | "
             "τ ρ̄ (s) | secondary peak |", "|---|---|---|---|---|---|"]
     for label in result["models"]:
@@ -225,8 +281,8 @@ def _system1_report(exp, result):
     if not result["tables"]:
         return ["No finished runs."]
     f2, f3 = system1_figures(result)
-    save_png(f2, exp.folder / "system1_structure.png")
-    save_png(f3, exp.folder / "system1_gtol.png")
+    _save(result, f2, exp.folder / "system1_structure.png")
+    _save(result, f3, exp.folder / "system1_gtol.png")
     gt, k, r = system1_columns(result)
     seeds = sorted(result["tables"])
     rows = ["| state | gtol (eV/Å) | k̄ (mean ± SEM) | ρ̄ geometric mean | ρ̄/ρ̄(start) | "

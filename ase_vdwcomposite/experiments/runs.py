@@ -8,6 +8,7 @@ so that worker processes and Dask workers can import them.
 """
 import hashlib
 import json
+import numbers
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -73,23 +74,51 @@ class StrainCase:
     predictor: bool = True
 
     def __post_init__(self):
-        if self.start_gtol is not None and not self.start_gtol > 0:
-            raise ValueError(f"start_gtol must be positive (eV/Å), got {self.start_gtol!r}")
-        if not 0 < self.fraction < 1:
-            raise ValueError(f"fraction must lie in (0, 1), got {self.fraction!r}")
-        if len(self.steps) != 4 or any(int(s) != s or s < 1 for s in self.steps):
-            raise ValueError(f"steps must be four step counts >= 1, got {self.steps!r}")
-        for name in ("cutoff", "area", "horizon", "gtol"):
-            v = getattr(self, name)
-            if not v > 0:
-                raise ValueError(f"{name} must be positive, got {v!r}")
+        from ..calculators.composite import CompositeCalculator
+        from ..protocols.schedule import Protocol, check_number, plain
+        from ..rigid.minimise import METHODS
+
+        check_number("fraction", self.fraction, "", "an area/volume fraction", maximum=1.0)
+        steps = tuple(self.steps) if isinstance(self.steps, (tuple, list)) else ()
+        if len(steps) != 4 or any(isinstance(s, bool) or not isinstance(s, (int, float)) or
+                                  int(s) != s or s < 1 for s in steps):
+            raise ValueError(f"steps must be four step counts >= 1 (ramp, hold, release, "
+                             f"hold), got {', '.join(map(plain, steps)) or repr(self.steps)}")
+        check_number("strain", self.strain, "", "a peak engineering strain", minimum=-1.0)
+        for name, unit, what in (("cutoff", "Å", "a cutoff (centre distance)"),
+                                 ("area", "Å²", "a bond cross-section"),
+                                 ("horizon", "Å", "a bond horizon (centre distance)"),
+                                 ("gtol", "eV/Å", "a gradient norm")):
+            check_number(name, getattr(self, name), unit, what)
+        if self.start_gtol is not None:
+            check_number("start_gtol", self.start_gtol, "eV/Å", "a gradient norm")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.dim not in (2, 3) or isinstance(self.dim, bool):
+            raise ValueError(f"dim must be 2 or 3, got {plain(self.dim)}")
+        if not isinstance(self.predictor, bool):
+            raise TypeError(f"predictor must be True or False, got {self.predictor!r}")
+        try:
+            mixture = tuple(tuple(int(x) if isinstance(x, numbers.Integral) else x for x in m)
+                            for m in self.mixture)
+            ok = bool(mixture) and all(len(m) == 2 and all(
+                isinstance(x, numbers.Integral) and not isinstance(x, bool) and x >= 1
+                for x in m)
+                for m in mixture)
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"mixture must be (count, particles per aggregate) pairs of whole "
+                             f"numbers >= 1, got {self.mixture!r}")
         object.__setattr__(self, "steps", tuple(int(s) for s in self.steps))
         for name in ("fraction", "strain", "cutoff", "area", "horizon", "gtol"):
             object.__setattr__(self, name, float(getattr(self, name)))  # 4000 and 4000.0: one key
         object.__setattr__(self, "dim", int(self.dim))
         if self.start_gtol is not None:
             object.__setattr__(self, "start_gtol", float(self.start_gtol))
-        object.__setattr__(self, "mixture", tuple(tuple(m) for m in self.mixture))
+        object.__setattr__(self, "mixture", mixture)
+        Protocol.paper(self.strain, 1.0, self.steps).check(self.dim)  # λ = 1 + strain > 0
+        CompositeCalculator(radius=units.PAPER_RADIUS, cutoff=self.cutoff)  # cutoff > 2R
 
     @property
     def key(self):
@@ -137,17 +166,22 @@ def strain_member(traj, case, seed):
     traj.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     with open(traj.with_suffix(".log"), "a") as log:
-        if traj.exists() and readable_frames(traj):
-            res = resume_strain(traj, progress=log)
-        else:
-            atoms = composite([list(m) for m in case.mixture], radius=units.PAPER_RADIUS,
-                              fraction=case.fraction, dim=case.dim, seed=int(seed))
-            protocol = Protocol.paper(case.strain, 1.0, case.steps)
-            # frame 0 is the start equilibrated to case.start_gtol (one minimisation)
-            res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
-                             calculator={"cutoff": case.cutoff}, gtol=case.gtol,
-                             method=case.method, progress=log, start_gtol=case.start_gtol,
-                             predictor=case.predictor)
+        try:
+            if traj.exists() and readable_frames(traj):
+                res = resume_strain(traj, progress=log)
+            else:
+                atoms = composite([list(m) for m in case.mixture], radius=units.PAPER_RADIUS,
+                                  fraction=case.fraction, dim=case.dim, seed=int(seed))
+                protocol = Protocol.paper(case.strain, 1.0, case.steps)
+                # frame 0 is the start equilibrated to case.start_gtol (one minimisation)
+                res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
+                                 calculator={"cutoff": case.cutoff}, gtol=case.gtol,
+                                 method=case.method, progress=log,
+                                 start_gtol=case.start_gtol, predictor=case.predictor)
+        except Exception as err:  # the log says why the run ended (the frames stay)
+            notes = "".join(f" ({n})" for n in getattr(err, "__notes__", []))
+            print(f"failed: {type(err).__name__}: {err}{notes}", file=log)
+            raise
         print(res, file=log)
     first = read_frame(traj, 0).info
     start = dict(converged=bool(first["converged"]), gradient_norm=float(first["gradient_norm"]),
@@ -157,6 +191,29 @@ def strain_member(traj, case, seed):
     return dict(traj=str(traj), frames=res.frames, steps_run=res.steps_run,
                 wall_time=time.perf_counter() - t0, unconverged=list(res.unconverged),
                 start_equilibration=start)
+
+
+def stopped_at(traj):
+    """Where the strain run in ``traj`` stands: ``frames`` (readable frames kept, 0 if none),
+    ``step`` (the step that comes next: the one that failed, 0 for the start, None when the
+    protocol is complete), ``nsteps``, ``time`` (s) and ``strain`` of that step;
+    ``error_reading`` instead when the file cannot be read."""
+    from ..protocols.strain import read_frame, readable_frames
+    from ..protocols.runner import RunSettings
+
+    traj = Path(traj)
+    where = dict(frames=0, step=0, nsteps=None, time=0.0, strain=0.0)
+    try:
+        n = readable_frames(traj) if traj.is_file() else 0
+        if n:
+            prot = RunSettings.fromdict(read_frame(traj, n - 1).info["strain_run"]).protocol
+            step = n if n <= prot.nsteps else None
+            where.update(frames=n, step=step, nsteps=prot.nsteps,
+                         time=None if step is None else float(prot.time(step)),
+                         strain=None if step is None else float(prot.strain(step)))
+    except (OSError, ValueError, KeyError) as err:  # an unreadable file: say so, no more
+        where.update(step=None, error_reading=f"{type(err).__name__}: {err}")
+    return where
 
 
 def analysis_member(traj, csv, models):
