@@ -8,8 +8,11 @@ Members run in parallel (:func:`~.ensemble.run_members`: local processes, or a D
 finished ones are skipped on a rerun, and an interrupted strain run continues from its last
 frame.
 
-An :class:`Experiment` holds the settings of one invocation; :meth:`Experiment.quick` gives the
-small variant (fewer seeds and steps) for demos and tests.
+An :class:`Experiment` holds the settings of one invocation, every one checked when it is
+made (before any folder or member); :meth:`Experiment.quick` gives the small variant (fewer
+seeds and steps) for demos and tests.  A member that fails keeps what it wrote (a strain run
+its frames up to the failing step, which a rerun resumes); the report lists it with where it
+stopped, its error and its attempts.
 """
 import dataclasses
 import hashlib
@@ -70,7 +73,9 @@ class Experiment:
     system1_maxiter : iteration budget of each ``system1`` run
     scheduler : Dask scheduler address (``tcp://host:port``); None for local processes
     workers : local worker processes (default: the machine's cores)
-    retries : retries of a failed member
+    retries : retries of a member whose failure a retry can change (a worker death, memory,
+        an environmental OSError: :func:`~.ensemble.retryable`); deterministic errors are not
+        retried
     case : further :class:`~.runs.StrainCase` settings (cutoff, area, horizon, gtol, method,
         dim: 3 for the strain study in 3D)
     command : the command line that made it (for the report)
