@@ -286,20 +286,20 @@ PAPER = ["--fractions", "0.30", "--seeds", "1", "--steps", "1,1,1,1", "-q"]
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["strain", "--cutoff", "0"], "cutoff must be a cutoff (centre distance) > 0 Å, got 0.0 Å"),
+    (["strain", "--cutoff", "0"], "--cutoff must be a cutoff (centre distance) > 0 Å, got 0.0 Å"),
     (["strain", "--gtol", "0"], "gtol must be a gradient norm > 0 eV/Å, got 0.0 eV/Å"),
-    (["strain", "--start-gtol", "0"], "start_gtol must be a gradient norm > 0 eV/Å"),
+    (["strain", "--start-gtol", "0"], "--start-gtol must be a gradient norm > 0 eV/Å"),
     (["strain", "--horizon", "-5"], "horizon must be a bond horizon"),
     (["strain", "--area", "0"], "area must be a bond cross-section > 0 Å², got 0.0 Å²"),
     (["strain", "--method", "bogus"], "method must be one of"),
-    (["strain", "--peak-strain", "-2"], "strain must be a peak engineering strain > -1"),
+    (["strain", "--peak-strain", "-2"], "--peak-strain must be a peak engineering strain > -1"),
     (["strain", "--retries", "-1"], "retries must be a whole number >= 0, got -1"),
     (["strain", "--workers", "0"], "workers must be a whole number >= 1 (processes), got 0"),
     (["strain", "--steps", "1,0,1,1"], "steps must be four step counts >= 1"),
     (["strain", "--fractions", "1.2"], "a fraction must be an area/volume fraction > 0 and < 1"),
     (["strain", "--seed-list", "-1"], "a seed must be a whole number >= 0, got -1"),
-    (["system1", "--gtols", "0.1,0"], "a gtols checkpoint must be a gradient norm > 0 eV/Å"),
-    (["all", "--gtol", "0"], "gtol must be a gradient norm > 0 eV/Å, got 0.0 eV/Å"),
+    (["system1", "--gtols", "0.1,0"], "--gtols: a checkpoint must be a gradient norm > 0 eV/Å"),
+    (["all", "--gtol", "0"], "--gtol must be a gradient norm > 0 eV/Å, got 0.0 eV/Å"),
 ])
 def test_paper_refuses_a_bad_setting_before_any_folder(tmp_path, capsys, no_work, argv,
                                                        message):

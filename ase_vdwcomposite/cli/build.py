@@ -110,7 +110,11 @@ def run(args):
     from ..build import composite
 
     if (args.fraction is None) == (args.cell is None):
-        raise SystemExit("vdwcomposite build: give exactly one of --fraction and --cell")
+        text = "vdwcomposite build: give exactly one of --fraction and --cell"
+        print(text.replace("build:", "build: error:"), file=sys.stderr)
+        refusal = SystemExit(text)
+        refusal.code = 2  # the command's status for bad input
+        raise refusal
     check(args)
     def progress(step, fraction):
         print(f"vdwcomposite build: compressing, step {step}: {what} fraction {fraction:.4f}",

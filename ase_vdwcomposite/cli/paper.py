@@ -114,10 +114,27 @@ def experiment_from_args(args, name, argv=None):
         if args.experiment == "all" and "all" in words:
             words[words.index("all")] = name
         command = "vdwcomposite " + shlex.join(words)
-    return quick_or_full(name, args.quick, out=args.out, seeds=seeds, fractions=args.fractions,
-                         steps=args.steps, gtols=args.gtols, scheduler=args.scheduler,
-                         workers=args.workers, retries=args.retries,
-                         progress=not args.quiet, case=case, command=command)
+    try:
+        return quick_or_full(name, args.quick, out=args.out, seeds=seeds,
+                             fractions=args.fractions, steps=args.steps, gtols=args.gtols,
+                             scheduler=args.scheduler, workers=args.workers,
+                             retries=args.retries, progress=not args.quiet, case=case,
+                             command=command)
+    except (ValueError, TypeError) as err:  # named as the command line names it
+        text = str(err)
+        for setting, option in OPTION_OF.items():
+            if text.startswith(setting + " "):
+                raise type(err)(option + text[len(setting):]) from err
+        raise
+
+
+#: The option of each Experiment / StrainCase setting, as the errors name it.
+OPTION_OF = {"strain": "--peak-strain", "start_gtol": "--start-gtol", "gtol": "--gtol",
+             "cutoff": "--cutoff", "area": "--area", "horizon": "--horizon",
+             "method": "--method", "retries": "--retries", "workers": "--workers",
+             "steps": "--steps", "scheduler": "--scheduler", "out": "-o/--out",
+             "a fraction": "--fractions: a fraction", "a seed": "--seeds/--seed-list: a seed",
+             "a gtols checkpoint": "--gtols: a checkpoint"}
 
 
 def run(args):
