@@ -75,7 +75,11 @@ def main(argv=None):
     except Exception as err:  # noqa: BLE001 - the one error policy of the command
         if args.debug:
             raise
-        print(f"vdwcomposite {args.command}: error: {one_line(file_error(err))}  (--debug: "
-              "traceback)", file=sys.stderr)
+        try:
+            named = file_error(err)
+        except Exception:  # noqa: BLE001 - naming the file must never hide the error itself
+            named = err
+        print(f"vdwcomposite {args.command}: error: {one_line(named)}  (--debug: traceback)",
+              file=sys.stderr)
         return 2
     return status if isinstance(status, int) else 0
