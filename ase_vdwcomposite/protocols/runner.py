@@ -151,8 +151,9 @@ def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True
                        None if neck_strength is None else float(neck_strength))
 
 
-def _record(atoms, calc, state_after, step, settings, res, sep):
-    """The frame of a finished step (or of the start, step 0)."""
+def _record(atoms, calc, state_after, step, settings, res, sep, yields=()):
+    """The frame of a finished step (or of the start, step 0); ``yields``: the necks that
+    yielded in it."""
     # one evaluation for every property of the frame (get_* would make one each)
     calc.calculate(atoms, ["energy", "forces", "stress"], all_changes)
     terms = calc.get_energy_terms(atoms)
@@ -177,6 +178,7 @@ def _record(atoms, calc, state_after, step, settings, res, sep):
                 separation_pairs=int(sep.pairs) if sep is not None else 0,
                 separation_shift=float(sep.max_shift) if sep is not None else 0.0,
                 deform_increments=int(sep.increments) if sep is not None else 0,
+                necks_yielded=len(yields),
                 bonds=state_after.todict(), strain_run=settings.todict())
     # forces: the residual after the rigid projection (what ASE's fmax judges); the particle
     # forces beside them in info
@@ -261,9 +263,7 @@ def step_frame(frame, step=None):
         res.nfev += sum(r.nfev for r in relaxations)
         res.wall_time += sum(r.wall_time for r in relaxations)
         after = advance(state, atoms)
-        out = _record(atoms, calc, after, step, settings, res, sep)
-        out.info["necks_yielded"] = len(yields)
-        return out
+        return _record(atoms, calc, after, step, settings, res, sep, yields)
 
 
 def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
