@@ -105,7 +105,7 @@ def test_a_failed_member_keeps_its_frames_and_the_report_says_where_it_stopped(
     assert row["failed at"] == "step 3 of 6" and row["t (s)"] == "3" and row["strain"] == "0.5"
     assert row["frames kept"].startswith("3 (steps 0–2) in `runs/") and "rerun" in \
         row["frames kept"]
-    assert row["error"].startswith("JammedError: deform: pairs still too close (planned)")
+    assert row["error"] == "JammedError: deform: pairs still too close (planned)"
     assert row["attempts"].startswith("1 (not retried: a deterministic error")
     assert find_row(report, "0.30", "1")  # the phenomena row: the seed that finished
     assert all(p.exists() for p in written) and path in written
@@ -372,3 +372,16 @@ def test_analyze_refuses_a_bad_option_before_analysing_any_trajectory(
     extra = [e.format(tmp=tmp_path) for e in extra]
     assert message in refused(["analyze", str(good), *extra], capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.traj"]  # no CSV, no folder
+
+
+def test_a_failed_step_names_its_step_time_and_strain_and_keeps_the_frames_before_it(
+        tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run.traj"
+    jam_at(monkeypatch, 2, seeds=(3,))
+    err = refused(["strain", *BUILD, "-o", str(out)], capsys)
+    assert err.startswith("vdwcomposite strain: error: deform: pairs still too close")
+    assert f"(at step 2 of 4: t = 2.0 s, strain 0.5; {out} keeps steps 0–1)" in err
+    assert readable_frames(out) == 2
+    monkeypatch.setattr(runner, "step_frame", REAL_STEP_FRAME)
+    assert main(["strain", "-o", str(out), "--resume", "-q"]) == 0
+    assert readable_frames(out) == 5

@@ -70,8 +70,8 @@ class EnsembleReport:
     ``failed``: key -> error, message and traceback of members that failed (after their
     retries, if the error was retryable: :func:`retryable`);
     ``failures``: key -> the failure as data: ``error`` (one line, ``Type: message``),
-    ``type`` (the exception's class name), ``attempts`` (made in this call), ``retryable``,
-    ``host``, ``pid``, ``traceback``;
+    ``notes`` (the exception's notes), ``type`` (its class name), ``attempts`` (made in this
+    call), ``retryable``, ``host``, ``pid``, ``traceback``;
     ``attempts``: key -> attempts made in this call (skipped members are absent);
     ``wall_time``: duration of the call, s. Keys are in member order.
     """
@@ -144,7 +144,7 @@ def _execute(member, attempt):
         tmp.write_text(text)
         os.replace(tmp, member.done)
     except Exception as exc:
-        return {"ok": False, "key": member.key, "error": _one_line(exc),
+        return {"ok": False, "key": member.key, "error": _one_line(exc), "notes": _notes(exc),
                 "type": type(exc).__name__, "retryable": retryable(exc),
                 "traceback": traceback.format_exc(), **where}
     return {"ok": True, **json.loads(text)}   # the JSON round trip: same as a later skip loads
@@ -164,8 +164,9 @@ class _Book:
         self.attempts[member.key] += 1
         if isinstance(record, BaseException):
             tb = "".join(traceback.format_exception(record))
-            record = {"ok": False, "error": _one_line(record), "type": type(record).__name__,
-                      "retryable": retryable(record), "traceback": tb,
+            record = {"ok": False, "error": _one_line(record), "notes": _notes(record),
+                      "type": type(record).__name__, "retryable": retryable(record),
+                      "traceback": tb,
                       "attempt": self.attempts[member.key], "host": "?", "pid": "?"}
         n = self.attempts[member.key]
         if record["ok"]:
@@ -179,10 +180,12 @@ class _Book:
                 tried = "not retried: a deterministic error"
             else:
                 tried = "not retried: no retries left"
-            self.failed[member.key] = (f"{record['error']} ({tried}; host {record['host']}, "
-                                       f"pid {record['pid']})\n{record['traceback']}")
+            notes = record.get("notes", [])
+            self.failed[member.key] = (f"{record['error']}{''.join(f' ({t})' for t in notes)} "
+                                       f"({tried}; host {record['host']}, pid {record['pid']})"
+                                       f"\n{record['traceback']}")
             self.failures[member.key] = dict(
-                error=record["error"], type=record.get("type", "?"), attempts=n,
+                error=record["error"], notes=notes, type=record.get("type", "?"), attempts=n,
                 retryable=bool(record.get("retryable", True)), host=record["host"],
                 pid=record["pid"], traceback=record["traceback"])
         self.bar.update(ran=1, failed=not record["ok"])
@@ -438,10 +441,14 @@ def _plain(x):
 
 
 def _one_line(exc):
-    """``Type: first line of the message``, its notes appended in brackets."""
+    """``Type: first line of the message``."""
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-    notes = "".join(f" ({n})" for n in getattr(exc, "__notes__", []))
-    return f"{type(exc).__name__}: {text}{notes}" if text else f"{type(exc).__name__}{notes}"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _notes(exc):
+    """The notes added to ``exc`` (e.g. where a strain run failed), as strings."""
+    return [str(n) for n in getattr(exc, "__notes__", [])]
 
 
 def _clock(seconds):

@@ -202,11 +202,13 @@ def _stream(progress):
 
 def _failure(what, report, key, traj=None, strain=False):
     """A failed member as the report lists it: ``key``, ``what``, ``error`` (one line),
+    ``notes``,
     ``attempts``, ``retryable``, ``traj`` (its trajectory, if any) and, for a strain run,
     where it stopped (:func:`~.runs.stopped_at`: frames kept, step, time s, strain)."""
     f = report.failures.get(key, {})
     error = f.get("error") or report.failed[key].splitlines()[0]
-    out = dict(key=key, what=what, error=error, attempts=int(f.get("attempts", 1)),
+    out = dict(key=key, what=what, error=error, notes=list(f.get("notes", [])),
+               attempts=int(f.get("attempts", 1)),
                retryable=bool(f.get("retryable", False)),
                traj=None if traj is None else str(traj))
     if strain:

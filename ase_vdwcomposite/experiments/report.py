@@ -174,8 +174,12 @@ def _failures(exp, result):
             "|---|---|---|---|---|---|---|"]
     for f in failures:
         at, t, strain, kept = _where(f, exp.out)
+        # the runner's note of the step is the row's own columns
+        notes = [n for n in f.get("notes", []) if "frames" not in f or
+                 not n.startswith("at step ")]
+        error = f["error"] + "".join(f" ({n})" for n in notes)
         rows.append(f"| `{f['key']}` ({f['what']}) | {at} | {t} | {strain} | {kept} | "
-                    f"{_cell(f['error'])} | {_attempts(f, exp.retries)} |")
+                    f"{_cell(error)} | {_attempts(f, exp.retries)} |")
     return ["**Failed members**, left out of every table and figure below:", "",
             "\n".join(rows), ""]
 
