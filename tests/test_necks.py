@@ -57,6 +57,19 @@ def test_a_rods_necks_carry_the_forces_beyond_them():
     assert loads.max_load == pytest.approx(max(np.hypot(*f[2, :2]), np.hypot(*f[0, :2])))
 
 
+def test_a_neck_across_the_periodic_boundary_is_found_by_its_minimum_image():
+    atoms = rod([(0, 0), (1, 0), (2, 0)], cell=(10000.0, 10000.0))
+    f = np.array([[-3.0, 1.0, 0.0], [0.5, -2.0, 0.0], [2.5, 1.0, 0.0]])
+    inside = loads_by_pair(neck_loads(atoms, f, R))
+    atoms.positions[:, 0] -= 1500.0  # particles 0 and 1 now on the other side of x = 0
+    atoms.wrap()
+    assert atoms.positions[0, 0] > 5000.0 > atoms.positions[2, 0]
+    across = loads_by_pair(neck_loads(atoms, f, R))
+    assert across.keys() == inside.keys()
+    for k in inside:
+        assert np.allclose(across[k], inside[k])
+
+
 def test_a_loop_of_contacts_has_no_neck_and_its_tail_has_one():
     # a square of four particles (a loop: the load is shared) with a tail particle
     atoms = rod([(0, 0), (1, 0), (1, 1), (0, 1), (2, 0)])

@@ -50,10 +50,12 @@ class NeckLoads:
 
 
 @jit
-def _contacts(u, order, start_a, lo2, hi2):
-    """(E, 2) pairs of particles of one aggregate at centre distance² in [lo2, hi2] (u the
-    unwrapped positions; ``order`` the particles by aggregate, ``start_a`` its offsets)."""
-    d = u.shape[1]
+def _contacts(frac, lattice, periodic, order, start_a, lo2, hi2):
+    """(E, 2) pairs of particles of one aggregate at a minimum-image centre distance² in
+    [lo2, hi2] (``frac`` the fractional positions, ``periodic`` 1.0 along periodic axes;
+    ``order`` the particles by aggregate, ``start_a`` its offsets)."""
+    d = frac.shape[1]
+    df = np.empty(d)
     count = 0
     for pass_ in range(2):
         if pass_ == 1:
@@ -63,9 +65,14 @@ def _contacts(u, order, start_a, lo2, hi2):
             for x in range(start_a[a], start_a[a + 1]):
                 for y in range(x + 1, start_a[a + 1]):
                     i, j = order[x], order[y]
+                    for c in range(d):
+                        w = frac[j, c] - frac[i, c]
+                        df[c] = w - periodic[c] * np.round(w)
                     r2 = 0.0
                     for c in range(d):
-                        t = u[j, c] - u[i, c]
+                        t = 0.0
+                        for e in range(d):
+                            t += df[e] * lattice[e, c]
                         r2 += t * t
                     if lo2 <= r2 <= hi2:
                         if pass_ == 1:
@@ -144,15 +151,16 @@ def neck_loads(atoms, forces, radius, tolerance=CONTACT_TOLERANCE):
     NeckLoads
     """
     scene = Scene.from_atoms(atoms)
-    images = aggregate_images(scene.positions, scene.cell, scene.pbc, scene.tags,
-                              2.0 * radius, tolerance)
-    u = np.ascontiguousarray(scene.positions + images @ scene.cell)
+    lattice = np.ascontiguousarray(scene.cell, dtype=float)
+    frac = np.ascontiguousarray(scene.positions @ np.linalg.inv(lattice))
+    periodic = np.asarray(scene.pbc, dtype=float)
     tags = scene.tags
     order = np.argsort(tags, kind="stable").astype(np.int64)
     st = tags[order]
     start_a = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1, [len(tags)]))
     lo, hi = 2.0 * radius * (1 - tolerance), 2.0 * radius * (1 + tolerance)
-    edges = _contacts(u, order, start_a.astype(np.int64), lo * lo, hi * hi)
+    edges = _contacts(frac, lattice, periodic, order, start_a.astype(np.int64), lo * lo,
+                      hi * hi)
     n = len(atoms)
     parent, bfs = _forest(n, edges)
     f = np.ascontiguousarray(np.asarray(forces, dtype=float)[:, :scene.dim])
