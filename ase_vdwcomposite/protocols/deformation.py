@@ -23,8 +23,11 @@ order (deterministic).  With a predictor (``predict``, the linear response of th
 instead of being pressed together — and only the few pairs the prediction leaves too close are
 pushed.  Where the contacts jam (a chain that only rotations or sliding can
 shorten; seen at 30 % density near 45 % strain) the step is split in halves with a
-minimisation between them.  This is a starting point only — the minimiser then finds the
-equilibrium in the new cell.
+minimisation between them; the runner's minimisations let an overloaded aggregate neck yield
+(:mod:`.yielding`), which is what opens a chain that no rigid motion can shorten.  This is a
+starting point only — the minimiser then finds the equilibrium in the new cell.
+
+:func:`open_pair` uses the same sweeps to open the broken neck of an aggregate that yielded.
 """
 from dataclasses import dataclass
 
