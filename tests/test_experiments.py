@@ -128,10 +128,13 @@ def test_strain_case_validates_and_keys_by_every_setting():
     # keys are stable (fields added later count only away from what the runs before them did):
     # runs from starts that were not verified minima (start_gtol None) and runs without the
     # ramp and hold predictors (predictor False) keep their old keys and are never mistaken
-    # for the default's
-    assert a.key == "f0.30-795a7c43"
-    assert StrainCase(0.30, gtol=0.01, predictor=False).key == "f0.30-89f4bd6b"
-    assert StrainCase(0.30, gtol=0.01, start_gtol=None, predictor=False).key == "f0.30-bed8d50c"
+    # for the default's; nor do runs whose necks never yield (neck_strength None)
+    old = dict(neck_strength=None)
+    assert StrainCase(0.30, **old).key == "f0.30-795a7c43" != a.key
+    assert StrainCase(0.30, gtol=0.01, predictor=False, **old).key == "f0.30-89f4bd6b"
+    assert StrainCase(0.30, gtol=0.01, start_gtol=None, predictor=False,
+                      **old).key == "f0.30-bed8d50c"
+    assert a.key == "f0.30-06125303"
     assert StrainCase(0.30, start_gtol=1e-3).key != a.key
     with pytest.raises(ValueError, match="start_gtol"):
         StrainCase(0.3, start_gtol=0.0)

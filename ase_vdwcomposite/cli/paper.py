@@ -71,6 +71,9 @@ def register(subparsers):
     g.add_argument("--cutoff", type=float, help="vdW cutoff, Å (strain: 4000; system1: 8000)")
     g.add_argument("--area", type=float, help="bond cross-section, Å² (5.23e5)")
     g.add_argument("--horizon", type=float, help="bond horizon, Å (3000)")
+    g.add_argument("--neck-strength", type=float, metavar="F",
+                   help="an aggregate neck carrying more than F at a step's minimum yields "
+                        "(the aggregate splits there), eV/Å (1e4 = 16 μN); inf: never")
     g.add_argument("--gtol", type=float,
                    help="‖g‖ tolerance of every strain step, eV/Å (1e-3, the paper's 0.01 "
                         "eV/nm); each step ends at a verified minimum")
@@ -106,6 +109,9 @@ def experiment_from_args(args, name, argv=None):
                                           "start_gtol") if getattr(args, k) is not None}
     if getattr(args, "peak_strain", None) is not None:
         case["strain"] = args.peak_strain
+    if getattr(args, "neck_strength", None) is not None:
+        case["neck_strength"] = None if args.neck_strength == float("inf") else \
+            args.neck_strength
     if getattr(args, "dim", 2) == 3:
         case["dim"] = 3
     command = None
@@ -131,6 +137,7 @@ def experiment_from_args(args, name, argv=None):
 #: The option of each Experiment / StrainCase setting, as the errors name it.
 OPTION_OF = {"strain": "--peak-strain", "start_gtol": "--start-gtol", "gtol": "--gtol",
              "cutoff": "--cutoff", "area": "--area", "horizon": "--horizon",
+             "neck_strength": "--neck-strength",
              "method": "--method", "retries": "--retries", "workers": "--workers",
              "steps": "--steps", "scheduler": "--scheduler", "out": "-o/--out",
              "a fraction": "--fractions: a fraction", "a seed": "--seeds/--seed-list: a seed",

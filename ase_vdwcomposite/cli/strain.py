@@ -106,6 +106,9 @@ def register(subparsers):
     g.add_argument("--maxiter", type=int, default=None,
                    help="iterations per minimisation (10000)")
     g.add_argument("--cutoff", type=float, default=None, help="vdW cutoff, Å (8000)")
+    g.add_argument("--neck-strength", type=float, default=None, metavar="F",
+                   help="an aggregate neck carrying more than F at a step's minimum yields "
+                        "(the aggregate splits there), eV/Å (1e4 = 16 μN); inf: never")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
     return p
@@ -136,7 +139,10 @@ def run(args):
     from ..protocols.strain import read_frame, readable_frames, resume_strain, run_strain
 
     progress = not args.quiet
-    defaults = dict(DEFAULTS, horizon=DEFAULT_HORIZON, area=DEFAULT_BOND_AREA)
+    from ..rigid.necks import NECK_STRENGTH
+
+    defaults = dict(DEFAULTS, horizon=DEFAULT_HORIZON, area=DEFAULT_BOND_AREA,
+                    neck_strength=NECK_STRENGTH)
     given = {k for k in defaults if getattr(args, k) is not None}
     for k, v in defaults.items():
         if getattr(args, k) is None:
@@ -147,7 +153,8 @@ def run(args):
     kw = dict(horizon=args.horizon, prony=prony, area=args.area, calculator=calculator,
               gtol=args.gtol, method=args.method, maxiter=args.maxiter,
               equilibrate=not args.no_equilibrate, resume=args.resume,
-              stop_after=args.stop_after, progress=progress, start_gtol=args.start_gtol)
+              stop_after=args.stop_after, progress=progress, start_gtol=args.start_gtol,
+              neck_strength=None if args.neck_strength == float("inf") else args.neck_strength)
     have = readable_frames(args.output) if args.output.is_file() else 0
     if have and not args.resume:
         raise FileExistsError(f"-o/--output {args.output} exists with {have} frames; pass "
@@ -239,7 +246,9 @@ def _check_resume(args, given, protocol, prony, calculator):
     protocol_given = bool(given & {"protocol", "strain", "dt", "mode", "poisson", "ratio"}) \
         or args.steps is not None
     mine = {k: getattr(args, k) if k in given else None
-            for k in ("gtol", "method", "maxiter", "horizon", "area")}
+            for k in ("gtol", "method", "maxiter", "horizon", "area", "neck_strength")}
+    if mine["neck_strength"] == float("inf"):
+        mine["neck_strength"] = -1.0  # (stored_differences: −1, necks never yield)
     diffs = stored_differences(
         path, protocol=protocol if protocol_given else None, calculator=calculator or None,
         **mine, prony=prony if given & {"g_inf", "terms"} else None,

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from .. import units
 from ..calculators.bonds import DEFAULT_BOND_AREA, DEFAULT_HORIZON
+from ..rigid.necks import NECK_STRENGTH
 
 #: The paper's mixture: 25 aggregates of 15 particles and 25 of 5.
 PAPER_MIXTURE = ((25, 15), (25, 5))
@@ -35,7 +36,7 @@ STRAIN_CUTOFF = 400.0 * units.nm
 PAPER_STEPS = (20, 120, 20, 120)
 #: StrainCase fields added after runs were first made, and the value that means what the runs
 #: before them did: left out of the key at that value, so those runs keep their keys.
-_LATER_FIELDS = {"start_gtol": None, "predictor": False}
+_LATER_FIELDS = {"start_gtol": None, "predictor": False, "neck_strength": None}
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,9 @@ class StrainCase:
     predictor : ramp steps start from the linear response of the last equilibrium and hold
         steps from the Newton step (``run_strain(predictor=)``); False: the affine start and
         fixed trust radius of the runs made before
+    neck_strength : a neck carrying more than this force at a step's minimum yields, eV/Å
+        (:data:`~ase_vdwcomposite.rigid.necks.NECK_STRENGTH`, 1e4 eV/Å); None: necks never
+        yield (:mod:`~ase_vdwcomposite.protocols.yielding`)
     """
     fraction: float
     steps: tuple = PAPER_STEPS
@@ -72,6 +76,7 @@ class StrainCase:
     mixture: tuple = field(default=PAPER_MIXTURE)
     start_gtol: float = 1e-5
     predictor: bool = True
+    neck_strength: float = NECK_STRENGTH
 
     def __post_init__(self):
         from ..calculators.composite import CompositeCalculator
@@ -92,6 +97,9 @@ class StrainCase:
             check_number(name, getattr(self, name), unit, what)
         if self.start_gtol is not None:
             check_number("start_gtol", self.start_gtol, "eV/Å", "a gradient norm")
+        if self.neck_strength is not None:
+            check_number("neck_strength", self.neck_strength, "eV/Å", "a force")
+            object.__setattr__(self, "neck_strength", float(self.neck_strength))
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.dim not in (2, 3) or isinstance(self.dim, bool):
@@ -145,7 +153,9 @@ class StrainCase:
         return (f"area fraction {self.fraction:.2f}, steps {'/'.join(map(str, self.steps))}, "
                 f"peak strain {self.strain:g}, cutoff {self.cutoff / units.nm:g} nm, bond area "
                 f"{self.area:.3g} Å², horizon {self.horizon:g} Å, gtol {self.gtol:g} eV/Å, "
-                f"{self.method}{start}")
+                f"{self.method}{start}, necks "
+                + ("never yield" if self.neck_strength is None else
+                   f"yield above {self.neck_strength:g} eV/Å"))
 
 
 def run_path(out, case, seed):
@@ -177,7 +187,8 @@ def strain_member(traj, case, seed):
                 res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
                                  calculator={"cutoff": case.cutoff}, gtol=case.gtol,
                                  method=case.method, progress=log,
-                                 start_gtol=case.start_gtol, predictor=case.predictor)
+                                 start_gtol=case.start_gtol, predictor=case.predictor,
+                                 neck_strength=case.neck_strength)
         except Exception as err:  # the log says why the run ended (the frames stay)
             notes = "".join(f" ({n})" for n in getattr(err, "__notes__", []))
             print(f"failed: {type(err).__name__}: {err}{notes}", file=log)
@@ -247,7 +258,8 @@ def warm_strain(case):
         run_strain(atoms, Path(tmp) / "warm.traj", Protocol.paper(case.strain, 1.0, (1, 1, 1, 1)),
                    horizon=case.horizon, area=case.area, calculator={"cutoff": case.cutoff},
                    gtol=case.gtol, method=case.method, progress=False,
-                   start_gtol=case.start_gtol, predictor=case.predictor)
+                   start_gtol=case.start_gtol, predictor=case.predictor,
+                                 neck_strength=case.neck_strength)
 
 
 def warm_build(case):
