@@ -1,7 +1,9 @@
 """Necks that yield: the load a neck carries (against hand sums and an independent graph
 computation), splitting an aggregate at a neck, opening the broken neck, the runner's yield at a
 step's minimum (frames, resume), and the jam of the paper study it resolves."""
+import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import networkx as nx
 import numpy as np
@@ -162,12 +164,23 @@ def test_settle_minimises_again_after_every_yield():
             return f
 
     atoms.calc = Pulled()
-    results, yields = settle(atoms, lambda a: calls.append(len(set(a.get_tags()))) or "r",
-                             strength=4.0, floor=1.93)
-    assert len(yields) == 2 and results == ["r"] * 3 and calls == [1, 2, 3]
+    done = SimpleNamespace(converged=True)
+
+    def minimise(a):
+        calls.append(len(set(a.get_tags())))
+        return done
+
+    results, yields = settle(atoms, minimise, strength=4.0, floor=1.93)
+    assert len(yields) == 2 and results == [done] * 3 and calls == [1, 2, 3]
     assert len(set(atoms.get_tags())) == 3
-    results, yields = settle(atoms, lambda a: "r", strength=None, floor=1.93)
-    assert yields == [] and results == ["r"]
+    results, yields = settle(atoms, lambda a: done, strength=None, floor=1.93)
+    assert yields == [] and results == [done]
+    # loads balance only at an equilibrium: no neck yields after a minimisation that found none
+    again = rod([(0, 0), (1, 0), (2, 0)])
+    RigidAggregates.attach(again)
+    again.calc = Pulled()
+    failed = SimpleNamespace(converged=False)
+    assert settle(again, lambda a: failed, strength=4.0, floor=1.93) == ([failed], [])
 
 
 SMALL = Protocol((ramp(0.2, 2), hold(2)), dt=1.0)
@@ -232,3 +245,30 @@ def test_the_crushed_chain_jams_when_necks_never_yield_and_the_error_says_what_i
     frame.info["strain_run"] = strong.todict()
     with pytest.raises(JammedError, match=r"the most loaded neck carries \S+ eV/Å"):
         runner.step_frame(frame)
+
+
+STALL = Path(__file__).parent / "data" / "stall_f022_seed17_step1.traj"
+
+
+@pytest.mark.slow
+def test_a_step_whose_predicted_start_stalls_is_taken_again_from_the_affine_start():
+    """Member f0.22 seed 17 of the paper's strain study, step 2: from the predicted start the
+    separation sweeps push an aggregate 5 000 Å and the minimiser stalls at E = 2e9 eV; the
+    step ends at a verified minimum from the affine start."""
+    frame = read_frame(STALL, state=True)
+    out = runner.step_frame(frame)
+    assert out.info["converged"] and out.info["step"] == 2
+    assert out.get_potential_energy() < 1e4  # eV; the stalled state had 2e9
+
+
+def test_a_step_without_a_minimum_from_any_start_raises_naming_the_step(tmp_path):
+    atoms = random_composite([4, 3, 3, 2], area_fraction=0.3, seed=3, min_gap=5.0)
+    path = tmp_path / "short.traj"
+    with pytest.raises(runner.StepError) as info:
+        run_strain(atoms, path, SMALL, calculator=dict(cutoff=4000.0), maxiter=1,
+                   progress=False)
+    text = str(info.value) + "".join(getattr(info.value, "__notes__", []))
+    assert "no verified minimum from either start" in text
+    assert re.search(r"the closest pair, particles \d+ and \d+ \(aggregates \d+ and \d+\), at "
+                     r"a gap of \S+ Å; the step needs more than maxiter 1 iterations", text)
+    assert "at step 1 of 4" in text and read_frame(path, 0).info["step"] == 0  # frame 0 kept

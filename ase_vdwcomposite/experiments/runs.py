@@ -200,7 +200,7 @@ def strain_member(traj, case, seed):
     if not res.complete:
         raise RuntimeError(f"{traj}: the run stopped at frame {res.frames}")
     return dict(traj=str(traj), frames=res.frames, steps_run=res.steps_run,
-                wall_time=time.perf_counter() - t0, unconverged=list(res.unconverged),
+                wall_time=time.perf_counter() - t0,
                 start_equilibration=start)
 
 

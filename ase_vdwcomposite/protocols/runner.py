@@ -52,7 +52,8 @@ from . import response
 from .schedule import Protocol, check_number, plain
 from .yielding import settle
 from ..rigid.necks import NECK_STRENGTH, neck_loads
-from ..geometry import particle_radius
+from ..geometry import Scene, particle_radius
+from ..neighbours import NeighbourList
 
 FORMAT = "ase_vdwcomposite.strain/2"
 #: Formats :meth:`RunSettings.fromdict` reads (1: the state as JSON in ``info``).
@@ -219,51 +220,97 @@ def _neck_need(atoms, strength):
             "lets the aggregate yield")
 
 
+class StepError(RuntimeError):
+    """A step whose minimisation ends without a verified minimum from every start."""
+
+
 def step_frame(frame, step=None):
     """The frame after one step from ``frame`` (a frame of a strain run, step k − 1): the pure
-    step function of the runner.  Returns the new frame (step k)."""
+    step function of the runner.  Returns the new frame (step k), always at a verified minimum:
+    where the minimisation from the predicted start ends without one, the step is taken again
+    from the affine start (a hold step: from a 10 Å trust radius instead of the Newton step);
+    where that ends without one too, raises :class:`StepError`."""
     settings = RunSettings.fromdict(frame.info["strain_run"])
     step = int(frame.info["step"]) + 1 if step is None else int(step)
-    prot = settings.protocol
+    spent = []
     with blas_single_thread():
-        atoms = frames.structure(frame)
-        state = BondState.fromdict(frame.info["bonds"]).with_step(prot.dt)
-        cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
-        calc = CompositeCalculator(bonds=state, **settings.calculator)
-        atoms.calc = calc
-        relaxations, yields = [], []
-        floor = _well_gap(settings.calculator)
-
-        def settled(a, **kw):  # minimise; a neck loaded beyond its strength yields
-            done, broke = settle(a, lambda b: minimise(b, **kw), settings.neck_strength, floor)
-            yields.extend(broke)
-            return done
-
-        def relax(a):  # between the halves of a step split by deform (jammed contacts)
-            relaxations.extend(settled(a, gtol=RELAX_GTOL * settings.gtol,
-                                       method=settings.method, maxiter=settings.maxiter))
-            return relaxations[-1]  # (named in deform's error should the step still jam)
-
-        radius = TRUST_RADIUS
-        if np.array_equal(cell, atoms.cell.array):
-            sep = Separation()  # a hold step: nothing to deform
-            if settings.predictor:  # near the last minimum: the Newton step first
-                radius = None
+        for predicted in ((True, False) if settings.predictor else (False,)):
+            atoms, calc, state, res, sep, yields = _step(frame, settings, step, predicted)
+            if res.converged:
+                break
+            spent.append(res)
         else:
-            try:
-                sep = deform(atoms, cell, floor=floor, relax=relax,
-                             predict=response.predictor if settings.predictor else None)
-            except JammedError as err:
-                raise JammedError(f"{err}; {_neck_need(atoms, settings.neck_strength)}") \
-                    from None
-        *more, res = settled(atoms, gtol=settings.gtol, method=settings.method,
-                             maxiter=settings.maxiter, trust_radius=radius)
-        relaxations.extend(more)
-        res.nit += sum(r.nit for r in relaxations)
-        res.nfev += sum(r.nfev for r in relaxations)
-        res.wall_time += sum(r.wall_time for r in relaxations)
-        after = advance(state, atoms)
-        return _record(atoms, calc, after, step, settings, res, sep, yields)
+            starts = "either start" if len(spent) > 1 else "its start"
+            raise StepError(f"no verified minimum from {starts}: {res}; "
+                            f"{_step_need(atoms, res, settings)}")
+        for r in spent:  # the work of a start that ended without a minimum counts too
+            res.nit, res.nfev = res.nit + r.nit, res.nfev + r.nfev
+            res.wall_time += r.wall_time
+        return _record(atoms, calc, advance(state, atoms), step, settings, res, sep, yields)
+
+
+def _step(frame, settings, step, predicted):
+    """Deform and minimise one step from ``frame``: (atoms, calculator, the step's bond state,
+    MinimiseResult with the relaxations' work, Separation, the necks that yielded).  With
+    ``predicted`` a ramp step starts from the linear response and a hold step's minimisation
+    from the Newton step."""
+    prot = settings.protocol
+    atoms = frames.structure(frame)
+    state = BondState.fromdict(frame.info["bonds"]).with_step(prot.dt)
+    cell = deformed_cell(settings.reference_cell, prot.gradient(step, state.dim))
+    calc = CompositeCalculator(bonds=state, **settings.calculator)
+    atoms.calc = calc
+    relaxations, yields = [], []
+    floor = _well_gap(settings.calculator)
+
+    def settled(a, **kw):  # minimise; a neck loaded beyond its strength yields
+        done, broke = settle(a, lambda b: minimise(b, **kw), settings.neck_strength, floor)
+        yields.extend(broke)
+        return done
+
+    def relax(a):  # between the halves of a step split by deform (jammed contacts)
+        relaxations.extend(settled(a, gtol=RELAX_GTOL * settings.gtol,
+                                   method=settings.method, maxiter=settings.maxiter))
+        return relaxations[-1]  # (named in deform's error should the step still jam)
+
+    radius = TRUST_RADIUS
+    if np.array_equal(cell, atoms.cell.array):
+        sep = Separation()  # a hold step: nothing to deform
+        if predicted:  # near the last minimum: the Newton step first
+            radius = None
+    else:
+        try:
+            sep = deform(atoms, cell, floor=floor, relax=relax,
+                         predict=response.predictor if predicted else None)
+        except JammedError as err:
+            raise JammedError(f"{err}; {_neck_need(atoms, settings.neck_strength)}") from None
+    *more, res = settled(atoms, gtol=settings.gtol, method=settings.method,
+                         maxiter=settings.maxiter, trust_radius=radius)
+    relaxations.extend(more)
+    res.nit += sum(r.nit for r in relaxations)
+    res.nfev += sum(r.nfev for r in relaxations)
+    res.wall_time += sum(r.wall_time for r in relaxations)
+    return atoms, calc, state, res, sep, yields
+
+
+def _step_need(atoms, res, settings):
+    """The closest pair of a step that found no minimum, and what the step would need."""
+    scene = Scene.from_atoms(atoms)
+    contact = 2.0 * particle_radius(atoms)
+    nl = NeighbourList(contact + 10.0, 0.0, contact)
+    nl.update(scene.positions, scene.cell, scene.pbc, scene.tags)
+    closest = "no pair within 10 Å"
+    if nl.npairs:
+        d = scene.positions[nl.j_p] - scene.positions[nl.i_p] + nl.S_p @ scene.cell
+        gaps = np.sqrt(np.einsum("pc,pc->p", d, d)) - contact
+        p = int(np.argmin(gaps))
+        i, j = int(nl.i_p[p]), int(nl.j_p[p])
+        closest = (f"the closest pair, particles {i} and {j} (aggregates "
+                   f"{int(scene.tags[i])} and {int(scene.tags[j])}), at a gap of "
+                   f"{gaps[p]:.3f} Å")
+    need = (f"more than maxiter {settings.maxiter} iterations" if res.status == "step limit"
+            else "a start from which the minimiser makes progress")
+    return f"{closest}; the step needs {need}"
 
 
 def start_frame(atoms, protocol, *, horizon=DEFAULT_HORIZON, prony=None,
@@ -455,13 +502,11 @@ class StrainResult:
     wall_time: float
     step_times: list
     complete: bool
-    unconverged: list = field(default_factory=list)
 
     def __str__(self):
         mean = np.mean(self.step_times) if self.step_times else float("nan")
         return (f"{self.path}: {self.frames} frames ({'complete' if self.complete else 'partial'}"
-                f"), {self.steps_run} steps run in {self.wall_time:.1f} s ({mean:.3g} s/step)"
-                + (f", {len(self.unconverged)} steps not converged" if self.unconverged else ""))
+                f"), {self.steps_run} steps run in {self.wall_time:.1f} s ({mean:.3g} s/step)")
 
 
 def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=None,
@@ -611,7 +656,7 @@ def resume_strain(path, *, stop_after=None, progress=True):
         raise ValueError(f"{path}: frame {n - 1} holds step {k}; a strain trajectory has one "
                          "frame per step")
     t0 = time.perf_counter()
-    times, bad = [], []
+    times = []
     if out and k < last:
         print(f"strain: {'resuming' if k else 'running'} {path} at step {k + 1}/{total}",
               file=out, flush=True)
@@ -631,12 +676,9 @@ def resume_strain(path, *, stop_after=None, progress=True):
             frames.write(traj, frame)
             k += 1
             times.append(time.perf_counter() - ts)
-            if not frame.info["converged"]:
-                bad.append(k)
             if out:
                 print(_progress_line(frame, total, times[-1]), file=out, flush=True)
-    return StrainResult(path, k + 1, len(times), time.perf_counter() - t0, times, k == total,
-                        bad)
+    return StrainResult(path, k + 1, len(times), time.perf_counter() - t0, times, k == total)
 
 
 def _stream(progress):

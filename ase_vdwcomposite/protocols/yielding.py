@@ -58,11 +58,13 @@ def yield_neck(atoms, strength, floor, forces=None):
 
 
 def settle(atoms, minimise, strength, floor):
-    """``minimise(atoms)`` until no neck carries more than ``strength`` (eV/Å): after each
-    minimisation the most loaded neck beyond it yields (:func:`yield_neck`).  Returns (the
-    minimisations' results, the :class:`Yield` of every neck that yielded)."""
+    """``minimise(atoms)`` until no neck carries more than ``strength`` (eV/Å, None: necks
+    never yield): after each minimisation that reached a verified minimum the most loaded neck
+    beyond it yields (:func:`yield_neck`).  Returns (the minimisations' results, the
+    :class:`Yield` of every neck that yielded)."""
     results, yields = [minimise(atoms)], []
-    while strength is not None and np.isfinite(strength):
+    # (loads balance only at an equilibrium: a minimisation that found none yields nothing)
+    while strength is not None and results[-1].converged:
         done = yield_neck(atoms, strength, floor)
         if done is None:
             break
