@@ -422,8 +422,9 @@ def check_strain(atoms=None, path=None, protocol="paper", *, horizon=DEFAULT_HOR
 
 
 #: Units of the settings :func:`stored_differences` compares.
-_UNITS = dict(neck_strength="eV/Å", gtol="eV/Å", start_gtol="eV/Å", horizon="Å", area="Å²", cutoff="Å", radius="Å",
-              hamaker="eV", sigma="Å", switch_width="Å", skin="Å", contact_tolerance="Å")
+_UNITS = dict(gtol="eV/Å", start_gtol="eV/Å", neck_strength="eV/Å", horizon="Å", area="Å²",
+              cutoff="Å", radius="Å", hamaker="eV", sigma="Å", switch_width="Å", skin="Å",
+              contact_tolerance="Å")
 
 
 def stored_differences(path, *, protocol=None, calculator=None, gtol=None, method=None,
