@@ -42,8 +42,8 @@ Each run takes one of ``RigidNewton``, ``minimise(method="newton")`` and
 0.1 (the default), 0.5 or 0.9.  ``-m "not slow"`` runs :data:`FAST` cases of every generator in
 2D and in 3D (48); the slow suite :data:`SLOW` of each (1 040).  The tests of the checker
 itself (after the property tests) feed it broken states and paths directly; failures found are
-kept at the end as plain tests (a generated case through :func:`check_case`), marked
-``xfail(strict=True)`` while they fail.
+kept at the end as plain tests: a step that is not finite is not safe, and a scipy method's
+non-finite trial point is rejected.
 """
 import numpy as np
 import pytest
@@ -887,9 +887,6 @@ def test_a_pair_at_exactly_half_the_box_leaves_its_saddle(driver):
     assert checker.energy(states[-1]) < checker.energy(states[0]) - 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="RigidSystem.step_bound returns α = 1 (the whole step is "
-                   "safe) for a step with a NaN component: every comparison with NaN is False, "
-                   "so no pair limits it")
 @pytest.mark.parametrize("dim", [2, 3])
 def test_a_step_that_is_not_finite_is_not_safe(dim):
     from ase_vdwcomposite.rigid.system import RigidSystem
@@ -906,12 +903,6 @@ def test_a_step_that_is_not_finite_is_not_safe(dim):
     assert not alpha > 0.0
 
 
-@pytest.mark.xfail(strict=True,
-                   reason="a scipy method's non-finite trial point passes the step bound as "
-                   "safe (test above) and is evaluated: with a rod in the scene the neighbour "
-                   "list raises AggregateError (with single particles only, the energy is NaN) "
-                   "instead of the point being rejected (infinite energy); scipy's trust-krylov "
-                   "proposed one (an overflow in its subproblem) on a 3D line-up start")
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_a_non_finite_trial_point_of_a_scipy_method_is_rejected(monkeypatch):
     import scipy.optimize

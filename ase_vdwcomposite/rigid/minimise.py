@@ -1425,6 +1425,8 @@ def _scipy(system, gtol, maxiter, method, fraction, callback):
 
     def safe(x):
         """Whether the straight step from the last accepted point to x is safe."""
+        if not np.isfinite(x).all():  # (a subproblem that overflowed)
+            return False
         ca, ra, _ = pose(state["anchor"])
         cx, rx, _ = pose(x)
         system.centres, system.rotations = ca, ra

@@ -592,6 +592,10 @@ class RigidSystem:
         projected end point: their linear closing may reach gap − ``landing``, and their path
         keeps ``safe_fraction``·``landing``.  No pair can overlap or pass through another
         along the path, by construction."""
+        if not np.isfinite(q).all():  # no comparison with NaN limits a step: refuse it
+            alpha, gmin = self.step_bound(np.zeros_like(q), fraction, landing, projected,
+                                          safe_fraction, landed)
+            return 0.0, gmin
         dc, rot = self.split(q)
         arms = self.arms()
         agg = self.bodies.agg_n
