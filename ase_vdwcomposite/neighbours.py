@@ -14,7 +14,7 @@ import numpy as np
 
 from ._jit import jit
 
-from .errors import AggregateError, GeometryError
+from .errors import AggregateError, GeometryError, plain
 from .geometry import CONTACT_TOLERANCE
 
 
@@ -367,9 +367,9 @@ class NeighbourList:
 
     def __init__(self, cutoff, skin, contact, contact_tolerance=CONTACT_TOLERANCE):
         if not (np.isfinite(cutoff) and cutoff > 0):
-            raise ValueError(f"cutoff must be a positive distance in Å, got {cutoff!r}")
+            raise ValueError(f"cutoff must be a positive distance in Å, got {plain(cutoff)}")
         if not (np.isfinite(skin) and skin >= 0):
-            raise ValueError(f"skin must be a non-negative distance in Å, got {skin!r}")
+            raise ValueError(f"skin must be a non-negative distance in Å, got {plain(skin)}")
         self.cutoff = float(cutoff)
         self.skin = float(skin)
         self.contact = float(contact)

@@ -240,7 +240,7 @@ def _check_resume(args, given, protocol, prony, calculator):
     """Refuse options that differ from the settings stored in OUTPUT, naming both."""
     from ..protocols.runner import differences_text, stored_differences
     from ..protocols.strain import read_frame
-    from ..protocols.schedule import plain
+    from ..errors import plain
 
     path = args.output
     protocol_given = bool(given & {"protocol", "strain", "dt", "mode", "poisson", "ratio"}) \

@@ -27,6 +27,7 @@ import numpy as np
 from .. import units
 from ..analysis import Simmons, Table, Threshold, ensemble_table
 from ..analysis.trajectory import model_units
+from ..errors import plain
 from ..protocols.schedule import check_number
 from .ensemble import Member, check_execution, run_members
 from .phenomena import Phases, growth_with_density, phenomena, stress_time_constant
@@ -136,7 +137,7 @@ class Experiment:
             if len(set(values)) != len(values):
                 raise ValueError(f"a {what} is given twice: {values!r}")
         if self.dim not in (2, 3):
-            raise ValueError(f"dim must be 2 or 3, got {self.dim!r}")
+            raise ValueError(f"dim must be 2 or 3, got {plain(self.dim)}")
         if self.dim == 3 and self.name != "strain":
             raise ValueError(f"{self.name} is a 2D experiment of the paper; only strain runs "
                              "in 3D (dim=3)")
@@ -147,7 +148,7 @@ class Experiment:
         if self.name in ("stress-vs-resistivity", "conduction-models") and \
                 len(self.fractions) != 1:
             raise ValueError(f"{self.name} analyses one density; got fractions "
-                             f"{self.fractions!r}")
+                             f"{plain(self.fractions)}")
         self.cases()  # every strain setting (system1: its cutoff) checked before any work
 
     @classmethod

@@ -80,7 +80,8 @@ class StrainCase:
 
     def __post_init__(self):
         from ..calculators.composite import CompositeCalculator
-        from ..protocols.schedule import Protocol, check_number, plain
+        from ..errors import plain
+        from ..protocols.schedule import Protocol, check_number
         from ..rigid.minimise import METHODS
 
         check_number("fraction", self.fraction, "", "an area/volume fraction", maximum=1.0)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import jit
+from ..errors import plain
 from ..geometry import Scene
 from ..neighbours import NeighbourList
 from ..rigid.constraint import RigidAggregates
@@ -44,13 +45,13 @@ MODES = ("isochoric", "uniaxial", "biaxial", "shear", "linear")
 def _check_stretch(stretch):
     stretch = float(stretch)
     if not (np.isfinite(stretch) and stretch > 0):
-        raise ValueError(f"stretch must be a positive number (1 = undeformed), got {stretch!r}")
+        raise ValueError(f"stretch must be a positive number (1 = undeformed), got {plain(stretch)}")
     return stretch
 
 
 def _check_dim(dim):
     if dim not in (2, 3):
-        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+        raise ValueError(f"dim must be 2 or 3, got {plain(dim)}")
     return int(dim)
 
 
@@ -69,8 +70,8 @@ def uniaxial(stretch, poisson=0.0, dim=2):
     lam = _check_stretch(stretch)
     lat = 1.0 - float(poisson) * (lam - 1.0)
     if not lat > 0:
-        raise ValueError(f"Poisson ratio {poisson!r} at stretch {lam!r} gives a lateral stretch "
-                         f"{lat!r} <= 0")
+        raise ValueError(f"Poisson ratio {plain(poisson)} at stretch {plain(lam)} gives a lateral "
+                         f"stretch {plain(lat)} <= 0")
     return np.diag([lam] + [lat] * (_check_dim(dim) - 1))
 
 

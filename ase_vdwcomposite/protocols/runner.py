@@ -49,7 +49,8 @@ from .deformation import JammedError, Separation, deform, deformed_cell
 from ..frames import read_state_frame as read_frame
 from ..frames import readable_frames
 from . import response
-from .schedule import Protocol, check_number, plain
+from ..errors import plain
+from .schedule import Protocol, check_number
 from .yielding import settle
 from ..rigid.necks import NECK_STRENGTH, neck_loads
 from ..geometry import Scene, particle_radius

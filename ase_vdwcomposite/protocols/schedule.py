@@ -12,17 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import plain
 from .deformation import Deformation
-
-
-def plain(x):
-    """A value as an error message shows it: numbers plain (``0.0``, never
-    ``np.float64(0.0)``), anything else by its repr."""
-    if isinstance(x, numbers.Integral) and not isinstance(x, bool):
-        return str(int(x))
-    if isinstance(x, numbers.Real) and not isinstance(x, bool):
-        return repr(float(x))
-    return repr(x)
 
 
 def check_number(name, value, unit="", what="a number", *, minimum=0.0, inclusive=False,

@@ -22,6 +22,7 @@ minimum use :func:`~ase_vdwcomposite.minimise` or :class:`~ase_vdwcomposite.rigi
 import numpy as np
 from ase.optimize.optimize import OptimizableAtoms
 
+from ..errors import plain
 from .bodies import left_jacobian, rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
 
@@ -46,7 +47,7 @@ class RigidBodyFilter:
         self.constraint = con if con is not None else RigidAggregates.attach(atoms)
         self.length = float(self.constraint.radius if length is None else length)
         if not (np.isfinite(self.length) and self.length > 0):
-            raise ValueError(f"length must be a positive length in Å, got {length!r}")
+            raise ValueError(f"length must be a positive length in Å, got {plain(length)}")
         self.dim = self.constraint.dim
         self.naggregates = self.constraint.bodies.naggregates
         _, self._reference = self.constraint.poses(atoms)  # θ = 0: the starting orientations

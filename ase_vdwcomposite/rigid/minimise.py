@@ -46,7 +46,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 from threadpoolctl import ThreadpoolController
 
-from ..errors import OverlapError
+from ..errors import OverlapError, plain
 from .bodies import left_jacobian, rotation_matrices
 from .contacts import Contacts
 from .equilibrium import (CURVATURE_TOL, DENSE_LIMIT, hessian_uncertainty, lifted, lowest_mode,
@@ -238,14 +238,14 @@ def minimise(atoms, gtol=DEFAULT_GTOL, method="auto", maxiter=10000, *, length=N
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not (np.isfinite(gtol) and gtol > 0):
-        raise ValueError(f"gtol must be a positive gradient norm in eV/Å, got {gtol!r}")
+        raise ValueError(f"gtol must be a positive gradient norm in eV/Å, got {plain(gtol)}")
     if not (0 < fraction < 1):
-        raise ValueError(f"fraction must lie in (0, 1), got {fraction!r}")
+        raise ValueError(f"fraction must lie in (0, 1), got {plain(fraction)}")
     if int(maxiter) < 0:
-        raise ValueError(f"maxiter must be >= 0, got {maxiter!r}")
+        raise ValueError(f"maxiter must be >= 0, got {plain(maxiter)}")
     if not (np.isfinite(curvature_tol) and curvature_tol > 0):
         raise ValueError(f"curvature_tol must be a positive curvature in eV/Å², got "
-                         f"{curvature_tol!r}")
+                         f"{plain(curvature_tol)}")
     system = RigidSystem(atoms, length)
     maxiter = int(maxiter)
     t0 = time.perf_counter()

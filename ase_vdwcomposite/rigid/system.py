@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse
 
 from .._jit import jit
+from ..errors import plain
 from ..geometry import Scene
 from .bodies import rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
@@ -292,7 +293,7 @@ class RigidSystem:
         self.radius = con.radius
         self.length = float(self.radius if length is None else length)
         if not (np.isfinite(self.length) and self.length > 0):
-            raise ValueError(f"length must be a positive length in Å, got {length!r}")
+            raise ValueError(f"length must be a positive length in Å, got {plain(length)}")
         scene = Scene.from_atoms(atoms)
         if scene.dim != con.dim:
             raise ValueError("the scene's dimension changed since RigidAggregates was built")
