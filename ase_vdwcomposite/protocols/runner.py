@@ -153,11 +153,20 @@ def _settings(atoms, protocol, calculator, gtol, method, maxiter, predictor=True
                        None if neck_strength is None else float(neck_strength))
 
 
+def _evaluated(atoms):
+    """The particle forces of ``atoms``, eV/Å, from one evaluation of every property a frame
+    stores (energy, forces, stress; kept by the calculator for the frame: get_* would make one
+    evaluation each)."""
+    calc = atoms.calc
+    if calc.check_state(atoms) or not {"energy", "forces", "stress"} <= calc.results.keys():
+        calc.calculate(atoms, ["energy", "forces", "stress"], all_changes)
+    return calc.results["forces"]
+
+
 def _record(atoms, calc, state_after, step, settings, res, sep, yields=()):
     """The frame of a finished step (or of the start, step 0); ``yields``: the necks that
     yielded in it."""
-    # one evaluation for every property of the frame (get_* would make one each)
-    calc.calculate(atoms, ["energy", "forces", "stress"], all_changes)
+    _evaluated(atoms)
     terms = calc.get_energy_terms(atoms)
     bonds = calc.get_bond_results(atoms)
     dim = state_after.dim
@@ -265,7 +274,8 @@ def _step(frame, settings, step, predicted):
     floor = _well_gap(settings.calculator)
 
     def settled(a, **kw):  # minimise; a neck loaded beyond its strength yields
-        done, broke = settle(a, lambda b: minimise(b, **kw), settings.neck_strength, floor)
+        done, broke = settle(a, lambda b: minimise(b, **kw), settings.neck_strength, floor,
+                             _evaluated)
         yields.extend(broke)
         return done
 

@@ -57,15 +57,17 @@ def yield_neck(atoms, strength, floor, forces=None):
     return Yield(i, j, float(loads.load_k[k]), tag)
 
 
-def settle(atoms, minimise, strength, floor):
+def settle(atoms, minimise, strength, floor, forces=None):
     """``minimise(atoms)`` until no neck carries more than ``strength`` (eV/Å, None: necks
     never yield): after each minimisation that reached a verified minimum the most loaded neck
-    beyond it yields (:func:`yield_neck`).  Returns (the minimisations' results, the
-    :class:`Yield` of every neck that yielded)."""
+    beyond it yields (:func:`yield_neck`).  ``forces(atoms)``: the particle forces, eV/Å
+    (default the calculator's).  Returns (the minimisations' results, the :class:`Yield` of
+    every neck that yielded)."""
     results, yields = [minimise(atoms)], []
     # (loads balance only at an equilibrium: a minimisation that found none yields nothing)
     while strength is not None and results[-1].converged:
-        done = yield_neck(atoms, strength, floor)
+        done = yield_neck(atoms, strength, floor,
+                          None if forces is None else forces(atoms))
         if done is None:
             break
         yields.append(done)
