@@ -17,7 +17,7 @@ from ase_vdwcomposite.frames import read_frame
 from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.neighbours import NeighbourList
 from ase_vdwcomposite.protocols import runner
-from ase_vdwcomposite.protocols.deformation import SLACK, JammedError
+from ase_vdwcomposite.protocols.deformation import SLACK, JammedError, open_pair
 from ase_vdwcomposite.protocols.strain import Protocol, hold, ramp, resume_strain, run_strain
 from ase_vdwcomposite.protocols.yielding import settle, yield_neck
 from ase_vdwcomposite.rigid.necks import NECK_STRENGTH, neck_loads, split_at
@@ -147,6 +147,8 @@ def test_an_overloaded_neck_yields_and_opens_to_a_finite_gap():
     assert isinstance(con, RigidAggregates) and con.bodies.agg_n.max() == 1  # two bodies now
     gap = np.linalg.norm(atoms.positions[2] - atoms.positions[1]) - 2 * R
     assert gap >= SLACK * 1.93 - 1e-6  # the broken neck is a contact at a finite energy
+    with pytest.raises(ValueError, match="particles 0 and 1 are in one aggregate"):
+        open_pair(atoms, 0, 1, 1.0, 1.93)
     for k in (0, 2):  # each piece stays rigid
         assert np.linalg.norm(atoms.positions[k + 1] - atoms.positions[k]) == \
             pytest.approx(2 * R, rel=1e-12)

@@ -282,19 +282,18 @@ def _constraint(atoms):
     return RigidAggregates.attach(atoms) if con is None else con
 
 
-def open_pair(atoms, i, j, gap, floor=None, *, max_sweeps=500):
+def open_pair(atoms, i, j, gap, floor, *, max_sweeps=500):
     """Push particles ``i`` and ``j`` of two aggregates apart to the surface gap ``gap`` (Å) in
-    the current cell, keeping every other pair at :data:`SLACK` × min(its gap now, ``floor``)
-    by the separation sweeps of :func:`deform` (the broken neck of an aggregate that yielded
+    the current cell, keeping every other pair at :data:`SLACK` × min(its gap now, ``floor``,
+    Å: the gap of the van der Waals well) by the separation sweeps of :func:`deform` (the broken neck of an aggregate that yielded
     becomes a contact at a finite energy this way).  Returns the :class:`Separation`; raises
     :class:`JammedError` when the sweeps cannot make room."""
     con = _constraint(atoms)
     if atoms.get_tags()[i] == atoms.get_tags()[j]:
         raise ValueError(f"particles {int(i)} and {int(j)} are in one aggregate: no gap to "
                          "open between them")
-    floor = 1.9304 if floor is None else float(floor)
     out = Separation()
-    _affine_increment(atoms, con, atoms.cell.array.copy(), 2.0 * con.radius, floor,
+    _affine_increment(atoms, con, atoms.cell.array.copy(), 2.0 * con.radius, float(floor),
                       max_sweeps, out, pin=(int(i), int(j), float(gap)))
     out.increments = 1
     return out
