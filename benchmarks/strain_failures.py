@@ -3,6 +3,7 @@ error), the necks that yielded, and the largest neck loads at the steps' minima.
 
     vdwcomposite paper strain -o OUT [--peak-strain 0.8] [--neck-strength inf] ...
     python benchmarks/strain_failures.py OUT [OUT ...]
+    python benchmarks/strain_failures.py OUT --against OTHER    # the same members, two codes
 
 One Markdown table per output folder, a row per case (area fraction): members, finished,
 failed, members in which a neck yielded and how many, and the largest neck load (eV/Å) at the
@@ -10,6 +11,10 @@ verified minima of the ramp and release steps (frames 0–24 and 139–164 of th
 protocol: where the loads peak): the median over members of each member's largest, and the
 largest.  Below it, every failed member with the step where it stopped and its error.  A frame
 without ``info['particle_forces']`` stores the particle forces as its ``forces``.
+
+``--against OTHER``: for every member in both folders (cases matched by area fraction, members
+by seed), whether every frame has bit-identical positions and tags, and where they first
+differ.
 """
 import argparse
 from pathlib import Path
@@ -70,12 +75,43 @@ def table(out):
         print(f"\n- {f}")
 
 
+def compare(out, other):
+    """Members of ``out`` and ``other`` with bit-identical frames, and those that differ."""
+    print(f"\n### {out} against {other}\n")
+    for case in sorted((Path(out) / "runs").glob("f*-*")):
+        fraction = case.name.split("-")[0]
+        twin = next((Path(other) / "runs").glob(f"{fraction}-*"), None)
+        if twin is None:
+            continue
+        same, differ = 0, []
+        for traj in sorted(case.glob("seed*.traj")):
+            if not (twin / traj.name).exists():
+                continue
+            a, b = read(traj, ":"), read(twin / traj.name, ":")
+            first = next((k for k in range(min(len(a), len(b)))
+                          if not (np.array_equal(a[k].positions, b[k].positions)
+                                  and np.array_equal(a[k].get_tags(), b[k].get_tags()))), None)
+            if first is None and len(a) == len(b):
+                same += 1
+            else:
+                differ.append(f"{traj.stem} ({len(a)} and {len(b)} frames"
+                              + ("" if first is None else f", first different frame {first}")
+                              + ")")
+        print(f"- {fraction}: {same} members bit-identical, {len(differ)} differ"
+              + (": " + "; ".join(differ) if differ else ""))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("out", nargs="+", help="output folders of vdwcomposite paper strain")
+    ap.add_argument("--against", metavar="OTHER",
+                    help="compare the frames of the same members with this folder")
     args = ap.parse_args(argv)
     for out in args.out:
-        table(out)
+        if args.against:
+            compare(out, args.against)
+        else:
+            table(out)
 
 
 if __name__ == "__main__":
