@@ -650,10 +650,15 @@ def run(atoms, driver, maxiter=MAXITER, trust_radius=10.0, fraction=0.1):
     return states, paths, converged
 
 
-def check_case(case, driver, trust_radius=10.0, fraction=0.1):
+def check_case(case, driver, trust_radius=10.0, fraction=0.1, generated=False):
+    """Run ``driver`` on ``case`` and check every state and step; a ``generated`` case that
+    overlaps from the start is discarded (hypothesis's ``assume``), a fixed one is an error."""
     dim, bodies, box, cutoff = case
     atoms = scene(dim, bodies, box, cutoff)
-    assume(all_gaps_positive(atoms))
+    if generated:
+        assume(all_gaps_positive(atoms))
+    else:
+        assert all_gaps_positive(atoms), "a fixed case must start without overlaps"
     checker = RunChecker(atoms, cutoff)
     states, paths, converged = run(atoms, driver, trust_radius=trust_radius, fraction=fraction)
     checker.check(states, paths, converged)
@@ -672,7 +677,8 @@ def property_test(generator, examples):
     @given(data=st.data(), driver=drivers, radius=radii, fraction=fractions)
     @settings(max_examples=examples, **SETTINGS)
     def test(dim, data, driver, radius, fraction):
-        check_case(data.draw(GENERATORS[generator](dim), label="case"), driver, radius, fraction)
+        check_case(data.draw(GENERATORS[generator](dim), label="case"), driver, radius, fraction,
+                   generated=True)
     return test
 
 

@@ -562,7 +562,8 @@ def _secular_newton(solve, qnorm, factor, p, mu, lo, hi, radius, rtol, maxiter, 
             hi = mu
         if hi - lo <= 1e-13 * (hi + scale):
             return hard(p, mu)
-        mu_new = mu + (pn / qnorm(factor, p)) ** 2 * (pn - radius) / radius
+        q = qnorm(factor, p)  # 0 with p = 0 (a zero gradient at a saddle): no Newton step
+        mu_new = mu + (pn / q) ** 2 * (pn - radius) / radius if q > 0 else np.nan
         if lo < mu_new < hi:
             mu = mu_new
         else:
