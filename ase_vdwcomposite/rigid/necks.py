@@ -23,7 +23,6 @@ import numpy as np
 
 from .._jit import jit
 from ..geometry import CONTACT_TOLERANCE, Scene
-from ..neighbours import aggregate_images
 
 #: Default neck strength, eV/Å (1e4 eV/Å = 16 μN): above every neck load of the paper's strain
 #: study at its verified minima, below the loads of a chain of contacts crushed to gaps under
@@ -132,6 +131,21 @@ def _subtree_sums(parent, bfs, f):
     return s
 
 
+def _aggregate_contacts(scene, radius, tolerance):
+    """(E, 2) contacts (i < j) between particles of one aggregate of ``scene`` (centre
+    distance 2R within ``tolerance``, minimum image), and the offsets of the aggregates in the
+    particles sorted by tag."""
+    lattice = np.ascontiguousarray(scene.cell, dtype=float)
+    frac = np.ascontiguousarray(scene.positions @ np.linalg.inv(lattice))
+    periodic = np.asarray(scene.pbc, dtype=float)
+    order = np.argsort(scene.tags, kind="stable").astype(np.int64)
+    st = scene.tags[order]
+    start_a = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1,
+                              [len(st)])).astype(np.int64)
+    lo, hi = 2.0 * radius * (1 - tolerance), 2.0 * radius * (1 + tolerance)
+    return _contacts(frac, lattice, periodic, order, start_a, lo * lo, hi * hi), start_a
+
+
 def neck_loads(atoms, forces, radius, tolerance=CONTACT_TOLERANCE):
     """The necks of ``atoms`` and the force each transmits under particle ``forces``.
 
@@ -151,16 +165,8 @@ def neck_loads(atoms, forces, radius, tolerance=CONTACT_TOLERANCE):
     NeckLoads
     """
     scene = Scene.from_atoms(atoms)
-    lattice = np.ascontiguousarray(scene.cell, dtype=float)
-    frac = np.ascontiguousarray(scene.positions @ np.linalg.inv(lattice))
-    periodic = np.asarray(scene.pbc, dtype=float)
     tags = scene.tags
-    order = np.argsort(tags, kind="stable").astype(np.int64)
-    st = tags[order]
-    start_a = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1, [len(tags)]))
-    lo, hi = 2.0 * radius * (1 - tolerance), 2.0 * radius * (1 + tolerance)
-    edges = _contacts(frac, lattice, periodic, order, start_a.astype(np.int64), lo * lo,
-                      hi * hi)
+    edges, start_a = _aggregate_contacts(scene, radius, tolerance)
     n = len(atoms)
     parent, bfs = _forest(n, edges)
     f = np.ascontiguousarray(np.asarray(forces, dtype=float)[:, :scene.dim])
@@ -189,17 +195,10 @@ def split_at(atoms, i, j, radius, tolerance=CONTACT_TOLERANCE):
     if tags[i] != tags[j]:
         raise ValueError(f"particles {int(i)} and {int(j)} are in different aggregates "
                          f"({int(tags[i])} and {int(tags[j])}): not a neck")
-    scene = Scene.from_atoms(atoms)
-    images = aggregate_images(scene.positions, scene.cell, scene.pbc, scene.tags,
-                              2.0 * radius, tolerance)
-    u = scene.positions + images @ scene.cell
-    members = np.flatnonzero(tags == tags[i])
+    edges, _ = _aggregate_contacts(Scene.from_atoms(atoms), radius, tolerance)
     graph = nx.Graph()
-    graph.add_nodes_from(members.tolist())
-    lo, hi = 2.0 * radius * (1 - tolerance), 2.0 * radius * (1 + tolerance)
-    for x, a in enumerate(members):
-        r = np.linalg.norm(u[members[x + 1:]] - u[a], axis=1)
-        graph.add_edges_from((int(a), int(b)) for b in members[x + 1:][(r >= lo) & (r <= hi)])
+    graph.add_nodes_from(np.flatnonzero(tags == tags[i]).tolist())
+    graph.add_edges_from(map(tuple, edges[tags[edges[:, 0]] == tags[i]].tolist()))
     if not graph.has_edge(int(i), int(j)):
         raise ValueError(f"particles {int(i)} and {int(j)} are not in contact: not a neck")
     graph.remove_edge(int(i), int(j))
