@@ -26,7 +26,7 @@ import scipy.sparse.linalg
 
 from .._jit import jit
 from .equilibrium import sparse_definite_factor
-from .jacobian import _block, _jacobian, scatter_add
+from .jacobian import particle_jacobian, reduced_block, scatter_add
 from .linalg import cholesky_solve
 
 #: Contacts beyond which J Jᵀ is factorised as a sparse matrix.
@@ -184,20 +184,20 @@ def _curvature_coo(x_cd, i_c, j_c, arms_n, levers_n, agg_n, dof_ak, length, w_c)
                 blk[m, q] = -s * x_cd[c, m] * x_cd[c, q] / (r * r)
             blk[m, m] += s
         i, j = i_c[c], j_c[c]
-        _jacobian(arms_n[i], inv_l, d, ji)
-        _jacobian(arms_n[j], inv_l, d, jj)
+        particle_jacobian(arms_n[i], inv_l, d, ji)
+        particle_jacobian(arms_n[j], inv_l, d, jj)
         for side in range(4):
             if side == 0:
-                _block(ji, blk, ji, kj, hk)
+                reduced_block(ji, blk, ji, kj, hk)
                 a, b, sign = agg_n[i], agg_n[i], 1.0
             elif side == 1:
-                _block(jj, blk, jj, kj, hk)
+                reduced_block(jj, blk, jj, kj, hk)
                 a, b, sign = agg_n[j], agg_n[j], 1.0
             elif side == 2:
-                _block(ji, blk, jj, kj, hk)
+                reduced_block(ji, blk, jj, kj, hk)
                 a, b, sign = agg_n[i], agg_n[j], -1.0
             else:
-                _block(jj, blk, ji, kj, hk)
+                reduced_block(jj, blk, ji, kj, hk)
                 a, b, sign = agg_n[j], agg_n[i], -1.0
             for p in range(k):
                 qa = dof_ak[a, p]

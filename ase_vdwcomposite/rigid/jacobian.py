@@ -20,7 +20,7 @@ from .._jit import jit
 
 
 @jit
-def _jacobian(a, inv_l, d, jac):
+def particle_jacobian(a, inv_l, d, jac):
     """J (d × k) of a particle with arm ``a`` into ``jac``."""
     k = jac.shape[1]
     for r in range(d):
@@ -120,7 +120,7 @@ def _left(ji, m, out):
 
 
 @jit
-def _block(ji, blk, jm, kj, out):
+def reduced_block(ji, blk, jm, kj, out):
     """out (k × k) = J_iᵀ K J_m for one d × d particle block K."""
     d, k = ji.shape
     for r in range(d):
@@ -149,11 +149,11 @@ def rigid_hessian_coo(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, fo
     agg_b = np.empty((nb, 2), dtype=np.int64)
     inv_l = 1.0 / length
     for i in range(n):
-        _jacobian(arms_n[i], inv_l, d, ji)
+        particle_jacobian(arms_n[i], inv_l, d, ji)
         for b in range(indptr[i], indptr[i + 1]):
             m = indices[b]
-            _jacobian(arms_n[m], inv_l, d, jm)
-            _block(ji, blocks[b], jm, kj, hk[b])
+            particle_jacobian(arms_n[m], inv_l, d, jm)
+            reduced_block(ji, blocks[b], jm, kj, hk[b])
             agg_b[b, 0], agg_b[b, 1] = agg_n[i], agg_n[m]
     pairs, summed = _summed_blocks(agg_b, hk, dof_ak.shape[0])
     size = pairs.shape[0] * k * k + (n * 9 if with_curvature else 0)
@@ -277,7 +277,7 @@ def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, 
     jac = np.empty((n, d, k))
     inv_l = 1.0 / length
     for i in range(n):
-        _jacobian(arms_n[i], inv_l, d, jac[i])
+        particle_jacobian(arms_n[i], inv_l, d, jac[i])
     kj = np.empty((d, k))
     hk = np.empty((k, k))
     for i in range(n):
@@ -287,7 +287,7 @@ def rigid_hessian_dense(indptr, indices, blocks, arms_n, agg_n, dof_ak, length, 
             if m < i:
                 continue
             am = agg_n[m]
-            _block(jac[i], blocks[b], jac[m], kj, hk)
+            reduced_block(jac[i], blocks[b], jac[m], kj, hk)
             for p in range(k):
                 qp = dof_ak[ai, p]
                 if qp < 0:
@@ -391,7 +391,7 @@ def _pair_blocks(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_
     agg_b = np.empty((runs + n, 2), dtype=np.int64)
     jac = np.empty((n, d, k))
     for i in range(n):
-        _jacobian(arms_n[i], inv_l, d, jac[i])
+        particle_jacobian(arms_n[i], inv_l, d, jac[i])
     s_n = np.zeros((n, d, d))
     x = np.empty(d)
     blk = np.empty((d, d))
@@ -442,7 +442,7 @@ def _pair_blocks(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n, dof_
             agg_b[nb, 0], agg_b[nb, 1] = ai, run
             nb += 1
     for i in range(n):
-        _block(jac[i], s_n[i], jac[i], kj, blocks[runs + i])
+        reduced_block(jac[i], s_n[i], jac[i], kj, blocks[runs + i])
         agg_b[runs + i, 0] = agg_b[runs + i, 1] = agg_n[i]
     return blocks, agg_b, runs
 
