@@ -412,7 +412,7 @@ def strain_figure(cases, label):
         shade_protocol(ax, s["time"], s["strain"])
         ax.set_xlabel("time (s)")
     ax1.set_ylabel(SYMBOLS["inverse_kbar"] + ", mean ± SEM over seeds")
-    ax2.set_ylabel(SYMBOLS["rhobar"] + " (Å⁻¹), geometric mean ± SEM")
+    ax2.set_ylabel(SYMBOLS["rhobar"] + " (1/Å), geometric mean ± SEM")
     ax2.set_yscale("log")
     ax1.legend(fontsize=8)
     ax1.set_title(f"connectivity ({model_title(label)})", fontsize=10)
@@ -442,7 +442,7 @@ def stress_figure(case, label, phases, fits):
         ax.set_xlabel("time (s)")
         ax.legend(fontsize=8)
     ax1.set_ylabel("total bond stress Σ|σ_b| (MPa)")
-    ax2.set_ylabel(SYMBOLS["rhobar"] + " (Å⁻¹)")
+    ax2.set_ylabel(SYMBOLS["rhobar"] + " (1/Å)")
     c = case["case"]
     fig.suptitle(f"{c.fraction:.0%} {c.fraction_name}, {len(case['runs'])} seeds, "
                  f"{model_title(label)}", fontsize=10)
@@ -490,7 +490,7 @@ def system1_figures(result):
     axes = f3.subplots(1, 2)
     gt, k, r = system1_columns(result)
     for ax, vals, name in ((axes[0], k, SYMBOLS["kbar"] + " (mean weighted degree, 3 nm)"),
-                           (axes[1], r, SYMBOLS["rhobar"] + " (Å⁻¹, 3 nm)")):
+                           (axes[1], r, SYMBOLS["rhobar"] + " (1/Å, 3 nm)")):
         ax.plot(gt, vals.T, color="0.7", lw=0.8)
         if vals is r:
             with np.errstate(divide="ignore"):

@@ -71,7 +71,7 @@ pair of their particles whose surface gap lies below the tunnelling threshold (3
 such contact of conductance g.  **k̄** = 2 Σ_{i<j} g_ij / n, the weighted average degree
 (contacts per aggregate, unit g).  **σ̄** = Σ_{i<j} r_ij / R_eff(i, j), the effective
 conductances between all pairs of aggregates weighted by their distance (g·Å); **ρ̄** = 1/σ̄,
-the resistivity measure ((g·Å)⁻¹; ∞ without a network).  **Σ|σ_b|** = the total stress of
+the resistivity measure (1/(g·Å); ∞ without a network).  **Σ|σ_b|** = the total stress of
 the viscoelastic bonds (MPa).  The numbered columns are the paper's claims: (1) a large change
 under strain, with its sign; (2) decay at constant strain; (3) a secondary peak on release,
 (4) growing with density (below the table); (5) distinct time constants of ρ̄ and of the bond
@@ -214,8 +214,8 @@ def _strain_report(exp, result):
     out = _settings(exp, result) + ["![1/k̄ and ρ̄ against time](strain.png)", "",
                                     "Tables: " + ", ".join(f"`ensemble_f{c['case'].fraction:.2f}"
                                                            ".csv`" for c in cases) +
-                                    " (time s, strain, kbar, inverse_kbar, rhobar (g·Å)⁻¹, "
-                                    "log10_rhobar, sigmabar g·Å, stress MPa, each with _sem); "
+                                    " (time s, strain, kbar, inverse_kbar, rhobar 1/Å, "
+                                    "log10_rhobar, sigmabar Å, stress MPa, each with _sem); "
                                     "every analysed column in `full/`.", "",
                                     MEASURES, ""] + _quick_note(exp) + [
                                     "## Phenomena", "",
