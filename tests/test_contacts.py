@@ -308,9 +308,9 @@ def test_the_step_bound_over_the_pairs_within_reach_is_the_bound_over_all_pairs(
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_the_step_bounds_particle_motion_is_the_rigid_motion_of_the_step(dim):
-    # _particle_motion (one numba pass) against numpy: v = δc + θ × arm, the lever (arm from
+    # particle_motion (one numba pass) against numpy: v = δc + θ × arm, the lever (arm from
     # the pivot) split about the rotation axis, |θ| and the remainder bound (θ²/2 + θ³/6)|lever|
-    from ase_vdwcomposite.rigid.system import _particle_motion
+    from ase_vdwcomposite.rigid.system import particle_motion
     system = RigidSystem(touching(dim))
     rng = np.random.default_rng(2)
     system.pivots = rng.normal(size=system.pivots.shape) * 300.0
@@ -331,7 +331,7 @@ def test_the_step_bounds_particle_motion_is_the_rigid_motion_of_the_step(dim):
         tang = np.cross(k, lev)
     th = ang[agg]
     c = (0.5 * th**2 + th**3 / 6.0) * np.linalg.norm(lev, axis=1)
-    got = _particle_motion(dc, rot.reshape(len(dc), -1), arms, system.pivots, agg)
+    got = particle_motion(dc, rot.reshape(len(dc), -1), arms, system.pivots, agg)
     for a, b in zip(got, (v, perp, tang, th, c)):
         assert np.allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
     assert got[5] == pytest.approx((np.linalg.norm(v, axis=1) + c).max(), rel=1e-13)

@@ -26,7 +26,7 @@ from .._jit import jit
 from ..errors import plain
 from ..rigid.bodies import left_jacobian, rotation_matrices
 from ..neighbours import lattice_geometry
-from .rsa import (PlacementError, _bin_of, _fits, bin_block, block_bin, needs_own_images,
+from .rsa import (PlacementError, bin_block, bin_of, block_bin, fits, needs_own_images,
                   particle_measure)
 
 #: Jamming: compression stops when a linear shrink this small cannot be relaxed.
@@ -53,7 +53,7 @@ def _link(frac, nbin, head, nxt):
     """Cell list of the wrapped fractional positions ``frac``."""
     head[:] = -1
     for i in range(frac.shape[0]):
-        b = _bin_of(frac[i], nbin)
+        b = bin_of(frac[i], nbin)
         nxt[i] = head[b]
         head[b] = i
 
@@ -130,7 +130,7 @@ def _clear(centres, rots, body, starts, own, lattice, inv, nbin, frac, owner, he
     _link(frac, nbin, head, nxt)
     for a in range(na):
         lo, hi = starts[a], starts[a + 1]
-        if not _fits(unwrapped[lo:hi], frac[lo:hi], frac, head, nxt, nbin, lattice, reach2,
+        if not fits(unwrapped[lo:hi], frac[lo:hi], frac, head, nxt, nbin, lattice, reach2,
                      own[a], owner, a):
             return False
     return True

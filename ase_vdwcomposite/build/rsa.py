@@ -45,7 +45,9 @@ def cell_for_fraction(nparticles, radius, fraction, dim):
 
 
 @jit
-def _bin_of(f, nbin):
+def bin_of(f, nbin):
+    """Flat index of the cell-list bin of the fractional position ``f`` (d,) in a grid of
+    ``nbin`` (d,) bins (clipped into the grid)."""
     b = 0
     for k in range(f.shape[0]):
         i = int(np.floor(f[k] * nbin[k]))
@@ -104,7 +106,7 @@ def _image_clash(df, lattice, reach2):
 
 
 @jit
-def _fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2, own=True,
+def fits(unwrapped, frac_new, frac_all, head, nxt, nbin, lattice, reach2, own=True,
           owner=None, skip=-1):
     """Whether an aggregate at fractional positions ``frac_new`` (k, d; wrapped into [0, 1))
     clears every placed particle (cell list ``head``/``nxt`` over ``frac_all``) — apart from
@@ -229,7 +231,7 @@ def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None, regrow=No
             pos = body @ random_rotation(d, rng).T + rng.uniform(0, 1, d) @ lattice
             unwrapped = pos @ inv
             frac = unwrapped - np.floor(unwrapped)
-            if _fits(unwrapped, frac, frac_all, head, nxt, nbin, lattice, reach2, own):
+            if fits(unwrapped, frac, frac_all, head, nxt, nbin, lattice, reach2, own):
                 break
         else:
             done = sum(len(s) for s in shapes[:a])
@@ -243,7 +245,7 @@ def place(shapes, cell, min_gap, rng, max_attempts=10000, radius=None, regrow=No
         for p in range(len(body)):
             i = filled + p
             frac_all[i] = frac[p]
-            b = _bin_of(frac[p], nbin)
+            b = bin_of(frac[p], nbin)
             nxt[i] = head[b]
             head[b] = i
         positions[filled:filled + len(body)] = pos

@@ -17,8 +17,8 @@ import numpy as np
 from .._jit import jit
 from ..potentials.cutoff import C_RC, C_RON, C_SHIFT, apply_cutoff, switched
 from ..potentials.everaers import (P_KATT, P_KREP, P_RADIUS, P_RFAR2, P_RREP2, P_RSERIES,
-                                   _inverses, _repulsion_direct, everaers_pair, far_attraction,
-                                   near_pair)
+                                   everaers_pair, far_attraction, near_pair, pair_inverses,
+                                   repulsion_direct)
 
 CHUNK = 512
 #: ``want_hessian`` value asking for the pair values U'/r, U'' (``hdata`` (npairs, 1, 2))
@@ -43,8 +43,8 @@ def vector_values(nv, r2, u, g, h, R, katt, krep, shift, r_on, width, rep, switc
             if rep or switch:
                 r = np.sqrt(r2[m])
             if rep:
-                ih, ip, ir = _inverses(r, R)
-                ar, br, er = _repulsion_direct(R, krep, ih, ip, ir, 2)
+                ih, ip, ir = pair_inverses(r, R)
+                ar, br, er = repulsion_direct(R, krep, ih, ip, ir, 2)
                 a += ar
                 b += br
                 e += er

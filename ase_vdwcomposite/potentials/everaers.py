@@ -85,7 +85,7 @@ def _horner(coef, t):
 
 
 @jit(inline="always")
-def _inverses(r, R):
+def pair_inverses(r, R):
     """1/(r − 2R), 1/(r + 2R), 1/r from one division."""
     h = r - 2.0 * R
     rp = r + 2.0 * R
@@ -94,7 +94,7 @@ def _inverses(r, R):
 
 
 @jit(inline="always")
-def _repulsion_direct(R, krep, ih, ip, ir, order):
+def repulsion_direct(R, krep, ih, ip, ir, order):
     """U_R, U_R'/r, U_R'' from the partial-fraction form (r ≤ 10R)."""
     ih2 = ih * ih
     ip2 = ip * ip
@@ -184,8 +184,8 @@ def everaers_pair(r2, r, p, order):
         if r > p[P_RSERIES]:
             ur, gr, d2ur = _repulsion_series(R, krep, 1.0 / r, order)
         else:
-            ih, ip, ir = _inverses(r, R)
-            ur, gr, d2ur = _repulsion_direct(R, krep, ih, ip, ir, order)
+            ih, ip, ir = pair_inverses(r, R)
+            ur, gr, d2ur = repulsion_direct(R, krep, ih, ip, ir, order)
         return u + ur, g + gr, d2u + d2ur
     if r <= 0.0:
         r = sqrt(r2)
@@ -199,7 +199,7 @@ def near_pair(r, R, katt, krep, rep, order):
     """U, U'/r, U'' for 2R < r < 4R (with the repulsion if ``rep``): the attraction from the
     exact gap, the repulsion in partial fractions.  Branch-free for literal ``rep`` and
     ``order``, so that the bulk loop over near pairs has no branch but the logarithm's."""
-    ih, ip, ir = _inverses(r, R)
+    ih, ip, ir = pair_inverses(r, R)
     ir2 = ir * ir
     y = 4.0 * R * R * ir2
     y3 = y * y * y
@@ -214,7 +214,7 @@ def near_pair(r, R, katt, krep, rep, order):
             d2u = -katt * y3 * (7.0 - 3.0 * y) * ir2 * iomy * iomy * iomy
     if not rep:
         return u, g, d2u
-    ur, gr, d2ur = _repulsion_direct(R, krep, ih, ip, ir, order)
+    ur, gr, d2ur = repulsion_direct(R, krep, ih, ip, ir, order)
     return u + ur, g + gr, d2u + d2ur
 
 

@@ -127,7 +127,7 @@ _NO_LANDING = np.zeros(0, dtype=np.bool_)
 
 
 @jit
-def _particle_motion(dc, rot, arms_n, pivots, agg_n):
+def particle_motion(dc, rot, arms_n, pivots, agg_n):
     """Per particle, for :func:`_step_bound`: the linear velocity v = δc + θ × arm, the
     lever's part P perpendicular to the rotation axis and Q = axis × lever (the lever is the
     arm from the pivot; 2D: P the lever, Q its quarter turn), the angle |θ| and the bound
@@ -601,7 +601,7 @@ class RigidSystem:
         arms = self.arms()
         agg = self.bodies.agg_n
         # (one numba pass over the particles: the numpy form cost ~2 ms a call at 25 000)
-        v, perp, tang, th, _, move = _particle_motion(dc, rot.reshape(len(dc), -1), arms,
+        v, perp, tang, th, _, move = particle_motion(dc, rot.reshape(len(dc), -1), arms,
                                                       self.pivots, agg)
         nl = self._vdw.pair_list() if self._vdw is not None else None
         alpha, gmin, limit = 1.0, np.inf, -1
