@@ -33,7 +33,8 @@ import scipy.sparse.linalg
 
 #: Default negative-curvature tolerance of the minimum test, eV/Å².
 CURVATURE_TOL = 1e-10
-#: Largest number of reduced coordinates for the dense eigensolver.
+#: Default largest number of reduced coordinates for the dense eigensolver
+#: (:attr:`~.newton.NewtonOptions.dense_limit`).
 DENSE_LIMIT = 3000
 
 

@@ -14,8 +14,8 @@ import time
 
 from ase.optimize.optimize import Optimizer
 
-from .equilibrium import CURVATURE_TOL
-from .minimise import DEFAULT_FRACTION, NewtonTrustRegion, blas_single_thread
+from .minimise import blas_single_thread
+from .newton import NewtonOptions, NewtonTrustRegion
 from .system import RigidSystem
 
 
@@ -35,29 +35,23 @@ class RigidNewton(Optimizer):
         As for every ASE optimiser.
     length : float, optional
         Rotation length scale, Å (default: the particle radius).
-    fraction : float
-        Fraction of its gap a pair within the well may close in one step (default 0.1; pairs
-        farther out may close onto the well).
-    trust_radius, max_trust_radius : float
-        Initial and largest trust radius, Å.
-    max_rejections : int
-        Trial steps per ``step()`` before it gives up (the run then stops: no progress).
-    curvature_tol : float
-        Negative-curvature tolerance of the minimum test, eV/Å² (default 1e-10).
+    options : NewtonOptions, optional
+        The method's settings (:class:`~ase_vdwcomposite.rigid.newton.NewtonOptions`):
+        ``fraction`` of its gap a pair within the well may close in one step, the initial and
+        largest trust radius (Å), ``max_rejections`` trial steps per ``step()`` before it gives
+        up (the run then stops: no progress), ``curvature_tol`` of the minimum test (eV/Å²).
     """
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, *,
-                 length=None, fraction=DEFAULT_FRACTION, trust_radius=10.0,
-                 max_trust_radius=1e4, max_rejections=60, curvature_tol=CURVATURE_TOL,
-                 **kwargs):
+                 length=None, options=None, **kwargs):
         super().__init__(atoms, logfile=logfile, trajectory=trajectory,
                          append_trajectory=append_trajectory, **kwargs)
         self.system = RigidSystem(atoms, length)
+        options = NewtonOptions() if options is None else options
         with blas_single_thread():
-            self.newton = NewtonTrustRegion(self.system, fraction, trust_radius,
-                                            max_trust_radius)
-        self.max_rejections = int(max_rejections)
-        self.curvature_tol = float(curvature_tol)
+            self.newton = NewtonTrustRegion(self.system, options)
+        self.max_rejections = int(options.max_rejections)
+        self.curvature_tol = float(options.curvature_tol)
         self.stopped = None
         self.min_eigenvalue = float("nan")
 

@@ -24,32 +24,12 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
-from .._jit import jit
-from .equilibrium import sparse_definite_factor
-from .jacobian import particle_jacobian, reduced_block, scatter_add
-from .linalg import cholesky_solve
+from ..._jit import jit
+from ..equilibrium import sparse_definite_factor
+from ..jacobian import particle_jacobian, reduced_block, scatter_add
+from ..linalg import cholesky_solve
+from .options import NewtonOptions
 
-#: Contacts beyond which J Jᵀ is factorised as a sparse matrix.
-SPARSE_CONTACTS = 400
-#: A sparse normal matrix is refactorised at the projection's iterate only when the last chord
-#: step shrank the largest residual by less than this factor (stop 24: 0.3, with
-#: CHORD_ITERATIONS; stop 23: 0.1 within PROJECT_ITERATIONS)
-CHORD_RATE = 0.3
-#: Gauss–Newton iterations of :meth:`Contacts.project` at most.
-PROJECT_ITERATIONS = 8
-#: Iterations at most when the factor is sparse and chord steps reuse it (a chord step costs a
-#: solve, ~0.2 ms at 1 200 contacts, a Gauss–Newton one a factorisation, ~10 ms)
-CHORD_ITERATIONS = 3 * PROJECT_ITERATIONS
-#: Relative tolerance of the Gauss–Newton corrections of a sparse projection after its first
-#: (a chord step), solved by conjugate gradients on the iterate's J Jᵀ + εI preconditioned by
-#: the start's factor (stop 27: 3–14 iterations for 1e-3 … 1e-6, 1–4 ms, where a
-#: factorisation took 2–7 ms and the chord steps converged slowly); 0: chord steps and
-#: refactorisations (CHORD_RATE)
-PROJECT_KRYLOV = 1e-4
-#: Conjugate-gradient iterations at most for one such correction
-KRYLOV_ITERATIONS = 50
-#: Residual of the projected contact distances that ends the iteration, Å.
-PROJECT_TOLERANCE = 1e-8
 
 
 @jit
@@ -250,10 +230,13 @@ def _curvature_coo(x_cd, i_c, j_c, arms_n, levers_n, agg_n, dof_ak, length, w_c)
 class Contacts:
     """The contacts of a pose: the listed pairs (``i_c``, ``j_c``, periodic offsets) of
     ``system`` with a gap below ``gap`` (Å) at the pose (centres, rotations), or the listed
-    pairs ``sel`` (indices into :meth:`RigidSystem.pair_vectors`)."""
+    pairs ``sel`` (indices into :meth:`RigidSystem.pair_vectors`).  ``options`` (a
+    :class:`~.options.NewtonOptions`) sets the projection's factorisation and
+    iterations."""
 
-    def __init__(self, system, centres, rotations, gap, sel=None):
+    def __init__(self, system, centres, rotations, gap, sel=None, options=None):
         self.system = system
+        self.options = NewtonOptions() if options is None else options
         if sel is None:
             sel = system.close_pairs(gap, centres, rotations)
         self.i_c, self.j_c, x = system.pair_vectors(centres, rotations,
@@ -272,6 +255,7 @@ class Contacts:
         periodic offsets: valid whatever neighbour-list builds came between."""
         out = object.__new__(Contacts)
         out.system, out.gap, out._start = self.system, max(self.gap, other.gap), None
+        out.options = self.options
         out.i_c = np.concatenate([self.i_c, other.i_c])
         out.j_c = np.concatenate([self.j_c, other.j_c])
         out.offset_cd = np.concatenate([self.offset_cd, other.offset_cd])
@@ -307,12 +291,12 @@ class Contacts:
 
     def _normal_factor(self, cols, vals):
         """Cholesky factor of J Jᵀ + εI, ε a relative 1e-10 (redundant contacts make J Jᵀ
-        singular); a pseudo-inverse when that fails.  Beyond :data:`SPARSE_CONTACTS`
+        singular); a pseudo-inverse when that fails.  Beyond ``options.sparse_contacts``
         contacts a sparse factorisation (two rows meet only on a shared aggregate)."""
         s = self.system
         agg = s.bodies.agg_n
         nc = len(cols)
-        if nc > SPARSE_CONTACTS:
+        if nc > self.options.sparse_contacts:
             keep = cols >= 0
             rows = np.broadcast_to(np.arange(nc)[:, None], cols.shape)
             jac = scipy.sparse.csr_matrix((vals[keep], (rows[keep], cols[keep])),
@@ -335,8 +319,8 @@ class Contacts:
 
     def _krylov_solve(self, cols, vals, start_factor, rhs):
         """(J Jᵀ + εI)⁻¹ rhs for the iterate's rows by conjugate gradients (scipy's ``cg``),
-        preconditioned by the start's factor, to :data:`PROJECT_KRYLOV` relative; what it
-        reaches in :data:`KRYLOV_ITERATIONS` otherwise (the next iterate's residual judges
+        preconditioned by the start's factor, to ``options.krylov_rtol`` relative; what it
+        reaches in ``options.krylov_iterations`` otherwise (the next iterate's residual judges
         it).  Its error in the J Jᵀ-norm is the correction's error ‖Jᵀ(y − y*)‖."""
         nc, ndof = len(cols), self.system.ndof
         eps = 1e-10 * max(float(np.einsum("ij,ij->", vals, vals)) / max(nc, 1), 1e-300)
@@ -345,8 +329,8 @@ class Contacts:
             + eps * y, dtype=float)
         pre = scipy.sparse.linalg.LinearOperator((nc, nc), matvec=start_factor.solve,
                                                  dtype=float)
-        y, _ = scipy.sparse.linalg.cg(normal, rhs, rtol=PROJECT_KRYLOV, atol=0.0,
-                                      maxiter=KRYLOV_ITERATIONS, M=pre)
+        y, _ = scipy.sparse.linalg.cg(normal, rhs, rtol=self.options.krylov_rtol, atol=0.0,
+                                      maxiter=self.options.krylov_iterations, M=pre)
         return y
 
     @staticmethod
@@ -408,9 +392,8 @@ class Contacts:
         best = (np.inf, centres, rotations)
         last, fresh = np.inf, False
         sparse = isinstance(factor, scipy.sparse.linalg.SuperLU)
-        krylov = sparse and PROJECT_KRYLOV > 0
-        chord = sparse and CHORD_RATE > 0 and not krylov
-        for it in range(CHORD_ITERATIONS if chord or krylov else PROJECT_ITERATIONS):
+        opt = self.options
+        for it in range(3 * opt.project_iterations if sparse else opt.project_iterations):
             r, cols, vals = self._rows(centres, rotations)
             res = r - target
             worst = float(np.abs(res).max(initial=0.0))
@@ -418,17 +401,16 @@ class Contacts:
                 best = (worst, centres, rotations)
             # converged; or a least-squares point: overconstrained loops of contacts cannot
             # all keep their linear prediction beyond first order (judged after a
-            # Gauss–Newton correction, not a chord one)
-            if worst <= PROJECT_TOLERANCE or (it >= 2 and fresh and not worst < 0.5 * last):
+            # Gauss–Newton correction at the iterate, not the first one)
+            if worst <= opt.project_tolerance or (it >= 2 and fresh and not worst < 0.5 * last):
                 break
-            # the first correction reuses the start's normal matrix (a chord step); a sparse
-            # one (~10 ms at 1 200 contacts, against 0.2 ms a solve) is kept while the chord
-            # iteration converges fast enough, or for ever, preconditioning conjugate
-            # gradients at the iterate (PROJECT_KRYLOV)
-            fresh = it > 0 and (krylov or not isinstance(factor, scipy.sparse.linalg.SuperLU)
-                                or worst > CHORD_RATE * last)
+            # the first correction reuses the start's normal matrix (a chord step); the later
+            # ones are Gauss–Newton corrections at the iterate: a dense factorisation, or
+            # conjugate gradients preconditioned by the start's sparse factor (a sparse
+            # factorisation costs ~10 ms at 1 200 contacts, a preconditioned solve ~1 ms)
+            fresh = it > 0
             last = worst
-            if fresh and krylov:
+            if fresh and sparse:
                 y = self._krylov_solve(cols, vals, factor, res)
             else:
                 if fresh:
