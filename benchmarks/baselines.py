@@ -1,173 +1,299 @@
-"""What a user would assemble instead, for the minimiser benchmark (2D only).
+"""Side-by-side runs of a benchmark against an older commit (``--baseline REF``).
 
-``PlainRigid2D``: the paper's recipe as a notebook would have it — the textbook Everaers
-formula (paper eq. 1, equal radii) vectorised in numpy over *all* inter-aggregate pairs with the
-minimum-image convention (no numba, no neighbour list), truncated at the cutoff, with analytic
-gradient and Hessian in rigid-body coordinates (x, y, L·θ), driven by scipy's ``trust-exact``.
-An overlapping trial point has infinite energy (so scipy rejects it).
+A benchmark that takes ``--baseline REF`` measures the working tree and REF at once:
 
-``fire_rigid``: ASE's FIRE on Cartesian coordinates with the RigidAggregates constraint.
+1. :func:`worktree` checks REF out as a git worktree at ``<root>/<sha>`` (``git worktree add
+   --detach``; reused when it is there already, or when another clean worktree of this
+   repository has REF checked out);
+2. :func:`run_pair` starts the baseline worktree's *own copy* of the script
+   (``<worktree>/benchmarks/<script>.py``), with ``PYTHONPATH=<worktree>`` so that it imports
+   its own package, and this tree's script beside it, concurrently, one process per core: both
+   sides see the same load, and each calls the API of its own commit;
+3. the caller compares what the two printed — the rows of a ``--json`` file where both sides
+   write one (:class:`Side`.json), else the Markdown tables of their output
+   (:func:`merged_tables` prints them as one table, cells ``base → new (×ratio)``).
+
+The worktrees live under ``$VDW_BASELINES`` (default ``<tmp>/ase_vdwcomposite-baselines``);
+remove one with ``git worktree remove <path>``.  A cold worktree compiles the numba kernels in
+its first run (each benchmark warms up outside its timings).
+
+    python benchmarks/bench_equilibrium.py --only minima --baseline 7d92777
+    python benchmarks/baselines.py 7d92777          # only check REF out, print its path
 """
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import tempfile
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
 
-import numpy as np
-import scipy.optimize
-
-from ase_vdwcomposite.neighbours import aggregate_images
-
-
-def everaers_textbook(r, R, sigma, A):
-    """U, dU/dr, d²U/dr² of the textbook equal-radius Everaers formula (no care for digits)."""
-    s = r * r
-    s4 = s - 4 * R * R
-    ua = -(A / 6) * (2 * R * R / s4 + 2 * R * R / s + np.log(s4 / s))
-    dua_ds = -(A / 6) * (-2 * R * R / s4**2 - 2 * R * R / s**2 + 1 / s4 - 1 / s)
-    d2ua_ds2 = -(A / 6) * (4 * R * R / s4**3 + 4 * R * R / s**3 - 1 / s4**2 + 1 / s**2)
-    c = A * sigma**6 / 37800.0
-    terms = [(r * r - 14 * R * r + 54 * R * R, 2 * r - 14 * R, 2.0, r - 2 * R, 1.0),
-             (r * r + 14 * R * r + 54 * R * R, 2 * r + 14 * R, 2.0, r + 2 * R, 1.0),
-             (r * r - 30 * R * R, 2 * r, 2.0, r, -2.0)]
-    b = db = d2b = 0.0
-    for p, dp, d2p, x, w in terms:
-        inv = 1.0 / x
-        i2 = inv * inv
-        i7 = i2 * i2 * i2 * inv
-        b = b + w * p * i7
-        db = db + w * i7 * (dp - 7 * p * inv)
-        d2b = d2b + w * i7 * (d2p - 14 * dp * inv + 56 * p * i2)
-    ur = c * b / r
-    dur = c * (db / r - b / r**2)
-    d2ur = c * (d2b / r - 2 * db / r**2 + 2 * b / r**3)
-    return ua + ur, 2 * r * dua_ds + dur, 2 * dua_ds + 4 * s * d2ua_ds2 + d2ur
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
 
 
-class PlainRigid2D:
-    """Energy, gradient and Hessian over (x, y, L·θ) per aggregate, numpy only (2D)."""
-
-    def __init__(self, atoms, radius, sigma, hamaker, cutoff, length=None):
-        pos = atoms.positions[:, :2]
-        cell = atoms.cell.array[:2, :2]
-        tags = atoms.get_tags()
-        img = aggregate_images(pos, cell, np.array([True, True]), tags, 2 * radius)
-        u = pos + img @ cell
-        _, self.agg = np.unique(tags, return_inverse=True)
-        self.na = self.agg.max() + 1
-        cnt = np.bincount(self.agg)
-        self.c0 = np.stack([np.bincount(self.agg, u[:, k]) / cnt for k in range(2)], 1)
-        self.body = u - self.c0[self.agg]
-        self.box = np.diag(cell)
-        i, j = np.triu_indices(len(pos), 1)
-        keep = self.agg[i] != self.agg[j]
-        self.i, self.j = i[keep], j[keep]
-        self.R, self.sigma, self.A, self.rc = radius, sigma, hamaker, cutoff
-        self.L = radius if length is None else length
-        self.nfev = self.nhev = 0
-
-    def _geometry(self, x):
-        q = x.reshape(self.na, 3)
-        th = q[:, 2] / self.L
-        c, s = np.cos(th)[self.agg], np.sin(th)[self.agg]
-        b = self.body
-        arm = np.stack([c * b[:, 0] - s * b[:, 1], s * b[:, 0] + c * b[:, 1]], 1)
-        r = self.c0[self.agg] + q[self.agg, :2] + arm
-        d = r[self.j] - r[self.i]
-        d -= self.box * np.round(d / self.box)
-        dist = np.sqrt((d * d).sum(1))
-        return arm, d, dist
-
-    def fun(self, x):
-        self.nfev += 1
-        _, _, dist = self._geometry(x)
-        inside = dist < self.rc
-        if (dist[inside] <= 2 * self.R).any():
-            return np.inf
-        return float(everaers_textbook(dist[inside], self.R, self.sigma, self.A)[0].sum())
-
-    def _pair_terms(self, x):
-        arm, d, dist = self._geometry(x)
-        inside = dist < self.rc
-        d, dist = d[inside], dist[inside]
-        u, du, d2u = everaers_textbook(dist, self.R, self.sigma, self.A)
-        return arm, d, dist, du, d2u, self.i[inside], self.j[inside]
-
-    def _forces(self, d, dist, du, i, j):
-        fj = -(du / dist)[:, None] * d  # force on j from i
-        n = len(self.agg)
-        return np.stack([np.bincount(j, fj[:, k], n) - np.bincount(i, fj[:, k], n)
-                         for k in range(2)], 1)
-
-    def jac(self, x):
-        arm, d, dist, du, _, i, j = self._pair_terms(x)
-        f = self._forces(d, dist, du, i, j)
-        tq = arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0]
-        g = np.empty((self.na, 3))
-        for k in range(2):
-            g[:, k] = -np.bincount(self.agg, f[:, k], self.na)
-        g[:, 2] = -np.bincount(self.agg, tq, self.na) / self.L
-        return g.ravel()
-
-    def hess(self, x):
-        self.nhev += 1
-        arm, d, dist, du, d2u, i, j = self._pair_terms(x)
-        n = d / dist[:, None]
-        a, b = (d2u - du / dist), du / dist
-        k = a[:, None, None] * (n[:, :, None] * n[:, None, :]) + b[:, None, None] * np.eye(2)
-
-        def jac_of(p):
-            jm = np.zeros((len(p), 2, 3))
-            jm[:, 0, 0] = jm[:, 1, 1] = 1.0
-            jm[:, 0, 2] = -arm[p, 1] / self.L
-            jm[:, 1, 2] = arm[p, 0] / self.L
-            return jm
-
-        ji, jj = jac_of(i), jac_of(j)
-        kji, kjj = k @ ji, k @ jj
-        ai, aj = self.agg[i], self.agg[j]
-        na = self.na
-        h = np.zeros((na * na, 9))
-        for blocks, rows, cols in ((np.swapaxes(ji, 1, 2) @ kji, ai, ai),
-                                   (np.swapaxes(jj, 1, 2) @ kjj, aj, aj),
-                                   (-(np.swapaxes(ji, 1, 2) @ kjj), ai, aj),
-                                   (-(np.swapaxes(jj, 1, 2) @ kji), aj, ai)):
-            flat = rows * na + cols
-            for e in range(9):
-                h[:, e] += np.bincount(flat, blocks.reshape(-1, 9)[:, e], na * na)
-        h = h.reshape(na, na, 3, 3)
-        f = self._forces(d, dist, du, i, j)
-        curv = np.bincount(self.agg, (f * arm).sum(1), na) / self.L**2  # rotation curvature
-        h[np.arange(na), np.arange(na), 2, 2] += curv
-        return h.transpose(0, 2, 1, 3).reshape(3 * na, 3 * na)
-
-    def minimise(self, gtol, maxiter=20000, time_limit=None):
-        """scipy trust-exact; returns (x, result, wall seconds)."""
-        t0 = time.perf_counter()
-
-        def stop(intermediate_result):
-            if time_limit is not None and time.perf_counter() - t0 > time_limit:
-                raise StopIteration
-
-        out = scipy.optimize.minimize(self.fun, np.zeros(3 * self.na), jac=self.jac,
-                                      hess=self.hess, method="trust-exact", callback=stop,
-                                      options={"gtol": gtol, "maxiter": maxiter})
-        return out.x, out, time.perf_counter() - t0
-
-    def positions(self, x):
-        q = x.reshape(self.na, 3)
-        arm = self._geometry(x)[0]
-        return self.c0[self.agg] + q[self.agg, :2] + arm
+def _git(*args, cwd=REPO):
+    return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True,
+                          text=True).stdout.strip()
 
 
-def fire_rigid(atoms, gtol, gradient_norm, max_steps=200000, time_limit=None, maxstep=0.2):
-    """ASE FIRE with RigidAggregates on Cartesian coordinates until ``gradient_norm(atoms)``
-    ≤ gtol; returns (steps, wall seconds, converged)."""
-    from ase.optimize import FIRE
-    t0 = time.perf_counter()
-    opt = FIRE(atoms, logfile=None, maxstep=maxstep)
-    steps = 0
-    for _ in opt.irun(fmax=0.0, steps=max_steps):
-        steps += 1
-        if steps % 10 == 0 and gradient_norm(atoms) <= gtol:
-            return steps, time.perf_counter() - t0, True
-        if time_limit is not None and time.perf_counter() - t0 > time_limit:
-            break
-    return steps, time.perf_counter() - t0, gradient_norm(atoms) <= gtol
+def resolve(ref):
+    """The full commit hash of ``ref``."""
+    try:
+        return _git("rev-parse", "--verify", "--quiet", f"{ref}^{{commit}}")
+    except subprocess.CalledProcessError:
+        raise SystemExit(f"--baseline {ref}: not a commit of {REPO}") from None
+
+
+def _clean_worktree_at(sha):
+    """A worktree of this repository with ``sha`` checked out and no change to tracked
+    files, other than this one, or None."""
+    here = str(REPO)
+    path = head = None
+    for line in _git("worktree", "list", "--porcelain").splitlines() + [""]:
+        if line.startswith("worktree "):
+            path = line.split(" ", 1)[1]
+        elif line.startswith("HEAD "):
+            head = line.split(" ", 1)[1]
+        elif not line and path:
+            if head == sha and os.path.realpath(path) != os.path.realpath(here) and \
+                    Path(path, "ase_vdwcomposite").is_dir() and \
+                    not _git("status", "--porcelain", "--untracked-files=no", cwd=path):
+                return Path(path)
+            path = head = None
+    return None
+
+
+def worktree(ref, root=None):
+    """A checked-out worktree of ``ref`` (path); created under ``root`` if none is there."""
+    sha = resolve(ref)
+    root = Path(root or os.environ.get("VDW_BASELINES")
+                or Path(tempfile.gettempdir()) / "ase_vdwcomposite-baselines")
+    path = root / sha[:12]
+    if (path / "ase_vdwcomposite").is_dir() and _git("rev-parse", "HEAD", cwd=path) == sha:
+        return path
+    other = _clean_worktree_at(sha)
+    if other is not None:
+        return other
+    root.mkdir(parents=True, exist_ok=True)
+    _git("worktree", "add", "--detach", str(path), sha)
+    return path
+
+
+@dataclass
+class Side:
+    """One side of a pair: its label, tree, the process's output and its ``--json`` rows."""
+    label: str
+    tree: Path
+    command: list
+    stdout: str = ""
+    stderr: str = ""
+    returncode: int | None = None
+    wall: float = math.nan
+    json: object = None
+    json_path: Path | None = field(default=None, repr=False)
+
+
+def has_option(script, option):
+    """Whether the script's source defines the command-line option ``option``."""
+    return re.search(rf"""["']{re.escape(option)}["']""", Path(script).read_text()) is not None
+
+
+def _environment(tree):
+    env = dict(os.environ, VDW_CODE=str(tree))
+    env["PYTHONPATH"] = str(tree) + (os.pathsep + env["PYTHONPATH"]
+                                     if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _check_imports(tree):
+    """Refuse to run a side that would import another tree's package."""
+    out = subprocess.run([sys.executable, "-c", "import ase_vdwcomposite; "
+                          "print(ase_vdwcomposite.__file__)"], cwd=tree, env=_environment(tree),
+                         capture_output=True, text=True)
+    found = Path(out.stdout.strip() or "?").resolve()
+    if out.returncode or Path(tree).resolve() not in found.parents:
+        raise SystemExit(f"{tree}: imports ase_vdwcomposite from {found}, not its own tree "
+                         f"({out.stderr.strip()[-200:]})")
+
+
+def run_pair(script, args, ref, *, base_args=(), new_args=(), json_option="--json",
+             same_script=False, echo=True):
+    """Run ``benchmarks/<script>`` of REF's worktree and of this tree concurrently.
+
+    ``args`` go to both sides, ``base_args`` and ``new_args`` to one (an option only one
+    version knows).  A side whose script defines ``json_option`` writes its rows there, read
+    back as :attr:`Side.json`.  ``same_script``: the base side runs this tree's script on REF's
+    code (``VDW_CODE``), for a measurement that calls only API both commits share.  Returns
+    (base, new); exits if either failed.
+    """
+    name = Path(script).name
+    base_tree = worktree(ref)
+    base_script = (HERE if same_script else base_tree / "benchmarks") / name
+    if not base_script.exists():
+        raise SystemExit(f"--baseline {ref}: it has no benchmarks/{name}")
+    sides = [Side(f"base {ref}", base_tree, [sys.executable, str(base_script), *args,
+                                              *base_args]),
+             Side("new (this tree)", REPO, [sys.executable, str(HERE / name), *args,
+                                            *new_args])]
+    tmp = Path(tempfile.mkdtemp(prefix="vdw-pair-"))
+    for k, side in enumerate(sides):
+        _check_imports(side.tree)
+        if json_option and has_option(side.command[1], json_option):
+            side.json_path = tmp / f"side{k}.json"
+            side.command += [json_option, str(side.json_path)]
+    if echo:
+        for side in sides:
+            print(f"- {side.label}: {side.tree} — {' '.join(side.command[1:])}", flush=True)
+    procs = []
+    for side in sides:
+        out = open(tmp / f"{len(procs)}.out", "w+")
+        err = open(tmp / f"{len(procs)}.err", "w+")
+        procs.append((side, subprocess.Popen(side.command, cwd=side.tree,
+                                             env=_environment(side.tree), stdout=out,
+                                             stderr=err, text=True),
+                      out, err, time.perf_counter()))
+    for side, proc, out, err, t0 in procs:
+        side.returncode = proc.wait()
+        side.wall = time.perf_counter() - t0
+        out.seek(0)
+        err.seek(0)
+        side.stdout, side.stderr = out.read(), err.read()
+        out.close()
+        err.close()
+        if side.json_path is not None and side.json_path.exists():
+            side.json = json.loads(side.json_path.read_text())
+    failed = [s for s in sides if s.returncode]
+    for side in failed:
+        print(f"\n{side.label} failed (exit {side.returncode}):\n{side.stderr[-3000:]}",
+              file=sys.stderr)
+    if failed:
+        raise SystemExit(1)
+    return tuple(sides)
+
+
+def without(argv, *options, flags=()):
+    """``argv`` without ``options`` (each with its value) and ``flags``."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+            continue
+        key = arg.split("=", 1)[0]
+        if key in options:
+            skip = "=" not in arg
+            continue
+        if key in flags:
+            continue
+        out.append(arg)
+    return out
+
+
+def ratio(base, new):
+    """new / base as ``×r.rrr``, or ``–``."""
+    return f"×{new / base:.3f}" if base and math.isfinite(base) and math.isfinite(new) else "–"
+
+
+# ---- Markdown tables -------------------------------------------------------------------------
+
+_NUMBER = re.compile(r"^[*>~]*\s*([+\-−]?\d[\d ]*(?:\.\d*)?(?:[eE][+\-−]?\d+)?)")
+
+
+def _number(cell):
+    m = _NUMBER.match(cell.strip())
+    if not m:
+        return None
+    try:
+        return float(m.group(1).replace(" ", "").replace("−", "-"))
+    except ValueError:
+        return None
+
+
+def tables(text):
+    """The Markdown tables of ``text``: a list of (header cells, rows of cells)."""
+    out, current = [], None
+    for line in text.splitlines():
+        line = line.strip()
+        if line.startswith("|") and line.endswith("|"):
+            cells = [c.strip() for c in line[1:-1].split("|")]
+            if current is None:
+                current = (cells, [])
+                out.append(current)
+            elif not all(set(c) <= set("-: ") for c in cells):
+                current[1].append(cells)
+        else:
+            current = None
+    return out
+
+
+def merged_cell(b, n):
+    if b == n:
+        return b
+    x, y = _number(b), _number(n)
+    if x is not None and y is not None:
+        return f"{b} → {n} ({ratio(x, y)})"
+    return f"{b} → {n}"
+
+
+def _rows(header, rows, columns):
+    at = [header.index(c) for c in columns]
+    return [[r[k] if k < len(r) else "" for k in at] for r in rows]
+
+
+def merged_tables(base_text, new_text):
+    """Markdown: the tables of both outputs as one, cell by cell (``base → new (×ratio)``;
+    equal cells once), over the columns both have (a column one side lacks is named below
+    the table).  Tables with another first column or row count are printed one after the
+    other."""
+    lines = []
+    bt, nt = tables(base_text), tables(new_text)
+    for k in range(max(len(bt), len(nt))):
+        b = bt[k] if k < len(bt) else None
+        n = nt[k] if k < len(nt) else None
+        lines.append("")
+        common = [c for c in n[0] if c in b[0]] if b and n else []
+        if common and common[0] == n[0][0] == b[0][0] and len(b[1]) == len(n[1]) and \
+                [r[0] for r in b[1]] == [r[0] for r in n[1]]:
+            lines.append("| " + " | ".join(common) + " |")
+            lines.append("|" + "---|" * len(common))
+            for rb, rn in zip(_rows(b[0], b[1], common), _rows(n[0], n[1], common)):
+                lines.append("| " + " | ".join(merged_cell(x, y) for x, y in zip(rb, rn))
+                             + " |")
+            for label, t in (("base", b), ("new", n)):
+                only = [c for c in t[0] if c not in common]
+                if only:
+                    lines.append(f"\n(only {label} has: {', '.join(only)})")
+            continue
+        for label, t in (("base", b), ("new", n)):
+            if t is None:
+                continue
+            lines.append(f"{label}:\n")
+            lines.append("| " + " | ".join(t[0]) + " |")
+            lines.append("|" + "---|" * len(t[0]))
+            lines.extend("| " + " | ".join(r) + " |" for r in t[1])
+            lines.append("")
+    return "\n".join(lines)
+
+
+def compare_outputs(script, argv, ref, *, base_args=(), new_args=(), drop=(), drop_flags=()):
+    """The whole of a ``--baseline`` run of a script without rows of its own: both sides with
+    ``argv`` (less ``--baseline`` and ``drop``), their tables merged."""
+    args = without(argv, "--baseline", *drop, flags=drop_flags)
+    base, new = run_pair(script, args, ref, base_args=base_args, new_args=new_args,
+                         json_option=None)
+    print(f"\nside by side, concurrently (base wall {base.wall:.0f} s, new {new.wall:.0f} s)")
+    print(merged_tables(base.stdout, new.stdout))
+    return base, new
+
+
+def cores():
+    return os.cpu_count() or 1
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        raise SystemExit("usage: python benchmarks/baselines.py REF")
+    print(worktree(sys.argv[1]))

@@ -17,14 +17,23 @@ paper's 800 nm cutoff (the calculator's default), area fractions 22/26/30/38 %.
      minimum (the gradient methods hand over to Newton for the test);
    with wall time, iterations and the errors of E, k̄ and log10 ρ̄ against the truth.  The
    paper's method — scipy ``trust-exact`` on (x, y, R·θ) with numpy energies over all pairs and
-   an analytic Hessian (``baselines.PlainRigid2D``) — runs in the same invocation with a time
+   an analytic Hessian (``plain_methods.PlainRigid2D``) — runs in the same invocation with a time
    limit, first crossings only.
 3. **Against the paper's method** (the target): our time to the verified minima of the four
-   seed-1 starts, over the baseline's time to gtol 0.01 on the 30 % one.
+   seed-1 starts, over the paper method's time to gtol 0.01 on the 30 % one.
+
+``--option NAME=VALUE`` (repeatable) runs the minimiser with a ``NewtonOptions`` field changed
+(``settings.py``).  ``--baseline REF`` measures table 1 for the commit REF and for this tree
+at once, one process per core, and prints them side by side: per density the verified minima,
+the summed and median wall time per start with the ratio new / base, the iterations, and how
+many minima are bit-identical (``baselines.py``; REF's own ``bench_equilibrium.py`` runs with
+REF's code; it must write ``--json``, else its table is merged cell by cell).
 
     python benchmarks/bench_equilibrium.py                    # all of it, ~1 h on 2 cores
     python benchmarks/bench_equilibrium.py --quick            # 1 seed, 2 methods, ~5 min
     python benchmarks/bench_equilibrium.py --only minima --seeds 20 --json minima.json
+    python benchmarks/bench_equilibrium.py --baseline 7d92777            # 80 starts, both
+    python benchmarks/bench_equilibrium.py --baseline 7d92777 --seeds 2  # 8 starts, quick
 
 Tables are Markdown on stdout; ``--json`` keeps the raw rows, ``--figure`` draws k̄ and ρ̄
 against gtol down to the minimum (first crossing and verified).
@@ -40,7 +49,10 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-sys.path.insert(0, os.path.join(HERE, ".."))
+sys.path.insert(0, os.environ.get("VDW_CODE") or os.path.join(HERE, ".."))  # (baselines.py)
+
+import baselines  # noqa: E402
+import settings  # noqa: E402
 
 FRACTIONS = (0.22, 0.26, 0.30, 0.38)
 GTOLS = (1.0, 0.1, 0.01, 1e-3, 1e-4, 1e-5)
@@ -102,6 +114,12 @@ def task(job):
 _WARM = []
 
 
+def keywords(job):
+    """The minimiser's ``options=`` of a job's ``--option`` settings ({}: its defaults)."""
+    import settings
+    return settings.keywords(job.get("option", ()))
+
+
 def _warm_once():
     if not _WARM:
         warm()
@@ -114,9 +132,12 @@ def minimum(job):
     _warm_once()
     atoms = start(job["fraction"], job["seed"])
     atoms.calc = CompositeCalculator()
-    res = minimise(atoms)
+    cpu = time.process_time()
+    res = minimise(atoms, **keywords(job))
+    cpu = time.process_time() - cpu
     e, k, rho = state(atoms)
     return dict(job, verified=bool(res.verified), nit=int(res.nit), time=float(res.wall_time),
+                cpu=cpu,
                 energy=e, kbar=k, rhobar=rho, min_eigenvalue=float(res.min_eigenvalue),
                 escapes=int(res.escapes), gradient_norm=float(res.gradient_norm),
                 positions=atoms.positions.tolist())
@@ -139,7 +160,7 @@ def crossings(job):
             snaps[todo.pop(0)] = (system.positions().copy(), time.perf_counter() - t0, res.nit)
 
     res = minimise(atoms, gtol=min(gtols), method=job["method"],
-                   maxiter=MAXITER[job["method"]], callback=keep)
+                   maxiter=MAXITER[job["method"]], callback=keep, **keywords(job))
     return dict(job, rows=snapshot_rows(atoms, snaps, gtols), final_status=res.status,
                 final_nit=int(res.nit))
 
@@ -166,7 +187,7 @@ def verified(job):
     atoms = start(job["fraction"], job["seed"])
     atoms.calc = CompositeCalculator()
     res = minimise(atoms, gtol=job["gtol"], method=job["method"],
-                   maxiter=MAXITER[job["method"]])
+                   maxiter=MAXITER[job["method"]], **keywords(job))
     e, k, rho = state(atoms)
     return dict(job, verified=bool(res.verified), nit=int(res.nit), time=float(res.wall_time),
                 energy=e, kbar=k, rhobar=rho, status=res.status)
@@ -174,7 +195,7 @@ def verified(job):
 
 def paper(job):
     """The paper's method (scipy trust-exact, numpy energies), first crossings, time-limited."""
-    from baselines import PlainRigid2D
+    from plain_methods import PlainRigid2D
 
     from ase_vdwcomposite import units
     atoms = start(job["fraction"], job["seed"])
@@ -339,7 +360,81 @@ def figure(truths, cross, ver, path):
     print(f"\nfigure: {path}")
 
 
-def main():
+def _start_rows(side):
+    """{(fraction, seed): row} of a side's ``--json`` minima."""
+    return {(round(r["fraction"], 6), r["seed"]): r for r in side.json["minima"]}
+
+
+def side_by_side(base, new, ref):
+    """Table 1 of both sides, per density, with ratios new / base."""
+    b, n = _start_rows(base), _start_rows(new)
+    keys = sorted(set(b) & set(n))
+    cpu = all("cpu" in r for r in list(b.values()) + list(n.values()))
+    key = "cpu" if cpu else "time"
+    print(f"\n## Verified minima, base {ref} against this tree (one core per start, the two "
+          "sides run concurrently; ratios new / base)\n")
+    print("| area fraction | starts | verified base / new | Σ wall s base / new (ratio) | "
+          + ("Σ CPU s base / new (ratio) | " if cpu else "") +
+          f"per-start {'CPU' if cpu else 'wall'} ratio median (range) | iterations median "
+          "base / new | same iterations | bit-identical minima | E eV median base / new |")
+    print("|---|---|---|---|" + ("---|" if cpu else "") + "---|---|---|---|---|")
+    sums = {}
+    for f in sorted({k[0] for k in keys}) + ["all"]:
+        sel = [k for k in keys if f == "all" or k[0] == f]
+        col = {m: (np.array([b[k][m] for k in sel]), np.array([n[k][m] for k in sel]))
+               for m in (("time", "cpu") if cpu else ("time",))}
+        per = col[key][1] / col[key][0]
+        same = sum(b[k]["nit"] == n[k]["nit"] for k in sel)
+        ident = sum(b[k].get("positions") is not None and
+                    b[k].get("positions") == n[k].get("positions") for k in sel)
+        label = f"{f:.2f}" if f != "all" else "**all**"
+        cells = [label, str(len(sel)), f"{sum(b[k]['verified'] for k in sel)} / "
+                 f"{sum(n[k]['verified'] for k in sel)}"]
+        for tb, tn in col.values():
+            cells.append(f"{tb.sum():.1f} / {tn.sum():.1f} ({baselines.ratio(tb.sum(), tn.sum())})")
+        cells += [f"{np.median(per):.3f} ({per.min():.2f}–{per.max():.2f})",
+                  f"{np.median([b[k]['nit'] for k in sel]):.0f} / "
+                  f"{np.median([n[k]['nit'] for k in sel]):.0f}", f"{same}/{len(sel)}",
+                  f"{ident}/{len(sel)}", f"{np.median([b[k]['energy'] for k in sel]):.1f} / "
+                  f"{np.median([n[k]['energy'] for k in sel]):.1f}"]
+        print("| " + " | ".join(cells) + " |")
+        sums = {m: (tb.sum(), tn.sum()) for m, (tb, tn) in col.items()}
+    only = sorted(set(b) ^ set(n))
+    if only:
+        print(f"\n({len(only)} starts ran on one side only, left out: {only[:4]} …)")
+    for m, what in (("time", "wall"), ("cpu", "CPU")):
+        if m in sums:
+            x, y = sums[m]
+            print(f"\n{len(keys)}-start time (sum of the minimisations' {what} times): "
+                  f"base {ref} **{x:.1f} s**, new **{y:.1f} s**, new / base **{y / x:.3f}** "
+                  f"({100 * (y / x - 1):+.1f} %)")
+    print(f"\n(process wall: base {base.wall:.0f} s, new {new.wall:.0f} s; release target: new "
+          f"within 5 % of base{', in CPU time' if cpu else ''})")
+
+
+def against_baseline(a, argv):
+    """``--baseline REF``: REF's own script and this one, concurrently, half the cores each."""
+    args = baselines.without(argv, "--baseline", "--json", "--workers", "--option", "--figure",
+                             flags=("--same-script",))
+    if a.only is None:
+        args += ["--only", "minima"]
+        print("(--baseline: table 1 only; add --only errors for the error tables)")
+    args += ["--workers", str(a.workers or max(1, baselines.cores() // 2))]
+    new_args = [x for o in a.option for x in ("--option", o)]
+    base, new = baselines.run_pair(__file__, args, a.baseline, new_args=new_args,
+                                   same_script=a.same_script)
+    if base.json is None or new.json is None:
+        print(f"\n(base {a.baseline} writes no --json: its tables merged with this tree's)")
+        print(baselines.merged_tables(base.stdout, new.stdout))
+    else:
+        side_by_side(base, new, a.baseline)
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(dict(base=base.json, new=new.json, ref=a.baseline), fh, indent=1,
+                      default=float)
+
+
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds per density for table 1")
     ap.add_argument("--error-seeds", default="1", help="seeds of the error table, e.g. 1,2")
@@ -349,7 +444,8 @@ def main():
                     help="s per start for the paper's method")
     ap.add_argument("--paper-fractions", default="0.30",
                     help="densities the paper's method runs at (one start each)")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--workers", type=int, help="processes (default: one per core; with "
+                    "--baseline, per side: half the cores)")
     ap.add_argument("--only", choices=("minima", "errors"))
     ap.add_argument("--quick", action="store_true", help="1 seed, newton and lbfgs, 120 s "
                     "baseline")
@@ -357,7 +453,17 @@ def main():
     ap.add_argument("--figure", help="write the k̄, ρ̄ against gtol figure here (PNG)")
     ap.add_argument("--replot", metavar="JSON", help="tables and figure from a --json file of "
                     "an earlier run, without running anything")
-    a = ap.parse_args()
+    ap.add_argument("--baseline", metavar="REF", help="table 1 for the commit REF and this tree "
+                    "side by side, run concurrently (implies --only minima unless --only "
+                    "errors is given; --workers per side, default half the cores)")
+    ap.add_argument("--same-script", action="store_true", help="with --baseline: REF's code "
+                    "runs this script (table 1 calls only minimise(atoms), which both have), "
+                    "so both sides also time the CPU each start takes; without it REF's own "
+                    "script runs")
+    settings.add_argument(ap)
+    a = ap.parse_args(argv)
+    if a.baseline:
+        return against_baseline(a, sys.argv[1:] if argv is None else argv)
     if a.replot:
         with open(a.replot) as fh:
             old = json.load(fh)
@@ -371,6 +477,7 @@ def main():
         if a.figure:
             figure(err, old["crossings"], old["verified"], a.figure)
         return
+    a.workers = a.workers or baselines.cores()
     gtols = tuple(float(g) for g in a.gtols.split(","))
     methods = a.methods.split(",")
     if a.quick:
@@ -379,7 +486,8 @@ def main():
     seeds = list(range(1, a.seeds + 1))
     t0 = time.perf_counter()
     truth_seeds = sorted(set(seeds) | (set(error_seeds) if a.only != "minima" else set()))
-    jobs = [dict(kind="minimum", fraction=f, seed=s) for s in truth_seeds for f in FRACTIONS]
+    jobs = [dict(kind="minimum", fraction=f, seed=s, option=a.option) for s in truth_seeds
+            for f in FRACTIONS]
     truths = run(jobs, a.workers)
     print(f"(minima: {time.perf_counter() - t0:.0f} s wall on {a.workers} workers)", flush=True)
     minima_table([t for t in truths if t["seed"] in seeds])
@@ -389,9 +497,9 @@ def main():
         jobs = [dict(kind="paper", fraction=float(f), seed=error_seeds[0], gtols=gtols,
                      time_limit=a.paper_time_limit) for f in a.paper_fractions.split(",")]
         jobs += [dict(kind="crossings", fraction=t["fraction"], seed=t["seed"], method=m,
-                      gtols=gtols) for m in methods for t in err]
+                      gtols=gtols, option=a.option) for m in methods for t in err]
         jobs += [dict(kind="verified", fraction=t["fraction"], seed=t["seed"], method=m,
-                      gtol=g) for m in methods for g in gtols for t in err]
+                      gtol=g, option=a.option) for m in methods for g in gtols for t in err]
         done = run(jobs, a.workers)
         paper_rows = [d for d in done if d["kind"] == "paper"]
         cross = [d for d in done if d["kind"] == "crossings"]

@@ -11,7 +11,7 @@ strain presets' 400 nm cutoff rests on it), and one strain step re-minimised.
 System 1: 25 aggregates of 15 + 25 of 5 particles (DLA, RSA start, min gap 5 Å), 2D, square
 periodic cell of side 3900 nm, Everaers vdW (R = 50 nm, σ = 0.34 nm, A = 1e-19 J).  Baselines
 in the same run, same seeds, gtol 0.01 (800 nm): a plain scipy ``trust-exact`` on (x, y, L·θ)
-with numpy energies over all pairs (``baselines.PlainRigid2D``), and ASE's FIRE with
+with numpy energies over all pairs (``plain_methods.PlainRigid2D``), and ASE's FIRE with
 RigidAggregates on Cartesian coordinates (time-limited).
 
     python benchmarks/bench_minimise.py                  # 3 seeds, all methods, ~30 min
@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise, units  # noqa: E402
 from ase_vdwcomposite.analysis import Threshold, network_measures  # noqa: E402
 from ase_vdwcomposite.build import composite  # noqa: E402
-from baselines import PlainRigid2D, fire_rigid  # noqa: E402
+from plain_methods import PlainRigid2D, fire_rigid  # noqa: E402
 
 R = units.PAPER_RADIUS
 SIDE = 39000.0  # Å

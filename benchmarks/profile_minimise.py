@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from ase_vdwcomposite import CompositeCalculator, minimise, units  # noqa: E402
 from ase_vdwcomposite.build import composite  # noqa: E402
 from ase_vdwcomposite.rigid.minimise import blas_single_thread  # noqa: E402
-from baselines import PlainRigid2D  # noqa: E402
+from plain_methods import PlainRigid2D  # noqa: E402
 
 
 def per_call(fn, n=10):
@@ -115,7 +115,7 @@ def main():
     if a.strain:
         from ase.io import read
 
-        from ase_vdwcomposite.protocols.strain import step_frame
+        from ase_vdwcomposite.protocols import step_frame
         frames = read(a.strain, index=":")
         step_frame(frames[1])
         print("| frame | step wall ms | minimise ms | iterations |")
