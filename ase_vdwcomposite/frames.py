@@ -279,7 +279,7 @@ def read_frames(path, index=":", rigid=True, state=False):
     ``.traj`` or an ``ase db``, ``state=True`` adds each frame's bond state and run settings
     to ``info``.  Format-1 frames read with today's field names (``bond_stress_sum``)."""
     path = Path(path)
-    if path.suffix == ".traj":
+    if path.suffix == ".traj" or _is_trajectory(path):
         with open_trajectory(path) as traj:
             ids = range(len(traj))[_slice(index)]
             ids = [ids] if isinstance(ids, int) else list(ids)
@@ -308,8 +308,21 @@ def read_frames(path, index=":", rigid=True, state=False):
 
 
 def read_frame(path, index=-1, rigid=True, state=False):
-    """One frame (default the last) of :func:`read_frames`."""
+    """One frame (default the last) of :func:`read_frames`.  A step of a strain run continues
+    from ``read_frame(path, k, rigid=False, state=True)``: the frame with its bond state and
+    run settings in ``info`` — the input of
+    :func:`~ase_vdwcomposite.protocols.runner.step_frame`."""
     return read_frames(path, int(index), rigid, state)[0]
+
+
+def _is_trajectory(path):
+    """Whether the file ``path`` starts with the header of an ASE trajectory (whatever its
+    name)."""
+    try:
+        with open(path, "rb") as fd:
+            return fd.read(len(ULM_MAGIC) + len(TRAJECTORY_TAG)) == ULM_MAGIC + TRAJECTORY_TAG
+    except OSError:
+        return False
 
 
 def _slice(index):
@@ -456,14 +469,3 @@ def _rewrite(path, n):
         for k in range(n):
             write(dst, read_traj_frame(src, k))
     tmp.replace(path)
-
-
-def read_state_frame(path, index=-1):
-    """One frame of a strain-run trajectory with its state (bond state and run settings) in
-    ``info`` — the input of :func:`~ase_vdwcomposite.protocols.runner.step_frame`; no
-    constraint attached (:func:`read_frames` for frames to analyse)."""
-    with open_trajectory(path) as traj:
-        try:
-            return read_traj_frame(traj, index)
-        except Exception as err:
-            raise unreadable(path, err, range(len(traj))[index]) from err

@@ -46,7 +46,7 @@ from ase_vdwcomposite.build import composite
 from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.neighbours import aggregate_images
 from ase_vdwcomposite.protocols.runner import run_strain
-from ase_vdwcomposite.protocols.strain import read_frame
+from ase_vdwcomposite.frames import read_frame
 import importlib
 for kv in sys.argv[6:]:
     key, value = kv.split("=", 1)
@@ -103,7 +103,7 @@ t0 = time.perf_counter()
 run_strain(big, out, "paper", calculator={"cutoff": 4000.0}, equilibrate=False, stop_after=1,
            progress=False)
 wall = time.perf_counter() - t0
-f = read_frame(out, 1)
+f = read_frame(out, 1, rigid=False, state=True)
 cut = [a for _, end, a in trials if end == "contact"]
 print(len(big), 3 * (nt * k * k), f.info["nit"], f"{wall:.1f}", f"{1e3 * wall / f.info['nit']:.0f}",
       len(trials), sum(not acc for acc, _, _ in trials), len(cut),

@@ -19,7 +19,7 @@ from ase.io import Trajectory
 from ase_vdwcomposite import units
 from ase_vdwcomposite.build import composite
 from ase_vdwcomposite.experiments.runs import PAPER_MIXTURE, STRAIN_CUTOFF
-from ase_vdwcomposite.protocols.strain import Protocol, run_strain
+from ase_vdwcomposite.protocols import Protocol, run_strain
 
 
 def one(fraction, seed, predictor, folder):

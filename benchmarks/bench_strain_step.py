@@ -19,7 +19,8 @@ import numpy as np
 
 from ase_vdwcomposite import units
 from ase_vdwcomposite.build import composite
-from ase_vdwcomposite.protocols.strain import Protocol, read_frame, run_strain, step_frame
+from ase_vdwcomposite.frames import read_frame
+from ase_vdwcomposite.protocols import Protocol, run_strain, step_frame
 from ase_vdwcomposite.rigid.minimise import blas_single_thread
 
 M = importlib.import_module("ase_vdwcomposite.rigid.minimise")
@@ -40,7 +41,7 @@ def main(argv=None):
         run_strain(atoms, path, Protocol.paper(), calculator={"cutoff": cutoff},
                    method="newton", stop_after=a.steps, progress=False)
         wall = time.perf_counter() - t0
-        frames = [read_frame(path, k) for k in range(a.steps + 1)]
+        frames = [read_frame(path, k, rigid=False, state=True) for k in range(a.steps + 1)]
         mt = sum(f.info["minimise_time"] for f in frames)
         nit = sum(f.info["nit"] for f in frames)
         times[cutoff] = wall
@@ -56,7 +57,7 @@ def main(argv=None):
 
     M.trust_region_step_cholesky = recording
     try:
-        step_frame(read_frame(tmp / "c4000.traj", a.record - 1), a.record)
+        step_frame(read_frame(tmp / "c4000.traj", a.record - 1, rigid=False, state=True), a.record)
     finally:
         M.trust_region_step_cholesky = solver
     with blas_single_thread():

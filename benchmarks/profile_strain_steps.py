@@ -35,7 +35,7 @@ from ase_vdwcomposite import CompositeCalculator, minimise, units
 from ase_vdwcomposite.analysis import analyze_trajectory
 from ase_vdwcomposite.build import composite
 from ase_vdwcomposite.experiments.runs import STRAIN_CUTOFF
-from ase_vdwcomposite.protocols.strain import Protocol, run_strain
+from ase_vdwcomposite.protocols import Protocol, run_strain
 t.append(time.perf_counter())
 atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
 t.append(time.perf_counter())
@@ -70,7 +70,7 @@ def slack_table(strain, path, slacks):
     import numpy as np
 
     from ase_vdwcomposite.protocols import deformation
-    from ase_vdwcomposite.protocols.strain import read_frame
+    from ase_vdwcomposite.frames import read_frame
 
     first = []
     plain = strain.minimise
@@ -87,7 +87,7 @@ def slack_table(strain, path, slacks):
         for slack in slacks:
             deformation.PREDICTED_SLACK = slack
             strain.minimise = lambda at, **kw: plain(at, trial_callback=first_gradient, **kw)
-            frame, nit, g0 = read_frame(path, 0), [], []
+            frame, nit, g0 = read_frame(path, 0, rigid=False, state=True), [], []
             for k in range(1, 21):
                 first.append(None)
                 frame = strain.step_frame(frame, k)
@@ -110,7 +110,8 @@ def main(argv=None):
     from ase_vdwcomposite import units
     from ase_vdwcomposite.build import composite
     from ase_vdwcomposite.experiments.runs import STRAIN_CUTOFF
-    from ase_vdwcomposite.protocols.strain import Protocol, read_frame, resume_strain, run_strain
+    from ase_vdwcomposite.frames import read_frame
+    from ase_vdwcomposite.protocols import Protocol, resume_strain, run_strain
     strain = importlib.import_module("ase_vdwcomposite.protocols.runner")
 
     atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
@@ -134,7 +135,7 @@ def main(argv=None):
     strain.minimise = lambda at, **kw: plain(at, trial_callback=classify, **kw)
     try:
         with strain.Trajectory(str(path), "a") as traj:  # the ramp, for the holds to follow
-            frame = read_frame(path, 0)
+            frame = read_frame(path, 0, rigid=False, state=True)
             for k in range(1, 21):
                 frame = strain.step_frame(frame, k)
                 strain.frames.write(traj, frame)

@@ -18,7 +18,8 @@ from ase_vdwcomposite.calculators.bonds import (DEFAULT_BOND_AREA, BondState, Bo
 from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.testing import numerical_forces, numerical_stress
 from ase_vdwcomposite.potentials.prony import Prony
-from ase_vdwcomposite.protocols.strain import Protocol, read_frame, readable_frames, run_strain
+from ase_vdwcomposite.frames import read_frame, readable_frames
+from ase_vdwcomposite.protocols import Protocol, run_strain
 from ase_vdwcomposite.rigid.system import RigidSystem
 
 PAPER = Prony.paper()
@@ -197,7 +198,8 @@ def bond_rows():
         path = Path(d) / "chain.traj"
         run_strain(chain, path, Protocol.paper(), horizon=3000.5, prony=TWO,
                    calculator=dict(cutoff=2500.0), progress=io.StringIO())
-        frames = [read_frame(path, k) for k in range(readable_frames(path))]
+        frames = [read_frame(path, k, rigid=False, state=True)
+                  for k in range(readable_frames(path))]
     tt = np.array([f.info["time"] for f in frames])
     ex = TWO.piecewise_linear_stress(tt, kt, ke)
     total = np.array([f.info["bond_stress_sum"] for f in frames])

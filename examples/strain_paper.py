@@ -20,7 +20,7 @@ import numpy as np
 from ase_vdwcomposite import units
 from ase_vdwcomposite.frames import read_frames
 from ase_vdwcomposite.build import composite
-from ase_vdwcomposite.protocols.strain import Protocol, run_strain
+from ase_vdwcomposite.protocols import Protocol, run_strain
 
 ROOT = Path(__file__).resolve().parents[1]
 

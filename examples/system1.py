@@ -18,7 +18,7 @@ from ase.io import Trajectory  # noqa: E402
 from ase_vdwcomposite import CompositeCalculator, minimise, units  # noqa: E402
 from ase_vdwcomposite.analysis import Threshold, network_measures  # noqa: E402
 from ase_vdwcomposite.build import composite  # noqa: E402
-from ase_vdwcomposite.plot import plot_structure  # noqa: E402
+from ase_vdwcomposite.plotting import plot_structure  # noqa: E402
 
 
 def describe(label, atoms):

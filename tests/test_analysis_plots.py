@@ -6,8 +6,8 @@ import matplotlib
 import numpy as np
 
 from ase_vdwcomposite.analysis import Table, Threshold, ensemble_table
-from ase_vdwcomposite.analysis.plots import (convergence_figure, measure_figure, save_figure,
-                                             structure_figure)
+from ase_vdwcomposite.plotting import (convergence_figure, measure_figure, save_figure,
+                                       structure_figure)
 from ase_vdwcomposite.build import random_composite
 
 
@@ -69,7 +69,7 @@ def test_no_global_matplotlib_state():
     before = dict(matplotlib.rcParams)
     measure_figure(protocol_table(1), "kbar")
     assert dict(matplotlib.rcParams) == before
-    code = ("import sys, ase_vdwcomposite.analysis.plots, ase_vdwcomposite.analysis; "
+    code = ("import sys, ase_vdwcomposite.plotting, ase_vdwcomposite.analysis; "
             "print('matplotlib.pyplot' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)

@@ -20,7 +20,7 @@ from ase_vdwcomposite.experiments.paper import run_experiment
 from ase_vdwcomposite.experiments.runs import StrainCase, strain_member
 from ase_vdwcomposite.protocols import runner
 from ase_vdwcomposite.protocols.deformation import JammedError
-from ase_vdwcomposite.protocols.strain import Protocol, readable_frames, run_strain
+from ase_vdwcomposite.protocols import Protocol, readable_frames, run_strain
 from ase_vdwcomposite.testing import find_row
 
 REAL_STEP_FRAME = runner.step_frame

@@ -11,8 +11,9 @@ from ase.io import Trajectory, read, write
 
 from ase_vdwcomposite import BondState, RigidAggregates, frames
 from ase_vdwcomposite.build import random_composite
-from ase_vdwcomposite.protocols.strain import (Protocol, RunSettings, hold, ramp, read_frame,
-                                               run_strain, step_frame)
+from ase_vdwcomposite.frames import read_frame
+from ase_vdwcomposite.protocols import (Protocol, RunSettings, hold, ramp, run_strain,
+                                        step_frame)
 
 
 @pytest.fixture(scope="module")
@@ -60,8 +61,8 @@ def test_the_state_is_binary_beside_the_atoms_and_reads_back_exactly(run):
     settings = RunSettings.fromdict(state["strain_run"])
     assert settings.protocol.nsteps == 4 and settings.predictor
     # the step function of the read-back frame is the step the runner wrote
-    again = step_frame(read_frame(run, 2), 3)
-    written = read_frame(run, 3)
+    again = step_frame(read_frame(run, 2, rigid=False, state=True), 3)
+    written = read_frame(run, 3, rigid=False, state=True)
     same_frame(again, written, [k for k in frames.FIELDS if k != "minimise_time"])
     for key, value in written.info["bonds"].items():
         assert np.array_equal(np.asarray(value), np.asarray(again.info["bonds"][key])), key
@@ -102,7 +103,7 @@ def test_ase_db_round_trip(run, tmp_path):
 
 def test_format_1_frames_read_with_todays_names(run, tmp_path):
     """A frame written the old way (state as JSON in info, 'stress' for the bond stress)."""
-    new = read_frame(run, 3)
+    new = read_frame(run, 3, rigid=False, state=True)
     old = new.copy()
     old.calc = new.calc
     old.info["stress"] = old.info.pop("bond_stress_sum")
@@ -110,7 +111,7 @@ def test_format_1_frames_read_with_todays_names(run, tmp_path):
     path = tmp_path / "old.traj"
     with Trajectory(str(path), "w") as traj:
         traj.write(old)  # format 1: everything in info
-    back = read_frame(path, 0)
+    back = read_frame(path, 0, rigid=False, state=True)
     assert back.info["bond_stress_sum"] == new.info["bond_stress_sum"]
     assert RunSettings.fromdict(back.info["strain_run"]).gtol == \
         RunSettings.fromdict(new.info["strain_run"]).gtol
@@ -118,7 +119,7 @@ def test_format_1_frames_read_with_todays_names(run, tmp_path):
 
 
 def test_a_failed_write_leaves_the_frame_with_its_state(run, tmp_path):
-    frame = read_frame(run, 1)
+    frame = read_frame(run, 1, rigid=False, state=True)
     keys = list(frame.info)
     frame.info["strain_run"] = dict(frame.info["strain_run"], broken=object())  # not storable
     with Trajectory(str(tmp_path / "x.traj"), "w") as traj:

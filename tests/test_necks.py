@@ -18,7 +18,7 @@ from ase_vdwcomposite.geometry import Scene
 from ase_vdwcomposite.neighbours import NeighbourList
 from ase_vdwcomposite.protocols import runner
 from ase_vdwcomposite.protocols.deformation import SLACK, JammedError, open_pair
-from ase_vdwcomposite.protocols.strain import Protocol, hold, ramp, resume_strain, run_strain
+from ase_vdwcomposite.protocols import Protocol, hold, ramp, resume_strain, run_strain
 from ase_vdwcomposite.protocols.yielding import settle, yield_neck
 from ase_vdwcomposite.rigid.necks import NECK_STRENGTH, neck_loads, split_at
 

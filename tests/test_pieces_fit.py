@@ -20,7 +20,7 @@ from ase_vdwcomposite.cli import main
 from ase_vdwcomposite.errors import plain
 from ase_vdwcomposite.gui import CONFIG, GUI_ASE, gui_images
 from ase_vdwcomposite.potentials.prony import Prony
-from ase_vdwcomposite.protocols.strain import Protocol, hold, ramp, run_strain
+from ase_vdwcomposite.protocols import Protocol, hold, ramp, run_strain
 
 GTOL = 1e-3  # the runner's step tolerance, eV/Å
 
@@ -182,7 +182,7 @@ def broken(run, tmp_path):
 READS = {
     "read_frames": lambda p: frames.read_frames(p),
     "read_frame": lambda p: frames.read_frame(p),
-    "read_state_frame": lambda p: frames.read_state_frame(p),
+    "read_frame(state=True)": lambda p: frames.read_frame(p, rigid=False, state=True),
     "check_trajectory": lambda p: frames.check_trajectory(p),
 }
 

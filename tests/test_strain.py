@@ -28,9 +28,8 @@ from ase_vdwcomposite.protocols.deformation import (Deformation, JammedError, bi
                                                     deformed_cell, isochoric_uniaxial,
                                                     simple_shear, uniaxial)
 from ase_vdwcomposite.protocols.response import predictor
-from ase_vdwcomposite.frames import read_traj_frame
-from ase_vdwcomposite.protocols.strain import (Protocol, hold, ramp, read_frame, readable_frames,
-                                               resume_strain, run_strain)
+from ase_vdwcomposite.frames import read_frame, read_traj_frame, readable_frames
+from ase_vdwcomposite.protocols import Protocol, hold, ramp, resume_strain, run_strain
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = Protocol((ramp(0.2, 3), hold(3), ramp(0.0, 3), hold(3)), dt=1.0)
@@ -262,7 +261,7 @@ def test_bond_chain_follows_the_closed_form_through_the_runner(tmp_path):
     assert res.complete and res.frames == 21
     assert out.getvalue().count("\n") >= 21 and re.search(r"step\s+20/20", out.getvalue())
     assert out.getvalue().count("'pushed N'") == 1  # the log explains its columns once
-    frames = [read_frame(tmp_path / "chain.traj", k) for k in range(21)]
+    frames = [read_frame(tmp_path / "chain.traj", k, rigid=False, state=True) for k in range(21)]
     t = np.array([f.info["time"] for f in frames])
     assert np.array_equal(t, np.arange(21.0))
     exact = prony.piecewise_linear_stress(t, [0, 4, 10, 14, 20], [0, 0.5, 0.5, 0.35, 0.35])
@@ -290,7 +289,8 @@ def test_a_3d_run_with_biaxial_strain(tmp_path):
                                                                               ratio=0.5))
     res = run_strain(atoms, tmp_path / "3d.traj", prot, calculator=CALC, progress=False)
     assert res.complete
-    last, first = read_frame(tmp_path / "3d.traj", -1), read_frame(tmp_path / "3d.traj", 0)
+    last = read_frame(tmp_path / "3d.traj", -1, rigid=False, state=True)
+    first = read_frame(tmp_path / "3d.traj", 0, rigid=False, state=True)
     assert last.info["time"] == 1.5 and BondState.fromdict(last.info["bonds"]).dim == 3
     assert np.allclose(last.cell.array, first.cell.array @ np.diag([1.05, 1.025, 1.0]))
     assert last.info["bond_stress_sum"] > 0 and np.all(np.isfinite(last.get_stress()))
@@ -336,7 +336,8 @@ def reference(tmp_path_factory):
 
 def test_frames_hold_the_protocol_measures_and_state(reference):
     d, atoms = reference
-    frames = [read_frame(d / "ref.traj", k) for k in range(readable_frames(d / "ref.traj"))]
+    frames = [read_frame(d / "ref.traj", k, rigid=False, state=True)
+              for k in range(readable_frames(d / "ref.traj"))]
     assert len(frames) == SMALL.nsteps + 1
     assert [f.info["step"] for f in frames] == list(range(SMALL.nsteps + 1))
     assert np.allclose([f.info["strain"] for f in frames], SMALL.strains())
@@ -444,7 +445,8 @@ def test_cli_builds_runs_and_resumes(tmp_path, capsys):
     assert "complete" in capsys.readouterr().err
     with Trajectory(path) as t:
         assert len(t) == 5 and t[0].info["seed"] == 3
-    assert BondState.fromdict(read_frame(path, 0).info["bonds"]).horizon == 2500.0
+    bonds = read_frame(path, 0, rigid=False, state=True).info["bonds"]
+    assert BondState.fromdict(bonds).horizon == 2500.0
     assert main(args) == 2  # exists, no --resume
     assert "resume" in capsys.readouterr().err
     assert main(["strain", "-o", str(tmp_path / "x.traj")]) == 2

@@ -11,8 +11,8 @@ from ase.optimize import FIRE
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates
 from ase_vdwcomposite.build import composite
 from ase_vdwcomposite.gui import CONFIG, config_for, gui_images, tag_colours
-from ase_vdwcomposite.plot import label_colours, plot_structure, save_structure
-from ase_vdwcomposite.trajectory import read_frame, read_frames
+from ase_vdwcomposite.frames import read_frame, read_frames
+from ase_vdwcomposite.plotting import label_colours, plot_structure, save_structure
 
 R = 500.0
 

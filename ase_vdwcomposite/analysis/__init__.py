@@ -10,7 +10,7 @@
   bar, for networks too large for all pairs).
 * :mod:`.trajectory` — :func:`analyze_trajectory`, ensembles, CSV tables.
 * :mod:`.fit` — Prony-series fits with uncertainties.
-* :mod:`.plots` — figures (matplotlib; PNG and PDF; not imported here).
+* :mod:`ase_vdwcomposite.plotting` — figures (matplotlib; PNG and PDF; not imported here).
 
 Lengths in Å, barriers in eV, areas in Å²; conductances in the model's unit g (Threshold: 1,
 Simmons: S), so σ̄ is in g·Å.

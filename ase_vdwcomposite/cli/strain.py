@@ -135,8 +135,8 @@ def run(args):
     Every option is checked before the structure is built or read and before any file is
     written."""
     from ..calculators.bonds import DEFAULT_BOND_AREA, DEFAULT_HORIZON
-    from ..protocols.runner import check_strain
-    from ..protocols.strain import read_frame, readable_frames, resume_strain, run_strain
+    from ..frames import read_frame, readable_frames
+    from ..protocols.runner import check_strain, resume_strain, run_strain
 
     progress = not args.quiet
     from ..rigid.necks import NECK_STRENGTH
@@ -160,7 +160,7 @@ def run(args):
         raise FileExistsError(f"-o/--output {args.output} exists with {have} frames; pass "
                               "--resume to continue it, or remove it")
     if have:
-        dim = int(read_frame(args.output, 0).info.get("dimension", 2))
+        dim = int(read_frame(args.output, 0, rigid=False).info.get("dimension", 2))
         check_strain(None, args.output, protocol, **kw, dim=dim, label=_option)
         _check_resume(args, given, protocol, prony, calculator)
         res = resume_strain(args.output, stop_after=args.stop_after, progress=progress)
@@ -239,7 +239,7 @@ def _check_build(args):
 def _check_resume(args, given, protocol, prony, calculator):
     """Refuse options that differ from the settings stored in OUTPUT, naming both."""
     from ..protocols.runner import differences_text, stored_differences
-    from ..protocols.strain import read_frame
+    from ..frames import read_frame
     from ..errors import plain
 
     path = args.output
@@ -254,7 +254,7 @@ def _check_resume(args, given, protocol, prony, calculator):
         **mine, prony=prony if given & {"g_inf", "terms"} else None,
         equilibrate=False if args.no_equilibrate else None, start_gtol=args.start_gtol)
     texts = [differences_text(diffs, path, _option)] if diffs else []
-    info = read_frame(path, 0).info
+    info = read_frame(path, 0, rigid=False).info
     builder = info.get("builder", {})
     stored = dict(build=builder.get("fraction"), seed=info.get("seed"),
                   mixture=[tuple(m) for m in builder.get("mixture", [])] or None,

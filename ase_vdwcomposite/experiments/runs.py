@@ -51,11 +51,11 @@ class StrainCase:
         (:data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`)
     horizon : bond horizon (centre distance), Å
     gtol : minimiser tolerance of every step, eV/Å (1e-3: the paper's 0.01 read as eV/nm;
-        chosen by measurement, :data:`~ase_vdwcomposite.protocols.strain.STEP_GTOL`)
+        chosen by measurement, :data:`~ase_vdwcomposite.protocols.runner.STEP_GTOL`)
     method : minimiser method
     dim : 2 (the paper) or 3
     start_gtol : equilibrate the structure to a verified minimum with this ‖g‖ (eV/Å, at most
-        :data:`~ase_vdwcomposite.protocols.strain.START_MAXITER` iterations) before the bonds
+        :data:`~ase_vdwcomposite.protocols.runner.START_MAXITER` iterations) before the bonds
         are made; default :data:`~ase_vdwcomposite.rigid.minimise.DEFAULT_GTOL` (1e-5)
     predictor : ramp steps start from the linear response of the last equilibrium and hold
         steps from the Newton step (``run_strain(predictor=)``); False: the affine start and
@@ -169,8 +169,9 @@ def strain_member(traj, case, seed):
     (a dict of :class:`StrainCase` fields) into ``traj``; progress goes to ``traj``'s
     ``.log``.  Returns a JSON summary of the run."""
     from ..build import composite
-    from ..protocols.strain import (Protocol, read_frame, readable_frames, resume_strain,
-                                    run_strain)
+    from ..frames import read_frame, readable_frames
+    from ..protocols.runner import resume_strain, run_strain
+    from ..protocols.schedule import Protocol
 
     case = StrainCase(**case)
     traj = Path(traj)
@@ -195,7 +196,7 @@ def strain_member(traj, case, seed):
             print(f"failed: {type(err).__name__}: {err}{notes}", file=log)
             raise
         print(res, file=log)
-    first = read_frame(traj, 0).info
+    first = read_frame(traj, 0, rigid=False).info
     start = dict(converged=bool(first["converged"]), gradient_norm=float(first["gradient_norm"]),
                  nit=int(first["nit"]), wall_time=float(first["minimise_time"]))
     if not res.complete:
@@ -210,7 +211,7 @@ def stopped_at(traj):
     ``step`` (the step that comes next: the one that failed, 0 for the start, None when the
     protocol is complete), ``nsteps``, ``time`` (s) and ``strain`` of that step;
     ``error_reading`` instead when the file cannot be read."""
-    from ..protocols.strain import read_frame, readable_frames
+    from ..frames import read_frame, readable_frames
     from ..protocols.runner import RunSettings
 
     traj = Path(traj)
@@ -218,7 +219,8 @@ def stopped_at(traj):
     try:
         n = readable_frames(traj) if traj.is_file() else 0
         if n:
-            prot = RunSettings.fromdict(read_frame(traj, n - 1).info["strain_run"]).protocol
+            last = read_frame(traj, n - 1, rigid=False, state=True)
+            prot = RunSettings.fromdict(last.info["strain_run"]).protocol
             step = n if n <= prot.nsteps else None
             where.update(frames=n, step=step, nsteps=prot.nsteps,
                          time=None if step is None else float(prot.time(step)),
@@ -250,7 +252,8 @@ def warm_strain(case):
     import tempfile
 
     from ..build.simple import random_composite
-    from ..protocols.strain import Protocol, run_strain
+    from ..protocols.runner import run_strain
+    from ..protocols.schedule import Protocol
 
     case = StrainCase(**case)
     atoms = random_composite([5] * 8, radius=units.PAPER_RADIUS, area_fraction=case.fraction,

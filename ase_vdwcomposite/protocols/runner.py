@@ -44,9 +44,9 @@ from ..calculators.composite import CompositeCalculator
 from ..potentials.everaers import Everaers
 from ..rigid.constraint import RigidAggregates
 from ..potentials.prony import Prony
-from ..rigid.minimise import DEFAULT_GTOL, METHODS, TRUST_RADIUS, blas_single_thread, minimise
+from ..rigid.minimise import DEFAULT_GTOL, METHODS, blas_single_thread, minimise
+from ..rigid.newton import NewtonOptions
 from .deformation import JammedError, Separation, deform, deformed_cell
-from ..frames import read_state_frame as read_frame
 from ..frames import readable_frames
 from . import response
 from ..errors import plain
@@ -284,7 +284,7 @@ def _step(frame, settings, step, predicted):
                                    method=settings.method, maxiter=settings.maxiter))
         return relaxations[-1]  # (named in deform's error should the step still jam)
 
-    radius = TRUST_RADIUS
+    radius = NewtonOptions().trust_radius
     if np.array_equal(cell, atoms.cell.array):
         sep = Separation()  # a hold step: nothing to deform
         if predicted:  # near the last minimum: the Newton step first
@@ -296,7 +296,7 @@ def _step(frame, settings, step, predicted):
         except JammedError as err:
             raise JammedError(f"{err}; {_neck_need(atoms, settings.neck_strength)}") from None
     *more, res = settled(atoms, gtol=settings.gtol, method=settings.method,
-                         maxiter=settings.maxiter, trust_radius=radius)
+                         maxiter=settings.maxiter, options=NewtonOptions(trust_radius=radius))
     relaxations.extend(more)
     res.nit += sum(r.nit for r in relaxations)
     res.nfev += sum(r.nfev for r in relaxations)
@@ -446,8 +446,9 @@ def stored_differences(path, *, protocol=None, calculator=None, gtol=None, metho
     ``path``, as (name, given, stored) triples.  ``calculator`` is compared key by key for the
     keys it has; ``start_gtol`` differs when the stored start's ‖g‖ (its ``stored``) lies above
     it."""
-    first = read_frame(path, 0)
-    theirs = RunSettings.fromdict(read_frame(path, -1).info["strain_run"])
+    first = frames.read_frame(path, 0, rigid=False, state=True)
+    last = frames.read_frame(path, -1, rigid=False, state=True)
+    theirs = RunSettings.fromdict(last.info["strain_run"])
     bonds = BondState.fromdict(first.info["bonds"])
     out = []
 
@@ -594,7 +595,7 @@ def run_strain(atoms, path, protocol="paper", *, horizon=DEFAULT_HORIZON, prony=
         raise FileExistsError(f"{path} exists with {have} frames; pass resume=True (--resume) "
                               "to continue it, or remove it")
     if have:
-        first = read_frame(path, 0)
+        first = frames.read_frame(path, 0, rigid=False, state=True)
         protocol = check_strain(None, path, protocol, **settings,
                                 dim=int(first.info.get("dimension", 2)))
         mine = _settings(first, protocol, calculator, gtol, method, maxiter, predictor,
@@ -650,7 +651,7 @@ def resume_strain(path, *, stop_after=None, progress=True):
     if n == 0:
         raise ValueError(f"{path}: no frames to resume from (start the run with run_strain)")
     out = _stream(progress)
-    frame = read_frame(path, n - 1)
+    frame = frames.read_frame(path, n - 1, rigid=False, state=True)
     settings = RunSettings.fromdict(frame.info["strain_run"])
     try:  # a file written by hand or by other code: its settings are checked before a step
         check_number("gtol", settings.gtol, "eV/Å", "a gradient norm")

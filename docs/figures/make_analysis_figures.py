@@ -19,8 +19,8 @@ sys.path.insert(0, str(HERE.parent.parent / "benchmarks"))
 from bench_analysis import affine_trajectory  # noqa: E402
 
 from ase_vdwcomposite.analysis import Threshold, analyze_ensemble  # noqa: E402
-from ase_vdwcomposite.analysis.plots import (measure_figure, save_figure,  # noqa: E402
-                                             structure_figure)
+from ase_vdwcomposite.plotting import (measure_figure, save_figure,  # noqa: E402
+                                       structure_figure)
 from ase_vdwcomposite.build import random_composite  # noqa: E402
 
 
