@@ -3,7 +3,6 @@
 A saddle and a plateau that a gradient-only stop accepts are left along their negative
 curvature; a verified minimum is reported as one, with its smallest eigenvalue checked against
 an independent finite-difference Hessian; the same in 3D; the sparse test of large systems."""
-import importlib
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from ase_vdwcomposite import CompositeCalculator, RigidAggregates, RigidNewton, 
 from ase_vdwcomposite.potentials.everaers import Everaers
 from ase_vdwcomposite.rigid import equilibrium
 from ase_vdwcomposite.rigid.equilibrium import CURVATURE_TOL, lowest_mode
+from ase_vdwcomposite.rigid.newton import NewtonOptions, NewtonTrustRegion
 from ase_vdwcomposite.rigid.system import RigidSystem
 
 R = 500.0
@@ -152,11 +152,10 @@ def test_pinned_sparse_test_of_a_periodic_scene_agrees_with_the_dense_one(minimi
         assert lam >= dense[0] * (1 + 1e-6) - 1e-12
 
 
-def test_beyond_the_dense_limit_the_gradient_method_uses_the_sparse_test(monkeypatch):
-    minimise_module = __import__("sys").modules["ase_vdwcomposite.rigid.minimise"]
-    monkeypatch.setattr(minimise_module, "DENSE_LIMIT", 2)
+def test_beyond_the_dense_limit_the_gradient_method_uses_the_sparse_test():
     atoms = balanced_pair(3)
-    res = minimise(atoms, gtol=1e-5)  # auto: lbfgs beyond the dense limit
+    # auto: lbfgs beyond the dense limit
+    res = minimise(atoms, gtol=1e-5, options=NewtonOptions(dense_limit=2))
     assert "lbfgs" in res.method and res.converged and res.escapes >= 1
     assert "sparse test" in res.message
     assert res.energy == pytest.approx(WELL[1], abs=1e-6)
@@ -164,17 +163,15 @@ def test_beyond_the_dense_limit_the_gradient_method_uses_the_sparse_test(monkeyp
 
 def test_bad_curvature_tolerance_is_an_error():
     with pytest.raises(ValueError, match="curvature_tol"):
-        minimise(balanced_pair(2), curvature_tol=-1.0)
+        NewtonOptions(curvature_tol=-1.0)
 
 
 def test_a_negative_curvature_polishing_cannot_resolve_is_followed(monkeypatch):
     """When Newton steps cannot shrink the Hessian's uncertainty below |λ_min| (a gradient at
-    its rounding floor), the curvature is followed after POLISH_LIMIT steps rather than
+    its rounding floor), the curvature is followed after ``polish_limit`` steps rather than
     polished until the iteration limit."""
-    M = importlib.import_module("ase_vdwcomposite.rigid.minimise")
-
-    monkeypatch.setattr(M.NewtonTrustRegion, "uncertainty", lambda self: 1e3)
-    step = M.NewtonTrustRegion.step
+    monkeypatch.setattr(NewtonTrustRegion, "uncertainty", lambda self: 1e3)
+    step = NewtonTrustRegion.step
 
     def stalled(self, direction=None):  # a polishing Newton step gets nowhere
         if direction is None and self.gradient_norm <= 1e-5:
@@ -182,8 +179,9 @@ def test_a_negative_curvature_polishing_cannot_resolve_is_followed(monkeypatch):
             return False
         return step(self, direction)
 
-    monkeypatch.setattr(M.NewtonTrustRegion, "step", stalled)
+    monkeypatch.setattr(NewtonTrustRegion, "step", stalled)
     atoms = balanced_pair(2)
     res = minimise(atoms, gtol=1e-5, method="newton", maxiter=5000)
-    assert res.converged and res.escapes >= 1 and res.nit < 20 * M.POLISH_LIMIT, str(res)
+    assert res.converged and res.escapes >= 1 and res.nit < 20 * NewtonOptions().polish_limit, \
+        str(res)
     assert res.energy == pytest.approx(WELL[1], abs=1e-6)

@@ -55,7 +55,7 @@ from scipy.spatial.transform import Rotation
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, RigidNewton, minimise, units
 from ase_vdwcomposite.errors import OverlapError
 from ase_vdwcomposite.potentials.everaers import Everaers
-from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion
+from ase_vdwcomposite.rigid.newton import NewtonOptions
 
 R = 500.0
 CONTACT = 2.0 * R
@@ -579,40 +579,26 @@ def same_pose(a, b):
 
 
 class PathRecorder:
-    """The path of every accepted step, from the minimiser's own curved steps: a Newton trial
-    step moves each aggregate about its pivot (the pivot on a straight line, the rotation at
-    a constant rate) to a straight end point, which the contact projection
-    (``NewtonTrustRegion._project``, observed here, not changed) then moves to the end point:
-    two legs.  A step that was not projected is one leg about the pivots of its start (the
-    centres unless a Newton step set them: then every step from that state is projected)."""
+    """The path of every accepted step, as the minimiser reports it: each trial step's
+    ``TrialStep.path`` (observed through ``trial_callback``, or ``RigidNewton``'s
+    ``newton.last_step``), two legs for a projected Newton step, one otherwise."""
 
     def __init__(self):
         self.trials = []
-        self._orig = NewtonTrustRegion._project
 
-    def __enter__(self):
-        orig, trials = self._orig, self.trials
-
-        def observed(newton, p, pose, contacts=None):
-            out = orig(newton, p, pose, contacts)
-            s = newton.system
-            trials.append((pose_copy(s.centres, s.rotations), np.array(s.pivots, float),
-                           pose_copy(*pose), None if out is None else pose_copy(*out)))
-            return out
-
-        NewtonTrustRegion._project = observed
-        return self
-
-    def __exit__(self, *exc):
-        NewtonTrustRegion._project = self._orig
+    def observe(self, newton):
+        step = newton.last_step
+        if step.accepted and step.path:
+            self.trials.append(tuple((pose_copy(*a), pose_copy(*b), np.array(piv, float))
+                                     for a, b, piv in step.path))
 
     def legs(self, start, end, pivots):
         """The legs from the accepted state ``start`` (whose steps turn about ``pivots``) to
         the next one ``end``, and forget the trials before it."""
         found = None
-        for first, pivots, straight, out in reversed(self.trials):
-            if out is not None and same_pose(out, end) and same_pose(first, start):
-                found = [(start, straight, pivots), (straight, end, np.zeros_like(pivots))]
+        for path in reversed(self.trials):
+            if same_pose(path[-1][1], end) and same_pose(path[0][0], start):
+                found = list(path)
                 break
         self.trials.clear()
         return found or [(start, end, pivots)]
@@ -626,22 +612,29 @@ def run(atoms, driver, maxiter=MAXITER, trust_radius=10.0, fraction=0.1):
     states = [pose_copy(*con.poses(atoms))]
     paths = []
     pivots = [np.zeros_like(states[0][0])]  # (without contacts at the start: the centres)
-    with PathRecorder() as rec:
-        def accepted(system):
-            pose = pose_copy(system.centres, system.rotations)
-            paths.append(rec.legs(states[-1], pose, pivots[-1]))
-            states.append(pose)
-            pivots.append(np.array(system.pivots, float))
+    rec = PathRecorder()
+    options = NewtonOptions(fraction=fraction, trust_radius=trust_radius)
 
-        if driver == "RigidNewton":
-            opt = RigidNewton(atoms, logfile=None, trust_radius=trust_radius, fraction=fraction)
-            opt.attach(lambda: accepted(opt.system) if opt.nsteps else None)
-            converged = bool(opt.run(fmax=GTOL, steps=maxiter))
-        else:
-            res = minimise(atoms, gtol=GTOL, method=driver, maxiter=maxiter, fraction=fraction,
-                           trust_radius=trust_radius, callback=lambda s, r: accepted(s))
-            converged = bool(res.converged)
-            assert res.converged == (res.status == "converged") == res.verified
+    def accepted(system):
+        pose = pose_copy(system.centres, system.rotations)
+        paths.append(rec.legs(states[-1], pose, pivots[-1]))
+        states.append(pose)
+        pivots.append(np.array(system.pivots, float))
+
+    if driver == "RigidNewton":
+        opt = RigidNewton(atoms, logfile=None, options=options)
+
+        def observed():
+            if opt.nsteps:
+                rec.observe(opt.newton)
+                accepted(opt.system)
+        opt.attach(observed)
+        converged = bool(opt.run(fmax=GTOL, steps=maxiter))
+    else:
+        res = minimise(atoms, gtol=GTOL, method=driver, maxiter=maxiter, options=options,
+                       callback=lambda s, r: accepted(s), trial_callback=rec.observe)
+        converged = bool(res.converged)
+        assert res.converged == (res.status == "converged") == res.verified
     final = pose_copy(*con.poses(atoms))
     u = con.bodies.positions
     if not np.allclose(u(*final), u(*states[-1]), rtol=0, atol=1e-6):

@@ -356,11 +356,11 @@ class Contacts:
         length change e that J can reach, P e (P the projector onto J's range); the energy it
         changes by is gᵀδ = −wᵀ e, so H_path = H − Σ w_c ∇²r_c with exactly these w.  What it
         cannot reach — combinations of nearly redundant contacts (J Jᵀ near-singular) — stays
-        on the path, and its energy U'ᵀ(I − P) e is already in H.  (The earlier form
-        U' + (J Jᵀ + εI)⁻¹ J (g − Jᵀ U') equals this one for an invertible J Jᵀ but kept U''s
-        component along those near-redundant combinations: the model then missed up to 40 %
-        of the energy change of a 1 Å step on a 3D start with 275 contacts, and the trust
-        region crept along slides at 0.5 Å for thousands of steps.)"""
+        on the path, and its energy U'ᵀ(I − P) e is already in H.  (The form
+        U' + (J Jᵀ + εI)⁻¹ J (g − Jᵀ U') equals this one for an invertible J Jᵀ but keeps U''s
+        component along those near-redundant combinations: that model misses up to 40 % of
+        the energy change of a 1 Å step on a 3D start with 275 contacts, and its trust region
+        creeps along slides at 0.5 Å for thousands of steps.)"""
         s = self.system
         r0, cols, vals, factor = self._start_state((s.centres, s.rotations))
         return self._solve(factor, _rows_dot(cols, vals, np.asarray(gradient, float)))

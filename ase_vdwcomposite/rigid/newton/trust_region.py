@@ -44,7 +44,11 @@ class TrialStep:
     along negative curvature, found the model ``indefinite`` (None: not tested), the
     ``pred``\\icted and ``actual`` change (eV), whether the projection was ``unsafe``, the
     pairs ``landed``, why the landing ended (``landing_end``), the ratio ``rho`` and whether
-    it was ``accepted``."""
+    it was ``accepted``.  ``path`` is the path to the end point as legs (pose_a, pose_b,
+    pivots): each aggregate moves on a straight line of its pivot (offset from its centre,
+    Å) and turns at a constant rate; a projected step has two legs, the step about the
+    pivots of its start and the projection's correction about the centres.  Poses are
+    (centres, rotations); ``path`` is empty when the end point was not safe."""
     radius: float
     norm: float
     alpha: float
@@ -60,6 +64,7 @@ class TrialStep:
     rho: float
     actual: float
     accepted: bool
+    path: tuple = ()
 
 
 class NewtonTrustRegion:
@@ -253,9 +258,10 @@ class NewtonTrustRegion:
     def _end_point(self, p, plain, landed, nland, projected):
         """The pose the step ``p`` reaches (None: not provably safe), with the landed pairs
         and contacts projected.  Falls back to the ``plain`` step (p, α) when the landings'
-        correction is not safe.  Returns (pose, p, nland, unsafe)."""
+        correction is not safe.  Returns (pose, p, nland, unsafe, path: :class:`TrialStep`)."""
         s = self.system
-        pose = s.moved(p)
+        start, pivots = (s.centres, s.rotations), np.array(s.pivots, dtype=float)
+        pose = straight = s.moved(p)
         if nland:
             contacts = self.contacts
             if landed:
@@ -267,13 +273,19 @@ class NewtonTrustRegion:
             pose = self._project(p, pose, contacts)
             if pose is None:  # the landings' correction is not provably safe: the plain step
                 p, self.alpha = plain
-                pose = s.moved(p)
+                pose = straight = s.moved(p)
                 nland = 0
         unsafe = False
         if projected and not nland:
             pose = self._project(p, pose)
             unsafe = pose is None
-        return pose, p, nland, unsafe
+        if pose is None:
+            path = ()
+        elif nland or projected:
+            path = ((start, straight, pivots), (straight, pose, np.zeros_like(pivots)))
+        else:
+            path = ((start, pose, pivots),)
+        return pose, p, nland, unsafe, path
 
     def step(self, direction=None):
         """One trial step: the trust-region step of the model — which follows its negative
@@ -301,7 +313,7 @@ class NewtonTrustRegion:
         if alpha < 1.0 and limit >= 0:
             x = s.pair_vectors(sel=np.array([limit]))[2]
             limit_gap = float(np.linalg.norm(x[0])) - s.contact_distance
-        pose, p, nland, unsafe = self._end_point(p, plain, landed, nland, projected)
+        pose, p, nland, unsafe, path = self._end_point(p, plain, landed, nland, projected)
         pred = self.model_value(p)
         accepted, rho, actual, e_new, f_new, hess_new = self._judge(pose, pred)
         self.last_step = TrialStep(
@@ -309,7 +321,7 @@ class NewtonTrustRegion:
             limit_gap=limit_gap, trust=bool(boundary), escape=direction is not None,
             indefinite=None if sol.indefinite is None else bool(sol.indefinite), pred=pred,
             unsafe=unsafe, landed=nland, landing_end=end, rho=rho, actual=actual,
-            accepted=accepted)
+            accepted=accepted, path=path)
         opt = self.options
         self.radius, self.failed = next_radius(self.radius, self.norm(p), rho, boundary,
                                                self.failed, self.max_radius,
