@@ -1,5 +1,5 @@
 """Dense packings: what random sequential adsorption places, what compression reaches, how long
-each takes, and the reduced Hessian of issue 15's target scene.
+each takes, and the reduced Hessian of the 3D target scene (200 × 50 at 10 %).
 
 Builds (one process, kernels compiled before the timings; R = 50 nm, min_gap 5 Å):
 - 200 DLA aggregates of 50 particles in 3D: RSA at 10 % (it jams), compression to 10 %, 15 %

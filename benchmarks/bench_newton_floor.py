@@ -1,10 +1,12 @@
-"""The least a Newton iteration can cost here, against issue 15's two targets.
+"""The least a Newton iteration can cost here, against two targets: 2 000 LAMMPS E+F
+evaluations for a verified minimum of the 3D scene, and a strain step at 10⁵ particles in 60 s.
 
-An iteration of the Newton method with curved steps (``rigid/minimise.py``) needs at least:
+An iteration of the Newton method with curved steps (``rigid/newton/``) needs at least:
 - **evaluation**: energy, forces and the pairs' U'/r, U'' at the new pose
   (``RigidSystem.evaluate(hessian=True)``);
 - **model**: the reduced Hessian, in its cheapest form, the far field dropped
-  (``RigidSystem.hessian(convex_gap=, drop=MODEL_CURVATURE)``; dense or sparse as the run);
+  (``RigidSystem.hessian(convex_gap=, drop=options.model_curvature)``; dense or sparse as the
+  run);
 - **contacts**: the contacts found, their weights w = (J Jᵀ)⁻¹ J g and the model's curvature
   term (``Contacts``, ``.forces``, ``.curvature``);
 - **factorisation**: one factorisation of the model + μI at a definite μ (single-precision
@@ -15,24 +17,26 @@ It leaves out what an iteration spends beyond that: the subproblem's further fac
 bound.  The floor times the iterations a run takes is what no tuning of an iteration can
 beat; the target divided by the floor is how many iterations it allows.
 
-- this script: issue 15's 200 × 50 at 10 % in 3D (``--seeds``), minimised to a verified
+- this script: 200 aggregates of 50 particles at 10 % in 3D (``--seeds``), minimised to a verified
   minimum at gtol 1e-3 while the floor is timed at trial steps ``--at``, with LAMMPS
   ``pair_style colloid`` E+F timed in the same process (target: 2 000 of them);
 - The strain step at 10⁵ particles: ``bench_large_strain_step.py --floor`` (same parts).
 
     python benchmarks/bench_newton_floor.py [--seeds 1,2] [--at 1,150,300]
+    python benchmarks/bench_newton_floor.py --option single_precision=false
 """
 import argparse
-import importlib
 import os
 import sys
 import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-M = importlib.import_module("ase_vdwcomposite.rigid.minimise")
+import settings  # noqa: E402
+
 PARTS = ("evaluation", "model", "contacts", "factorisation")
 
 
@@ -47,25 +51,25 @@ def _best(fn, repeat):
 
 def floor_parts(opt, repeat=3):
     """The floor's parts (s each, best of ``repeat``) at the current state of the
-    :class:`~ase_vdwcomposite.rigid.minimise.NewtonTrustRegion` ``opt``."""
+    :class:`~ase_vdwcomposite.rigid.newton.NewtonTrustRegion` ``opt``."""
     import scipy.sparse
     from scipy.linalg import lapack
 
-    from ase_vdwcomposite.rigid.contacts import Contacts
     from ase_vdwcomposite.rigid.equilibrium import lifted, sparse_definite_factor
+    from ase_vdwcomposite.rigid.newton.contacts import Contacts
     s = opt.system
     _, forces, hess = s.evaluate(hessian=True)
     arms = s.arms()
     out = {"evaluation": _best(lambda: s.evaluate(hessian=True), repeat)}
     dense = not opt.sparse
     out["model"] = _best(lambda: s.hessian(hess, forces, arms, dense=dense,
-                                           convex_gap=s.contact_gap, drop=M.MODEL_CURVATURE),
-                         repeat)
+                                           convex_gap=s.contact_gap,
+                                           drop=opt.options.model_curvature), repeat)
 
     def contacts():
-        c = Contacts(s, s.centres, s.rotations, s.contact_gap)
+        c = Contacts(s, s.centres, s.rotations, s.contact_gap, options=opt.options)
         w = c.forces(opt.g)
-        c.curvature(-w, out=opt.h.copy() if dense else None)
+        c.curvature(-w, out=opt.state.h.copy() if dense else None)
     out["contacts"] = _best(contacts, repeat)
     # a μ above every Gershgorin bound: definite, so the factorisation runs to its end
     if dense:
@@ -98,7 +102,7 @@ def floor_row(label, parts, extra=()):
     return "| " + " | ".join(cells + [str(e) for e in extra]) + " |"
 
 
-def run_3d(seed, at, repeat):
+def run_3d(seed, at, repeat, options=None):
     from ase_vdwcomposite import CompositeCalculator, RigidAggregates, units
     from ase_vdwcomposite.build import composite
     atoms = composite([(200, 50)], radius=units.PAPER_RADIUS, fraction=0.10, dim=3, seed=seed,
@@ -123,7 +127,9 @@ def run_3d(seed, at, repeat):
             t = time.perf_counter()
             samples.append(floor_parts(opt, repeat))
             spent[0] += time.perf_counter() - t
-    res = M.minimise(atoms, gtol=1e-3, maxiter=30000, trial_callback=trial)
+    from ase_vdwcomposite import minimise
+    res = minimise(atoms, gtol=1e-3, maxiter=30000, trial_callback=trial,
+                   **({} if options is None else {"options": options}))
     parts = {k: float(np.mean([p[k] for p in samples])) for k in PARTS} if samples else None
     return res, res.wall_time - spent[0], lmp_ms, parts
 
@@ -134,7 +140,9 @@ def main(argv=None):
     ap.add_argument("--at", default="1,150,300",
                     help="trial steps at which the floor is timed (their mean is reported)")
     ap.add_argument("--repeat", type=int, default=3, help="best of this many timings")
+    settings.add_argument(ap)
     a = ap.parse_args(argv)
+    options = settings.options(a.option) if a.option else None
     at = {int(x) for x in a.at.split(",")}
     print("3D 200 × 50 at 10 %, cutoff 400 nm, one thread; the floor's parts in ms an "
           "iteration (mean over the trial steps timed, each the best of "
@@ -146,7 +154,7 @@ def main(argv=None):
     from threadpoolctl import threadpool_limits
     with threadpool_limits(1):
         for seed in a.seeds.split(","):
-            res, wall, lmp_ms, parts = run_3d(int(seed), at, a.repeat)
+            res, wall, lmp_ms, parts = run_3d(int(seed), at, a.repeat, options)
             if parts is None:
                 print(f"| {seed} | (the run took fewer trial steps than --at) |")
                 continue

@@ -3,7 +3,7 @@
 For N ≈ 10³, 10⁴, 10⁵ particles, scenes of the present builders are timed:
 - 2D: System 1's mixture (15- and 5-particle DLA aggregates) at 26 % area fraction;
 - 3D: 50-particle DLA aggregates at 5 % volume fraction. Random sequential adsorption jams
-  near 7 % (issue 15).
+  near 7 %.
 
 Both use the strain presets' 400 nm cutoff (smooth) and R = 50 nm. Each case runs in a fresh
 process, for its peak memory (ru_maxrss) and a warm numba cache. The columns:
@@ -19,7 +19,7 @@ process, for its peak memory (ru_maxrss) and a warm numba cache. The columns:
   iterations.
 
     python benchmarks/bench_scaling.py [--sizes 1000 10000 100000] [--dims 2 3] [--budget 120]
-    python benchmarks/bench_scaling.py --sizes 10000 --dims 3 --fraction3d 0.10  # issue 15's target
+    python benchmarks/bench_scaling.py --sizes 10000 --dims 3 --fraction3d 0.10  # 3D target
 
 (10⁵ particles take minutes per case; ``--sizes 1000 10000`` is the quick table.)
 """
@@ -134,7 +134,7 @@ def main(argv=None):
                     help="wall-time budget of the minimisation per case, s (default 120)")
     ap.add_argument("--fraction3d", type=float, default=0.05,
                     help="volume fraction of the 3D scenes (default 0.05; above 0.06 they are "
-                         "compressed: issue 15's target scene is --fraction3d 0.10)")
+                         "compressed: the 3D target scene is --fraction3d 0.10)")
     a = ap.parse_args(argv)
     print(f"one thread; cutoff 400 nm; minimisation budget {a.budget:g} s per case\n")
     print("| dim | N | build s | E+F ms (/ LAMMPS) | get_forces ms | LAMMPS E+F ms | "

@@ -1,10 +1,11 @@
 """Dense against sparse Newton steps on the same start, side by side in one run.
 
 A System-1-mixture composite (2D, 26 %) or 50-particle aggregates (3D, 5 %) of N particles,
-400 nm cutoff, one thread: ``NewtonTrustRegion(sparse=False)`` and ``(sparse=True)`` each take
-the same number of trial steps from the same start; the table gives the wall time per step,
-the energy reached (the paths differ slightly: the sparse subproblem pins a translation) and
-the reduced Hessian's fill, which ``sparse=None`` (the default) decides by.
+400 nm cutoff, one thread: ``NewtonTrustRegion(system, NewtonOptions(sparse=False))`` and
+``(sparse=True)`` each take the same number of trial steps from the same start; the table gives
+the wall time per step, the energy reached (the paths differ slightly: the sparse subproblem
+pins a translation) and the reduced Hessian's fill, which ``sparse=None`` (the default) decides
+by (``sparse_density``).
 
     python benchmarks/bench_sparse_newton.py [--n 10000] [--dim 2] [--steps 21]
 """
@@ -16,7 +17,8 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, units  # noqa: E402
 from ase_vdwcomposite.build import composite  # noqa: E402
-from ase_vdwcomposite.rigid.minimise import NewtonTrustRegion, blas_single_thread  # noqa: E402
+from ase_vdwcomposite.rigid.minimise import blas_single_thread  # noqa: E402
+from ase_vdwcomposite.rigid.newton import NewtonOptions, NewtonTrustRegion  # noqa: E402
 from ase_vdwcomposite.rigid.system import RigidSystem  # noqa: E402
 
 
@@ -44,9 +46,9 @@ def main(argv=None):
             RigidAggregates.attach(start)
             start.calc = CompositeCalculator(cutoff=4000.0)
             system = RigidSystem(start)
-            opt = NewtonTrustRegion(system, sparse=sparse)
-            fill = system.hessian(opt.hess, opt.forces, system.arms(), dense=False).nnz \
-                / system.ndof**2
+            opt = NewtonTrustRegion(system, NewtonOptions(sparse=sparse))
+            fill = system.hessian(opt.state.hess, opt.state.forces, system.arms(),
+                                  dense=False).nnz / system.ndof**2
             t0 = time.perf_counter()
             for _ in range(a.steps):
                 opt.step()

@@ -5,9 +5,15 @@ time of ramps and holds, and the wall time of the run.
 System 1's mixture at each area fraction (seed 1), 400 nm cutoff, per-step gtol 0.01 eV/Å, the
 start a verified minimum at 1e-5 eV/Å — the settings of ``vdwcomposite paper strain``.
 
+``--baseline REF`` runs the commit REF's copy of this script beside this one, concurrently,
+and merges their tables (``baselines.py``; four processes: use one fraction on two cores).
+
     python benchmarks/bench_strain_run.py [--fractions 0.22,0.30,0.38] [--seed 1]
+    python benchmarks/bench_strain_run.py --fractions 0.30 --baseline REF
 """
 import argparse
+import os
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -16,10 +22,13 @@ from pathlib import Path
 import numpy as np
 from ase.io import Trajectory
 
-from ase_vdwcomposite import units
-from ase_vdwcomposite.build import composite
-from ase_vdwcomposite.experiments.runs import PAPER_MIXTURE, STRAIN_CUTOFF
-from ase_vdwcomposite.protocols import Protocol, run_strain
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import baselines  # noqa: E402
+from ase_vdwcomposite import units  # noqa: E402
+from ase_vdwcomposite.build import composite  # noqa: E402
+from ase_vdwcomposite.experiments.runs import PAPER_MIXTURE, STRAIN_CUTOFF  # noqa: E402
+from ase_vdwcomposite.protocols import Protocol, run_strain  # noqa: E402
 
 
 def one(fraction, seed, predictor, folder):
@@ -49,7 +58,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fractions", default="0.22,0.30,0.38")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--baseline", metavar="REF", help="the commit REF's copy of this script "
+                    "beside this one, concurrently, tables merged")
+    argv = sys.argv[1:] if argv is None else list(argv)
     a = ap.parse_args(argv)
+    if a.baseline:
+        baselines.compare_outputs(__file__, argv, a.baseline)
+        return
     fractions = [float(f) for f in a.fractions.split(",")]
     folder = tempfile.mkdtemp()
     print("| area fraction | ramp start | ramp iterations median (max, sum of 40) | jammed ramp "

@@ -1,9 +1,11 @@
-"""Where the minimiser's time goes: the time per iteration of the Newton method's pieces and a
-cProfile of one System 1 equilibration (to a verified minimum), the cost of the plain-numpy
-baseline's evaluations, eigh of the reduced Hessian with and without the BLAS thread limit,
-and (given a strain-run trajectory) the re-minimisation of hold steps.
+"""Where the minimiser's time goes: the time per iteration of one System 1 equilibration (to a
+verified minimum), then the same run under cProfile, by the Newton method's pieces and by
+function, the cost of the plain-numpy method's evaluations (``plain_methods.py``), eigh of
+the reduced Hessian with and without the BLAS thread limit, and (given a strain-run
+trajectory) the re-minimisation of hold steps.
 
     python benchmarks/profile_minimise.py [--seed 1] [--method newton] [--strain run.traj]
+    python benchmarks/profile_minimise.py --option landings=0      # a NewtonOptions field
 """
 import argparse
 import cProfile
@@ -21,6 +23,7 @@ from ase_vdwcomposite import CompositeCalculator, minimise, units  # noqa: E402
 from ase_vdwcomposite.build import composite  # noqa: E402
 from ase_vdwcomposite.rigid.minimise import blas_single_thread  # noqa: E402
 from plain_methods import PlainRigid2D  # noqa: E402
+import settings  # noqa: E402
 
 
 def per_call(fn, n=10):
@@ -30,47 +33,33 @@ def per_call(fn, n=10):
     return (time.perf_counter() - t0) / n
 
 
-def pieces(atoms, method):
-    """Wall time per iteration of the pieces of one minimisation (nested: a piece's time
-    includes the pieces it calls), by wrapping them for the run."""
-    import collections
+PIECES = (("newton/subproblem.py", "trust_region_step_cholesky", "subproblem (dense Cholesky)"),
+          ("newton/subproblem.py", "trust_region_step_sparse", "subproblem (sparse)"),
+          ("newton/subproblem.py", "_lowest_eigenpair", "  of which eigenpairs"),
+          ("newton/landing.py", "run", "landings"),
+          ("newton/trust_region.py", "_project", "curved end point + its bound"),
+          ("newton/trust_region.py", "_take", "new state: gradient, Hessian, contacts"),
+          ("rigid/system.py", "hessian", "  reduced Hessian"),
+          ("newton/contacts.py", "forces", "  contact forces"),
+          ("newton/contacts.py", "curvature", "  contact curvature term"),
+          ("rigid/system.py", "evaluate", "energy, forces, pair values"),
+          ("rigid/system.py", "step_bound", "step bounds"))
 
-    from ase_vdwcomposite.rigid import contacts, minimise as _  # noqa: F401
-    from ase_vdwcomposite.rigid.system import RigidSystem
-    mod = sys.modules["ase_vdwcomposite.rigid.minimise"]
-    total, calls = collections.defaultdict(float), collections.Counter()
-    targets = [(mod, "trust_region_step_cholesky", "subproblem (Cholesky)"),
-               (mod, "_lowest_eigenpair", "  of which eigenpairs"),
-               (mod.NewtonTrustRegion, "_project", "curved end point + its bound"),
-               (mod.NewtonTrustRegion, "_take", "new state: gradient, Hessian, contacts"),
-               (RigidSystem, "hessian", "  reduced Hessian"),
-               (contacts.Contacts, "forces", "  contact forces"),
-               (contacts.Contacts, "curvature", "  contact curvature term"),
-               (RigidSystem, "evaluate", "energy, forces, pair values"),
-               (RigidSystem, "step_bound", "step bounds")]
-    saved = []
-    for owner, name, label in targets:
-        fn = getattr(owner, name)
-        saved.append((owner, name, fn))
 
-        def timed(*args, _fn=fn, _label=label, **kw):
-            t0 = time.perf_counter()
-            try:
-                return _fn(*args, **kw)
-            finally:
-                total[_label] += time.perf_counter() - t0
-                calls[_label] += 1
-        setattr(owner, name, timed)
-    try:
-        atoms.calc = CompositeCalculator()
-        res = minimise(atoms, method=method)
-    finally:
-        for owner, name, fn in saved:
-            setattr(owner, name, fn)
-    print(f"{res}\n\n| piece | ms per iteration | calls |\n|---|---|---|")
-    print(f"| all | {1e3 * res.wall_time / res.nit:.2f} | {res.nit} iterations |")
-    for _, _, label in targets:
-        print(f"| {label} | {1e3 * total[label] / res.nit:.3f} | {calls[label]} |")
+def pieces(stats, res):
+    """Time per iteration of the minimiser's pieces (nested: a piece's time includes the
+    pieces it calls), from the cumulative times of a cProfile run."""
+    total, calls = {}, {}
+    for (file, _, func), (_, ncalls, _, cumtime, _) in stats.stats.items():
+        for suffix, name, label in PIECES:
+            if func == name and file.replace("\\", "/").endswith(suffix):
+                total[label] = total.get(label, 0.0) + cumtime
+                calls[label] = calls.get(label, 0) + ncalls
+    print("| piece | ms per iteration (under cProfile) | calls |\n|---|---|---|")
+    print(f"| all | {1e3 * res.wall_time / max(res.nit, 1):.2f} | {res.nit} iterations |")
+    for _, _, label in PIECES:
+        if label in total:
+            print(f"| {label} | {1e3 * total[label] / max(res.nit, 1):.3f} | {calls[label]} |")
     print()
 
 
@@ -80,6 +69,7 @@ def main():
     ap.add_argument("--method", default="newton")
     ap.add_argument("--strain", help="a trajectory of `vdwcomposite strain` (hold steps timed)")
     ap.add_argument("--frames", default="100,200,250", help="frames whose next step is timed")
+    settings.add_argument(ap)
     a = ap.parse_args()
 
     warm = composite([(2, 3)], cell=[9000.0, 9000.0], seed=1)
@@ -87,15 +77,18 @@ def main():
     minimise(warm, gtol=1.0, method=a.method, maxiter=2)
     atoms = composite([(25, 15), (25, 5)], cell=[39000.0, 39000.0], seed=a.seed)
     start = atoms.copy()
-    pieces(start.copy(), a.method)
+    timed = start.copy()
+    timed.calc = CompositeCalculator()
+    res = minimise(timed, method=a.method, **settings.keywords(a.option))
+    print(f"{res}\nper iteration: {1e3 * res.wall_time / max(res.nit, 1):.2f} ms\n")
     atoms.calc = CompositeCalculator()
     prof = cProfile.Profile()
     prof.enable()
-    res = minimise(atoms, method=a.method)
+    res = minimise(atoms, method=a.method, **settings.keywords(a.option))
     prof.disable()
-    print(res)
-    print(f"per iteration: {1e3 * res.wall_time / max(res.nit, 1):.2f} ms")
-    pstats.Stats(prof).sort_stats("tottime").print_stats(12)
+    stats = pstats.Stats(prof)
+    pieces(stats, res)
+    stats.sort_stats("tottime").print_stats(12)
 
     plain = PlainRigid2D(start, units.PAPER_RADIUS, units.PAPER_SIGMA, units.PAPER_HAMAKER,
                          8000.0)

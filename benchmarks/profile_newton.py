@@ -11,16 +11,15 @@ Every trial step of the Newton method is classified by what limited it:
 * interior — a full Newton step;
 * escape — a step along negative curvature from a state with ‖g‖ ≤ gtol;
 
-and whether the model had negative curvature.  Phases follow the contacts formed (pairs in the
+and whether the model had negative curvature (the fields of ``TrialStep``, ``last_step``).  Phases follow the contacts formed (pairs in the
 well) against their number at the end: approach (< 25 %), first contacts (25–75 %), zipping
 (75 % up to the final count), settling (the final count reached: rolling and settling into the
 minimum).
 
 ``curved`` is the default method; ``unlanded`` the same with ``landings=0`` (the step stops
-where the first approaching pair lands, the method up to stop 21); ``straight`` profiles plain
-straight steps (no pivots, projection or curvature term, pairs
-closing by at most half their gap: the method of main before curved steps, with the exact zero
-modes lifted) on the same starts, for comparison.
+where the first approaching pair lands); ``--option NAME=VALUE`` changes a NewtonOptions field
+of both (``settings.py``).  Compare with an older commit's profile by running that commit's
+copy of this script (``python benchmarks/baselines.py REF`` prints its worktree).
 
     python benchmarks/profile_newton.py                       # 30 %, seed 1, both methods
     python benchmarks/profile_newton.py --fractions 0.22,0.30 --seeds 1,2
@@ -31,20 +30,20 @@ import os
 import sys
 import time
 
-import numpy as np
-
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from ase_vdwcomposite import CompositeCalculator, units  # noqa: E402
 from ase_vdwcomposite.build import composite  # noqa: E402
-from ase_vdwcomposite.rigid.minimise import (NewtonTrustRegion,  # noqa: E402
-                                             blas_single_thread)
+from ase_vdwcomposite.rigid.minimise import blas_single_thread  # noqa: E402
+from ase_vdwcomposite.rigid.newton import NewtonTrustRegion  # noqa: E402
 from ase_vdwcomposite.rigid.system import RigidSystem  # noqa: E402
+import settings  # noqa: E402
 
 CAUSES = ("rejected", "bound: contact", "bound: approach", "bound: reach", "landed",
           "trust radius", "interior", "escape")
 PHASES = ("approach", "first contacts", "zipping", "settling")
-METHODS = ("straight", "unlanded", "curved")
+METHODS = ("unlanded", "curved")
 
 
 def start(fraction, seed, dim=2, cutoff=None):
@@ -58,25 +57,25 @@ def classify(opt):
     """Cause of the last trial step and the contacts of the state it started from."""
     last = opt.last_step
     s = opt.system
-    if last["escape"]:
+    if last.escape:
         cause = "escape"
-    elif not last.get("accepted", False):
+    elif not last.accepted:
         cause = "rejected"
-    elif last.get("landed", 0):
+    elif last.landed:
         cause = "landed"
-    elif last["alpha"] < 1.0:
-        if last["limit"] == -2:
+    elif last.alpha < 1.0:
+        if last.limit == -2:
             cause = "bound: reach"
         else:
-            cause = "bound: contact" if last["limit_gap"] < s.contact_gap else "bound: approach"
-    elif last["trust"]:
+            cause = "bound: contact" if last.limit_gap < s.contact_gap else "bound: approach"
+    elif last.trust:
         cause = "trust radius"
     else:
         cause = "interior"
-    return cause, bool(last["indefinite"])
+    return cause, bool(last.indefinite)
 
 
-def profile(fraction, seed, method, gtol, maxiter, dim=2, cutoff=None):
+def profile(fraction, seed, method, gtol, maxiter, dim=2, cutoff=None, changes=None):
     atoms = start(fraction, seed, dim, cutoff)
     system = RigidSystem(atoms)
     rows = []
@@ -85,9 +84,8 @@ def profile(fraction, seed, method, gtol, maxiter, dim=2, cutoff=None):
         return len(system.close_pairs(system.contact_gap))
 
     with blas_single_thread():
-        kw = {"straight": dict(curved=False, fraction=0.5, landing=np.inf),
-              "unlanded": dict(landings=0), "curved": {}}[method]
-        opt = NewtonTrustRegion(system, **kw)
+        extra = {"unlanded": dict(landings=0), "curved": {}}[method]
+        opt = NewtonTrustRegion(system, settings.options(dict(changes or {}, **extra)))
         ncont = [contacts_now()]
 
         def trial(o):
@@ -143,7 +141,9 @@ def main():
     ap.add_argument("--dim", type=int, choices=(2, 3), default=2,
                     help="3: the paper's mixture in a cube (the 3D strain study's starts)")
     ap.add_argument("--cutoff", type=float, help="vdW cutoff, Å (default the calculator's)")
+    settings.add_argument(ap)
     a = ap.parse_args()
+    changes = settings.parse(a.option)
     starts = [(float(f), int(s)) for f in a.fractions.split(",") for s in a.seeds.split(",")]
     warm = start(0.30, 1000)
     NewtonTrustRegion(RigidSystem(warm)).run(1.0, 3)  # numba compilation outside the timings
@@ -152,7 +152,7 @@ def main():
         results = []
         for f, s in starts:
             res, wall, rows, final = profile(f, s, method, a.gtol, a.maxiter,
-                                             a.dim, a.cutoff)
+                                             a.dim, a.cutoff, changes)
             results.append((res, wall, rows, final))
             print(f"{method} {f:.2f} seed {s}: {res.status}, {res.nit} iterations, {wall:.1f} s,"
                   f" {final} contacts, E = {res.energy:.2f} eV, λ_min = "

@@ -5,7 +5,7 @@ and its split into the equilibration, the minimisations of the ramp steps and of
 (from the frames' ``minimise_time``; "ramp" counts every step that changes the strain, the
 release too) and the rest (reading and writing frames, rebuilding the calculator, deforming,
 advancing the bonds — and a ``start_gtol`` pre-equilibration, which no frame times), with
-Newton iterations per step.  A resumed run's marker times only its last session.
+Newton iterations per step.  A resumed run's marker times only its last invocation.
 
     python benchmarks/profile_strain_experiment.py [OUT]     (default paper-results)
 """

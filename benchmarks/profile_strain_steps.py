@@ -1,27 +1,22 @@
-"""Where a strain step's time goes, by cause, and what the README's main job spends compiling.
+"""Where a strain step's time goes, and what the README's main job spends compiling.
 
 1. ``--compile``: the stages of one strain member in a fresh process with an empty numba cache
    (cold) and again with the cache it left (warm): build, the first minimisation, a short
    strain run, its analysis.  Cold minus warm is compilation.
-2. The trial steps of the 20 ramp steps of the paper's protocol at 30 % (seed 1, the strain
-   presets' settings) by what limited them: a pair at a gap (Å) below the well (≤ 1.93), in
-   its outer part (1.93–2.9, a contact) or beyond (an approaching pair), the reach rule, the
-   trust radius, or nothing (the full Newton step).
+2. The 20 ramp steps of the paper's protocol at 30 % (seed 1, the strain presets' settings):
+   wall time, and per step the Newton iterations and minimisation time.
 3. The hold steps that follow: 40 timed, 40 more by piece with cProfile (the minimisation,
    the frame's record, reading the last frame back and writing the new one).
-4. ``--slacks 0.2,0.5,0.8,0.95``: the same 20 ramp steps with other values of the predictor's
-   slack (``deformation.PREDICTED_SLACK``: pairs end at ≥ slack × min(gap before, well gap)
-   after the predicted move): iterations, and the gradient after each step's first trial (a
-   bounded trial barely changes it: a measure of how deep in the wall a step starts).
 
-    python benchmarks/profile_strain_steps.py [--compile] [--slacks S,S,...]
+Where the trial steps of a minimisation go, by what limited them: ``profile_newton.py``.
+
+    python benchmarks/profile_strain_steps.py [--compile]
 """
 import argparse
-import collections
 import cProfile
-import importlib
 import os
 import pstats
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -65,45 +60,9 @@ def compile_table():
     print()
 
 
-def slack_table(strain, path, slacks):
-    """The 20 ramp steps from frame 0 of ``path`` at each predictor slack."""
-    import numpy as np
-
-    from ase_vdwcomposite.protocols import deformation
-    from ase_vdwcomposite.frames import read_frame
-
-    first = []
-    plain = strain.minimise
-
-    def first_gradient(newton):  # ‖g‖ after the step's first trial
-        if not first or first[-1] is None:
-            first[-1:] = [newton.gradient_norm]
-
-    keep = deformation.PREDICTED_SLACK
-    print("\n### the 20 ramp steps at other predictor slacks\n")
-    print("| slack | iterations (sum) | median | max | ‖g‖ after a step's first trial (median, "
-          "eV/Å) |\n|---|---|---|---|---|")
-    try:
-        for slack in slacks:
-            deformation.PREDICTED_SLACK = slack
-            strain.minimise = lambda at, **kw: plain(at, trial_callback=first_gradient, **kw)
-            frame, nit, g0 = read_frame(path, 0, rigid=False, state=True), [], []
-            for k in range(1, 21):
-                first.append(None)
-                frame = strain.step_frame(frame, k)
-                nit.append(frame.info["nit"])
-                g0.append(first[-1] if first[-1] is not None else np.nan)
-            print(f"| {slack:g} | {sum(nit)} | {np.median(nit):.0f} | {max(nit)} | "
-                  f"{np.nanmedian(g0):.2g} |")
-    finally:
-        deformation.PREDICTED_SLACK = keep
-        strain.minimise = plain
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--compile", action="store_true", help="also the cold/warm stage table")
-    ap.add_argument("--slacks", default="", help="also the ramp at these predictor slacks")
     a = ap.parse_args(argv)
     if a.compile:
         compile_table()
@@ -112,43 +71,22 @@ def main(argv=None):
     from ase_vdwcomposite.experiments.runs import STRAIN_CUTOFF
     from ase_vdwcomposite.frames import read_frame
     from ase_vdwcomposite.protocols import Protocol, resume_strain, run_strain
-    strain = importlib.import_module("ase_vdwcomposite.protocols.runner")
 
     atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
     path = Path(tempfile.mkdtemp()) / "run.traj"
     run_strain(atoms, path, Protocol.paper(), calculator={"cutoff": STRAIN_CUTOFF},
                stop_after=0, progress=False)
-    counts = collections.Counter()
-
-    def classify(newton):
-        s = newton.last_step
-        if s["alpha"] >= 1.0:
-            counts["trust radius" if s["trust"] else "full Newton step"] += 1
-        elif s["limit"] == -2:
-            counts["reach"] += 1
-        else:
-            g = s["limit_gap"]
-            counts["pair ≤ 1.93 Å" if g <= 1.93 else "contact 1.93–2.9 Å" if g < 2.9
-                   else "approaching pair > 2.9 Å"] += 1
-
-    plain = strain.minimise
-    strain.minimise = lambda at, **kw: plain(at, trial_callback=classify, **kw)
-    try:
-        with strain.Trajectory(str(path), "a") as traj:  # the ramp, for the holds to follow
-            frame = read_frame(path, 0, rigid=False, state=True)
-            for k in range(1, 21):
-                frame = strain.step_frame(frame, k)
-                strain.frames.write(traj, frame)
-    finally:
-        strain.minimise = plain
-    total = sum(counts.values())
-    print(f"### 20 ramp steps at 30 %: {total} trial steps, limited by\n")
-    print("| limit | trial steps | share |\n|---|---|---|")
-    for name, n in counts.most_common():
-        print(f"| {name} | {n} | {100 * n / total:.0f} % |")
-
-    if a.slacks:
-        slack_table(strain, path, [float(x) for x in a.slacks.split(",")])
+    t0 = time.perf_counter()
+    resume_strain(path, stop_after=20, progress=False)  # the ramp, for the holds to follow
+    wall = time.perf_counter() - t0
+    ramp = [read_frame(path, k, rigid=False, state=True).info for k in range(1, 21)]
+    nit = [i["nit"] for i in ramp]
+    mt = [i["minimise_time"] for i in ramp]
+    print(f"### 20 ramp steps at 30 %: {wall:.1f} s\n")
+    print("| Newton iterations sum | median | max | minimisation s sum | median ms |\n"
+          "|---|---|---|---|---|")
+    print(f"| {sum(nit)} | {statistics.median(nit):.0f} | {max(nit)} | {sum(mt):.2f} | "
+          f"{1e3 * statistics.median(mt):.0f} |")
 
     t0 = time.perf_counter()
     resume_strain(path, stop_after=60, progress=False)
