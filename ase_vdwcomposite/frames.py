@@ -18,7 +18,7 @@ settings — is what the next step needs besides the atoms.  In memory it sits i
 :data:`STATE_KEYS` (``bonds``, ``strain_run``, plain dicts).  :func:`write` stores it in the
 ``.traj`` frame as binary arrays beside the atoms (a ``strain`` entry that ``ase.io.read``,
 ``ase gui`` and ``ase db`` skip); :func:`read_frame` with ``state=True`` puts it back.  Files
-written before (format 1) held it as JSON in ``info``; they read the same.
+of format 1 hold it as JSON in ``info``; they read the same.
 
 Every frame a reader here gives (:func:`read_frames`, :func:`read_frame`,
 :func:`read_traj_frame`, or ``ase.io.read``) goes to every writer: :func:`write` (``.traj``,
@@ -67,7 +67,7 @@ FIELDS = {
 }
 #: The step's state, kept in ``info`` in memory and stored binary in a ``.traj``.
 STATE_KEYS = ("bonds", "strain_run")
-#: Frame fields of format 1 under their old names.
+#: Frame fields that format 1 names otherwise: its name → the name here.
 RENAMED = {"stress": "bond_stress_sum"}
 #: ``info`` key of the particle forces before the rigid projection (N × 3, eV/Å).
 PARTICLE_FORCES = "particle_forces"
@@ -277,7 +277,7 @@ def read_frames(path, index=":", rigid=True, state=False):
     ``index`` is an ``ase.io.read`` index (string, int or slice).  From an ``ase db``, the
     rows' key-value pairs and data become ``info`` (as :func:`to_db` wrote them).  From a
     ``.traj`` or an ``ase db``, ``state=True`` adds each frame's bond state and run settings
-    to ``info``.  Format-1 frames read with today's field names (``bond_stress_sum``)."""
+    to ``info``.  Format-1 frames read with the field names here (``bond_stress_sum``)."""
     path = Path(path)
     if path.suffix == ".traj" or _is_trajectory(path):
         with open_trajectory(path) as traj:

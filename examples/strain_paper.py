@@ -74,7 +74,7 @@ def main():
     atoms = composite([(25, 15), (25, 5)], fraction=args.fraction, seed=args.seed)
     t_build = time.perf_counter() - t0
     res = run_strain(atoms, args.output, Protocol.paper(), resume=True)
-    print(f"build {t_build:.1f} s; run {res.wall_time:.1f} s this session; {res}")
+    print(f"build {t_build:.1f} s; run {res.wall_time:.1f} s in this invocation; {res}")
     print(summary(args.output))
     print("figure:", figure(args.output, args.png))
 

@@ -38,8 +38,8 @@ STRESS = ("stress_xx", "stress_yy", "stress_zz", "stress_yz", "stress_xz", "stre
 STRUCTURE_INFO = ("radius", "dimension")
 #: columns that an ensemble copies from its runs instead of averaging (they must agree).
 SHARED = ("frame", "time", "strain", "stretch")
-#: info keys and columns renamed since (old → new, :data:`ase_vdwcomposite.frames.RENAMED`):
-#: older trajectories and cached tables read with today's names.
+#: info keys and columns that format-1 frames name otherwise (theirs → the name here,
+#: :data:`ase_vdwcomposite.frames.RENAMED`): their trajectories and tables read with these names.
 RENAMED = FRAME_RENAMES
 #: Units of the frame columns (ASE units; "" dimensionless).
 FRAME_UNITS = {**{k: unit for k, (unit, _) in FRAME_FIELDS.items()}, "energy": "eV",
@@ -157,8 +157,8 @@ class Table:
             raise ValueError(f"{path}: row {bad[0] + 2} has {len(data[bad[0]])} fields, the "
                              f"header {len(names)}")
         values = np.array([[float(x) for x in r] for r in data]).reshape(len(data), len(names))
-        # old names come from files written before units (format-1 frames): a file with units
-        # uses today's names (there ``stress [MPa]`` is the summary's stress, not a rename)
+        # a table without units is of format-1 frames, whose names are mapped; a file with
+        # units has the names here (its ``stress [MPa]`` is the summary's stress, not a rename)
         new = names if units else [RENAMED.get(n, n) if RENAMED.get(n) not in names else n
                                    for n in names]
         units = {b: units[a] for a, b in zip(names, new) if a in units}

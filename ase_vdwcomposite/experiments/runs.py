@@ -34,8 +34,8 @@ FRACTIONS_3D = (0.05, 0.10, 0.15, 0.20)
 STRAIN_CUTOFF = 400.0 * units.nm
 #: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
 PAPER_STEPS = (20, 120, 20, 120)
-#: StrainCase fields added after runs were first made, and the value that means what the runs
-#: before them did: left out of the key at that value, so those runs keep their keys.
+#: StrainCase fields that the key leaves out at the value given here (the behaviour of a case
+#: without the field), so that the runs of such cases keep their folders.
 _LATER_FIELDS = {"start_gtol": None, "predictor": False, "neck_strength": None}
 
 
@@ -58,8 +58,8 @@ class StrainCase:
         :data:`~ase_vdwcomposite.protocols.runner.START_MAXITER` iterations) before the bonds
         are made; default :data:`~ase_vdwcomposite.rigid.minimise.DEFAULT_GTOL` (1e-5)
     predictor : ramp steps start from the linear response of the last equilibrium and hold
-        steps from the Newton step (``run_strain(predictor=)``); False: the affine start and
-        fixed trust radius of the runs made before
+        steps from the Newton step (``run_strain(predictor=)``); False: the affine start and a
+        fixed trust radius
     neck_strength : a neck carrying more than this force at a step's minimum yields, eV/Å
         (:data:`~ase_vdwcomposite.rigid.necks.NECK_STRENGTH`, 1e4 eV/Å); None: necks never
         yield (:mod:`~ase_vdwcomposite.protocols.yielding`)
@@ -134,8 +134,8 @@ class StrainCase:
         """Folder name: the fraction, plus a hash of every other setting (so that a changed
         setting never reuses runs made with another)."""
         d = asdict(self)
-        for name, before in _LATER_FIELDS.items():  # the keys of older runs stay
-            if d[name] == before:
+        for name, absent in _LATER_FIELDS.items():  # (at that value: the key without it)
+            if d[name] == absent:
                 del d[name]
         digest = hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:8]
         return f"f{self.fraction:.2f}-{digest}"

@@ -240,8 +240,8 @@ class Everaers:
     Parameters
     ----------
     radius : float or (float, float)
-        Sphere radius R, Å (paper: 500 Å).  A pair of radii is accepted by the signature so that
-        unequal radii can be added later; today both must be equal.
+        Sphere radius R, Å (paper: 500 Å).  The signature takes a pair of radii too; both
+        must be equal (unequal radii are not implemented).
     sigma : float
         Lennard-Jones length σ of the constituent atoms, Å (default for carbon black: 3.4 Å,
         :data:`ase_vdwcomposite.units.PAPER_SIGMA`).
@@ -318,6 +318,12 @@ class Everaers:
         r = brentq(lambda r: everaers_single(r, self._p, 1)[1],
                    2 * R + 0.1 * s, 2 * R + 5 * s, xtol=1e-14 * R, rtol=1e-15)
         return r, self.energy(r)
+
+    @functools.cached_property
+    def well_gap(self):
+        """Surface gap r_min − 2R of the well's minimum, Å (1.9304 Å for the paper's
+        particles): where an approaching pair comes to rest."""
+        return self.minimum()[0] - self.contact
 
     def __repr__(self):
         return f"Everaers(radius={self.radius!r}, sigma={self.sigma!r}, hamaker={self.hamaker!r})"

@@ -352,8 +352,8 @@ def rigid_hessian_pairs(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_
     3D: the diagonal terms are summed per particle first (S_n = Σ K over its pairs, then one
     J_nᵀ S_n J_n per particle), and the cross terms per run of partners in one aggregate
     (J_iᵀ Σ_j K J_j, with K J_j = [K | K B_j] for J = [I | B]): ~40 multiply-adds a pair
-    instead of ~500; 63 → 21 ms for 10 000 particles at 10 % (188 000 pairs, 1 200
-    coordinates)."""
+    instead of ~500 (10 000 particles at 10 %, 188 000 pairs and 1 200 coordinates: 21 ms,
+    against 63 ms for the per-pair form)."""
     n, d = w_nc.shape
     if d == 2:
         _rigid_hessian_pairs_2d(w_nc, indptr, j_p, sid_p, shift_sc, values, arms_n, agg_n,
