@@ -33,10 +33,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import units
 from .._jit import jit
 from ..errors import plain
-from ..geometry import Scene
 from ..neighbours import NeighbourList
+from ..potentials.everaers import Everaers
 from ..rigid.constraint import RigidAggregates
 
 MODES = ("isochoric", "uniaxial", "biaxial", "shear", "linear")
@@ -212,8 +213,9 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
     cell : array (3, 3)
         The new cell, Å.
     floor : float, optional
-        A pair ends at least at half of min(its gap before, ``floor``), Å (default 1.9304 Å,
-        the gap of the Everaers well for the paper's particles).
+        A pair ends at least at half of min(its gap before, ``floor``), Å (default the gap of
+        the Everaers well of the paper's particles at the radius, :attr:`Everaers.well_gap`:
+        1.9304 Å at 500 Å).
     relax : callable, optional
         ``relax(atoms)`` minimises at an intermediate cell; without it a jam raises
         :class:`JammedError`.  What it returns (a ``MinimiseResult``, say) is kept as
@@ -238,7 +240,9 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
     """
     con = _constraint(atoms)
     R = float(con.radius if radius is None else radius)
-    floor = 1.9304 if floor is None else float(floor)
+    if floor is None:
+        floor = Everaers(R, units.PAPER_SIGMA, units.PAPER_HAMAKER).well_gap
+    floor = float(floor)
     out = Separation()
     _reach(atoms, con, np.array(cell, dtype=float), 2.0 * R, floor, relax, max_sweeps,
            max_splits, 0, out, predict)
@@ -304,7 +308,7 @@ def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict
     """Affine move of the centres to ``cell``, then Gauss–Seidel separation sweeps; raises
     :class:`JammedError` (atoms then half-way: the caller restores them).  ``pin`` = (i, j,
     gap): the pair of particles i and j is pushed to at least that gap, Å."""
-    before = Scene.from_atoms(atoms)
+    before = con.scene(atoms)  # (shared with the predictor's RigidSystem at this state)
     close = NeighbourList(contact + floor, 0.0, contact, con.tolerance)
     close.update(before.positions, before.cell, before.pbc, before.tags)
     gaps0 = _pair_gaps(before, close, contact)
@@ -314,7 +318,7 @@ def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict
     if apply is not None:
         apply(atoms)
         slack = PREDICTED_SLACK
-    scene = Scene.from_atoms(atoms)
+    scene = con.scene(atoms)
     agg_n = np.ascontiguousarray(con.bodies.agg_n, dtype=np.int64)
     size_a = np.bincount(agg_n).astype(float)
     order = np.argsort(agg_n, kind="stable")

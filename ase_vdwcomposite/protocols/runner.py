@@ -42,7 +42,7 @@ from ..calculators.bonds import (DEFAULT_BOND_AREA, DEFAULT_HORIZON, BondState, 
                                  create_bonds)
 from ..calculators.composite import CompositeCalculator
 from ..potentials.everaers import Everaers
-from ..rigid.constraint import RigidAggregates
+from ..rigid.constraint import RigidAggregates, scene_of
 from ..potentials.prony import Prony
 from ..rigid.minimise import DEFAULT_GTOL, METHODS, blas_single_thread, minimise
 from ..rigid.newton import NewtonOptions
@@ -83,8 +83,8 @@ class RunSettings:
     method: str = "newton"
     maxiter: int = 10000
     #: A ramp step starts from the linear response of the previous equilibrium
-    #: (``response.py``) and a hold step's minimisation from the Newton step; runs written
-    #: before these existed read back False.
+    #: (``response.py``) and a hold step's minimisation from the Newton step; settings stored
+    #: without this field read back False.
     predictor: bool = True
     #: A neck carrying more than this at a step's minimum yields (:mod:`.yielding`), eV/Å;
     #: None: necks never yield.
@@ -210,8 +210,7 @@ def _well_gap(params):
 
 @functools.lru_cache(maxsize=16)
 def _well_gap_of(radius, sigma, hamaker):
-    pot = Everaers(radius, sigma, hamaker)
-    return pot.minimum()[0] - pot.contact
+    return Everaers(radius, sigma, hamaker).well_gap
 
 
 def _neck_need(atoms, strength):
@@ -256,7 +255,8 @@ def step_frame(frame, step=None):
         for r in spent:  # the work of a start that ended without a minimum counts too
             res.nit, res.nfev = res.nit + r.nit, res.nfev + r.nfev
             res.wall_time += r.wall_time
-        return _record(atoms, calc, advance(state, atoms), step, settings, res, sep, yields)
+        return _record(atoms, calc, advance(state, scene_of(atoms)), step, settings, res, sep,
+                       yields)
 
 
 def _step(frame, settings, step, predicted):

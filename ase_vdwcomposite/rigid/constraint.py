@@ -12,10 +12,46 @@ every frame, and :meth:`RigidAggregates.attach` rebuilds it with one call.
 """
 import numpy as np
 
-from ..errors import AggregateError
+from ..errors import AggregateError, plain
 from ..geometry import CONTACT_TOLERANCE, Scene, aggregate_overlap, equal_arrays
 from ..neighbours import aggregate_images
 from .bodies import RigidBodies
+
+
+def rigid_radius(atoms, radius=None):
+    """The particle radius R of the aggregates of ``atoms``, Å: ``radius`` if given, else
+    ``atoms.info['radius']``, else the radius the attached calculator's energy uses (its
+    ``radius_for(atoms)``, as :class:`~ase_vdwcomposite.CompositeCalculator` has).
+
+    Raises ValueError when none is known, when it is not a positive length, or when two of
+    them disagree (naming both): the structure and the energy cannot use two radii."""
+    info = atoms.info.get("radius")
+    calc = atoms.calc
+    energy = calc.radius_for(atoms) if callable(getattr(calc, "radius_for", None)) else None
+    if radius is None:
+        radius = info if info is not None else energy
+    if radius is None:
+        raise ValueError("the particle radius is unknown: atoms.info has no 'radius' and the "
+                         "calculator gives none; pass radius= (Å) or set atoms.info['radius']")
+    radius = float(radius)
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius must be a positive length in Å, got {plain(radius)}")
+    if info is not None and float(info) != radius:
+        raise ValueError(f"the particle radius {plain(radius)} Å disagrees with "
+                         f"atoms.info['radius'] = {plain(float(info))} Å")
+    if energy is not None and float(energy) != radius:
+        raise ValueError(f"the particle radius {plain(radius)} Å disagrees with the "
+                         f"{type(calc).__name__}'s {plain(float(energy))} Å (the radius its "
+                         "energy uses): give both the same radius")
+    return radius
+
+
+def scene_of(atoms):
+    """The :class:`~ase_vdwcomposite.geometry.Scene` of ``atoms``: the attached
+    :class:`RigidAggregates`' (:meth:`RigidAggregates.scene`, shared by every reader of the
+    same state), else read from the atoms."""
+    con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
+    return Scene.from_atoms(atoms) if con is None else con.scene(atoms)
 
 
 class RigidAggregates:
@@ -27,8 +63,9 @@ class RigidAggregates:
         Tags are aggregate ids; the current positions define each aggregate's shape.  Aggregates
         may straddle periodic boundaries (they are unwrapped along their contacts).
     radius : float, optional
-        Particle radius R, Å; contacts are at centre distance 2R.
-        Default: ``atoms.info['radius']``.
+        Particle radius R, Å; contacts are at centre distance 2R.  Default:
+        ``atoms.info['radius']``, else the attached calculator's (:func:`rigid_radius`); a
+        radius that disagrees with either is refused (ValueError).
     tolerance : float
         Relative tolerance of a contact distance (default 1e-4).
 
@@ -38,16 +75,9 @@ class RigidAggregates:
     """
 
     def __init__(self, atoms, radius=None, tolerance=CONTACT_TOLERANCE):
-        if radius is None:
-            if "radius" not in atoms.info:
-                raise ValueError("RigidAggregates needs the particle radius: atoms.info has no "
-                                 "'radius'; pass radius= (Å)")
-            radius = atoms.info["radius"]
-        radius = float(radius)
-        if not (np.isfinite(radius) and radius > 0):
-            raise ValueError(f"radius must be a positive length in Å, got {radius!r}")
-        self.radius, self.tolerance = radius, float(tolerance)
-        scene = Scene.from_atoms(atoms)
+        self.radius, self.tolerance = rigid_radius(atoms, radius), float(tolerance)
+        self._scene_key = None
+        scene = self.scene(atoms)
         self.dim = scene.dim
         self.images_n = self._unwrap(scene)
         u = scene.positions + self.images_n @ scene.cell
@@ -83,6 +113,23 @@ class RigidAggregates:
             "atoms.set_constraint()")
 
     # --- geometry of the current state -------------------------------------------------------
+    def scene(self, atoms):
+        """The :class:`~ase_vdwcomposite.geometry.Scene` of ``atoms`` as they are, read from
+        them once per state: while their positions, cell, pbc and tags stay exactly the same,
+        every reader (the constraint itself, :class:`~ase_vdwcomposite.rigid.RigidSystem`, the
+        deformation of a strain step) gets the same scene.  Its arrays are shared: read
+        them, do not change them."""
+        key = getattr(self, "_scene_key", None)
+        tags = atoms.arrays.get("tags")
+        if key is not None and equal_arrays(key[0], atoms.positions) \
+                and equal_arrays(key[1], atoms.cell.array) and equal_arrays(key[2], atoms.pbc) \
+                and equal_arrays(key[3], tags):
+            return key[4]
+        scene = Scene.from_atoms(atoms)
+        self._scene_key = (atoms.positions.copy(), atoms.cell.array.copy(), atoms.pbc.copy(),
+                           None if tags is None else tags.copy(), scene)
+        return scene
+
     def _check(self, atoms):
         if len(atoms) != self.bodies.natoms:
             raise ValueError(f"RigidAggregates was built for {self.bodies.natoms} atoms, "
@@ -112,14 +159,14 @@ class RigidAggregates:
         if self._still_posed(atoms):
             return u
         if self.bodies.fit_residual(u).max(initial=0.0) > 1e-6 * self.radius:
-            self.images_n = self._unwrap(Scene.from_atoms(atoms))
+            self.images_n = self._unwrap(self.scene(atoms))
             u = pos + self._shift(cell)
             worst = self.bodies.fit_residual(u)
             if worst.max(initial=0.0) > 1e-6 * self.radius:
                 a = int(np.argmax(worst))
                 members = np.flatnonzero(self.bodies.agg_n == a)[:10].tolist()
                 raise AggregateError(
-                    f"aggregate {a} (atoms {members}...) is no longer rigid: its shape differs "
+                    f"aggregate {a} (atoms {members}...) is not rigid: its shape differs "
                     f"from the one the constraint was built with by {worst[a]:.3g} Å rms. "
                     "Positions were changed past the constraint (e.g. set_cell(scale_atoms=True) "
                     "or positions[...] = ...); use RigidAggregates.set_cell for cell changes")
@@ -204,6 +251,7 @@ class RigidAggregates:
         self.bodies = self.bodies.subset(ind)
         self.images_n = self.images_n[ind]
         self._last = None
+        self._scene_key = None
 
     def repeat(self, m, n):
         raise NotImplementedError(

@@ -24,7 +24,7 @@ from ase.optimize.optimize import OptimizableAtoms
 
 from ..errors import plain
 from .bodies import left_jacobian, rotation_angles, rotation_matrices
-from .constraint import RigidAggregates
+from .constraint import RigidAggregates, rigid_radius
 
 
 class RigidBodyFilter:
@@ -34,8 +34,10 @@ class RigidBodyFilter:
     ----------
     atoms : ase.Atoms
         With a calculator giving forces; the aggregates come from the attached
-        :class:`RigidAggregates` (one is attached from the tags and ``info['radius']`` when
-        there is none).
+        :class:`RigidAggregates` (one is attached from the tags and the particle radius —
+        ``info['radius']``, else the calculator's, :func:`~.constraint.rigid_radius` — when
+        there is none).  A radius of the constraint, ``info`` or the calculator that
+        disagrees with another is refused (ValueError).
     length : float, optional
         Rotation length scale L, Å (default: the particle radius): the coordinate of a rotation
         by θ is L·θ, its force torque / L.
@@ -43,6 +45,8 @@ class RigidBodyFilter:
 
     def __init__(self, atoms, length=None):
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
+        if con is not None:
+            rigid_radius(atoms, con.radius)
         self.atoms = atoms
         self.constraint = con if con is not None else RigidAggregates.attach(atoms)
         self.length = float(self.constraint.radius if length is None else length)

@@ -22,7 +22,8 @@ import networkx as nx
 import numpy as np
 
 from .._jit import jit
-from ..geometry import CONTACT_TOLERANCE, Scene
+from ..geometry import CONTACT_TOLERANCE
+from .constraint import scene_of
 
 #: Default neck strength, eV/Å (1e4 eV/Å = 16 μN): above every neck load of the paper's strain
 #: study at its verified minima, below the loads of a chain of contacts crushed to gaps under
@@ -164,7 +165,7 @@ def neck_loads(atoms, forces, radius, tolerance=CONTACT_TOLERANCE):
     -------
     NeckLoads
     """
-    scene = Scene.from_atoms(atoms)
+    scene = scene_of(atoms)
     tags = scene.tags
     edges, start_a = _aggregate_contacts(scene, radius, tolerance)
     n = len(atoms)
@@ -195,7 +196,7 @@ def split_at(atoms, i, j, radius, tolerance=CONTACT_TOLERANCE):
     if tags[i] != tags[j]:
         raise ValueError(f"particles {int(i)} and {int(j)} are in different aggregates "
                          f"({int(tags[i])} and {int(tags[j])}): not a neck")
-    edges, _ = _aggregate_contacts(Scene.from_atoms(atoms), radius, tolerance)
+    edges, _ = _aggregate_contacts(scene_of(atoms), radius, tolerance)
     graph = nx.Graph()
     graph.add_nodes_from(np.flatnonzero(tags == tags[i]).tolist())
     graph.add_edges_from(map(tuple, edges[tags[edges[:, 0]] == tags[i]].tolist()))

@@ -14,7 +14,7 @@ from .._jit import jit
 from ..errors import plain
 from ..geometry import Scene
 from .bodies import rotation_angles, rotation_matrices
-from .constraint import RigidAggregates
+from .constraint import RigidAggregates, rigid_radius
 from ..calculators.vdw import PairHessian
 from .jacobian import (rigid_curvature_coo, rigid_curvature_dense, rigid_gradient,
                        rigid_hessian_coo, rigid_hessian_dense, rigid_hessian_pairs,
@@ -265,7 +265,10 @@ class RigidSystem:
         every step so that no particles overlap), or any ASE calculator with forces and, for
         the Newton method and the minimum test, the property ``hessian``
         (:class:`CalculatorTerm`).  Aggregates come from the attached
-        :class:`RigidAggregates`, or from the tags when none is attached.
+        :class:`RigidAggregates`, or from the tags and the particle radius
+        (``info['radius']``, else the calculator's: :func:`~.constraint.rigid_radius`) when
+        none is attached; radii of the constraint, ``info`` and the calculator that disagree
+        are refused (ValueError).
     length : float, optional
         Rotation length scale L, Å (default: the particle radius, 500 Å for the paper): the
         coordinate of a rotation by θ is L·θ, and its gradient component is torque / L.
@@ -284,17 +287,17 @@ class RigidSystem:
         else:  # any ASE calculator, through its public properties
             self.terms = [CalculatorTerm(atoms, calc)]
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
-        if con is None:
-            radius = atoms.info.get("radius") if "radius" in atoms.info else \
-                calc.radius_for(atoms) if hasattr(calc, "radius_for") else None
-            con = RigidAggregates(atoms, radius=radius)
+        if con is None:  # the radius from info, else the calculator's (rigid_radius)
+            con = RigidAggregates(atoms)
+        else:  # the constraint's radius, refused when info or the calculator disagree
+            rigid_radius(atoms, con.radius)
         self.constraint = con
         self.atoms = atoms
         self.radius = con.radius
         self.length = float(self.radius if length is None else length)
         if not (np.isfinite(self.length) and self.length > 0):
             raise ValueError(f"length must be a positive length in Å, got {plain(length)}")
-        scene = Scene.from_atoms(atoms)
+        scene = con.scene(atoms)  # the scene the constraint read, while the atoms are unchanged
         if scene.dim != con.dim:
             raise ValueError("the scene's dimension changed since RigidAggregates was built")
         self.dim, self.cell, self.pbc, self.tags = scene.dim, scene.cell, scene.pbc, scene.tags
@@ -328,7 +331,7 @@ class RigidSystem:
         #: step bound lets an approaching pair close onto it in one step.
         self.well_gap = np.inf
         if self._vdw is not None:
-            self.well_gap = float(self._vdw.potential.minimum()[0] - self._vdw.potential.contact)
+            self.well_gap = float(self._vdw.potential.well_gap)
         #: Pairs with a gap below this are contacts (1.5 × ``well_gap``), Å.
         self.contact_gap = 1.5 * self.well_gap
 
@@ -589,7 +592,7 @@ class RigidSystem:
         :meth:`Contacts.project` restores) the budget bounds only the linear closing, and the
         path only has to keep ``1 − safe_fraction`` of the gap.  The defaults are the plain
         rule: no pair closes by more than half its gap.  Pairs flagged in ``landed`` (a mask
-        over the neighbour list's pairs, ``NewtonTrustRegion._land``) land on the well at a
+        over the neighbour list's pairs, :mod:`.newton.landing`) land on the well at a
         projected end point: their linear closing may reach gap − ``landing``, and their path
         keeps ``safe_fraction``·``landing``.  No pair can overlap or pass through another
         along the path, by construction."""
