@@ -152,73 +152,14 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
     handed out are single-precision ones (the landings' KKT rows hold their
     constraints exactly whatever the solve's error).
     """
-    n = len(h)
-    scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
-    diag = np.diag_indices(n)
-    rec = _Record()
-    gnorm = float(np.linalg.norm(g))
-
-    # Fortran order once: a transposing copy per factorisation cost a third of each (n = 1200)
-    h_f = np.array(h, dtype=float, order="F")
-    h_s = h_f.astype(np.float32, order="F") if single else h_f
-
-    def cholesky(mu, extra=None, m=h_s):  # the factor of H + μI (+ extra), None if not definite
-        a = m.copy(order="F")
-        a[diag] += m.dtype.type(mu + shift * scale)
-        if extra is not None:
-            a += extra.astype(m.dtype)
-        c, status = (_SPOTRF if m.dtype == np.float32 else _POTRF)(a, lower=1, clean=0,
-                                                                     overwrite_a=1)
-        return c if status == 0 else None
-
-    def applier(c):  # b ↦ (H + μI)⁻¹b with a factor (single: ~1e-7 × cond relative error)
-        return lambda b: cholesky_solve(c, b).astype(float, copy=False)
-
-    def qnorm(c, p):  # ‖L⁻¹p‖
-        trtrs = _STRTRS if c.dtype == np.float32 else _TRTRS
-        return np.linalg.norm(trtrs(c, p.astype(c.dtype), lower=1)[0])
-
-    def solve(mu):  # LAPACK directly: scipy.linalg's wrappers cost more than n = 150 work
-        c = cholesky(mu)
-        if c is None and single and mu == 0 and not (mu0 is not None and mu0 > 0):
-            # single precision cannot tell an ill-conditioned definite H (a floppy mode beside
-            # stiff contacts) from an indefinite one: near a minimum, ask double precision
-            c = cholesky(mu, m=h_f)
-        if c is None:
-            return None, None
-        apply = applier(c)
-        p = -apply(g)
-        if c.dtype == np.float32:  # one step of iterative refinement in double precision
-            p -= apply(g + h_f @ p + (mu + shift * scale) * p)
-            # (a boundary step need not solve its system exactly: the ratio test judges the
-            # step it gets, its model value taken in double; the Newton step, μ = 0, must)
-            if mu == 0 and not np.linalg.norm(g + h_f @ p + shift * scale * p) <= \
-                    SINGLE_RESIDUAL * gnorm:  # too ill-conditioned for single precision
-                c = cholesky(mu, m=h_f)
-                if c is None:
-                    return None, None
-                p = -applier(c)(g)
-        if np.isfinite(p).all():
-            last[0] = c
-            return c, p
-        return None, None
-
-    last = [None]
-
-    def factorise(mu, rows=None, rho=0.0):  # a solve of H + μI + ρRᵀR, or None
-        extra = None
-        if rows is not None and rho:
-            r = rows.astype(h_s.dtype)  # (the rank-k term in the factor's precision)
-            extra = (h_s.dtype.type(rho) * r.T) @ r
-        c = cholesky(mu, extra)
-        return None if c is None else applier(c)
-
-    rec.factorise = factorise
+    dense = _DenseFactors(h, g, shift, single, mu0)
+    solve, last, scale, gnorm = dense.solve, dense.last, dense.scale, dense.gnorm
+    rec = _Record(factorise=dense.factorise)
 
     def done(p, boundary, mu):
         rec.mu = mu
         f = last[0]
-        rec.solve = None if f is None else applier(f)
+        rec.solve = None if f is None else _applier(f)
         return rec.solution((p, float(g @ p + 0.5 * p @ (h @ p)), boundary))
 
     factor, p, mu, lo = _warm_start(solve, mu0, radius, MU_LADDER, last, done, rec,
@@ -244,15 +185,92 @@ def trust_region_step_cholesky(h, g, radius, rtol=1e-6, maxiter=50, shift=1e-10,
             disc = np.sqrt(b * b - c)
             cands = [p + (-b + disc) * v, p + (-b - disc) * v]
             return done(min(cands, key=lambda q: g @ q + 0.5 * q @ (h @ q)), True, mu)
+
     def again(*_):  # the hard case met from above, or no convergence: without the warm start
         if mu0 is None:
             return rec.solution()
         return _merged(rec, trust_region_step_cholesky(h, g, radius, rtol, maxiter, shift,
                                                        single=single))
 
-    return _secular_newton(solve, qnorm,
+    return _secular_newton(solve, _qnorm,
                            factor, p, mu, lo, max(lo, mu) + gnorm / radius + 1e-300, radius,
                            rtol, maxiter, scale, done, again)
+
+
+def _applier(c):
+    """b ↦ (H + μI)⁻¹b with a Cholesky factor (single: ~1e-7 × cond relative error)."""
+    return lambda b: cholesky_solve(c, b).astype(float, copy=False)
+
+
+def _qnorm(c, p):
+    """‖L⁻¹p‖ with a Cholesky factor L."""
+    trtrs = _STRTRS if c.dtype == np.float32 else _TRTRS
+    return np.linalg.norm(trtrs(c, p.astype(c.dtype), lower=1)[0])
+
+
+class _DenseFactors:
+    """Cholesky factorisations of H + μI (+ a rank-k term) by LAPACK directly (scipy.linalg's
+    wrappers cost more than the work at n = 150), in single precision when ``single``;
+    ``last`` (a one-item list) holds the factor of the last successful :meth:`solve`."""
+
+    def __init__(self, h, g, shift, single, mu0):
+        self.g, self.shift, self.single, self.mu0 = g, shift, single, mu0
+        self.scale = max(float(np.abs(np.diag(h)).max(initial=0.0)), 1e-300)
+        self.diag = np.diag_indices(len(h))
+        self.gnorm = float(np.linalg.norm(g))
+        # Fortran order once: a transposing copy per factorisation cost a third of each
+        # (n = 1200)
+        self.h_f = np.array(h, dtype=float, order="F")
+        self.h_s = self.h_f.astype(np.float32, order="F") if single else self.h_f
+        self.last = [None]
+
+    def cholesky(self, mu, extra=None, m=None):
+        """The factor of H + μI (+ extra), None if not definite."""
+        m = self.h_s if m is None else m
+        a = m.copy(order="F")
+        a[self.diag] += m.dtype.type(mu + self.shift * self.scale)
+        if extra is not None:
+            a += extra.astype(m.dtype)
+        c, status = (_SPOTRF if m.dtype == np.float32 else _POTRF)(a, lower=1, clean=0,
+                                                                     overwrite_a=1)
+        return c if status == 0 else None
+
+    def solve(self, mu):
+        """(factor, p(μ) = −(H + μI)⁻¹g), or (None, None) where H + μI is not definite."""
+        g, h_f, mu0 = self.g, self.h_f, self.mu0
+        shifted = self.shift * self.scale
+        c = self.cholesky(mu)
+        if c is None and self.single and mu == 0 and not (mu0 is not None and mu0 > 0):
+            # single precision cannot tell an ill-conditioned definite H (a floppy mode beside
+            # stiff contacts) from an indefinite one: near a minimum, ask double precision
+            c = self.cholesky(mu, m=h_f)
+        if c is None:
+            return None, None
+        apply = _applier(c)
+        p = -apply(g)
+        if c.dtype == np.float32:  # one step of iterative refinement in double precision
+            p -= apply(g + h_f @ p + (mu + shifted) * p)
+            # (a boundary step need not solve its system exactly: the ratio test judges the
+            # step it gets, its model value taken in double; the Newton step, μ = 0, must)
+            if mu == 0 and not np.linalg.norm(g + h_f @ p + shifted * p) <= \
+                    SINGLE_RESIDUAL * self.gnorm:  # too ill-conditioned for single precision
+                c = self.cholesky(mu, m=h_f)
+                if c is None:
+                    return None, None
+                p = -_applier(c)(g)
+        if np.isfinite(p).all():
+            self.last[0] = c
+            return c, p
+        return None, None
+
+    def factorise(self, mu, rows=None, rho=0.0):
+        """A solve of H + μI + ρRᵀR, or None where it is not definite."""
+        extra = None
+        if rows is not None and rho:
+            r = rows.astype(self.h_s.dtype)  # (the rank-k term in the factor's precision)
+            extra = (self.h_s.dtype.type(rho) * r.T) @ r
+        c = self.cholesky(mu, extra)
+        return None if c is None else _applier(c)
 
 
 def _warm_start(solve, mu0, radius, ladder, last, done, rec, newton_first=False):
