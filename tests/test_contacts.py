@@ -1,29 +1,17 @@
-"""Curved Newton steps (contacts.py, system.py): pivots, the contact projection and its model
-term, and the step bound's landing rule — each against finite differences or exact geometry,
-in 2D and 3D."""
+"""Curved Newton steps (rigid/newton/contacts.py, system.py): pivots, the contact projection
+(dense and sparse) and its model term, and the step bound's landing rule — each against finite
+differences or exact geometry, in 2D and 3D."""
 import numpy as np
 import pytest
+import scipy.sparse.linalg
 from ase import Atoms
 
-from ase_vdwcomposite import CompositeCalculator, RigidAggregates
-from ase_vdwcomposite.build.simple import random_composite
-from ase_vdwcomposite.rigid.contacts import Contacts
+from conftest import R, redundant_rows, touching
+
+from ase_vdwcomposite import CompositeCalculator
+from ase_vdwcomposite.rigid import NewtonOptions
+from ase_vdwcomposite.rigid.newton.contacts import Contacts
 from ase_vdwcomposite.rigid.system import RigidSystem
-
-R = 500.0
-
-
-def touching(dim, seed=3):
-    """Random aggregates, then every aggregate moved onto its nearest neighbour so that pairs
-    sit in the well (contacts to find)."""
-    atoms = random_composite([5, 3, 4, 2, 3], radius=R, area_fraction=0.4 if dim == 2 else 0.25,
-                             dim=dim, seed=seed, min_gap=3.0)
-    RigidAggregates.attach(atoms)
-    atoms.calc = CompositeCalculator(cutoff=3000.0)
-    from ase_vdwcomposite import minimise
-    minimise(atoms, gtol=1e-3)  # a minimum: aggregates in contact
-    return atoms
-
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_pivots_change_the_path_but_not_its_first_order(dim):
@@ -186,8 +174,8 @@ def test_a_landing_pair_closes_onto_the_well_and_its_path_keeps_half_of_it(dim):
 def test_joined_contacts_keep_their_pairs_across_a_neighbour_list_rebuild():
     # a landing step joins the state's contacts (found in the list of that state) with pairs
     # of the current list; a rejected trial may have rebuilt the list in between, so the
-    # join goes by pairs and offsets, not by list indices (stop 22: an IndexError, or the
-    # wrong pairs, in one strain run)
+    # join goes by pairs and offsets, not by list indices (which would give an IndexError, or
+    # the wrong pairs)
     system = RigidSystem(touching(2))
     system.evaluate()
     pose = (system.centres, system.rotations)
@@ -209,26 +197,10 @@ def test_joined_contacts_keep_their_pairs_across_a_neighbour_list_rebuild():
     assert (r - 2 * R < system.contact_gap).all()
 
 
-def redundant_rows():
-    """Two rows of four particles, the upper one at gaps of 1.7–2.6 Å straight above the
-    lower one: four contacts across the well with parallel normals on three relative
-    coordinates — a singular J Jᵀ, with a self-stress of the contact forces U' that no motion
-    relieves."""
-    gap = np.linspace(1.7, 2.6, 4)
-    x = 2 * R * np.arange(4)
-    pos = np.concatenate([np.stack([x, np.zeros(4), np.zeros(4)], 1),
-                          np.stack([x, 2 * R + gap, np.zeros(4)], 1)]) + 5000.0
-    atoms = Atoms("C8", positions=pos, cell=[30000, 30000, 1000], pbc=(1, 1, 0),
-                  tags=[0] * 4 + [1] * 4)
-    atoms.info["radius"] = R
-    atoms.calc = CompositeCalculator(cutoff=3000.0)
-    return RigidSystem(atoms)
-
-
 def test_contact_weights_are_the_least_squares_multipliers_with_redundant_contacts():
     # w = (J Jᵀ)⁺ J g: Jᵀw is g's part that contact forces can carry, and w has no part along
-    # the self-stresses (null space of Jᵀ), which no motion relieves.  The earlier weights,
-    # U' + (J Jᵀ + εI)⁻¹ J (g − Jᵀ U'), kept U''s self-stress part.
+    # the self-stresses (null space of Jᵀ), which no motion relieves — unlike U', whose
+    # self-stress part the last assertion shows.
     system = redundant_rows()
     _, f, _ = system.evaluate()
     g = system.gradient(f, system.arms())
@@ -252,7 +224,7 @@ def test_the_path_model_is_exact_to_second_order_with_redundant_contacts():
     # The model gᵀp + ½ pᵀ(H − Σ w ∇²r)p must match the energy along the projected path to
     # second order, also where contacts are redundant: sliding the upper row sideways opens
     # every contact at second order and the projection closes them again; the model's error
-    # is of third order (×8 per halving; the earlier weights left a second-order one, ×4).
+    # is of third order (×8 per halving; a second-order error would fall ×4).
     system = redundant_rows()
     energy0, f, hess = system.evaluate(hessian=True)
     contacts = Contacts(system, system.centres, system.rotations, system.contact_gap)
@@ -339,3 +311,63 @@ def test_the_step_bounds_particle_motion_is_the_rigid_motion_of_the_step(dim):
     t = 1e-6
     moved = system.positions(*system.moved(t * q)) - system.positions()
     assert np.allclose(moved / t, got[0], rtol=1e-5, atol=1e-5 * np.abs(got[0]).max())
+
+
+def test_sparse_contact_factor_equals_the_dense_one():
+    # beyond sparse_contacts contacts J Jᵀ + εI is factorised as a sparse matrix: the same
+    # weights, and the same corrections Jᵀ(J Jᵀ + εI)⁻¹r of the projection, as the dense
+    # factor's — also for redundant contacts (a singular J Jᵀ)
+    sparse = NewtonOptions(sparse_contacts=0)
+    dense = NewtonOptions(sparse_contacts=10**9)
+    # (redundant contacts: J Jᵀ + εI amplifies rounding along its null space to ~1e-6
+    # relative; independent ones agree to ~1e-12)
+    for system, tol in ((RigidSystem(touching(3)), 1e-9), (redundant_rows(), 1e-5)):
+        _, f, _ = system.evaluate()
+        g = system.gradient(f, system.arms())
+        pose = (system.centres, system.rotations)
+        out = {}
+        for name, options in (("sparse", sparse), ("dense", dense)):
+            contacts = Contacts(system, *pose, system.contact_gap, options=options)
+            r, jac = contacts.jacobian(*pose)
+            _, cols, vals = contacts.rows(*pose)
+            factor = contacts._normal_factor(cols, vals)
+            assert isinstance(factor, scipy.sparse.linalg.SuperLU) == (name == "sparse")
+            res = np.random.default_rng(2).normal(size=len(r)) * 1e-2
+            out[name] = (contacts.forces(g), jac.T @ contacts._solve(factor, res))
+        assert len(contacts) >= 2
+        w, dq = out["dense"]
+        assert np.abs(dq).max() > 1e-3  # (a correction to compare)
+        assert np.allclose(out["sparse"][0], w, rtol=0, atol=tol * np.abs(w).max())
+        assert np.allclose(out["sparse"][1], dq, rtol=0, atol=tol * np.abs(dq).max())
+
+
+def counted_projection(scale, options):
+    """Project a random step of ``scale`` on the 3-aggregate contact scene with ``options``:
+    (factorisations of J Jᵀ, largest residual Å, positions)."""
+    system = RigidSystem(touching(3))
+    contacts = Contacts(system, system.centres, system.rotations, system.contact_gap,
+                        options=options)
+    assert len(contacts) > 10
+    calls = []
+    factor = contacts._normal_factor
+    contacts._normal_factor = lambda *a: calls.append(1) or factor(*a)
+    p = scale * np.random.default_rng(2).normal(size=system.ndof)
+    centres, rotations, worst = contacts.project((system.centres, system.rotations), p,
+                                                 system.moved(p))
+    return len(calls), worst, system.positions(centres, rotations)
+
+
+def test_the_krylov_projection_reaches_the_refactorised_gauss_newton_pose():
+    # a sparse projection's corrections by conjugate gradients, preconditioned by the start's
+    # factor: the same end point as the dense Gauss–Newton with a factorisation at every
+    # iterate, to the projection's tolerance, and no factorisation but the start's
+    sparse = NewtonOptions(sparse_contacts=0)
+    dense = NewtonOptions(sparse_contacts=10**9)
+    for scale in (0.3, 3.0):
+        n_gn, res_gn, pos_gn = counted_projection(scale, dense)
+        n_cg, res_cg, pos_cg = counted_projection(scale, sparse)
+        assert n_cg == 1 < n_gn  # (the start's factor only)
+        assert res_cg <= sparse.project_tolerance and res_gn <= 1e-8
+        # (the same end point: up to ~1e-5 Å where conjugate gradients stop short along
+        # nearly redundant contacts, a thirty-thousandth of the well's width)
+        assert np.abs(pos_cg - pos_gn).max() <= 1e-4
