@@ -69,7 +69,7 @@ def test_a_plateau_below_gtol_is_not_an_equilibrium():
 
 
 def test_a_verified_minimum_is_reported_as_one_and_its_curvature_checks_out():
-    from test_minimise import scene  # random aggregates with a pull
+    from conftest import scene  # random aggregates with a pull
     atoms = scene(2, seed=3)
     res = minimise(atoms, gtol=1e-7)
     assert res.converged and res.verified and "verified minimum" in res.message
