@@ -21,7 +21,8 @@ PATTERNS = {
     "before … now": r"\bbefore\b(?:(?!\n\s*\n)[^.]|\.\d){0,100}?\bnow\b",
     "(before: …), before, N": r"\(before: |\bbefore, [~≈]?\d",
     "it was …": r"[(;] ?it was\b",
-    "an earlier version": r"\b(?:earlier|older|previous|old) (?:versions?|rules?|code|minimiser)\b",
+    "an earlier version":
+        r"\b(?:earlier|older|previous|old) (?:versions?|rules?|code|minimiser)\b",
 }
 
 
