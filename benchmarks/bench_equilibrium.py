@@ -27,12 +27,16 @@ paper's 800 nm cutoff (the calculator's default), area fractions 22/26/30/38 %.
 at once, one process per core, and prints them side by side: per density the verified minima,
 the summed and median wall time per start with the ratio new / base, the iterations, and how
 many minima are bit-identical (``baselines.py``; REF's own ``bench_equilibrium.py`` runs with
-REF's code; it must write ``--json``, else its table is merged cell by cell).
+REF's code; it must write ``--json``, else its table is merged cell by cell).  With
+``--same-script`` REF's code runs this script instead (table 1 calls only ``minimise(atoms)``,
+which every commit has) and both sides also time each start's CPU: on a loaded machine wall
+times vary by ±25 % while CPU times agree to a few %, so that is the release comparison.
 
     python benchmarks/bench_equilibrium.py                    # all of it, ~1 h on 2 cores
     python benchmarks/bench_equilibrium.py --quick            # 1 seed, 2 methods, ~5 min
     python benchmarks/bench_equilibrium.py --only minima --seeds 20 --json minima.json
     python benchmarks/bench_equilibrium.py --baseline 7d92777            # 80 starts, both
+    python benchmarks/bench_equilibrium.py --baseline 7d92777 --same-script   # + CPU times
     python benchmarks/bench_equilibrium.py --baseline 7d92777 --seeds 2  # 8 starts, quick
 
 Tables are Markdown on stdout; ``--json`` keeps the raw rows, ``--figure`` draws k̄ and ρ̄

@@ -76,12 +76,14 @@ big.info = dict(base.info)
 if floor:  # the least an iteration costs, at the tiled start (bench_newton_floor.py)
     import json
     from bench_newton_floor import floor_parts
+    from ase_vdwcomposite.rigid.minimise import blas_single_thread
     from ase_vdwcomposite.rigid.newton import NewtonTrustRegion
     from ase_vdwcomposite.rigid.system import RigidSystem
     RigidAggregates.attach(big)
     big.calc = CompositeCalculator(cutoff=4000.0)
-    newton = NewtonTrustRegion(RigidSystem(big))
-    print(len(big), newton.system.ndof, json.dumps(floor_parts(newton)))
+    with blas_single_thread():  # one thread, as the minimiser
+        newton = NewtonTrustRegion(RigidSystem(big))
+        print(len(big), newton.system.ndof, json.dumps(floor_parts(newton)))
     raise SystemExit(0)
 t0 = time.perf_counter()
 run_strain(big, out, "paper", calculator={"cutoff": 4000.0}, equilibrate=False, stop_after=1,

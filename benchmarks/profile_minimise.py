@@ -93,7 +93,7 @@ def main():
     plain = PlainRigid2D(start, units.PAPER_RADIUS, units.PAPER_SIGMA, units.PAPER_HAMAKER,
                          8000.0)
     x = np.zeros(3 * plain.na)
-    print(f"plain baseline: E {1e3 * per_call(lambda: plain.fun(x)):.1f} ms, G "
+    print(f"plain method (plain_methods.py): E {1e3 * per_call(lambda: plain.fun(x)):.1f} ms, G "
           f"{1e3 * per_call(lambda: plain.jac(x)):.1f} ms, H "
           f"{1e3 * per_call(lambda: plain.hess(x), 5):.1f} ms")
 
