@@ -1,7 +1,7 @@
 """The ``analyze`` command: options, files written, errors, registration."""
 import argparse
 
-from test_analysis_trajectory import write_run
+from conftest import write_run
 
 from ase_vdwcomposite.analysis import Simmons, Table
 from ase_vdwcomposite.cli import main

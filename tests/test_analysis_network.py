@@ -4,6 +4,7 @@ import networkx as nx
 import numpy as np
 import pytest
 from ase import Atoms
+from conftest import mp_resistances
 
 from ase_vdwcomposite.analysis import (GapError, Simmons, Threshold, electrical_graph,
                                        electrical_network, interaction_graph, network_measures,
@@ -251,8 +252,6 @@ def test_user_callable_conduction():
 
 def mp_sigmabar(net):
     """σ̄ from 100-digit resistances of the aggregate network (reference)."""
-    from test_analysis_resistance import mp_resistances
-
     from ase_vdwcomposite.analysis.network import minimum_image
     a, b, g = net.aggregate_conductances()
     n = net.n_aggregates

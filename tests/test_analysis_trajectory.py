@@ -1,45 +1,11 @@
 """Trajectory tables, CSV files and ensembles."""
 import numpy as np
 import pytest
-from ase.calculators.singlepoint import SinglePointCalculator
 from ase.io import Trajectory
+from conftest import drifting_frames, write_run
 
 from ase_vdwcomposite.analysis import (Simmons, Table, Threshold, analyze_ensemble,
                                        analyze_trajectory, ensemble_table, network_measures)
-from ase_vdwcomposite.build import random_composite
-
-
-def moved_frames(n_frames, seed, drift=15.0):
-    """Frames of a small composite whose aggregates drift rigidly by about ``drift`` Å per
-    frame, redrawn where particles of different aggregates would overlap (an error)."""
-    base = random_composite([4] * 8 + [2] * 8, area_fraction=0.3, seed=seed)
-    rng = np.random.default_rng(seed)
-    tags = base.get_tags()
-    other = tags[:, None] != tags[None, :]
-    frames = []
-    for k in range(n_frames):
-        while True:
-            atoms = base.copy()
-            atoms.positions[:, :2] += rng.normal(0, drift, (tags.max() + 1, 2))[tags] * k
-            if atoms.get_all_distances(mic=True)[other].min() > 2 * atoms.info["radius"]:
-                break
-        frames.append(atoms)
-    return frames
-
-
-def write_run(path, seed, n_frames=6, with_results=True, drift=15.0):
-    frames = moved_frames(n_frames, seed, drift)
-    with Trajectory(str(path), "w") as traj:
-        for k, atoms in enumerate(frames):
-            atoms.info["time"] = float(k)
-            atoms.info["strain"] = 0.1 * min(k, 3)
-            if with_results and k != 2:  # frame 2 has no calculator results
-                stress = np.arange(6) * 1e-6 + k * 1e-7
-                atoms.calc = SinglePointCalculator(atoms, energy=-float(k),
-                                                   forces=np.zeros((len(atoms), 3)),
-                                                   stress=stress)
-            traj.write(atoms)
-    return frames
 
 
 def test_table_matches_frame_by_frame_measures(tmp_path):
@@ -89,7 +55,7 @@ def test_units_follow_the_conduction_model_and_the_ensemble(tmp_path):
 
 def test_missing_protocol_gives_nan_columns(tmp_path):
     path = tmp_path / "bare.traj"
-    frames = moved_frames(3, seed=2)
+    frames = drifting_frames(3, seed=2)
     with Trajectory(str(path), "w") as traj:
         for k, atoms in enumerate(frames):
             if k == 1:

@@ -1,7 +1,10 @@
 """CompositeCalculator: derivatives by finite differences, invariances, caching, bad input."""
+from functools import partial
+
 import numpy as np
 import pytest
 from ase import Atoms
+from conftest import random_scene, skewed
 
 from ase_vdwcomposite import AggregateError, CompositeCalculator, GeometryError, OverlapError
 from ase_vdwcomposite.build import random_composite
@@ -10,26 +13,7 @@ from ase_vdwcomposite.testing import numerical_forces, numerical_hessian, numeri
 # Small but dense scenes with a short cutoff, so that near-contact pairs, the well and the
 # switching zone are all exercised.
 KW = dict(cutoff=2500.0, cutoff_mode="smooth")
-
-
-def scene(dim, seed=0, cell=None, n=(4, 4, 3, 3, 2, 1)):
-    atoms = random_composite(list(n), area_fraction=0.3 if dim == 2 else 0.15, dim=dim,
-                             seed=seed, min_gap=1.0)
-    if cell is not None:
-        atoms.set_cell(cell, scale_atoms=True)
-    return atoms
-
-
-def skewed(atoms):
-    """The same periodic system described by a triclinic cell: a2 → a2 + a1 (and a3 → a3 + a1
-    in 3D), positions unchanged."""
-    cell = np.array(atoms.cell)
-    cell[1] += cell[0]
-    if atoms.pbc[2]:
-        cell[2] += cell[0]
-    out = atoms.copy()
-    out.set_cell(cell, scale_atoms=False)
-    return out
+scene = partial(random_scene, min_gap=1.0)  # scene(dim, seed=...)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -1,31 +1,18 @@
 """RigidAggregates: ASE's constraint protocol, optimisers keep aggregates rigid."""
+from functools import partial
+
 import numpy as np
 import pytest
 from ase import Atoms
 from ase.optimize import BFGS, FIRE
+from conftest import intra_distances, random_scene
 
 from ase_vdwcomposite import AggregateError, CompositeCalculator, RigidAggregates
-from ase_vdwcomposite.build.simple import random_composite
-from ase_vdwcomposite.neighbours import aggregate_images
 
 R = 500.0
-
-
-def intra_distances(atoms):
-    """Distances within aggregates (unwrapped along contacts: aggregates may exceed half the
-    cell, so minimum-image distances would be wrong)."""
-    tags = atoms.get_tags()
-    img = aggregate_images(atoms.positions, atoms.cell.array, atoms.pbc, tags, 2 * R)
-    u = atoms.positions + img @ atoms.cell.array
-    d = np.linalg.norm(u[:, None] - u[None], axis=2)
-    return d[tags[:, None] == tags[None, :]]
-
-
-def scene(dim, seed=1, sizes=(5, 3, 1, 4)):
-    atoms = random_composite(list(sizes), radius=R, area_fraction=0.3 if dim == 2 else 0.15,
-                             dim=dim, seed=seed, min_gap=6.0)
-    atoms.wrap()  # aggregates straddle the periodic boundaries
-    return atoms
+# scene(dim, seed=1, sizes=(5, 3, 1, 4)): random aggregates wrapped into the cell, straddling
+# its boundaries
+scene = partial(random_scene, seed=1, sizes=(5, 3, 1, 4), min_gap=6.0, wrap=True)
 
 
 @pytest.mark.parametrize("dim", [2, 3])

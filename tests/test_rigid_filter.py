@@ -6,10 +6,10 @@ import pytest
 from ase.calculators.calculator import Calculator, all_changes
 from ase.io import read
 from ase.optimize import FIRE, LBFGS, BFGSLineSearch
+from conftest import intra_distances, random_scene
 
 from ase_vdwcomposite import CompositeCalculator, units
 from ase_vdwcomposite.build import composite
-from ase_vdwcomposite.build.simple import random_composite
 from ase_vdwcomposite.rigid import RigidAggregates, RigidBodyFilter
 from ase_vdwcomposite.rigid.bodies import cross
 
@@ -17,10 +17,7 @@ R = units.PAPER_RADIUS
 
 
 def scene(dim, seed=3):
-    atoms = random_composite([4] * 6, radius=R, area_fraction=0.3 if dim == 2 else 0.05,
-                             dim=dim, seed=seed)
-    atoms.calc = CompositeCalculator(cutoff=4000.0)
-    return atoms
+    return random_scene(dim, [4] * 6, seed, 0.3 if dim == 2 else 0.05, radius=R, cutoff=4000.0)
 
 
 def moves(f, rng, centre=3.0, angle=0.3):
@@ -31,14 +28,6 @@ def moves(f, rng, centre=3.0, angle=0.3):
     k = 1 if f.dim == 2 else 3
     d[:, 1, :k] = angle * f.length * rng.normal(size=(f.naggregates, k))
     return d.reshape(-1, 3)
-
-
-def shapes(atoms):
-    """Particle arms in each aggregate's own frame, sorted: unchanged iff rigid."""
-    con = next(c for c in atoms.constraints if isinstance(c, RigidAggregates))
-    _, rot = con.poses(atoms)
-    arms = con.arms(atoms)
-    return np.einsum("nji,nj->ni", rot[con.bodies.agg_n], arms)
 
 
 def min_gap(atoms):
@@ -92,12 +81,12 @@ def test_fmax_is_the_largest_aggregate_force_or_torque_over_length(dim):
 def test_set_positions_moves_aggregates_rigidly_across_the_boundary():
     atoms = scene(2)
     f = RigidBodyFilter(atoms)
-    before = np.sort(shapes(atoms), axis=0)
+    before = intra_distances(atoms)
     x = f.get_positions()
     x.reshape(-1, 2, 3)[:, 0, 0] += atoms.cell[0, 0] * 0.75  # most aggregates cross it
     x.reshape(-1, 2, 3)[:, 1, 0] += 2.0 * f.length           # and turn by 2 rad
     f.set_positions(x)
-    assert np.allclose(np.sort(shapes(atoms), axis=0), before, atol=1e-8)
+    assert np.abs(intra_distances(atoms) - before).max() < 1e-8
     assert np.allclose(f.get_positions(), x, atol=1e-8)      # the angle is not wrapped
 
 
@@ -137,11 +126,11 @@ def test_ase_optimisers_reach_the_criterion_on_system1(optimiser, tmp_path):
     atoms = composite([(25, 15), (25, 5)], radius=R, cell=[39000.0, 39000.0], seed=1)
     atoms.calc = CompositeCalculator()
     f = RigidBodyFilter(atoms)
-    before = np.sort(shapes(atoms), axis=0)
+    before = intra_distances(atoms)
     opt = optimiser(f, logfile=None, trajectory=str(tmp_path / "relax.traj"))
     assert opt.run(fmax=0.05, steps=5000)
     assert max(f.aggregate_forces()) < 0.05
-    assert np.allclose(np.sort(shapes(atoms), axis=0), before, atol=1e-6)
+    assert np.abs(intra_distances(atoms) - before).max() < 1e-6
     assert min_gap(atoms) > 0
     frames = read(tmp_path / "relax.traj", ":")
     assert len(frames) == opt.nsteps + 1 and len(frames[-1]) == len(atoms)
