@@ -86,7 +86,8 @@ def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
     term = calc.terms[0]
     nl, scene = term.neighbours, Scene.from_atoms(atoms)
     pos = scene.positions - nl.wrap_nc
-    walk = class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc, term._p, term._c)
+    params, vector = term.potential.params, term.cutoff.vector(term.potential)
+    walk = class_order(pos, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc, params, vector)
     order = walk[0]
     assert sorted(order) == list(range(nl.npairs))
     for got, want in zip(walk[1:], (nl.i_p, nl.j_p, nl.sid_p)):
@@ -97,7 +98,7 @@ def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
     code = np.where(r >= 4000.0, 3, np.where(r >= max(4 * R, rep), 0,
                                              np.where((r >= 4 * R) & (r < rep), 1, 2)))
     assert set(code) == {0, 1, 2, 3} and (np.diff(code) >= 0).all()  # FAR, MID, OTHERS, beyond
-    args = (nl.shift_sc, term._p, term._c, 1, False, 0, EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA,
+    args = (nl.shift_sc, params, vector, 1, False, 0, EMPTY_SLOTS, EMPTY_SLOTS, EMPTY_HDATA,
             EMPTY_HDATA)
     a = everaers_sum[2](pos, *walk, *args)
     b = everaers_sum[2](pos, np.arange(nl.npairs), nl.i_p.astype(np.int32), nl.j_p, nl.sid_p,
@@ -108,8 +109,7 @@ def test_the_class_order_is_a_permutation_and_survives_an_outside_rebuild():
     moved = atoms.copy()
     moved.positions[:, 0] += np.where(moved.get_tags() == 4, 1000.0, 0.0)
     npairs = nl.npairs
-    nl._state = None
-    nl.update(Scene.from_atoms(moved).positions, scene.cell, scene.pbc, scene.tags)
+    assert nl.update(Scene.from_atoms(moved).positions, scene.cell, scene.pbc, scene.tags)
     assert nl.npairs != npairs  # another list: the old order would miss or repeat pairs
     fresh = moved.copy()
     fresh.calc = CompositeCalculator(cutoff=4000.0)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from ase import Atoms
 from ase.io import Trajectory, write
+from conftest import intra_distances
 
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise
 from ase_vdwcomposite.analysis import analyze_trajectory
@@ -91,7 +92,8 @@ def test_deform_moves_centres_with_the_cell_keeps_orientations_and_never_overlap
     g0 = close_gaps(atoms)
     assert min(g0.values()) < 3.0  # aggregates in vdW contact
     con = atoms.constraints[0]
-    c0, r0, _ = con.bodies.fit(con._unwrapped(atoms))
+    c0, r0 = con.poses(atoms)
+    shape0 = intra_distances(atoms)
     f = isochoric_uniaxial(1.05, 2)
     cell = deformed_cell(atoms.cell.array, f)
     plain = atoms.copy()
@@ -103,8 +105,9 @@ def test_deform_moves_centres_with_the_cell_keeps_orientations_and_never_overlap
     g1 = close_gaps(atoms)
     for key, g in g1.items():
         assert g >= 0.5 * min(g0.get(key, np.inf), 1.93) - 1e-8, key
-    c1, r1, res = con.bodies.fit(con._unwrapped(atoms))
-    assert res.max() < 1e-8 and np.allclose(r1, r0, atol=1e-12)  # rigid, orientations kept
+    c1, r1 = con.poses(atoms)
+    assert np.abs(intra_distances(atoms) - shape0).max() < 1e-8  # rigid
+    assert np.allclose(r1, r0, atol=1e-12)  # orientations kept
     # centres: affine (fractional coordinates kept) up to the separation translations
     frac0 = c0 @ np.linalg.inv(np.array(plain.cell)[:2, :2] @ np.linalg.inv(f.T))
     frac1 = c1 @ np.linalg.inv(cell[:2, :2])
