@@ -3,9 +3,6 @@ converged frame reads as converged in ``ase db`` and ``ase gui``; truncated and 
 are named as such; ``composite`` takes the command line's mixture; overlaps inside an aggregate
 are overlaps; messages show plain numbers; every command-line error exits 2."""
 import itertools
-import os
-import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -297,12 +294,12 @@ def test_view_without_a_file_is_an_error_with_exit_status_2(capsys):
     assert err.startswith("vdwcomposite view: error:") and "give a trajectory" in err
 
 
-def test_view_without_a_display_exits_2(run):
+def test_view_without_a_display_exits_2(run, monkeypatch, capsys):
+    # in this process (test_trajectory_gui runs the command in a fresh interpreter)
     import ase
     if tuple(int(x) for x in ase.__version__.split(".")[:2]) < GUI_ASE:
         pytest.skip("ase gui with a configuration file needs a newer ASE")
-    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view", str(run)],
-                         capture_output=True, text=True, env=env)
-    assert out.returncode == 2 and "cannot open a window" in out.stderr, out.stderr
-    assert "Traceback" not in out.stderr and out.stderr.count("\n") == 1
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert main(["view", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot open a window" in err and "Traceback" not in err and err.count("\n") == 1
