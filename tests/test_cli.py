@@ -34,9 +34,11 @@ def test_build_writes_structure_picture_and_summary(tmp_path, capsys):
 
 
 def test_build_errors_are_clear(tmp_path, capsys):
-    assert main(["build", "--mixture", "40x15", "--fraction", "0.6", "--max-attempts", "20",
+    # random placement fails, then compression jams: both named (8 aggregates jam as 40 do)
+    assert main(["build", "--mixture", "8x15", "--fraction", "0.6", "--max-attempts", "20",
                  "--seed", "1", "-o", str(tmp_path / "x.traj")]) == 2
-    assert "placed" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "placed 2 of 8 aggregates" in err and "jammed" in err
     with pytest.raises(SystemExit):
         main(["build", "--mixture", "25y15", "--fraction", "0.3"])
     assert "COUNTxSIZE" in capsys.readouterr().err
@@ -58,10 +60,9 @@ def test_build_compresses_on_request_and_shows_its_progress(tmp_path, capsys):
     assert re.search(r"fraction\s*0\.460\b", captured.out)
 
 
-def test_view_prints_the_gui_config(tmp_path):
+def test_view_prints_the_gui_config(tmp_path, capsys):
     out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view",
                           "--print-config"], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == str(CONFIG)
-    out = subprocess.run([sys.executable, "-m", "ase_vdwcomposite.cli", "view",
-                          "--print-config", "--radius", "250"], capture_output=True, text=True)
-    assert '{"C": 250.0}' in open(out.stdout.strip()).read()
+    assert main(["view", "--print-config", "--radius", "250"]) == 0
+    assert '{"C": 250.0}' in open(capsys.readouterr().out.strip()).read()
