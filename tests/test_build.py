@@ -74,8 +74,9 @@ def test_3d_and_a_given_triclinic_cell():
 
 
 def test_failure_says_how_far_it_got_and_what_to_change():
-    with pytest.raises(PlacementError, match=r"placed \d+ of 40 aggregates.*Lower the fraction"):
-        composite([(40, 15)], radius=R, fraction=0.6, seed=1, max_attempts=50)
+    # 8 aggregates fail to be placed, and then jam, as 40 do (at a fraction of the cost)
+    with pytest.raises(PlacementError, match=r"placed \d+ of 8 aggregates.*Lower the fraction"):
+        composite([(8, 15)], radius=R, fraction=0.6, seed=1, max_attempts=50)
 
 
 def test_an_aggregate_never_meets_its_own_image():
@@ -164,7 +165,7 @@ def test_compression_in_2d_beyond_the_rsa_jam():
 def test_compression_refuses_a_jammed_fraction_and_says_how_far_it_got():
     with pytest.raises(PlacementError, match=r"compression reached fraction 0\.\d+ of the "
                        r"requested 0\.6000.*jammed.*Lower the fraction"):
-        composite([(8, 10)], radius=R, fraction=0.6, dim=3, seed=1, placement="compress")
+        composite([(4, 10)], radius=R, fraction=0.6, dim=3, seed=1, placement="compress")
     with pytest.raises(ValueError, match="placement must be one of"):
         composite([(8, 10)], radius=R, fraction=0.1, dim=3, placement="squeeze")
 
