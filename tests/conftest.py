@@ -2,7 +2,7 @@
 
 Plain functions (import them: ``from conftest import random_scene``) build scenes and reference
 values; fixtures (ask for them by name) hold the expensive runs that several modules read, made
-once per test session.  A module's own builders stay in that module until a second module
+once per pytest run.  A module's own builders stay in that module until a second module
 needs them; then they move here.
 
 Scenes
@@ -18,7 +18,7 @@ Checks and references
     ``mp_resistances``         all-pairs effective resistances with mpmath
 Trajectories
     ``drifting_frames``, ``write_run``  frames of aggregates drifting rigidly, with results
-Fixtures (session scope): none yet
+Fixtures: none yet (a run that several modules read goes here, made once per pytest run)
 """
 import numpy as np
 from ase import Atoms
