@@ -14,7 +14,8 @@
    percolating network of thousands of aggregates only then — with the network's largest
    component and largest biconnected block (the cost of σ̄ grows as the block size cubed).
    ``compute_measures`` is timed as configured (blocks of ≥ ``resistance.THREAD_MIN`` nodes
-   on ``NUMBA_NUM_THREADS`` threads) and in one thread.
+   on ``NUMBA_NUM_THREADS`` threads) and in one thread (the same measurement in a child
+   process with ``NUMBA_NUM_THREADS=1``).
 3. The worst case for σ̄: one biconnected block of m nodes (a periodic square lattice with 20 %
    of its bonds removed, conductances spanning 20 decades): all-pairs resistances cost O(m³)
    at most (in one thread and on the default threads); the periodic conductance (min-degree
@@ -28,9 +29,11 @@ and new code side by side in one run.
     python benchmarks/bench_analysis.py [--quick] [--big]
 """
 import argparse
+import os
+import subprocess
+import sys
 import tempfile
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +42,6 @@ from ase.io import Trajectory, read
 from ase_vdwcomposite.analysis import (Simmons, Threshold, analyze_trajectory,
                                        effective_resistances, network_measures,
                                        periodic_conductance, sigmabar_estimate)
-from ase_vdwcomposite.analysis import resistance
 from ase_vdwcomposite.analysis.measures import compute_measures
 from ase_vdwcomposite.analysis.network import Contacts, electrical_network
 from ase_vdwcomposite.build import random_composite
@@ -140,23 +142,43 @@ def trajectory_table(tmp, repeat):
     print()
 
 
-@contextmanager
-def one_thread():
-    """The all-pairs resistances in the calling thread only, within the context."""
-    saved = resistance.THREAD_MIN
-    resistance.THREAD_MIN = np.iinfo(np.int64).max
-    try:
-        yield
-    finally:
-        resistance.THREAD_MIN = saved
+def one_thread(kind, *args, repeat=2):
+    """The best time of a measurement (``kind`` and ``args`` of :func:`child`) in a child
+    process with ``NUMBA_NUM_THREADS=1``: every block of the resistances in one thread."""
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, os.path.abspath(__file__), "--one-thread", kind,
+                          *map(str, args), "--repeat", str(repeat)], env=env,
+                         capture_output=True, text=True)
+    if out.returncode:
+        raise SystemExit(f"one-thread {kind} {args}: {out.stderr.strip()[-500:]}")
+    return float(out.stdout.split()[-1])
+
+
+def child(kind, args, repeat):
+    """One measurement of :func:`scaling_table` (``scaling N_AGGREGATES THRESHOLD``) or
+    :func:`block_table` (``block SIDE SIDE …``: the last side, the rng drawn as the table
+    draws it); prints its best time, s."""
+    warm_up()
+    if kind == "scaling":
+        n_a, thr = int(args[0]), float(args[1])
+        atoms = random_composite([15] * (n_a // 2) + [5] * (n_a // 2), area_fraction=0.26,
+                                 seed=3)
+        net = electrical_network(None, Threshold(thr),
+                                 contacts=Contacts.from_atoms(atoms, reach=thr))
+        compute_measures(net)  # (its kernels loaded outside the timing)
+        t, _ = timed(compute_measures, net, repeat=repeat)
+    else:
+        rng = np.random.default_rng(0)
+        for side in map(int, args):
+            a, b, g, _ = lattice_network(side, rng)
+        t, _ = timed(effective_resistances, side * side, a, b, g, repeat=repeat)
+    print(f"{t:.6f}")
 
 
 def warm_up():
     """Load every kernel of the resistances (threaded path included) once."""
     a, b, g, _ = lattice_network(24, np.random.default_rng(1))
     effective_resistances(24 * 24, a, b, g)
-    with one_thread():
-        effective_resistances(24 * 24, a, b, g)
 
 
 def scaling_table(sizes, repeat=2):
@@ -174,8 +196,7 @@ def scaling_table(sizes, repeat=2):
             t_c, contacts = timed(Contacts.from_atoms, atoms, reach=thr, repeat=repeat)
             net = electrical_network(None, Threshold(thr), contacts=contacts)
             t_m, m = timed(compute_measures, net, repeat=repeat)
-            with one_thread():
-                t_1, _ = timed(compute_measures, net, repeat=repeat)
+            t_1 = one_thread("scaling", n_a, thr, repeat=repeat)
             a, b, _ = net.aggregate_conductances()
             graph = nx.Graph(zip(a.tolist(), b.tolist()))
             block = max((len(c) for c in nx.biconnected_components(graph)), default=1)
@@ -209,12 +230,11 @@ def block_table(sides, repeat=2):
     print("|---|---|---|---|---|")
     rng = np.random.default_rng(0)
     warm_up()
-    for side in sides:
+    for k, side in enumerate(sides):
         a, b, g, s = lattice_network(side, rng)
         m = side * side
         t_r, _ = timed(effective_resistances, m, a, b, g, repeat=repeat)
-        with one_thread():
-            t_1, _ = timed(effective_resistances, m, a, b, g, repeat=repeat)
+        t_1 = one_thread("block", *sides[:k + 1], repeat=repeat)
         t_p, _ = timed(periodic_conductance, m, a, b, g, s, repeat=repeat)
         print(f"| {m} | {t_r:.3f} | {t_1:.3f} | {t_p:.3f} | {1e9 * t_1 / m**3:.2f} |")
     print()
@@ -299,7 +319,10 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="smaller scaling runs")
     ap.add_argument("--big", action="store_true", help="add 4000 aggregates and m = 4096")
     ap.add_argument("--repeat", type=int, default=2, help="repeats of every timing (best taken)")
+    ap.add_argument("--one-thread", nargs="+", metavar="KIND", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    if a.one_thread:
+        return child(a.one_thread[0], a.one_thread[1:], a.repeat)
     with tempfile.TemporaryDirectory() as tmp:
         trajectory_table(Path(tmp), a.repeat)
     sizes = [250, 500] if a.quick else [250, 500, 1000, 2000] + ([4000] if a.big else [])

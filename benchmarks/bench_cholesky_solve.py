@@ -1,11 +1,12 @@
 """One solve with a dense Cholesky factor: LAPACK's potrs against two BLAS trsv calls.
 
-The Newton method's subproblem and landings (``rigid/minimise.py``) and the dense contact
-projection (``rigid/contacts.py``) solve one right-hand side at a time with the factor of
-H + μI or J Jᵀ, thousands of times per minimisation.  ``potrs`` goes through ``trsm``
-(level 3) even for one column; ``rigid.linalg.cholesky_solve`` uses ``trsv`` (level 2) for a
-vector.  Prints ms per solve, one thread, for the sizes the scenes have (150 / 300: System 1 in
-2D / 3D, 1 200: the 3D 200 × 50 scene), both precisions, and k right-hand sides at once.
+The Newton method's subproblem and landings (``rigid/newton/subproblem.py``, ``landing.py``)
+and the dense contact projection (``rigid/newton/contacts.py``) solve one right-hand side at
+a time with the factor of H + μI or J Jᵀ, thousands of times per minimisation.  ``potrs``
+goes through ``trsm`` (level 3) even for one column; ``rigid.linalg.cholesky_solve`` uses
+``trsv`` (level 2) for a vector.  Prints ms per solve, one thread, for the sizes the scenes
+have (150 / 300: System 1 in 2D / 3D, 1 200: the 3D 200 × 50 scene), both precisions, and k
+right-hand sides at once.
 
     python benchmarks/bench_cholesky_solve.py
 """

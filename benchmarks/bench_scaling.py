@@ -11,8 +11,8 @@ process, for its peak memory (ru_maxrss) and a warm numba cache. The columns:
 - **LAMMPS**: LAMMPS ``pair_style colloid`` E+F, plain cutoff, same skin, in the same process;
 - **Hessian**: E+F+Hessian (BSR);
 - **iteration**: wall time per iteration of ``minimise(method="auto")``: Newton up to
-  ``DENSE_LIMIT`` coordinates, L-BFGS beyond; with the calculator's default skin (0.05 ×
-  cutoff), while the E+F columns use LAMMPS's 2 Å;
+  ``NewtonOptions.dense_limit`` coordinates, L-BFGS beyond; with the calculator's default
+  skin (0.05 × cutoff), while the E+F columns use LAMMPS's 2 Å;
 - **to gtol 1e-3**: accepted steps until ‖g‖ first fell below 1e-3 eV/Å; **to a verified
   minimum**: the iterations (and wall time) of the whole run. Both are within a wall-time
   budget per case (``--budget``, s); ``>n`` means not reached within the budget, after n

@@ -6,15 +6,15 @@ Every trial step of the Newton method is classified by what limited it:
 * step bound, contact — cut by the no-overlap bound at a pair in the well (gap below the
   contact gap, 1.5 × the well's), approach — at a pair farther out, reach — by the largest move;
 * landed — a step that landed approaching pairs on the well, or settled contacts of its outer
-  part onto its minimum (``NewtonTrustRegion._land``);
+  part onto its minimum (``rigid/newton/landing.py``);
 * trust radius — on the trust-region boundary;
 * interior — a full Newton step;
 * escape — a step along negative curvature from a state with ‖g‖ ≤ gtol;
 
-and whether the model had negative curvature (the fields of ``TrialStep``, ``last_step``).  Phases follow the contacts formed (pairs in the
-well) against their number at the end: approach (< 25 %), first contacts (25–75 %), zipping
-(75 % up to the final count), settling (the final count reached: rolling and settling into the
-minimum).
+and whether the model had negative curvature (the fields of ``TrialStep``, ``last_step``).
+Phases follow the contacts formed (pairs in the well) against their number at the end:
+approach (< 25 %), first contacts (25–75 %), zipping (75 % up to the final count), settling
+(the final count reached: rolling and settling into the minimum).
 
 ``curved`` is the default method; ``unlanded`` the same with ``landings=0`` (the step stops
 where the first approaching pair lands); ``--option NAME=VALUE`` changes a NewtonOptions field
