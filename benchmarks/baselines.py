@@ -8,7 +8,9 @@ A benchmark that takes ``--baseline REF`` measures the working tree and REF at o
 2. :func:`run_pair` starts the baseline worktree's *own copy* of the script
    (``<worktree>/benchmarks/<script>.py``), with ``PYTHONPATH=<worktree>`` so that it imports
    its own package, and this tree's script beside it, concurrently, one process per core: both
-   sides see the same load, and each calls the API of its own commit;
+   sides see the same load, and each calls the API of its own commit
+   (``same_script=True``: REF's code runs this tree's script instead, through ``VDW_CODE``,
+   for a measurement that calls only API both commits share);
 3. the caller compares what the two printed — the rows of a ``--json`` file where both sides
    write one (:class:`Side`.json), else the Markdown tables of their output
    (:func:`merged_tables` prints them as one table, cells ``base → new (×ratio)``).
@@ -17,7 +19,8 @@ The worktrees live under ``$VDW_BASELINES`` (default ``<tmp>/ase_vdwcomposite-ba
 remove one with ``git worktree remove <path>``.  A cold worktree compiles the numba kernels in
 its first run (each benchmark warms up outside its timings).
 
-    python benchmarks/bench_equilibrium.py --only minima --baseline 7d92777
+    python benchmarks/bench_equilibrium.py --baseline 7d92777 --same-script
+    python benchmarks/bench_newton_variants.py --fractions 0.30 --seeds 1,2 --baseline 7d92777
     python benchmarks/baselines.py 7d92777          # only check REF out, print its path
 """
 import json

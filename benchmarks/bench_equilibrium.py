@@ -307,7 +307,7 @@ def target_table(truths, paper_rows):
     base = [p for p in paper_rows if p["fraction"] == 0.30] or paper_rows
     print("\n## 3. Against the paper's method, in the same run\n")
     if not base:
-        print("(the baseline did not run)")
+        print("(the paper's method did not run)")
         return
     b = next((r for r in base[0]["rows"] if r["gtol"] == 0.01), None)
     total = sum(t["time"] for t in ours)
@@ -432,6 +432,8 @@ def against_baseline(a, argv):
         print(baselines.merged_tables(base.stdout, new.stdout))
     else:
         side_by_side(base, new, a.baseline)
+        if a.only == "errors":  # the other tables, cell by cell
+            print(baselines.merged_tables(base.stdout, new.stdout))
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(dict(base=base.json, new=new.json, ref=a.baseline), fh, indent=1,
@@ -452,7 +454,7 @@ def main(argv=None):
                     "--baseline, per side: half the cores)")
     ap.add_argument("--only", choices=("minima", "errors"))
     ap.add_argument("--quick", action="store_true", help="1 seed, newton and lbfgs, 120 s "
-                    "baseline")
+                    "for the paper's method")
     ap.add_argument("--json", help="write the raw rows here")
     ap.add_argument("--figure", help="write the k̄, ρ̄ against gtol figure here (PNG)")
     ap.add_argument("--replot", metavar="JSON", help="tables and figure from a --json file of "

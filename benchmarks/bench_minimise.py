@@ -9,7 +9,7 @@ script adds: E(800) − E(cut), the truncation error of the potential at 400 and
 strain presets' 400 nm cutoff rests on it), and one strain step re-minimised.
 
 System 1: 25 aggregates of 15 + 25 of 5 particles (DLA, RSA start, min gap 5 Å), 2D, square
-periodic cell of side 3900 nm, Everaers vdW (R = 50 nm, σ = 0.34 nm, A = 1e-19 J).  Baselines
+periodic cell of side 3900 nm, Everaers vdW (R = 50 nm, σ = 0.34 nm, A = 1e-19 J).  Plain methods
 in the same run, same seeds, gtol 0.01 (800 nm): a plain scipy ``trust-exact`` on (x, y, L·θ)
 with numpy energies over all pairs (``plain_methods.PlainRigid2D``), and ASE's FIRE with
 RigidAggregates on Cartesian coordinates (time-limited).
@@ -93,25 +93,25 @@ def main():
     ap.add_argument("--gtols", default="1,0.1,0.01,0.001")
     ap.add_argument("--seed0", type=int, default=0, help="first seed")
     ap.add_argument("--cutoffs", default="800,400,200", help="nm")
-    ap.add_argument("--baseline-seeds", type=int, default=None,
-                    help="seeds for the two baselines (default: all)")
-    ap.add_argument("--baseline-time-limit", type=float, default=900.0, help="s per run")
+    ap.add_argument("--plain-seeds", type=int, default=None,
+                    help="seeds for the two plain methods (default: all)")
+    ap.add_argument("--plain-time-limit", type=float, default=900.0, help="s per run")
     ap.add_argument("--fire-time-limit", type=float, default=300.0, help="s per run")
     ap.add_argument("--maxiter", type=int, default=20000)
     ap.add_argument("--continue-iter", type=int, default=2000,
                     help="iteration cap of the continuation to gtol/10")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--baselines-only", action="store_true",
+    ap.add_argument("--plain-only", action="store_true",
                     help="skip the method × cutoff × gtol table")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.methods, args.gtols, args.cutoffs = 1, "newton", "0.1,0.01", "800,400"
         args.continue_iter = 200
-        args.baseline_seeds, args.baseline_time_limit, args.fire_time_limit = 1, 300.0, 60.0
+        args.plain_seeds, args.plain_time_limit, args.fire_time_limit = 1, 300.0, 60.0
     methods = args.methods.split(",")
     gtols = [float(g) for g in args.gtols.split(",")]
     cutoffs = [float(c) for c in args.cutoffs.split(",")]
-    nbase = args.seeds if args.baseline_seeds is None else args.baseline_seeds
+    nbase = args.seeds if args.plain_seeds is None else args.plain_seeds
 
     # warm the numba caches outside the timings
     w = system1(1000)
@@ -120,7 +120,7 @@ def main():
         minimise(w, gtol=10.0, method=m, maxiter=2)
 
     rows = []
-    for seed in range(args.seed0, args.seed0 + (0 if args.baselines_only else args.seeds)):
+    for seed in range(args.seed0, args.seed0 + (0 if args.plain_only else args.seeds)):
         start = system1(seed)
         for cut in cutoffs:
             for method in methods:
@@ -177,7 +177,7 @@ def main():
                       f"{mean('nfev'):.0f} | {mean('energy'):.1f} | {amax('dE'):.3g}{capped} | "
                       f"{amax('dk'):.2g} | {amax('drho'):.2g} | {amax('e800'):.2g} |")
 
-    print("\n## Baselines (800 nm, gtol 0.01), same seeds, measured back to back\n")
+    print("\n## Plain methods (800 nm, gtol 0.01), same seeds, measured back to back\n")
     print("| seed | auto s (it) | newton s (it) | plain scipy trust-exact s (it) | plain / auto | "
           "FIRE s (steps) | FIRE / auto | k̄ auto / newton / plain | "
           "ρ̄ auto / newton / plain (Å⁻¹) |")
@@ -193,7 +193,7 @@ def main():
             ours[m] = (res, measures(a))
         plain = PlainRigid2D(start, R, units.PAPER_SIGMA, units.PAPER_HAMAKER, 8000.0)
         with np.errstate(invalid="ignore", divide="ignore"):
-            x, out, tp = plain.minimise(0.01, time_limit=args.baseline_time_limit)
+            x, out, tp = plain.minimise(0.01, time_limit=args.plain_time_limit)
         pa = start.copy()
         pa.positions[:, :2] = plain.positions(x)
         RigidAggregates.attach(pa)
