@@ -123,14 +123,27 @@ def _check_imports(tree):
                          f"({out.stderr.strip()[-200:]})")
 
 
+def _warm(sides, code):
+    """Run ``code`` in both sides' trees at once (compiles their numba caches, so that the
+    timed runs start together and see the same load)."""
+    procs = [subprocess.Popen([sys.executable, "-c", code], cwd=Path(s.command[1]).parent,
+                              env=_environment(s.tree), stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for s in sides]
+    for side, proc in zip(sides, procs):
+        _, err = proc.communicate()
+        if proc.returncode:
+            raise SystemExit(f"{side.label}: warm-up failed: {err.strip()[-2000:]}")
+
+
 def run_pair(script, args, ref, *, base_args=(), new_args=(), json_option="--json",
-             same_script=False, echo=True):
+             same_script=False, warm=None, echo=True):
     """Run ``benchmarks/<script>`` of REF's worktree and of this tree concurrently.
 
     ``args`` go to both sides, ``base_args`` and ``new_args`` to one (an option only one
     version knows).  A side whose script defines ``json_option`` writes its rows there, read
     back as :attr:`Side.json`.  ``same_script``: the base side runs this tree's script on REF's
-    code (``VDW_CODE``), for a measurement that calls only API both commits share.  Returns
+    code (``VDW_CODE``), for a measurement that calls only API both commits share.  ``warm``:
+    Python code run first in both trees at once (in their ``benchmarks/``), untimed.  Returns
     (base, new); exits if either failed.
     """
     name = Path(script).name
@@ -151,6 +164,8 @@ def run_pair(script, args, ref, *, base_args=(), new_args=(), json_option="--jso
     if echo:
         for side in sides:
             print(f"- {side.label}: {side.tree} — {' '.join(side.command[1:])}", flush=True)
+    if warm:
+        _warm(sides, warm)
     procs = []
     for side in sides:
         out = open(tmp / f"{len(procs)}.out", "w+")
@@ -159,9 +174,15 @@ def run_pair(script, args, ref, *, base_args=(), new_args=(), json_option="--jso
                                              env=_environment(side.tree), stdout=out,
                                              stderr=err, text=True),
                       out, err, time.perf_counter()))
+    running = list(procs)
+    while running:  # each side's wall time to its own end
+        for item in list(running):
+            side, proc, _, _, t0 = item
+            if proc.poll() is not None:
+                side.returncode, side.wall = proc.returncode, time.perf_counter() - t0
+                running.remove(item)
+        time.sleep(0.2)
     for side, proc, out, err, t0 in procs:
-        side.returncode = proc.wait()
-        side.wall = time.perf_counter() - t0
         out.seek(0)
         err.seek(0)
         side.stdout, side.stderr = out.read(), err.read()

@@ -426,7 +426,8 @@ def against_baseline(a, argv):
     args += ["--workers", str(a.workers or max(1, baselines.cores() // 2))]
     new_args = [x for o in a.option for x in ("--option", o)]
     base, new = baselines.run_pair(__file__, args, a.baseline, new_args=new_args,
-                                   same_script=a.same_script)
+                                   same_script=a.same_script,
+                                   warm="import bench_equilibrium as b; b.warm()")
     if base.json is None or new.json is None:
         print(f"\n(base {a.baseline} writes no --json: its tables merged with this tree's)")
         print(baselines.merged_tables(base.stdout, new.stdout))
