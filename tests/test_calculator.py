@@ -256,7 +256,7 @@ def test_parameters_edited_in_place_without_atoms_argument():
 
 def test_builder_never_overlaps_an_aggregate_with_its_own_image():
     built = 0
-    for seed in range(8):  # seeds 1, 3, 4 used to give self-overlapping scenes
+    for seed in range(8):  # seeds 1, 3, 4 place a chain that could wrap onto its own image
         try:
             atoms = random_composite([12], lengths=[4200.0, 4200.0], seed=seed)
         except RuntimeError as err:  # a chain too long for this cell: said so, not built
