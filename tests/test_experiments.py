@@ -3,9 +3,11 @@ tiny ensembles (local processes, a Dask LocalCluster, reruns, failures)."""
 import csv
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
+from ase.io import read
 
 from ase_vdwcomposite import units
 from ase_vdwcomposite.analysis import Table
@@ -225,13 +227,23 @@ def test_rerun_skips_finished_members_and_other_presets_reuse_the_runs(tiny, cap
 
 @pytest.mark.slow
 def test_dask_cluster_gives_the_same_tables_as_local_processes(tiny, tmp_path):
+    # the cluster reruns one member (the other is reused from the local run's files): its
+    # frames and the ensemble table must equal the local processes'
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+    shutil.copytree(tiny / "runs", tmp_path / "runs")
+    member = sorted((tmp_path / "runs").glob("*/seed02.traj"))[0]
+    for path in member.parent.glob("seed02.*"):
+        path.unlink()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as cluster:
         assert main(["paper", "strain", "--out", str(tmp_path), "--scheduler",
                      cluster.scheduler_address, *TINY]) == 0
-    local = (tiny / "strain" / "ensemble_f0.30.csv").read_text()
-    assert (tmp_path / "strain" / "ensemble_f0.30.csv").read_text() == local
+    local = read(tiny / "runs" / member.parent.name / "seed02.traj", ":")
+    ours = read(member, ":")
+    assert len(ours) == len(local) == 9
+    assert all(np.array_equal(a.positions, b.positions) for a, b in zip(ours, local))
+    table = (tiny / "strain" / "ensemble_f0.30.csv").read_text()
+    assert (tmp_path / "strain" / "ensemble_f0.30.csv").read_text() == table
 
 
 def test_a_bad_setting_is_refused_before_any_member_runs(tmp_path, capsys):
