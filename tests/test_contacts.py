@@ -282,7 +282,7 @@ def test_the_step_bound_over_the_pairs_within_reach_is_the_bound_over_all_pairs(
 def test_the_step_bounds_particle_motion_is_the_rigid_motion_of_the_step(dim):
     # particle_motion (one numba pass) against numpy: v = δc + θ × arm, the lever (arm from
     # the pivot) split about the rotation axis, |θ| and the remainder bound (θ²/2 + θ³/6)|lever|
-    from ase_vdwcomposite.rigid.system import particle_motion
+    from ase_vdwcomposite.rigid.path_bound import particle_motion
     system = RigidSystem(touching(dim))
     rng = np.random.default_rng(2)
     system.pivots = rng.normal(size=system.pivots.shape) * 300.0

@@ -1,5 +1,6 @@
 """Rigid aggregates: body coordinates (``bodies.py``), the ASE constraint (``constraint.py``),
-the energy over rigid-body coordinates (``jacobian.py``, ``system.py``), the minimisers
+the energy over rigid-body coordinates (``jacobian.py``, ``system.py``; the step bound's kernels
+``path_bound.py``), the minimisers
 (``minimise.py`` the front door; ``newton/`` trust-region Newton with curved steps,
 ``lbfgs.py``, ``scipy_adapter.py``, ``handover.py`` the minimum test after a gradient method;
 ``optimizer.py`` as an ASE optimiser), and ``RigidBodyFilter`` for ASE's optimisers
