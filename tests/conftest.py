@@ -20,12 +20,26 @@ Trajectories
     ``drifting_frames``, ``write_run``  frames of aggregates drifting rigidly, with results
 Fixtures: none yet (a run that several modules read goes here, made once per pytest run)
 """
+import os
+
 import numpy as np
 from ase import Atoms
+from threadpoolctl import threadpool_limits
 
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise
 from ase_vdwcomposite.build.simple import random_composite
 from ase_vdwcomposite.rigid.system import RigidSystem
+
+_LIMITS = []
+
+
+def pytest_configure(config):
+    """Under pytest-xdist the two test processes share the two cores: one BLAS thread each
+    (BLAS threads that wait for a core they cannot get made numpy's dense algebra several
+    times slower)."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
+
 
 #: The particle radius of these scenes, Å.
 R = 500.0
