@@ -20,6 +20,7 @@ Trajectories
     ``drifting_frames``, ``write_run``  frames of aggregates drifting rigidly, with results
 Fixtures: none yet (a run that several modules read goes here, made once per pytest run)
 """
+import dataclasses
 import os
 
 import numpy as np
@@ -28,17 +29,25 @@ from threadpoolctl import threadpool_limits
 
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise
 from ase_vdwcomposite.build.simple import random_composite
+from ase_vdwcomposite.experiments.runs import StrainCase, warm_build, warm_strain
 from ase_vdwcomposite.rigid.system import RigidSystem
 
 _LIMITS = []
 
 
 def pytest_configure(config):
-    """Under pytest-xdist the two test processes share the two cores: one BLAS thread each
-    (BLAS threads that wait for a core they cannot get made numpy's dense algebra several
-    times slower)."""
-    if os.environ.get("PYTEST_XDIST_WORKER"):
+    """Under pytest-xdist the test processes share the cores: one BLAS thread each (BLAS
+    threads that wait for a core they cannot get made numpy's dense algebra several times
+    slower), and the first two compile the numba kernels side by side before their tests, as
+    an ensemble's workers do (:mod:`ase_vdwcomposite.experiments.runs`): the strain run's in
+    one, the build's and the analysis's in the other, so that each kernel compiles once into
+    the cache instead of in every process that meets it first (a few seconds once cached)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    if worker:
         _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
+        warm = {"gw0": warm_strain, "gw1": warm_build}.get(worker)
+        if warm is not None:
+            warm(dataclasses.asdict(StrainCase(0.30)))
 
 
 #: The particle radius of these scenes, Å.

@@ -40,11 +40,14 @@ minimiser's own bounds (brute force over every pair of particles and its periodi
 Each run takes one of ``RigidNewton``, ``minimise(method="newton")`` and
 ``minimise(method="lbfgs")``, from an initial trust radius of 10 Å or 1 000 Å, with ``fraction``
 0.1 (the default), 0.5 or 0.9.  ``-m "not slow"`` runs :data:`FAST` cases of every generator in
-2D and in 3D (48); the slow suite :data:`SLOW` of each (1 040).  The tests of the checker
+2D and in 3D (48); the slow suite :data:`SLOW` of each (560; ``VDW_HARD_CASES=130`` in the
+environment runs 1 040).  The tests of the checker
 itself (after the property tests) feed it broken states and paths directly; failures found are
 kept at the end as plain tests: a step that is not finite is not safe, and a scipy method's
 non-finite trial point is rejected.
 """
+import os
+
 import numpy as np
 import pytest
 from ase import Atoms
@@ -72,8 +75,9 @@ GTOL = 1e-5
 CURVATURE_TOL = 1e-10
 #: Iterations per run: enough for most starts to reach a minimum, few enough for 1 000 cases
 MAXITER = 150
-#: Cases per generator and dimension: fast subset and slow suite
-FAST, SLOW = 6, 130
+#: Cases per generator and dimension: fast subset and slow suite (the CI's share of the test
+#: time; VDW_HARD_CASES sets more)
+FAST, SLOW = 6, int(os.environ.get("VDW_HARD_CASES", "70"))
 #: Samples of a step's path at most before the lower bound of its gap counts as inconclusive
 MAX_SAMPLES = 1 << 14
 
