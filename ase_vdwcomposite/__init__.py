@@ -8,7 +8,7 @@ ASE calculator: :class:`CompositeCalculator` (``calculators/composite.py``); vis
 aggregates: :class:`RigidAggregates` (``rigid/``); strain runs: ``protocols.run_strain``
 (``protocols/``).
 """
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from . import units
 from .calculators.bonds import BondState, advance, create_bonds
