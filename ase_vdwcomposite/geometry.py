@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import jit
-from .errors import AggregateError, GeometryError
+from .errors import AggregateError, GeometryError, plain
 
 #: Relative tolerance on the contact distance 2R that joins particles of one aggregate (the
 #: builders place them at 2R to rounding; beyond it a contact is broken, docs/model.md §5).
@@ -123,16 +123,30 @@ class Scene:
 
 
 def particle_radius(atoms, radius=None):
-    """Particle radius R, Å: ``radius`` if given, else ``atoms.info['radius']`` (what the
-    builders write); ValueError when neither is known or it is not a positive length."""
+    """The particle radius R of ``atoms``, Å: ``radius`` if given, else ``atoms.info['radius']``
+    (what the builders write), else the radius the attached calculator's energy uses (its
+    ``radius_for(atoms)``, as :class:`~ase_vdwcomposite.CompositeCalculator` has).
+
+    Raises ValueError when none is known, when it is not a positive length, or when two of
+    them disagree (naming both): the structure and the energy cannot use two radii."""
+    info = atoms.info.get("radius")
+    calc = atoms.calc
+    energy = calc.radius_for(atoms) if callable(getattr(calc, "radius_for", None)) else None
     if radius is None:
-        radius = atoms.info.get("radius")
-        if radius is None:
-            raise ValueError("the particle radius is unknown: pass radius= (Å) or set "
-                             "atoms.info['radius']")
+        radius = info if info is not None else energy
+    if radius is None:
+        raise ValueError("the particle radius is unknown: atoms.info has no 'radius' and the "
+                         "calculator gives none; pass radius= (Å) or set atoms.info['radius']")
     radius = float(radius)
     if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive length in Å, got {radius:g}")
+        raise ValueError(f"radius must be a positive length in Å, got {plain(radius)}")
+    if info is not None and float(info) != radius:
+        raise ValueError(f"the particle radius {plain(radius)} Å disagrees with "
+                         f"atoms.info['radius'] = {plain(float(info))} Å")
+    if energy is not None and float(energy) != radius:
+        raise ValueError(f"the particle radius {plain(radius)} Å disagrees with the "
+                         f"{type(calc).__name__}'s {plain(float(energy))} Å (the radius its "
+                         "energy uses): give both the same radius")
     return radius
 
 

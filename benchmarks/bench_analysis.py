@@ -243,6 +243,8 @@ def block_table(sides, repeat=2):
 def accuracy_table(n_networks=10):
     import mpmath as mp
 
+    from ase_vdwcomposite.testing import mp_resistances
+
     print("## Accuracy of σ̄ against 100-digit mpmath (14 nodes, 24 edges, ratios up to 1e30)"
           "\n")
     rng = np.random.default_rng(5)
@@ -258,21 +260,9 @@ def accuracy_table(n_networks=10):
         r = rng.uniform(500, 5000, (n, n))
         iu = np.triu_indices(n, 1)
         R = effective_resistances(n, a, b, g)
+        Rm = mp_resistances(n, a, b, g)
         with mp.workdps(100):
-            L = mp.zeros(n, n)
-            for x, y, w in zip(a, b, g):
-                x, y, w = int(x), int(y), mp.mpf(float(w))
-                L[x, y] -= w
-                L[y, x] -= w
-                L[x, x] += w
-                L[y, y] += w
-            G = L[1:, 1:] ** -1
-
-            def green(i, j):
-                return mp.mpf(0) if i == 0 or j == 0 else G[i - 1, j - 1]
-
-            ref = mp.fsum(mp.mpf(r[i, j]) / (green(i, i) + green(j, j) - 2 * green(i, j))
-                          for i, j in zip(*iu))
+            ref = mp.fsum(mp.mpf(r[i, j]) / Rm[i][j] for i, j in zip(*iu))
             Lf = np.zeros((n, n))
             np.add.at(Lf, (a, b), -g)
             np.add.at(Lf, (b, a), -g)

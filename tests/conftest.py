@@ -15,7 +15,6 @@ Scenes
 Checks and references
     ``reduced_gradient_norm``  ‖g‖ from the calculator's forces, independent of the minimiser
     ``intra_distances``        distances within aggregates (unchanged iff every one is rigid)
-    ``mp_resistances``         all-pairs effective resistances with mpmath
 Trajectories
     ``drifting_frames``, ``write_run``  frames of aggregates drifting rigidly, with results
 Fixtures: none yet (a run that several modules read goes here, made once per pytest run)
@@ -48,6 +47,16 @@ def pytest_configure(config):
         warm = {"gw0": warm_strain, "gw1": warm_build}.get(worker)
         if warm is not None:
             warm(dataclasses.asdict(StrainCase(0.30)))
+
+
+#: The test files that take longest, started first: with a file per process
+#: (``--dist loadfile``) the last file to start decides when the run ends.
+LONGEST = ("test_readme.py", "test_no_overlap_properties.py", "test_experiments.py",
+           "test_ensemble.py", "test_rigid_filter.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: item.path.name not in LONGEST)  # (stable: order within kept)
 
 
 #: The particle radius of these scenes, Å.
@@ -165,29 +174,6 @@ def two_approaching(dim, gaps=(40.0, 45.0)):
 
 
 # --- references and trajectories of the analysis tests -------------------------------------
-def mp_resistances(n, a, b, g, dps=100):
-    """All-pairs effective resistances with mpmath (``dps`` digits) of the network of ``n``
-    nodes and edges ``a``–``b`` of conductances ``g``: R_ij = G_ii + G_jj − 2 G_ij, G the
-    inverse of the Laplacian grounded at node 0 (one connected network)."""
-    import mpmath as mp
-    with mp.workdps(dps):
-        L = mp.zeros(n, n)
-        for x, y, w in zip(a, b, g):
-            if x != y:
-                w = mp.mpf(float(w))
-                L[x, y] -= w
-                L[y, x] -= w
-                L[x, x] += w
-                L[y, y] += w
-        G = L[1:, 1:] ** -1
-
-        def green(i, j):
-            return mp.mpf(0) if i == 0 or j == 0 else G[i - 1, j - 1]
-
-        return [[green(i, i) + green(j, j) - 2 * green(i, j) for j in range(n)]
-                for i in range(n)]
-
-
 def drifting_frames(n_frames, seed, drift=15.0):
     """Frames of a small 2D composite whose aggregates drift rigidly by about ``drift`` Å per
     frame, redrawn where particles of different aggregates would overlap (an error)."""

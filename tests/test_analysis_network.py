@@ -4,7 +4,7 @@ import networkx as nx
 import numpy as np
 import pytest
 from ase import Atoms
-from conftest import mp_resistances
+from ase_vdwcomposite.testing import mp_resistances
 
 from ase_vdwcomposite.analysis import (GapError, Simmons, Threshold, electrical_graph,
                                        electrical_network, interaction_graph, network_measures,

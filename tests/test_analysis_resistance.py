@@ -2,7 +2,7 @@
 import mpmath as mp
 import numpy as np
 import pytest
-from conftest import mp_resistances
+from ase_vdwcomposite.testing import mp_resistances
 
 from ase_vdwcomposite.analysis import effective_resistances, periodic_conductance
 

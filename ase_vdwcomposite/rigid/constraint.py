@@ -12,38 +12,11 @@ every frame, and :meth:`RigidAggregates.attach` rebuilds it with one call.
 """
 import numpy as np
 
-from ..errors import AggregateError, plain
-from ..geometry import CONTACT_TOLERANCE, Scene, aggregate_overlap, equal_arrays
+from ..errors import AggregateError
+from ..geometry import (CONTACT_TOLERANCE, Scene, aggregate_overlap, equal_arrays,
+                        particle_radius)
 from ..neighbours import aggregate_images
 from .bodies import RigidBodies
-
-
-def rigid_radius(atoms, radius=None):
-    """The particle radius R of the aggregates of ``atoms``, Å: ``radius`` if given, else
-    ``atoms.info['radius']``, else the radius the attached calculator's energy uses (its
-    ``radius_for(atoms)``, as :class:`~ase_vdwcomposite.CompositeCalculator` has).
-
-    Raises ValueError when none is known, when it is not a positive length, or when two of
-    them disagree (naming both): the structure and the energy cannot use two radii."""
-    info = atoms.info.get("radius")
-    calc = atoms.calc
-    energy = calc.radius_for(atoms) if callable(getattr(calc, "radius_for", None)) else None
-    if radius is None:
-        radius = info if info is not None else energy
-    if radius is None:
-        raise ValueError("the particle radius is unknown: atoms.info has no 'radius' and the "
-                         "calculator gives none; pass radius= (Å) or set atoms.info['radius']")
-    radius = float(radius)
-    if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius must be a positive length in Å, got {plain(radius)}")
-    if info is not None and float(info) != radius:
-        raise ValueError(f"the particle radius {plain(radius)} Å disagrees with "
-                         f"atoms.info['radius'] = {plain(float(info))} Å")
-    if energy is not None and float(energy) != radius:
-        raise ValueError(f"the particle radius {plain(radius)} Å disagrees with the "
-                         f"{type(calc).__name__}'s {plain(float(energy))} Å (the radius its "
-                         "energy uses): give both the same radius")
-    return radius
 
 
 def scene_of(atoms):
@@ -64,7 +37,7 @@ class RigidAggregates:
         may straddle periodic boundaries (they are unwrapped along their contacts).
     radius : float, optional
         Particle radius R, Å; contacts are at centre distance 2R.  Default:
-        ``atoms.info['radius']``, else the attached calculator's (:func:`rigid_radius`); a
+        ``atoms.info['radius']``, else the attached calculator's (:func:`~ase_vdwcomposite.geometry.particle_radius`); a
         radius that disagrees with either is refused (ValueError).
     tolerance : float
         Relative tolerance of a contact distance (default 1e-4).
@@ -75,7 +48,7 @@ class RigidAggregates:
     """
 
     def __init__(self, atoms, radius=None, tolerance=CONTACT_TOLERANCE):
-        self.radius, self.tolerance = rigid_radius(atoms, radius), float(tolerance)
+        self.radius, self.tolerance = particle_radius(atoms, radius), float(tolerance)
         self._scene_key = None
         scene = self.scene(atoms)
         self.dim = scene.dim

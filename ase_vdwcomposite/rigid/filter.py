@@ -23,8 +23,9 @@ import numpy as np
 from ase.optimize.optimize import OptimizableAtoms
 
 from ..errors import plain
+from ..geometry import particle_radius
 from .bodies import left_jacobian, rotation_angles, rotation_matrices
-from .constraint import RigidAggregates, rigid_radius
+from .constraint import RigidAggregates
 
 
 class RigidBodyFilter:
@@ -35,7 +36,7 @@ class RigidBodyFilter:
     atoms : ase.Atoms
         With a calculator giving forces; the aggregates come from the attached
         :class:`RigidAggregates` (one is attached from the tags and the particle radius —
-        ``info['radius']``, else the calculator's, :func:`~.constraint.rigid_radius` — when
+        ``info['radius']``, else the calculator's, :func:`~ase_vdwcomposite.geometry.particle_radius` — when
         there is none).  A radius of the constraint, ``info`` or the calculator that
         disagrees with another is refused (ValueError).
     length : float, optional
@@ -46,7 +47,7 @@ class RigidBodyFilter:
     def __init__(self, atoms, length=None):
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
         if con is not None:
-            rigid_radius(atoms, con.radius)
+            particle_radius(atoms, con.radius)
         self.atoms = atoms
         self.constraint = con if con is not None else RigidAggregates.attach(atoms)
         self.length = float(self.constraint.radius if length is None else length)

@@ -12,9 +12,9 @@ import scipy.sparse
 
 from .._jit import jit
 from ..errors import plain
-from ..geometry import Scene
+from ..geometry import Scene, particle_radius
 from .bodies import rotation_angles, rotation_matrices
-from .constraint import RigidAggregates, rigid_radius
+from .constraint import RigidAggregates
 from ..calculators.vdw import PairHessian
 from .path_bound import pair_path_bound, particle_motion
 from .jacobian import (rigid_curvature_coo, rigid_curvature_dense, rigid_gradient,
@@ -112,7 +112,7 @@ class RigidSystem:
         the Newton method and the minimum test, the property ``hessian``
         (:class:`CalculatorTerm`).  Aggregates come from the attached
         :class:`RigidAggregates`, or from the tags and the particle radius
-        (``info['radius']``, else the calculator's: :func:`~.constraint.rigid_radius`) when
+        (``info['radius']``, else the calculator's: :func:`~ase_vdwcomposite.geometry.particle_radius`) when
         none is attached; radii of the constraint, ``info`` and the calculator that disagree
         are refused (ValueError).
     length : float, optional
@@ -133,10 +133,10 @@ class RigidSystem:
         else:  # any ASE calculator, through its public properties
             self.terms = [CalculatorTerm(atoms, calc)]
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
-        if con is None:  # the radius from info, else the calculator's (rigid_radius)
+        if con is None:  # the radius from info, else the calculator's (particle_radius)
             con = RigidAggregates(atoms)
         else:  # the constraint's radius, refused when info or the calculator disagree
-            rigid_radius(atoms, con.radius)
+            particle_radius(atoms, con.radius)
         self.constraint = con
         self.atoms = atoms
         self.radius = con.radius
