@@ -19,8 +19,9 @@ Trajectories
     ``drifting_frames``, ``write_run``  frames of aggregates drifting rigidly, with results
 Fixtures: none yet (a run that several modules read goes here, made once per pytest run)
 """
-import dataclasses
 import os
+import subprocess
+import sys
 
 import numpy as np
 from ase import Atoms
@@ -28,7 +29,6 @@ from threadpoolctl import threadpool_limits
 
 from ase_vdwcomposite import CompositeCalculator, RigidAggregates, minimise
 from ase_vdwcomposite.build.simple import random_composite
-from ase_vdwcomposite.experiments.runs import StrainCase, warm_build, warm_strain
 from ase_vdwcomposite.rigid.system import RigidSystem
 
 _LIMITS = []
@@ -37,16 +37,29 @@ _LIMITS = []
 def pytest_configure(config):
     """Under pytest-xdist the test processes share the cores: one BLAS thread each (BLAS
     threads that wait for a core they cannot get made numpy's dense algebra several times
-    slower), and the first two compile the numba kernels side by side before their tests, as
-    an ensemble's workers do (:mod:`ase_vdwcomposite.experiments.runs`): the strain run's in
-    one, the build's and the analysis's in the other, so that each kernel compiles once into
-    the cache instead of in every process that meets it first (a few seconds once cached)."""
-    worker = os.environ.get("PYTEST_XDIST_WORKER")
-    if worker:
+    slower)."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
         _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
-        warm = {"gw0": warm_strain, "gw1": warm_build}.get(worker)
-        if warm is not None:
-            warm(dataclasses.asdict(StrainCase(0.30)))
+
+
+#: What compiles the numba kernels into their cache (``experiments.runs``' warm-ups, as an
+#: ensemble's workers run them): the strain run's kernels, and the build's and analysis's.
+WARM_UPS = ("warm_strain", "warm_build")
+
+
+def pytest_sessionstart(session):
+    """Before the test processes start (pytest-xdist's controller), compile the numba kernels
+    once, side by side in two processes: otherwise every test process, and every command-line
+    test's interpreter, compiles the kernels it meets before the cache has them (a cold
+    cache cost the suite ~100 s).  A few seconds when the cache is warm."""
+    if os.environ.get("PYTEST_XDIST_WORKER") or not session.config.getoption("numprocesses",
+                                                                             None):
+        return
+    code = ("import dataclasses, sys; from ase_vdwcomposite.experiments import runs; "
+            "getattr(runs, sys.argv[1])(dataclasses.asdict(runs.StrainCase(0.30)))")
+    procs = [subprocess.Popen([sys.executable, "-c", code, name]) for name in WARM_UPS]
+    for proc in procs:
+        proc.wait()
 
 
 #: The test files that take longest, started first: with a file per process
