@@ -78,7 +78,7 @@ def measures(atoms):
 
 
 def state(atoms, positions=None):
-    """E (eV), k̄, ρ̄ (Å⁻¹ units of the analysis) of ``atoms`` (or of it at ``positions``)."""
+    """E (eV), k̄, ρ̄ (1/Å: the 3 nm threshold, g = 1) of ``atoms`` (or of it at ``positions``)."""
     from ase_vdwcomposite import CompositeCalculator, RigidAggregates
     a = atoms.copy()
     if positions is not None:
@@ -351,7 +351,7 @@ def figure(truths, cross, ver, path):
             axes[1].plot([v["gtol"] for v in vr], [v["rhobar"] for v in vr], "s", mfc="none",
                          color=col)
     for ax, lab in zip(axes, ("k̄ (mean weighted degree, 3 nm)",
-                              "ρ̄ = 1/σ̄ ((contacts·Å)⁻¹, 3 nm)")):
+                              "ρ̄ = 1/σ̄ (1/Å, 3 nm)")):
         ax.set_xscale("log")
         ax.invert_xaxis()
         ax.set_xlabel("gtol (eV/Å): ‖g‖ at the stop")

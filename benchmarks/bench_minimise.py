@@ -180,7 +180,7 @@ def main():
     print("\n## Plain methods (800 nm, gtol 0.01), same seeds, measured back to back\n")
     print("| seed | auto s (it) | newton s (it) | plain scipy trust-exact s (it) | plain / auto | "
           "FIRE s (steps) | FIRE / auto | k̄ auto / newton / plain | "
-          "ρ̄ auto / newton / plain (Å⁻¹) |")
+          "ρ̄ auto / newton / plain (1/Å) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for seed in range(args.seed0, args.seed0 + nbase):
         start = system1(seed)

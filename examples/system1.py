@@ -24,7 +24,7 @@ from ase_vdwcomposite.plotting import plot_structure  # noqa: E402
 def describe(label, atoms):
     m = network_measures(atoms, conduction=Threshold(3 * units.nm))
     print(f"{label:<10} E = {atoms.get_potential_energy():10.3f} eV   k̄ = {m['kbar']:.3f}   "
-          f"ρ̄ = {m['rhobar']:.3e} (g·Å)⁻¹   components {m['n_components']}")
+          f"ρ̄ = {m['rhobar']:.3e} 1/Å   components {m['n_components']}")
     return m
 
 

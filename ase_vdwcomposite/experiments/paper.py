@@ -263,7 +263,7 @@ def ensure_tables(exp, runs, models, tag, log=None, failures=None):
 # --- ensemble tables ------------------------------------------------------------------------
 def summary_table(tables, label, unit=None):
     """The ensemble mean and standard error over runs of the columns the report uses:
-    ``time`` (s), ``strain``, ``kbar``, ``inverse_kbar``, ``rhobar`` ((g·Å)⁻¹; inf when a run
+    ``time`` (s), ``strain``, ``kbar``, ``inverse_kbar``, ``rhobar`` (1/(g·Å); inf when a run
     has no conducting network), ``log10_rhobar``, ``sigmabar`` (g·Å) and ``stress`` (total
     bond stress Σ|σ_b|, MPa), each with ``<name>_sem``; ``n_runs``.  ``unit`` is the model's
     conductance unit g (default: as the run tables say; ``"1"`` for a threshold)."""
