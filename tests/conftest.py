@@ -20,8 +20,6 @@ Trajectories
 Fixtures: none yet (a run that several modules read goes here, made once per pytest run)
 """
 import os
-import subprocess
-import sys
 
 import numpy as np
 from ase import Atoms
@@ -40,26 +38,6 @@ def pytest_configure(config):
     slower)."""
     if os.environ.get("PYTEST_XDIST_WORKER"):
         _LIMITS.append(threadpool_limits(limits=1, user_api="blas"))
-
-
-#: What compiles the numba kernels into their cache (``experiments.runs``' warm-ups, as an
-#: ensemble's workers run them): the strain run's kernels, and the build's and analysis's.
-WARM_UPS = ("warm_strain", "warm_build")
-
-
-def pytest_sessionstart(session):
-    """Before the test processes start (pytest-xdist's controller), compile the numba kernels
-    once, side by side in two processes: otherwise every test process, and every command-line
-    test's interpreter, compiles the kernels it meets before the cache has them (a cold
-    cache cost the suite ~100 s).  A few seconds when the cache is warm."""
-    if os.environ.get("PYTEST_XDIST_WORKER") or not session.config.getoption("numprocesses",
-                                                                             None):
-        return
-    code = ("import dataclasses, sys; from ase_vdwcomposite.experiments import runs; "
-            "getattr(runs, sys.argv[1])(dataclasses.asdict(runs.StrainCase(0.30)))")
-    procs = [subprocess.Popen([sys.executable, "-c", code, name]) for name in WARM_UPS]
-    for proc in procs:
-        proc.wait()
 
 
 #: The test files that take longest, started first: with a file per process
