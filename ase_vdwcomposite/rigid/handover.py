@@ -10,6 +10,7 @@ from ..errors import OverlapError
 from .equilibrium import lowest_mode
 from .lbfgs import lbfgs
 from .newton import NewtonTrustRegion
+from .newton.options import TRUST_RADIUS
 from .scipy_adapter import scipy_minimise
 
 
@@ -40,7 +41,7 @@ def gradient_then_test(system, method, gtol, maxiter, options, callback, trial_c
                      f"stopped at a saddle: ‖g‖ = {res.gradient_norm:.3g} eV/Å but λ_min = "
                      f"{lam:.3g} eV/Å²")
             break
-        start = 10.0 if options.trust_radius is None else options.trust_radius
+        start = TRUST_RADIUS if options.trust_radius is None else options.trust_radius
         if not escape(system, energy, g, vec, start, fraction):
             res.stop("no progress", f"no downhill step along the negative curvature "
                      f"λ_min = {lam:.3g} eV/Å²")

@@ -13,6 +13,9 @@ import numpy as np
 from ...errors import plain
 from ..equilibrium import CURVATURE_TOL, DENSE_LIMIT
 
+#: The first trust radius by default, and where ``trust_radius=None`` finds no Newton step, Å.
+TRUST_RADIUS = 10.0
+
 
 @dataclass(frozen=True)
 class NewtonOptions:
@@ -64,7 +67,7 @@ class NewtonOptions:
         the projection.
     """
     fraction: float = 0.1
-    trust_radius: float | None = 10.0
+    trust_radius: float | None = TRUST_RADIUS
     max_trust_radius: float = 1e4
     max_rejections: int = 60
     radius_memory: float = 0.7

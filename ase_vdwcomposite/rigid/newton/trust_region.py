@@ -25,7 +25,7 @@ from ..equilibrium import hessian_uncertainty, lifted, lowest_mode
 from ..result import HistoryRow, MinimiseResult
 from .landing import Landing, full
 from .model import build_model, newton_norm
-from .options import NewtonOptions
+from .options import TRUST_RADIUS, NewtonOptions
 from .radius import next_radius
 from .subproblem import (trust_region_step, trust_region_step_cholesky,
                          trust_region_step_sparse)
@@ -97,8 +97,8 @@ class NewtonTrustRegion:
         self.sparse = sparse
         self.large = system.ndof >= opt.large_scene
         self._take(forces, hess)
-        self.radius = newton_norm(self.state, self.zero, self.keep, 10.0, self.max_radius) \
-            if opt.trust_radius is None else float(opt.trust_radius)
+        self.radius = float(opt.trust_radius) if opt.trust_radius is not None else \
+            newton_norm(self.state, self.zero, self.keep, TRUST_RADIUS, self.max_radius)
         self.rejections = 0
         self.failed = np.inf  # the last rejected step's length, Å
         self.alpha = 1.0
