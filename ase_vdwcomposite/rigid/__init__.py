@@ -14,7 +14,6 @@ from .optimizer import RigidNewton
 from .result import MinimiseResult
 from .system import RigidSystem
 
-__all__ = ["METHODS", "MinimiseResult", "NewtonOptions", "RigidAggregates", "RigidBodies", "RigidBodyFilter",
-           "RigidNewton",
-           "RigidSystem", "group", "left_jacobian", "minimise", "rotation_angles",
-           "rotation_matrices"]
+__all__ = ["METHODS", "MinimiseResult", "NewtonOptions", "RigidAggregates", "RigidBodies",
+           "RigidBodyFilter", "RigidNewton", "RigidSystem", "group", "left_jacobian", "minimise",
+           "rotation_angles", "rotation_matrices"]

@@ -37,8 +37,9 @@ class RigidAggregates:
         may straddle periodic boundaries (they are unwrapped along their contacts).
     radius : float, optional
         Particle radius R, Å; contacts are at centre distance 2R.  Default:
-        ``atoms.info['radius']``, else the attached calculator's (:func:`~ase_vdwcomposite.geometry.particle_radius`); a
-        radius that disagrees with either is refused (ValueError).
+        ``atoms.info['radius']``, else the attached calculator's
+        (:func:`~ase_vdwcomposite.geometry.particle_radius`); a radius that disagrees with
+        either is refused (ValueError).
     tolerance : float
         Relative tolerance of a contact distance (default 1e-4).
 

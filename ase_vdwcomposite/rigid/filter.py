@@ -36,9 +36,10 @@ class RigidBodyFilter:
     atoms : ase.Atoms
         With a calculator giving forces; the aggregates come from the attached
         :class:`RigidAggregates` (one is attached from the tags and the particle radius —
-        ``info['radius']``, else the calculator's, :func:`~ase_vdwcomposite.geometry.particle_radius` — when
-        there is none).  A radius of the constraint, ``info`` or the calculator that
-        disagrees with another is refused (ValueError).
+        ``info['radius']``, else the calculator's,
+        :func:`~ase_vdwcomposite.geometry.particle_radius` — when there is none).  A radius of
+        the constraint, ``info`` or the calculator that disagrees with another is refused
+        (ValueError).
     length : float, optional
         Rotation length scale L, Å (default: the particle radius): the coordinate of a rotation
         by θ is L·θ, its force torque / L.

@@ -112,9 +112,9 @@ class RigidSystem:
         the Newton method and the minimum test, the property ``hessian``
         (:class:`CalculatorTerm`).  Aggregates come from the attached
         :class:`RigidAggregates`, or from the tags and the particle radius
-        (``info['radius']``, else the calculator's: :func:`~ase_vdwcomposite.geometry.particle_radius`) when
-        none is attached; radii of the constraint, ``info`` and the calculator that disagree
-        are refused (ValueError).
+        (``info['radius']``, else the calculator's:
+        :func:`~ase_vdwcomposite.geometry.particle_radius`) when none is attached; radii of the
+        constraint, ``info`` and the calculator that disagree are refused (ValueError).
     length : float, optional
         Rotation length scale L, Å (default: the particle radius, 500 Å for the paper): the
         coordinate of a rotation by θ is L·θ, and its gradient component is torque / L.
