@@ -46,6 +46,7 @@ from ..rigid.constraint import RigidAggregates, scene_of
 from ..potentials.prony import Prony
 from ..rigid.minimise import DEFAULT_GTOL, METHODS, blas_single_thread, minimise
 from ..rigid.newton import NewtonOptions
+from ..rigid.newton.options import TRUST_RADIUS
 from .deformation import JammedError, Separation, deform, deformed_cell
 from ..frames import readable_frames
 from . import response
@@ -284,7 +285,7 @@ def _step(frame, settings, step, predicted):
                                    method=settings.method, maxiter=settings.maxiter))
         return relaxations[-1]  # (named in deform's error should the step still jam)
 
-    radius = NewtonOptions().trust_radius
+    radius = TRUST_RADIUS
     if np.array_equal(cell, atoms.cell.array):
         sep = Separation()  # a hold step: nothing to deform
         if predicted:  # near the last minimum: the Newton step first
