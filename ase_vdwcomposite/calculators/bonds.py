@@ -245,15 +245,16 @@ def create_bonds(atoms, horizon=DEFAULT_HORIZON, prony=None, area=DEFAULT_BOND_A
                      horizon=horizon)
 
 
-def _fractional(scene):
-    return scene.positions @ np.linalg.inv(scene.cell)
+def _fractional(scene, inverse=None):
+    return scene.positions @ (np.linalg.inv(scene.cell) if inverse is None else inverse)
 
 
-def bond_images(state, scene):
+def bond_images(state, scene, inverse=None):
     """Image shifts (B, d) int64 of the bonds for the positions of ``scene`` (re-imaging atoms
-    that were wrapped since the state was made) and the scene's fractional coordinates."""
+    that were wrapped since the state was made) and the scene's fractional coordinates;
+    ``inverse``: the inverse of the scene's cell, if known."""
     _check(state, scene)
-    frac = _fractional(scene)
+    frac = _fractional(scene, inverse)
     if not state.nbonds:
         return state.S_b, frac
     m_n = np.rint(state.frac_n - frac).astype(np.int64)
@@ -413,6 +414,7 @@ class BondTerm:
         self.state = state
         self._eta_b, self._b = state.relaxed_history()
         self._pattern = None
+        self._cell = None  # (cell bytes, its inverse, S_b, S_b @ cell) of the last compute
 
     @property
     def pattern(self):
@@ -420,10 +422,24 @@ class BondTerm:
             self._pattern = HessianPattern(self.state.natoms, self.state.i_b, self.state.j_b)
         return self._pattern
 
+    def _shifts(self, scene):
+        """S_b @ cell (B, d), Å, at ``scene``; the cell's inverse and the product are kept for
+        the next call with the same cell and images (a minimiser's many calls)."""
+        key = np.asarray(scene.cell, dtype=float).tobytes()
+        last = self._cell
+        if last is None or last[0] != key:
+            last = (key, np.linalg.inv(scene.cell), None, None)
+        S_b, _ = bond_images(self.state, scene, last[1])
+        if last[2] is not S_b:
+            last = last[:2] + (S_b, np.ascontiguousarray(S_b @ scene.cell, dtype=float))
+        self._cell = last
+        return last[3]
+
     def compute(self, scene, forces=False, virial=False, hessian=False):
+        """Energy, strains and stresses, and on request forces, virial and Hessian (scipy BSR;
+        ``hessian="blocks"``: its arrays as a :class:`~.hessian.BlockHessian`)."""
         st = self.state
-        S_b, _ = bond_images(st, scene)
-        shift_bc = np.ascontiguousarray(S_b @ scene.cell, dtype=float)
+        shift_bc = self._shifts(scene)
         if hessian:
             pat = self.pattern
             hdata = np.zeros((pat.nblocks, 3, 3))
@@ -446,5 +462,6 @@ class BondTerm:
             out["virial"] = w
         if hessian:
             hdata[self.pattern.slot_d] += hdiag
-            out["hessian"] = self.pattern.matrix(hdata)
+            blocks = isinstance(hessian, str) and hessian == "blocks"
+            out["hessian"] = (self.pattern.blocks if blocks else self.pattern.matrix)(hdata)
         return out

@@ -85,3 +85,22 @@ class HessianPattern:
         """scipy BSR matrix (3N, 3N) from block data of shape (nblocks, 3, 3)."""
         return scipy.sparse.bsr_matrix((data, self.indices, self.indptr),
                                        shape=(3 * self.n, 3 * self.n))
+
+    def blocks(self, data):
+        """The matrix of :meth:`matrix` as its BSR arrays (:class:`BlockHessian`), without
+        building the scipy matrix (whose constructor's checks cost more than a reduction)."""
+        return BlockHessian(self, data)
+
+
+class BlockHessian:
+    """A pair Hessian's BSR arrays ``indptr``, ``indices`` and ``data`` ((nblocks, 3, 3),
+    eV/Å²) of a :class:`HessianPattern`: what a reduction onto rigid-body coordinates reads;
+    :meth:`tobsr` gives the scipy matrix."""
+
+    def __init__(self, pattern, data):
+        self.pattern = pattern
+        self.indptr, self.indices, self.data = pattern.indptr, pattern.indices, data
+
+    def tobsr(self):
+        """scipy BSR matrix (3N, 3N)."""
+        return self.pattern.matrix(self.data)

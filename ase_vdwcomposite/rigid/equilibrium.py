@@ -28,6 +28,7 @@ import warnings
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.sparse
 import scipy.sparse.linalg
 
@@ -56,8 +57,14 @@ def newton_step(h, g, zero_modes):
     factorisation of the dense ``h``; raises ``numpy.linalg.LinAlgError`` when H is not
     positive definite there."""
     gz = g - zero_modes @ (zero_modes.T @ g)
-    c = scipy.linalg.cho_factor(lifted(h, zero_modes), check_finite=False)
-    return -scipy.linalg.cho_solve(c, gz, check_finite=False)
+    # LAPACK directly: scipy.linalg's cho_factor and cho_solve wrappers cost more than the work
+    # at n = 150 (the same calls, upper triangle)
+    c, info = scipy.linalg.lapack.dpotrf(lifted(h, zero_modes), lower=0, clean=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"{info}-th leading minor of the matrix is not positive "
+                                    "definite")
+    x, info = scipy.linalg.lapack.dpotrs(c, gz, lower=0)
+    return -x
 
 
 def sparse_definite_factor(a):

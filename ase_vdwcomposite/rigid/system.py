@@ -15,6 +15,7 @@ from ..errors import plain
 from ..geometry import Scene, particle_radius
 from .bodies import rotation_angles, rotation_matrices
 from .constraint import RigidAggregates
+from ..calculators.bonds import BondTerm
 from ..calculators.vdw import PairHessian
 from .path_bound import pair_path_bound, particle_motion
 from .jacobian import (rigid_curvature_coo, rigid_curvature_dense, rigid_gradient,
@@ -65,6 +66,30 @@ def _model_values(w_nc, indptr, j_p, sid_p, shift_sc, values, below, drop):
                     out[p, 0, 1] = 0.0
             if drop >= 0.0 and abs(out[p, 0, 0]) <= drop and abs(out[p, 0, 1]) <= drop:
                 out[p] = 0.0
+    return out
+
+
+@jit
+def _mean_arms(particles, agg_n, arms_n, naggregates):
+    """Mean arm (A, d) of every aggregate's particles among ``particles`` (each counted once,
+    summed in particle order: what np.unique and np.bincount give), 0 where it has none."""
+    n, d = arms_n.shape
+    mark = np.zeros(n, dtype=np.bool_)
+    for p in particles:
+        mark[p] = True
+    total = np.zeros((naggregates, d))
+    count = np.zeros(naggregates, dtype=np.int64)
+    for i in range(n):
+        if mark[i]:
+            a = agg_n[i]
+            count[a] += 1
+            for c in range(d):
+                total[a, c] += arms_n[i, c]
+    out = np.zeros((naggregates, d))
+    for a in range(naggregates):
+        if count[a] > 0:
+            for c in range(d):
+                out[a, c] = total[a, c] / count[a]
     return out
 
 
@@ -255,15 +280,8 @@ class RigidSystem:
     def set_pivots(self, particles):
         """Pivot of every aggregate at the mean of its ``particles`` (indices) at the current
         pose; the centre for aggregates with none."""
-        particles = np.unique(np.asarray(particles, dtype=np.intp))
-        self.pivots = np.zeros((self.bodies.naggregates, self.dim))
-        if particles.size:
-            agg = self.bodies.agg_n[particles]
-            arms = self.arms()[particles]
-            count = np.bincount(agg, minlength=self.bodies.naggregates)
-            for c in range(self.dim):
-                total = np.bincount(agg, arms[:, c], minlength=self.bodies.naggregates)
-                self.pivots[:, c] = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+        self.pivots = _mean_arms(np.asarray(particles, dtype=np.int64), self.bodies.agg_n,
+                                 self.arms(), self.bodies.naggregates)
 
     def zero_modes(self):
         """Orthonormal basis (ndof, m) of the exact zero modes of every pair energy: the
@@ -275,11 +293,8 @@ class RigidSystem:
             v = np.zeros(self.ndof)
             v[self.dof_ak[:, c]] = 1.0
             modes.append(v)
-        axes = [(0, 1, 2)] if d == 2 else [(1, 2, 0), (2, 0, 1), (0, 1, 2)]
         centre = self.centres.mean(axis=0)
-        for a, b, axis in axes:
-            if self.pbc[a] or self.pbc[b]:
-                continue
+        for a, b, axis in self._rotation_axes():
             rel = self.centres - centre
             full = np.zeros(self.dof_ak.shape)
             full[:, a], full[:, b] = -rel[:, b], rel[:, a]
@@ -288,6 +303,12 @@ class RigidSystem:
         q, _ = np.linalg.qr(np.array(modes).T)
         return q
 
+    def _rotation_axes(self):
+        """(a, b, axis) of the rotations among the zero modes: those in planes (a, b) with no
+        periodic direction."""
+        axes = [(0, 1, 2)] if self.dim == 2 else [(1, 2, 0), (2, 0, 1), (0, 1, 2)]
+        return [(a, b, axis) for a, b, axis in axes if not (self.pbc[a] or self.pbc[b])]
+
     def pinned(self):
         """Mask (ndof,) of the coordinates left when the translation of aggregate 0 is
         fixed, or None when the zero modes include rotations (a cell not periodic in two
@@ -295,7 +316,7 @@ class RigidSystem:
         without the dense κ Z Zᵀ term that lifting them adds to a sparse matrix: any step
         moved by a uniform translation has the same model value, and a direction of negative
         curvature outside the zero modes keeps its sign there."""
-        if self.zero_modes().shape[1] != self.dim or (self.dof_ak[0, :self.dim] < 0).any():
+        if self._rotation_axes() or (self.dof_ak[0, :self.dim] < 0).any():
             return None
         keep = np.ones(self.ndof, bool)
         keep[self.dof_ak[0, :self.dim]] = False
@@ -351,14 +372,19 @@ class RigidSystem:
 
     def evaluate(self, centres=None, rotations=None, hessian=False):
         """Energy (eV), particle forces (N, d) and, with ``hessian``, the terms' particle
-        Hessians (BSR), at a pose.  Raises :class:`~ase_vdwcomposite.OverlapError`."""
+        Hessians (BSR arrays: a :class:`~..calculators.vdw.PairHessian` of the pair term, a
+        :class:`~..calculators.hessian.BlockHessian` of the bonds, BSR matrices of any other
+        term; what :meth:`hessian` reduces), at a pose.  Raises
+        :class:`~ase_vdwcomposite.OverlapError`."""
         scene = self.scene(self.positions(centres, rotations))
         energy = 0.0
         forces = np.zeros_like(scene.positions)
         hess = []
         for term in self.terms:
-            # a pair term hands over its pair values: reduced without the particle Hessian
-            want = "pairs" if hessian and term is self._vdw else hessian
+            # a pair term hands over its pair values, the bonds their BSR arrays: reduced
+            # without the particle Hessian
+            want = "pairs" if hessian and term is self._vdw else \
+                "blocks" if hessian and isinstance(term, BondTerm) else hessian
             out = term.compute(scene, forces=True, virial=False, hessian=want)
             energy += out["energy"]
             forces += out["forces"]

@@ -20,7 +20,7 @@ molecular dynamics):
 Array names: ``_c`` contacts, ``_n`` particles, ``_a`` aggregates, ``_q`` reduced coordinates.
 """
 import numpy as np
-import scipy.linalg
+import scipy.linalg.lapack
 import scipy.sparse
 import scipy.sparse.linalg
 
@@ -312,10 +312,11 @@ class Contacts:
             a = _rows_normal(cols, vals, np.stack([agg[self.j_c], agg[self.i_c]], axis=1),
                              s.bodies.naggregates)
             a[np.diag_indices_from(a)] += 1e-10 * max(np.trace(a) / max(len(a), 1), 1e-300)
-        try:
-            return scipy.linalg.cho_factor(a, check_finite=False)
-        except np.linalg.LinAlgError:
-            return np.linalg.pinv(a, hermitian=True)
+        # (scipy.linalg.cho_factor's call to LAPACK, without its wrapper: (c, lower) as it gives)
+        c, info = scipy.linalg.lapack.dpotrf(a, lower=0, clean=0)
+        if info == 0:
+            return c, False
+        return np.linalg.pinv(a, hermitian=True)
 
     def _krylov_solve(self, cols, vals, start_factor, rhs):
         """(J Jᵀ + εI)⁻¹ rhs for the iterate's rows by conjugate gradients (scipy's ``cg``),
