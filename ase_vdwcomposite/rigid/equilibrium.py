@@ -39,9 +39,10 @@ CURVATURE_TOL = 1e-10
 DENSE_LIMIT = 3000
 
 
-def lifted(h, zero_modes):
+def lifted(h, zero_modes, outer=None):
     """h + κ Z Zᵀ: the exact zero modes Z (orthonormal columns) moved to the top of the
-    spectrum (κ = 1 + the largest |diagonal entry|); dense or sparse like ``h``."""
+    spectrum (κ = 1 + the largest |diagonal entry|); dense or sparse like ``h``.  ``outer``:
+    Z Zᵀ (dense), when the caller keeps it."""
     if zero_modes.shape[1] == 0:
         return h
     if scipy.sparse.issparse(h):
@@ -49,7 +50,7 @@ def lifted(h, zero_modes):
         z = scipy.sparse.csr_matrix(zero_modes)
         return (h + kappa * (z @ z.T)).tocsc()
     kappa = 1.0 + float(np.abs(np.diag(h)).max(initial=0.0))
-    return h + kappa * (zero_modes @ zero_modes.T)
+    return h + kappa * (zero_modes @ zero_modes.T if outer is None else outer)
 
 
 def newton_step(h, g, zero_modes):

@@ -182,9 +182,11 @@ class RigidSystem:
         mask[:, d:] = turns[:, None]
         self.dof_ak = np.full(mask.shape, -1, dtype=np.int64)
         self.dof_ak[mask] = np.arange(mask.sum())
+        self._dof_mask = mask
         self.ndof = int(mask.sum())
         #: The aggregate of every reduced coordinate (ndof,).
         self.dof_aggregate = np.nonzero(mask)[0]
+        self._dof_index = self.dof_ak[mask]  # (the coordinates of mask's entries, in order)
         self.nevaluations = 0
         self.nhessians = 0
         self._positions = []
@@ -237,8 +239,7 @@ class RigidSystem:
         """Reduced vector (ndof,) → (δc (A, d) Å, rotation angles (A,) or vectors (A, 3) rad)."""
         d = self.dim
         full = np.zeros(self.dof_ak.shape)
-        keep = self.dof_ak >= 0
-        full[keep] = q[self.dof_ak[keep]]
+        full[self._dof_mask] = q[self._dof_index]
         rot = full[:, d:] / self.length
         return full[:, :d], (rot[:, 0] if d == 2 else rot)
 
@@ -274,8 +275,7 @@ class RigidSystem:
         full[:, :d] = c2 - c1 - self._pivot_shift(ang, pivots)
         rot = ang * self.length
         full[:, d:] = rot[:, None] if d == 2 else rot
-        keep = self.dof_ak >= 0
-        return full[keep]
+        return full[self._dof_mask]
 
     def set_pivots(self, particles):
         """Pivot of every aggregate at the mean of its ``particles`` (indices) at the current

@@ -246,6 +246,7 @@ class Contacts:
         self.offset_cd = x - (pos[self.j_c] - pos[self.i_c])
         self.gap = float(gap)
         self._start = None  # (distances, Jacobian, normal factor) where they were found
+        self._agg_cs = None
 
     def __len__(self):
         return len(self.i_c)
@@ -255,6 +256,7 @@ class Contacts:
         periodic offsets: valid whatever neighbour-list builds came between."""
         out = object.__new__(Contacts)
         out.system, out.gap, out._start = self.system, max(self.gap, other.gap), None
+        out._agg_cs = None
         out.options = self.options
         out.i_c = np.concatenate([self.i_c, other.i_c])
         out.j_c = np.concatenate([self.j_c, other.j_c])
@@ -309,9 +311,10 @@ class Contacts:
             a = a.toarray()
             a[np.diag_indices_from(a)] += eps
         else:
-            a = _rows_normal(cols, vals, np.stack([agg[self.j_c], agg[self.i_c]], axis=1),
-                             s.bodies.naggregates)
-            a[np.diag_indices_from(a)] += 1e-10 * max(np.trace(a) / max(len(a), 1), 1e-300)
+            if self._agg_cs is None:  # (the aggregates of each row's two sides)
+                self._agg_cs = np.stack([agg[self.j_c], agg[self.i_c]], axis=1)
+            a = _rows_normal(cols, vals, self._agg_cs, s.bodies.naggregates)
+            a.flat[::nc + 1] += 1e-10 * max(np.trace(a) / max(nc, 1), 1e-300)
         # (scipy.linalg.cho_factor's call to LAPACK, without its wrapper: (c, lower) as it gives)
         c, info = scipy.linalg.lapack.dpotrf(a, lower=0, clean=0)
         if info == 0:

@@ -85,6 +85,7 @@ class NewtonTrustRegion:
         self.landings = int(opt.landings) if self.curved else 0
         self.landing = system.well_gap
         self.zero = system.zero_modes()
+        self._outer = None  # Z Zᵀ of the zero modes (_dense_step)
         self.keep = system.pinned()
         self.energy, forces, hess = system.evaluate(hessian=True)
         sparse = opt.sparse
@@ -222,7 +223,9 @@ class NewtonTrustRegion:
         """The trust-region :class:`.Solution` by dense Cholesky factorisations, or — should
         they fail — from the eigendecomposition."""
         opt = self.options
-        hz = lifted(self.model, self.zero)
+        if self._outer is None:
+            self._outer = self.zero @ self.zero.T
+        hz = lifted(self.model, self.zero, self._outer)
         mu0 = self.mu if newton_first else self._warm_mu(gz)
         sol = trust_region_step_cholesky(hz, gz, self.radius, rtol=opt.subproblem_rtol,
                                          shift=0.0, mu0=mu0,
