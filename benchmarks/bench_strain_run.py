@@ -2,7 +2,7 @@
 side (two processes, one core each): Newton iterations per ramp step, jammed steps, minimisation
 time of ramps and holds, and the wall time of the run.
 
-System 1's mixture at each area fraction (seed 1), 400 nm cutoff, per-step gtol 0.01 eV/Å, the
+System 1's mixture at each area fraction (seed 1), the "auto" cutoff, per-step gtol 0.01 eV/Å, the
 start a verified minimum at 1e-5 eV/Å — the settings of ``vdwcomposite paper strain``.
 
 ``--baseline REF`` runs the commit REF's copy of this script beside this one, concurrently,
@@ -27,7 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import baselines  # noqa: E402
 from ase_vdwcomposite import units  # noqa: E402
 from ase_vdwcomposite.build import composite  # noqa: E402
-from ase_vdwcomposite.experiments.runs import PAPER_MIXTURE, STRAIN_CUTOFF  # noqa: E402
+from ase_vdwcomposite.experiments.runs import PAPER_MIXTURE  # noqa: E402
 from ase_vdwcomposite.protocols import Protocol, run_strain  # noqa: E402
 
 
@@ -36,8 +36,7 @@ def one(fraction, seed, predictor, folder):
                       fraction=fraction, seed=seed)
     path = Path(folder) / f"f{fraction:g}-s{seed}-p{int(predictor)}.traj"
     t0 = time.perf_counter()
-    run_strain(atoms, path, Protocol.paper(), calculator={"cutoff": STRAIN_CUTOFF},
-               progress=False, predictor=predictor)
+    run_strain(atoms, path, Protocol.paper(), progress=False, predictor=predictor)
     wall = time.perf_counter() - t0
     with Trajectory(str(path)) as traj:
         info = [traj[k].info for k in range(len(traj))]

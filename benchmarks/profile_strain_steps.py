@@ -29,15 +29,14 @@ t = [time.perf_counter()]
 from ase_vdwcomposite import CompositeCalculator, minimise, units
 from ase_vdwcomposite.analysis import analyze_trajectory
 from ase_vdwcomposite.build import composite
-from ase_vdwcomposite.experiments.runs import STRAIN_CUTOFF
 from ase_vdwcomposite.protocols import Protocol, run_strain
 t.append(time.perf_counter())
 atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
 t.append(time.perf_counter())
-a = atoms.copy(); a.calc = CompositeCalculator(cutoff=STRAIN_CUTOFF); minimise(a, maxiter=3)
+a = atoms.copy(); a.calc = CompositeCalculator(); minimise(a, maxiter=3)
 t.append(time.perf_counter())
 p = pathlib.Path(tempfile.mkdtemp()) / "x.traj"
-run_strain(atoms, p, Protocol.paper(steps=(2, 2, 2, 2)), calculator={"cutoff": STRAIN_CUTOFF},
+run_strain(atoms, p, Protocol.paper(steps=(2, 2, 2, 2)),
            progress=False)
 t.append(time.perf_counter())
 analyze_trajectory(p)
@@ -68,14 +67,12 @@ def main(argv=None):
         compile_table()
     from ase_vdwcomposite import units
     from ase_vdwcomposite.build import composite
-    from ase_vdwcomposite.experiments.runs import STRAIN_CUTOFF
-    from ase_vdwcomposite.frames import read_frame
+        from ase_vdwcomposite.frames import read_frame
     from ase_vdwcomposite.protocols import Protocol, resume_strain, run_strain
 
     atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
     path = Path(tempfile.mkdtemp()) / "run.traj"
-    run_strain(atoms, path, Protocol.paper(), calculator={"cutoff": STRAIN_CUTOFF},
-               stop_after=0, progress=False)
+    run_strain(atoms, path, Protocol.paper(), stop_after=0, progress=False)
     t0 = time.perf_counter()
     resume_strain(path, stop_after=20, progress=False)  # the ramp, for the holds to follow
     wall = time.perf_counter() - t0

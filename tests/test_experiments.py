@@ -130,17 +130,23 @@ def test_strain_case_validates_and_keys_by_every_setting():
     # keys are stable (fields added later count only away from what the runs before them did):
     # runs from starts that were not verified minima (start_gtol None) and runs without the
     # ramp and hold predictors (predictor False) keep their old keys and are never mistaken
-    # for the default's; nor do runs whose necks never yield (neck_strength None)
-    old = dict(neck_strength=None)
+    # for the default's; nor do runs whose necks never yield (neck_strength None), nor runs at
+    # a 4000 Å cutoff with its default smooth mode
+    old = dict(neck_strength=None, cutoff=4000.0)
     assert StrainCase(0.30, **old).key == "f0.30-795a7c43" != a.key
     assert StrainCase(0.30, gtol=0.01, predictor=False, **old).key == "f0.30-89f4bd6b"
     assert StrainCase(0.30, gtol=0.01, start_gtol=None, predictor=False,
                       **old).key == "f0.30-bed8d50c"
-    assert a.key == "f0.30-06125303"
+    at_4000 = StrainCase(0.30, cutoff=4000.0)
+    assert at_4000.key == "f0.30-06125303" != a.key
     assert StrainCase(0.30, start_gtol=1e-3).key != a.key
     with pytest.raises(ValueError, match="start_gtol"):
         StrainCase(0.3, start_gtol=0.0)
-    assert StrainCase(0.30, cutoff=4000).key == a.key  # an int is the same setting
+    assert StrainCase(0.30, cutoff=4000).key == at_4000.key  # an int is the same setting
+    # the "auto" cutoff's tolerance is a setting of its own; beside a number it shapes nothing
+    assert StrainCase(0.30, far_field_tol=1e-7).key != a.key
+    assert StrainCase(0.30, cutoff=4000.0, far_field_tol=1e-7).key == at_4000.key
+    assert StrainCase(0.30, cutoff=4000.0, cutoff_mode="truncate").key != at_4000.key
     from ase_vdwcomposite.experiments import Experiment
     with pytest.raises(ValueError, match="seed is given twice"):
         Experiment("strain", seeds=(1, 1))

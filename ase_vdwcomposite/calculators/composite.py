@@ -8,6 +8,7 @@ and an absent term costs nothing.
 """
 import copy
 import difflib
+import functools
 
 import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
@@ -16,10 +17,16 @@ from ase.cell import Cell
 from .. import units
 from ..errors import plain
 from ..geometry import CONTACT_TOLERANCE, Scene, equal_arrays
-from ..potentials.cutoff import DEFAULT_MODE, Cutoff
+from ..potentials.cutoff import DEFAULT_MODE, Cutoff, auto_cutoff
 from ..potentials.everaers import Everaers
 from .bonds import BondState, BondTerm
 from .vdw import VdWTerm
+
+
+#: Default far-field force tolerance of ``cutoff="auto"``, eV/Å per particle.
+FAR_FIELD_TOL = 1e-6
+#: Significant digits of the particle density the ``"auto"`` cutoff is resolved from.
+_DENSITY_DIGITS = 9
 
 
 class CompositeCalculator(Calculator):
@@ -40,8 +47,15 @@ class CompositeCalculator(Calculator):
         Hamaker constant A, eV (default 1e-19 J = 0.62415 eV).
     sigma : float
         Lennard-Jones length σ of the Everaers potential, Å (default 3.4 Å, carbon).
-    cutoff : float
-        Centre-distance cutoff r_c, Å (default 8000 Å, the paper's 800 nm).
+    cutoff : float or "auto"
+        Centre-distance cutoff r_c, Å, or ``"auto"`` (default): for each scene the smallest
+        cutoff (a whole nm) whose far-field force bound at the scene's particle density is
+        at most ``far_field_tol``
+        (:func:`~ase_vdwcomposite.potentials.cutoff.auto_cutoff`; :meth:`cutoff_for` tells
+        which).  The paper's is 8000 Å (800 nm) with ``cutoff_mode="truncate"``.
+    far_field_tol : float
+        The force error the ``"auto"`` cutoff may leave on one particle, eV/Å (default
+        :data:`FAR_FIELD_TOL`; chosen by the strain study's model ladder, docs/model.md).
     cutoff_mode : {"smooth", "shift", "truncate"}
         Truncation at r_c (default ``"smooth"``: energy, force and Hessian continuous;
         ``"truncate"`` is LAMMPS's and the paper's plain cutoff).  See
@@ -75,7 +89,8 @@ energy, strains and stresses: :meth:`get_bond_results`.
         radius=None,
         hamaker=units.PAPER_HAMAKER,
         sigma=units.PAPER_SIGMA,
-        cutoff=units.PAPER_CUTOFF,
+        cutoff="auto",
+        far_field_tol=FAR_FIELD_TOL,
         cutoff_mode=DEFAULT_MODE,
         switch_width=None,
         skin=None,
@@ -84,13 +99,13 @@ energy, strains and stresses: :meth:`get_bond_results`.
 
     def __init__(self, bonds=None, **kwargs):
         self._terms = None
-        self._terms_radius = None  # the radius the terms were built with, Å
+        self._terms_key = None  # (radius, cutoff) the terms were built with, Å
         self._used = None
         self._bonds = self._checked_bonds(bonds)
         self._bond_term = None
         super().__init__(**kwargs)
         if self._terms is None:
-            self._terms, self._terms_radius = self._make_terms(self.parameters)
+            self._terms = self._make_terms(self.parameters)
             self._used = dict(self.parameters)
 
     def set(self, **kwargs):
@@ -102,17 +117,19 @@ energy, strains and stresses: :meth:`get_bond_results`.
             raise TypeError(f"CompositeCalculator got an unknown parameter {k!r}{hint} "
                             f"Known parameters: {', '.join(self.default_parameters)}")
         candidate = dict(self.parameters or self.get_default_parameters()) | kwargs
-        terms, radius = self._make_terms(candidate)  # validates before anything is stored
+        terms = self._make_terms(candidate)  # validates before anything is stored
         changed = super().set(**kwargs)
         if changed or self._terms is None:
-            self._terms, self._terms_radius = terms, radius
+            self._terms, self._terms_key = terms, None
             self._used = dict(self.parameters)
             self.reset()
         return changed
 
-    def _make_terms(self, p, radius=None):
-        """(terms, R): the terms of the energy for parameters ``p`` (validated here, before
-        use) and the particle radius ``radius`` (default ``p['radius']``, else 500 Å), Å.
+    def _make_terms(self, p, radius=None, cutoff=None):
+        """The terms of the energy for parameters ``p`` (validated here, before
+        use), the particle radius ``radius`` (default ``p['radius']``, else 500 Å), Å, and the
+        resolved ``cutoff`` (Å; default ``p['cutoff']``, and for ``"auto"`` a placeholder of
+        the paper's 800 nm until a scene resolves it).
 
         Every term has ``name`` and ``compute(scene, forces, virial, hessian)`` returning a dict
         with ``energy`` and what was asked.  The viscoelastic bond term joins this list when a
@@ -126,13 +143,21 @@ energy, strains and stresses: :meth:`get_bond_results`.
         if radius is None:
             radius = units.PAPER_RADIUS if p["radius"] is None else p["radius"]
         pot = Everaers(radius, p["sigma"], p["hamaker"])
-        cut = Cutoff(p["cutoff"], p["cutoff_mode"], p["switch_width"])
+        if isinstance(p["cutoff"], str):
+            if p["cutoff"] != "auto":
+                raise ValueError(f"cutoff must be a distance in Å or 'auto', got "
+                                 f"{p['cutoff']!r}")
+            if not (np.isfinite(p["far_field_tol"]) and p["far_field_tol"] > 0):
+                raise ValueError("far_field_tol must be a positive force in eV/Å, got "
+                                 f"{plain(p['far_field_tol'])}")
+        if cutoff is None:
+            cutoff = units.PAPER_CUTOFF if p["cutoff"] == "auto" else p["cutoff"]
+        cut = Cutoff(cutoff, p["cutoff_mode"], p["switch_width"])
         if cut.cutoff <= pot.contact:
             raise ValueError(f"cutoff {plain(cut.cutoff)} Å must exceed the contact distance 2R = "
                              f"{plain(pot.contact)} Å")
         skin = 0.05 * cut.cutoff if p["skin"] is None else p["skin"]
-        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms(), \
-            float(radius)
+        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms()
 
     def radius_for(self, atoms):
         """The particle radius the energy of ``atoms`` uses, Å: the ``radius`` parameter, else
@@ -148,12 +173,43 @@ energy, strains and stresses: :meth:`get_bond_results`.
                              "then follows info) or make the two equal")
         return float(p)
 
+    def cutoff_for(self, atoms):
+        """The cutoff the energy of ``atoms`` uses, Å: the ``cutoff`` parameter, or for
+        ``"auto"`` :meth:`cutoff_at` the scene's particle density and dimension.  Raises
+        ValueError for ``"auto"`` on a scene without a cell (no density)."""
+        if self.parameters["cutoff"] != "auto":
+            return float(self.parameters["cutoff"])
+        scene = Scene.from_atoms(atoms)
+        size = abs(float(np.linalg.det(scene.cell)))
+        if not size > 0:
+            raise ValueError("cutoff='auto' resolves the cutoff from the particle density, "
+                             "and a scene without a cell has none: give the cutoff in Å")
+        return self.cutoff_at(scene.natoms / size, scene.dim, self.radius_for(atoms))
+
+    def cutoff_at(self, density, dim, radius=None):
+        """The cutoff, Å, at particle number ``density`` (Å⁻² in 2D, Å⁻³ in 3D) in ``dim``
+        dimensions for particles of ``radius`` (Å, default the ``radius`` parameter, else
+        500 Å): the ``cutoff`` parameter, or for ``"auto"`` the smallest whole nm whose
+        far-field force bound is at most ``far_field_tol``
+        (:func:`~ase_vdwcomposite.potentials.cutoff.auto_cutoff`; the density is rounded to
+        9 significant digits, so that a scene deformed at constant area or volume keeps its
+        cutoff through rounding)."""
+        p = self.parameters
+        if p["cutoff"] != "auto":
+            return float(p["cutoff"])
+        if radius is None:
+            radius = units.PAPER_RADIUS if p["radius"] is None else float(p["radius"])
+        density = float(f"{float(density):.{_DENSITY_DIGITS}g}")
+        return _auto_cutoff(float(radius), float(p["sigma"]), float(p["hamaker"]), density,
+                            int(dim), float(p["far_field_tol"]), p["cutoff_mode"])
+
     def terms_for(self, atoms):
-        """The terms of the energy of ``atoms`` (for its :meth:`radius_for`)."""
+        """The terms of the energy of ``atoms`` (for its :meth:`radius_for` and
+        :meth:`cutoff_for`)."""
         self._sync_parameters()
-        radius = self.radius_for(atoms)
-        if radius != self._terms_radius:
-            self._terms, self._terms_radius = self._make_terms(self.parameters, radius)
+        key = (self.radius_for(atoms), self.cutoff_for(atoms))
+        if key != self._terms_key:
+            self._terms, self._terms_key = self._make_terms(self.parameters, *key), key
         return list(self._terms)
 
     def _bond_terms(self):
@@ -214,8 +270,13 @@ energy, strains and stresses: :meth:`get_bond_results`.
                 changes.append("pbc")
         if self._sync_parameters():
             changes.append("parameters")
-        if self.radius_for(atoms) != self._terms_radius:  # info['radius'] is not an array
-            changes.append("radius")
+        if self._terms_key is not None:  # info['radius'] is not an array; nor is the density
+            radius, cutoff = self._terms_key
+            if self.radius_for(atoms) != radius:
+                changes.append("radius")
+            if self.parameters["cutoff"] == "auto" and "cell" in changes and \
+                    self.cutoff_for(atoms) != cutoff:
+                changes.append("cutoff")
         return changes
 
     def get_property(self, name, atoms=None, allow_calculation=True):
@@ -227,7 +288,7 @@ energy, strains and stresses: :meth:`get_bond_results`.
         """Rebuild the terms if ``parameters`` was edited in place (not through ``set``)."""
         if self._used == dict(self.parameters):
             return False
-        self._terms, self._terms_radius = self._make_terms(self.parameters)
+        self._terms, self._terms_key = self._make_terms(self.parameters), None
         self._used = dict(self.parameters)
         return True
 
@@ -288,6 +349,13 @@ energy, strains and stresses: :meth:`get_bond_results`.
         return dict(elastic_energy=float(self.results["bond_elastic_energy"]),
                     strain=self.results["bond_strain"].copy(), stress=sig.copy(),
                     stress_sum=float(np.abs(sig).sum()))
+
+
+@functools.lru_cache(maxsize=64)
+def _auto_cutoff(radius, sigma, hamaker, density, dim, tol, mode):
+    """:func:`~ase_vdwcomposite.potentials.cutoff.auto_cutoff` for the Everaers potential of
+    these parameters (a pure function: cached, since a strain run asks once per step)."""
+    return auto_cutoff(Everaers(radius, sigma, hamaker), density, dim, tol, mode)
 
 
 def _state_copy(atoms):

@@ -3,6 +3,8 @@ import argparse
 import shlex
 from pathlib import Path
 
+from .common import add_model_options, model_calculator
+
 EPILOG = """\
 experiments:
   system1                 System 1 before/after the vdW minimisation; k̄ and ρ̄ against gtol
@@ -68,7 +70,7 @@ def register(subparsers):
     g = p.add_argument_group("model and minimiser (strain runs)")
     g.add_argument("--peak-strain", type=float, metavar="S",
                    help="peak engineering strain of the ramp (0.5: λ = 1.5, the paper's)")
-    g.add_argument("--cutoff", type=float, help="vdW cutoff, Å (strain: 4000; system1: 8000)")
+    add_model_options(g)
     g.add_argument("--area", type=float, help="bond cross-section, Å² (5.23e5)")
     g.add_argument("--horizon", type=float, help="bond horizon, Å (3000)")
     g.add_argument("--neck-strength", type=float, metavar="F",
@@ -101,12 +103,19 @@ def register(subparsers):
 def experiment_from_args(args, name, argv=None):
     """The :class:`~.paper.Experiment` the command line asks for."""
     from ..experiments.paper import quick_or_full
+    from ..experiments.runs import PAPER_MODEL
 
     if args.seeds is not None and args.seeds < 1:
         raise ValueError(f"--seeds {args.seeds}: give at least 1")
     seeds = args.seed_list or (tuple(range(1, args.seeds + 1)) if args.seeds else None)
-    case = {k: getattr(args, k) for k in ("cutoff", "area", "horizon", "gtol", "method",
-                                          "start_gtol") if getattr(args, k) is not None}
+    case = {k: getattr(args, k) for k in ("area", "horizon", "gtol", "method", "start_gtol")
+            if getattr(args, k) is not None}
+    if getattr(args, "model", "auto") == "paper" and args.horizon is not None:
+        raise ValueError("--model paper is the paper's model, its bond horizon included; "
+                         "leave out --horizon")
+    case |= model_calculator(args)
+    if getattr(args, "model", "auto") == "paper":
+        case |= PAPER_MODEL
     if getattr(args, "peak_strain", None) is not None:
         case["strain"] = args.peak_strain
     if getattr(args, "neck_strength", None) is not None:
@@ -136,7 +145,8 @@ def experiment_from_args(args, name, argv=None):
 
 #: The option of each Experiment / StrainCase setting, as the errors name it.
 OPTION_OF = {"strain": "--peak-strain", "start_gtol": "--start-gtol", "gtol": "--gtol",
-             "cutoff": "--cutoff", "area": "--area", "horizon": "--horizon",
+             "cutoff": "--cutoff", "far_field_tol": "--far-field-tol", "area": "--area",
+             "horizon": "--horizon",
              "neck_strength": "--neck-strength",
              "method": "--method", "retries": "--retries", "workers": "--workers",
              "steps": "--steps", "scheduler": "--scheduler", "out": "-o/--out",

@@ -3,7 +3,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .common import mixture
+from .common import add_model_options, mixture, model_calculator
 
 EPILOG = """\
 Lengths in Å, moduli in MPa, times in s, gradient norms in eV/Å. Every step is a frame of the
@@ -105,7 +105,7 @@ def register(subparsers):
     g.add_argument("--method", default=None, help="minimiser method (newton)")
     g.add_argument("--maxiter", type=int, default=None,
                    help="iterations per minimisation (10000)")
-    g.add_argument("--cutoff", type=float, default=None, help="vdW cutoff, Å (8000)")
+    add_model_options(g)
     g.add_argument("--neck-strength", type=float, default=None, metavar="F",
                    help="an aggregate neck carrying more than F at a step's minimum yields "
                         "(the aggregate splits there), eV/Å (1e4 = 16 μN); inf: never")
@@ -122,7 +122,8 @@ DEFAULTS = dict(protocol="paper", strain=0.5, dt=1.0, mode="isochoric", poisson=
 #: The option of each setting, as errors name it.
 OPTIONS = dict(path="-o/--output", protocol="--protocol", horizon="--horizon", area="--area",
                gtol="--gtol", start_gtol="--start-gtol", method="--method", maxiter="--maxiter",
-               stop_after="--stop-after", cutoff="--cutoff", prony="--g-inf/--terms",
+               stop_after="--stop-after", cutoff="--cutoff", far_field_tol="--far-field-tol",
+               prony="--g-inf/--terms",
                equilibrate="--no-equilibrate", predictor="the predictor")
 
 
@@ -219,8 +220,7 @@ def _settings(args, given):
     if args.no_equilibrate and args.start_gtol is not None:
         raise ValueError("--start-gtol is the tolerance of the equilibration that "
                          "--no-equilibrate leaves out: give one of them")
-    calculator = {} if args.cutoff is None else {"cutoff": args.cutoff}
-    return protocol, prony, calculator
+    return protocol, prony, model_calculator(args)
 
 
 def _check_build(args):

@@ -360,13 +360,14 @@ def _strain_results(exp, tables, models, written=None):
     return dict(cases=cases, phases=phases, models=models, growth=growth)
 
 
-def system1_member(traj, seed, gtols, maxiter, cutoff=None):
+def system1_member(traj, seed, gtols, maxiter, calculator=None):
     """System 1 (the paper's mixture in a 3900 nm square) from the RSA start of ``seed``,
     minimised once to a verified minimum (:func:`~ase_vdwcomposite.minimise` with its default
     gtol, at most ``maxiter`` iterations); the frames of ``traj`` are the start, the state where
     ‖g‖ first fell below each of ``gtols`` (eV/Å, decreasing: what a gradient stop at that gtol
-    returns, the paper's Fig. 3) and the verified minimum (``info['verified']``).  Returns the
-    stages' statistics, the minimum last."""
+    returns, the paper's Fig. 3) and the verified minimum (``info['verified']``).
+    ``calculator``: CompositeCalculator parameters (default its own: the ``"auto"`` cutoff).
+    Returns the stages' statistics, the minimum last."""
     from ase.io import Trajectory
 
     from ..build import composite
@@ -377,7 +378,7 @@ def system1_member(traj, seed, gtols, maxiter, cutoff=None):
 
     atoms = composite([list(m) for m in PAPER_MIXTURE], radius=units.PAPER_RADIUS,
                       cell=[3900 * units.nm] * 2, seed=int(seed))
-    params = {} if cutoff is None else {"cutoff": float(cutoff)}
+    params = dict(calculator or {})
     atoms.calc = CompositeCalculator(**params)
     todo = sorted((float(g) for g in gtols), reverse=True)
     stages = []
@@ -431,10 +432,16 @@ def system1_member(traj, seed, gtols, maxiter, cutoff=None):
     return dict(traj=str(traj), stages=stages, wall_time=time.perf_counter() - t0)
 
 
+def system1_calculator(exp):
+    """The CompositeCalculator parameters of ``exp``'s System 1 (its case's model settings)."""
+    return {k: exp.case[k] for k in ("cutoff", "cutoff_mode", "far_field_tol")
+            if k in exp.case}
+
+
 def _system1(exp, log, failures=None):
     members, paths = [], {}
     settings = dict(gtols=[float(g) for g in exp.gtols], maxiter=int(exp.system1_maxiter),
-                    cutoff=exp.case.get("cutoff"))
+                    calculator=system1_calculator(exp))
     digest = hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
     for seed in exp.seeds:  # runs keyed by the settings, like StrainCase.key
         traj = exp.folder / "runs" / digest / f"seed{seed:02d}.traj"
@@ -442,7 +449,7 @@ def _system1(exp, log, failures=None):
         members.append(Member(f"system1/seed{seed:02d}", system1_member,
                               dict(traj=str(traj), seed=int(seed), gtols=list(exp.gtols),
                                    maxiter=exp.system1_maxiter,
-                                   cutoff=exp.case.get("cutoff")),
+                                   calculator=system1_calculator(exp)),
                               traj.with_suffix(".done.json")))
     report = _members_done(members, exp, "system1", log)
     if failures is not None:

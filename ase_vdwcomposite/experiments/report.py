@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import units
 from ..plotting import (models_figure, save_png, strain_figure, stress_figure, system1_columns,
                         system1_figures)
 from .phenomena import Phases, fit_holds
@@ -198,8 +199,15 @@ def _settings(exp, result):
     if not result["cases"]:
         return ["Settings: no finished runs.", ""]
     fractions = ", ".join(f"{c['case'].fraction:.2f}" for c in result["cases"])
-    text = result["cases"][0]["case"].describe().split(", ", 1)[1]
     case = result["cases"][0]["case"]
+    text = case.describe().split(", ", 1)[1]
+    if case.cutoff == "auto":  # resolved per density
+        values = ", ".join(f"{c['case'].cutoff_value() / units.nm:g} nm at "
+                           f"{c['case'].fraction:.2f}" for c in result["cases"])
+        text = text.replace(case.describe_cutoff(), (
+            f"cutoff auto ({case.cutoff_mode}; the smallest whose far-field force bound is ≤ "
+            f"{case.far_field_tol:g} eV/Å a particle: {values}; the paper's 800 nm with plain "
+            "truncation is `--model paper`, docs/model.md has what the choice costs)"))
     dim = "3D (the paper's mixture in a cube), " if case.dim == 3 else ""
     return [f"Settings: {dim}{case.fraction_name} {fractions}; {text}; seeds "
             f"{', '.join(map(str, exp.seeds))}.", ""]
@@ -281,6 +289,18 @@ def _models_report(exp, result):
         "## Phenomena per conduction model", "", "\n".join(rows), "", DEFINITIONS, ""]
 
 
+def _system1_cutoff(exp):
+    """"cutoff 261 nm (smooth, auto)" of System 1's model."""
+    from ..calculators import CompositeCalculator
+    from .paper import system1_calculator
+
+    calc = CompositeCalculator(**system1_calculator(exp))
+    side = 3900 * units.nm
+    value = calc.cutoff_at(500 / side**2, 2) / units.nm
+    auto = ", auto" if calc.parameters["cutoff"] == "auto" else ""
+    return f"cutoff {value:g} nm ({calc.parameters['cutoff_mode']}{auto})"
+
+
 def _system1_report(exp, result):
     if not result["tables"]:
         return ["No finished runs."]
@@ -325,8 +345,8 @@ def _system1_report(exp, result):
     return [f"System 1: 25 aggregates of 15 and 25 of 5 particles (R = 50 nm) in a 3900 nm "
             f"periodic square, seeds {', '.join(map(str, seeds))}; one minimisation each "
             f"(`minimise` defaults: Newton to a verified minimum, ≤ {exp.system1_maxiter} "
-            "iterations); the states where ‖g‖ first fell below each gtol (what a gradient stop "
-            "there returns) are the checkpoints; threshold 3 nm.", "",
+            f"iterations; {_system1_cutoff(exp)}); the states where ‖g‖ first fell below each "
+            "gtol (what a gradient stop there returns) are the checkpoints; threshold 3 nm.", "",
             "![structure before and after](system1_structure.png)", "",
             "![k̄ and ρ̄ against gtol, down to the minimum](system1_gtol.png)", "",
             "\n".join(rows), "",

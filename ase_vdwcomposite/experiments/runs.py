@@ -15,6 +15,7 @@ from pathlib import Path
 
 from .. import units
 from ..calculators.bonds import DEFAULT_BOND_AREA, DEFAULT_HORIZON
+from ..calculators.composite import FAR_FIELD_TOL
 from ..rigid.necks import NECK_STRENGTH
 
 #: The paper's mixture: 25 aggregates of 15 particles and 25 of 5.
@@ -25,18 +26,15 @@ FRACTIONS = (0.22, 0.26, 0.30, 0.38)
 #: composites of interest.  The paper's mixture places by RSA up to 15 %; 20 % is compressed
 #: (:func:`~ase_vdwcomposite.build.composite`'s ``placement="auto"``).
 FRACTIONS_3D = (0.05, 0.10, 0.15, 0.20)
-#: van der Waals cutoff of the strain experiments, Å (400 nm = 8R; the paper's is 800 nm).
-#: Beyond it a pair pulls with < 7.3e-9 eV/Å; summed (without cancellation) over a
-#: 15-particle aggregate's surroundings at 38 % the force left out is ~1e-6 eV/Å, 10⁴ below
-#: gtol, and a minimised System-1 state's energy moves by 0.009 eV against 800 nm
-#: (benchmarks/bench_minimise.py); the first 30 strain steps at 30 % run 1.74× faster
-#: (benchmarks/bench_strain_step.py).
-STRAIN_CUTOFF = 400.0 * units.nm
+#: The paper's model: its 800 nm cutoff with plain truncation (as LAMMPS truncates), the
+#: calibrated bonds (``vdwcomposite paper --model paper``).
+PAPER_MODEL = dict(cutoff=units.PAPER_CUTOFF, cutoff_mode="truncate", horizon=DEFAULT_HORIZON)
 #: The paper's step counts: ramp, hold, release, hold (Δt = 1 s).
 PAPER_STEPS = (20, 120, 20, 120)
 #: StrainCase fields that the key leaves out at the value given here (the behaviour of a case
 #: without the field), so that the runs of such cases keep their folders.
-_LATER_FIELDS = {"start_gtol": None, "predictor": False, "neck_strength": None}
+_LATER_FIELDS = {"start_gtol": None, "predictor": False, "neck_strength": None,
+                 "cutoff_mode": "smooth"}
 
 
 @dataclass(frozen=True)
@@ -46,7 +44,13 @@ class StrainCase:
     fraction : area fraction of the structure (cell side from it, the paper's mixture)
     steps : ramp, hold, release, hold step counts of the paper's protocol (Δt = 1 s)
     strain : peak engineering strain (0.5: λ = 1.5, isochoric uniaxial)
-    cutoff : van der Waals cutoff (:data:`STRAIN_CUTOFF`)
+    cutoff : van der Waals cutoff, Å, or ``"auto"`` (default: the smallest whose far-field
+        force bound at the case's density is at most ``far_field_tol``, :meth:`cutoff_value`;
+        the paper's model is :data:`PAPER_MODEL`)
+    cutoff_mode : truncation at the cutoff, ``"smooth"`` (default), ``"shift"`` or
+        ``"truncate"`` (the paper's and LAMMPS's; :mod:`~ase_vdwcomposite.potentials.cutoff`)
+    far_field_tol : the ``"auto"`` cutoff's far-field force tolerance, eV/Å per particle
+        (:data:`~ase_vdwcomposite.calculators.composite.FAR_FIELD_TOL`)
     area : bond cross-section a_b, Å²
         (:data:`~ase_vdwcomposite.calculators.bonds.DEFAULT_BOND_AREA`)
     horizon : bond horizon (centre distance), Å
@@ -67,7 +71,9 @@ class StrainCase:
     fraction: float
     steps: tuple = PAPER_STEPS
     strain: float = 0.5
-    cutoff: float = STRAIN_CUTOFF
+    cutoff: object = "auto"
+    cutoff_mode: str = "smooth"
+    far_field_tol: float = FAR_FIELD_TOL
     area: float = DEFAULT_BOND_AREA
     horizon: float = DEFAULT_HORIZON
     gtol: float = 1e-3
@@ -91,7 +97,9 @@ class StrainCase:
             raise ValueError(f"steps must be four step counts >= 1 (ramp, hold, release, "
                              f"hold), got {', '.join(map(plain, steps)) or repr(self.steps)}")
         check_number("strain", self.strain, "", "a peak engineering strain", minimum=-1.0)
-        for name, unit, what in (("cutoff", "Å", "a cutoff (centre distance)"),
+        if self.cutoff != "auto":
+            check_number("cutoff", self.cutoff, "Å", "a cutoff (centre distance)")
+        for name, unit, what in (("far_field_tol", "eV/Å", "a force"),
                                  ("area", "Å²", "a bond cross-section"),
                                  ("horizon", "Å", "a bond horizon (centre distance)"),
                                  ("gtol", "eV/Å", "a gradient norm")):
@@ -120,14 +128,32 @@ class StrainCase:
             raise ValueError(f"mixture must be (count, particles per aggregate) pairs of whole "
                              f"numbers >= 1, got {self.mixture!r}")
         object.__setattr__(self, "steps", tuple(int(s) for s in self.steps))
-        for name in ("fraction", "strain", "cutoff", "area", "horizon", "gtol"):
+        for name in ("fraction", "strain", "area", "horizon", "gtol", "far_field_tol") + \
+                (("cutoff",) if self.cutoff != "auto" else ()):
             object.__setattr__(self, name, float(getattr(self, name)))  # 4000 and 4000.0: one key
         object.__setattr__(self, "dim", int(self.dim))
         if self.start_gtol is not None:
             object.__setattr__(self, "start_gtol", float(self.start_gtol))
         object.__setattr__(self, "mixture", mixture)
         Protocol.paper(self.strain, 1.0, self.steps).check(self.dim)  # λ = 1 + strain > 0
-        CompositeCalculator(radius=units.PAPER_RADIUS, cutoff=self.cutoff)  # cutoff > 2R
+        CompositeCalculator(radius=units.PAPER_RADIUS, **self.calculator)  # cutoff > 2R, mode
+
+    @property
+    def calculator(self):
+        """The :class:`~ase_vdwcomposite.calculators.CompositeCalculator` parameters of the
+        runs: the cutoff (Å or ``"auto"``), its mode and, for ``"auto"``, its tolerance."""
+        out = {"cutoff": self.cutoff, "cutoff_mode": self.cutoff_mode}
+        if self.cutoff == "auto":
+            out["far_field_tol"] = self.far_field_tol
+        return out
+
+    def cutoff_value(self):
+        """The cutoff the runs use, Å (``"auto"`` resolved at the case's particle density)."""
+        from ..build.rsa import particle_measure
+        from ..calculators.composite import CompositeCalculator
+
+        density = self.fraction / particle_measure(units.PAPER_RADIUS, self.dim)
+        return CompositeCalculator(**self.calculator).cutoff_at(density, self.dim)
 
     @property
     def key(self):
@@ -137,6 +163,8 @@ class StrainCase:
         for name, absent in _LATER_FIELDS.items():  # (at that value: the key without it)
             if d[name] == absent:
                 del d[name]
+        if self.cutoff != "auto":  # (the tolerance only shapes an "auto" cutoff)
+            del d["far_field_tol"]
         digest = hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:8]
         return f"f{self.fraction:.2f}-{digest}"
 
@@ -148,11 +176,18 @@ class StrainCase:
         """"area fraction" (2D) or "volume fraction" (3D), for reports and figures."""
         return "volume fraction" if self.dim == 3 else "area fraction"
 
+    def describe_cutoff(self):
+        """"cutoff 800 nm (truncate)", or for ``"auto"`` the resolved value and its rule."""
+        value = f"cutoff {self.cutoff_value() / units.nm:g} nm ({self.cutoff_mode}"
+        if self.cutoff == "auto":
+            return value + f"; auto: far field ≤ {self.far_field_tol:g} eV/Å a particle)"
+        return value + ")"
+
     def describe(self):
         start = "" if self.start_gtol is None else \
             f", start a verified minimum to {self.start_gtol:g} eV/Å"
         return (f"area fraction {self.fraction:.2f}, steps {'/'.join(map(str, self.steps))}, "
-                f"peak strain {self.strain:g}, cutoff {self.cutoff / units.nm:g} nm, bond area "
+                f"peak strain {self.strain:g}, {self.describe_cutoff()}, bond area "
                 f"{self.area:.3g} Å², horizon {self.horizon:g} Å, gtol {self.gtol:g} eV/Å, "
                 f"{self.method}{start}, necks "
                 + ("never yield" if self.neck_strength is None else
@@ -187,7 +222,7 @@ def strain_member(traj, case, seed):
                 protocol = Protocol.paper(case.strain, 1.0, case.steps)
                 # frame 0 is the start equilibrated to case.start_gtol (one minimisation)
                 res = run_strain(atoms, traj, protocol, horizon=case.horizon, area=case.area,
-                                 calculator={"cutoff": case.cutoff}, gtol=case.gtol,
+                                 calculator=case.calculator, gtol=case.gtol,
                                  method=case.method, progress=log,
                                  start_gtol=case.start_gtol, predictor=case.predictor,
                                  neck_strength=case.neck_strength)
@@ -260,7 +295,7 @@ def warm_strain(case):
                              dim=case.dim, seed=0)
     with tempfile.TemporaryDirectory() as tmp:
         run_strain(atoms, Path(tmp) / "warm.traj", Protocol.paper(case.strain, 1.0, (1, 1, 1, 1)),
-                   horizon=case.horizon, area=case.area, calculator={"cutoff": case.cutoff},
+                   horizon=case.horizon, area=case.area, calculator=case.calculator,
                    gtol=case.gtol, method=case.method, progress=False,
                    start_gtol=case.start_gtol, predictor=case.predictor,
                                  neck_strength=case.neck_strength)

@@ -108,3 +108,65 @@ class Cutoff:
     def __repr__(self):
         w = f", width={self.width!r}" if self.mode == "smooth" else ""
         return f"Cutoff({self.cutoff!r}, mode={self.mode!r}{w})"
+
+
+def force_error(potential, cut, r):
+    """|F_c(r) − F(r)|, eV/Å: how much the truncation ``cut`` (a :class:`Cutoff`) changes the
+    force of one pair at centre distance ``r`` (Å, array)."""
+    r = np.asarray(r, dtype=float)
+    du = potential.first_derivative(r)
+    if cut.mode != "smooth":
+        return np.where(r < cut.cutoff, 0.0, np.abs(du))
+    u = potential.energy(r)
+    t = np.clip((r - (cut.cutoff - cut.width)) / cut.width, 0.0, 1.0)
+    s = 1.0 - t**3 * (10.0 - 15.0 * t + 6.0 * t * t)
+    ds = -30.0 * t * t * (1.0 - t)**2 / cut.width
+    return np.abs(du * s + u * ds - du)
+
+
+def far_field_bound(potential, cut, density, dim):
+    """Upper bound of the force error, eV/Å, that the truncation ``cut`` leaves on one particle
+    in a scene of uniform particle number density ``density`` (Å⁻² in 2D, Å⁻³ in 3D): the
+    pair force errors of :func:`force_error` summed without cancellation over the particles
+    beyond the switch's start, ∫ |ΔF(r)| ρ ω_d r^(d−1) dr (ω₂ = 2π, ω₃ = 4π).  The true error
+    is smaller: the far field of a homogeneous scene pulls from every side."""
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {plain(dim)}")
+    start = cut.cutoff - cut.width
+    # geometric grid to 64 r_c (the tail beyond it, ~r⁻⁷, is added analytically below)
+    r = np.geomspace(start, 64.0 * cut.cutoff, 4097)
+    shell = (2.0 * np.pi * r) if dim == 2 else (4.0 * np.pi * r * r)
+    f = force_error(potential, cut, r) * shell
+    total = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(r)))
+    # beyond the grid |U'| ~ 6|U|/r ∝ r⁻⁷: ∫ c r^(d−8) dr = c r^(d−7) / (7 − d)
+    end = r[-1]
+    total += f[-1] * end / (7.0 - dim)
+    return density * total
+
+
+def auto_cutoff(potential, density, dim, tol, mode=DEFAULT_MODE, resolution=10.0):
+    """The smallest cutoff, Å, a multiple of ``resolution`` (Å, default 1 nm), whose
+    :func:`far_field_bound` at ``density`` in ``dim`` dimensions is at most ``tol`` eV/Å, for
+    the truncation ``mode`` with its default switching width.  At least the contact distance
+    2R plus the Everaers well (4R)."""
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"far_field_tol must be a positive force in eV/Å, got {plain(tol)}")
+    if not (np.isfinite(density) and density > 0):
+        raise ValueError(f"the particle density must be positive, got {plain(density)}")
+    lo = 2.0 * potential.contact  # (the near field, where the potential is anything but a tail)
+
+    def ok(rc):
+        return far_field_bound(potential, Cutoff(rc, mode), density, dim) <= tol
+    hi = 2.0 * lo
+    while not ok(hi):
+        hi *= 2.0
+        if hi > 1e4 * lo:
+            raise ValueError(f"no cutoff below {plain(hi)} Å meets far_field_tol = "
+                             f"{plain(tol)} eV/Å")
+    lo_k, hi_k = int(np.floor(lo / resolution)), int(np.ceil(hi / resolution))
+    if ok(lo_k * resolution):
+        return lo_k * resolution
+    while hi_k - lo_k > 1:  # ok(hi_k), not ok(lo_k)
+        mid = (lo_k + hi_k) // 2
+        lo_k, hi_k = (lo_k, mid) if ok(mid * resolution) else (mid, hi_k)
+    return float(hi_k * resolution)

@@ -423,7 +423,7 @@ def check_strain(atoms=None, path=None, protocol="paper", *, horizon=DEFAULT_HOR
         raise TypeError(f"{n('calculator')} must be a dict of CompositeCalculator parameters "
                         f"or a CompositeCalculator, got {type(calculator).__name__}")
     params = _calculator_parameters(calculator)
-    if "cutoff" in params:
+    if "cutoff" in params and params["cutoff"] != "auto":
         check_number(n("cutoff"), params["cutoff"], "Å", "a cutoff (centre distance)")
     if "radius" not in params and atoms is not None and "radius" in atoms.info:
         params["radius"] = float(atoms.info["radius"])
@@ -435,8 +435,8 @@ def check_strain(atoms=None, path=None, protocol="paper", *, horizon=DEFAULT_HOR
 
 #: Units of the settings :func:`stored_differences` compares.
 _UNITS = dict(gtol="eV/Å", start_gtol="eV/Å", neck_strength="eV/Å", horizon="Å", area="Å²",
-              cutoff="Å", radius="Å", hamaker="eV", sigma="Å", switch_width="Å", skin="Å",
-              contact_tolerance="Å")
+              cutoff="Å", far_field_tol="eV/Å", radius="Å", hamaker="eV", sigma="Å",
+              switch_width="Å", skin="Å", contact_tolerance="Å")
 
 
 def stored_differences(path, *, protocol=None, calculator=None, gtol=None, method=None,
