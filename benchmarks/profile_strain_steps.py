@@ -67,7 +67,7 @@ def main(argv=None):
         compile_table()
     from ase_vdwcomposite import units
     from ase_vdwcomposite.build import composite
-        from ase_vdwcomposite.frames import read_frame
+    from ase_vdwcomposite.frames import read_frame
     from ase_vdwcomposite.protocols import Protocol, resume_strain, run_strain
 
     atoms = composite([(25, 15), (25, 5)], radius=units.PAPER_RADIUS, fraction=0.30, seed=1)
