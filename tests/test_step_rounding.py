@@ -1,0 +1,135 @@
+"""The fast paths of a strain step give the bits of their reference forms.
+
+A strain run's frames depend on every rounding of its minimisations (a different last bit in
+one trial step changes the path of the next ones), so the shortcuts taken for speed — LAPACK
+called directly, compiled passes, BSR arrays instead of scipy matrices, values kept between
+calls — must compute exactly what the plain numpy/scipy forms compute.  Each test compares the
+two forms to the bit on the same machine.
+"""
+import numpy as np
+import pytest
+import scipy.linalg
+
+from ase_vdwcomposite import CompositeCalculator, RigidAggregates
+from ase_vdwcomposite.build import random_composite
+from ase_vdwcomposite.calculators.bonds import BondTerm, create_bonds
+from ase_vdwcomposite.calculators.hessian import BlockHessian
+from ase_vdwcomposite.geometry import Scene
+from ase_vdwcomposite.rigid.equilibrium import lifted, newton_step
+from ase_vdwcomposite.rigid.newton.contacts import Contacts, _rows_normal
+from ase_vdwcomposite.rigid.system import RigidSystem
+
+
+def same(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def bonded(seed=2, move=10.0):
+    """A 2D scene of aggregates with bonds, moved rigidly off where the bonds were made."""
+    atoms = random_composite([4, 4, 3, 3, 2, 1], area_fraction=0.3, seed=seed, min_gap=3 * move)
+    state = create_bonds(atoms, horizon=2500.0)
+    rng = np.random.default_rng(seed)
+    shift = rng.uniform(-move, move, (atoms.get_tags().max() + 1, 3))
+    shift[:, 2] = 0
+    atoms.positions += shift[atoms.get_tags()]
+    atoms.calc = CompositeCalculator(bonds=state, cutoff=2500.0)
+    RigidAggregates.attach(atoms)
+    return atoms, state
+
+
+def test_the_bonds_block_hessian_reduces_to_the_bits_of_the_bsr_matrix():
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    _, forces, hess = system.evaluate(hessian=True)
+    assert any(isinstance(h, BlockHessian) for h in hess)
+    as_bsr = [h.tobsr() if isinstance(h, BlockHessian) else h for h in hess]
+    arms = system.arms()
+    system.pivots = np.random.default_rng(0).normal(0, 50.0, system.pivots.shape)
+    for dense in (True, False):
+        a = system.hessian(hess, forces, arms, dense=dense)
+        b = system.hessian(as_bsr, forces, arms, dense=dense)
+        if not dense:
+            a, b = a.toarray(), b.toarray()
+        assert same(a, b)
+
+
+def test_the_bond_term_keeps_its_results_across_calls_and_cells():
+    atoms, state = bonded()
+    term = BondTerm(state)
+    scene = Scene.from_atoms(atoms)
+    first = term.compute(scene, forces=True, hessian=True)
+    again = term.compute(scene, forces=True, hessian=True)
+    fresh = BondTerm(state).compute(scene, forces=True, hessian=True)
+    for key in ("energy", "forces", "strain_b", "stress_b"):
+        assert same(first[key], again[key]) and same(first[key], fresh[key])
+    assert same(first["hessian"].toarray(), fresh["hessian"].toarray())
+    # another cell: the inverse and the shifts kept for the first one are not reused
+    cell = scene.cell * 1.01
+    other = Scene(scene.dim, scene.positions, cell, scene.pbc, scene.tags, np.nan)
+    kept = term.compute(other, forces=True)
+    new = BondTerm(state).compute(other, forces=True)
+    assert same(kept["forces"], new["forces"]) and not same(kept["forces"], first["forces"])
+
+
+def test_the_newton_step_is_scipy_cho_factor_and_cho_solve():
+    rng = np.random.default_rng(1)
+    n = 60
+    a = rng.normal(size=(n, n))
+    h = a @ a.T + n * np.eye(n)
+    g = rng.normal(size=n)
+    z, _ = np.linalg.qr(rng.normal(size=(n, 2)))
+    gz = g - z @ (z.T @ g)
+    c = scipy.linalg.cho_factor(lifted(h, z), check_finite=False)
+    assert same(newton_step(h, g, z), -scipy.linalg.cho_solve(c, gz, check_finite=False))
+    assert same(lifted(h, z, z @ z.T), lifted(h, z))
+    with pytest.raises(np.linalg.LinAlgError):
+        newton_step(-h, g, z)
+
+
+def test_pivots_are_the_numpy_mean_of_each_aggregates_distinct_arms():
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    rng = np.random.default_rng(3)
+    particles = rng.integers(0, len(atoms), 40)
+    system.set_pivots(particles)
+    unique = np.unique(particles)
+    agg, arms = system.bodies.agg_n[unique], system.arms()[unique]
+    count = np.bincount(agg, minlength=system.bodies.naggregates)
+    expect = np.zeros_like(system.pivots)
+    for c in range(system.dim):
+        total = np.bincount(agg, arms[:, c], minlength=system.bodies.naggregates)
+        expect[:, c] = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+    assert same(system.pivots, expect)
+    system.set_pivots([])
+    assert not system.pivots.any()
+
+
+def test_the_contacts_normal_factor_is_scipy_cho_factor():
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    system.evaluate()
+    contacts = Contacts(system, system.centres, system.rotations, 2000.0)
+    assert len(contacts) > 3
+    _, cols, vals = contacts.rows(system.centres, system.rotations)
+    c, lower = contacts._normal_factor(cols, vals)
+    agg = system.bodies.agg_n
+    # the row-form normal matrix, regularised as the factor's docstring says
+    a = _rows_normal(cols, vals, np.stack([agg[contacts.j_c], agg[contacts.i_c]], axis=1),
+                     system.bodies.naggregates)
+    a[np.diag_indices_from(a)] += 1e-10 * max(np.trace(a) / max(len(a), 1), 1e-300)
+    ref, ref_lower = scipy.linalg.cho_factor(a, check_finite=False)
+    assert lower == ref_lower and same(c, ref)
+
+
+def test_a_periodic_scene_pins_without_rotational_zero_modes():
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    keep = system.pinned()
+    assert system.zero_modes().shape[1] == system.dim
+    assert keep is not None and (~keep).sum() == system.dim
+    atoms.pbc = False  # (the rotation in the plane is a zero mode too)
+    RigidAggregates.attach(atoms)
+    open_system = RigidSystem(atoms)
+    assert open_system.zero_modes().shape[1] == system.dim + 1
+    assert open_system.pinned() is None
