@@ -255,9 +255,11 @@ def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, dept
     ``predict`` is given, and without it when that one jams — or split it (see
     :func:`deform`)."""
     pos0, cell0 = atoms.positions.copy(), atoms.cell.array.copy()
+    gaps0 = _start_gaps(atoms, con, contact, floor)  # (the retry starts from the same state)
     for pred in ((predict, None) if predict is not None else (None,)):
         try:
-            _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, pred)
+            _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, pred,
+                              gaps0=gaps0)
             out.increments += 1
             out.predicted += pred is not None
             return
@@ -303,15 +305,23 @@ def open_pair(atoms, i, j, gap, floor, *, max_sweeps=500):
     return out
 
 
-def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict=None,
-                      pin=None):
-    """Affine move of the centres to ``cell``, then Gauss–Seidel separation sweeps; raises
-    :class:`JammedError` (atoms then half-way: the caller restores them).  ``pin`` = (i, j,
-    gap): the pair of particles i and j is pushed to at least that gap, Å."""
+def _start_gaps(atoms, con, contact, floor):
+    """The pairs of ``atoms`` closer than ``floor`` (surface gap, Å) and their gaps
+    (:func:`_pair_gaps`)."""
     before = con.scene(atoms)  # (shared with the predictor's RigidSystem at this state)
     close = NeighbourList(contact + floor, 0.0, contact, con.tolerance)
     close.update(before.positions, before.cell, before.pbc, before.tags)
-    gaps0 = _pair_gaps(before, close, contact)
+    return _pair_gaps(before, close, contact)
+
+
+def _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, predict=None,
+                      pin=None, gaps0=None):
+    """Affine move of the centres to ``cell``, then Gauss–Seidel separation sweeps; raises
+    :class:`JammedError` (atoms then half-way: the caller restores them).  ``pin`` = (i, j,
+    gap): the pair of particles i and j is pushed to at least that gap, Å.  ``gaps0``: what
+    :func:`_start_gaps` gives at the state of ``atoms`` (made when None)."""
+    if gaps0 is None:
+        gaps0 = _start_gaps(atoms, con, contact, floor)
     apply = predict(atoms, cell) if predict is not None else None
     con.set_cell(atoms, cell)
     slack = SLACK
@@ -456,10 +466,35 @@ def _targets(nl, gaps0, floor, slack=SLACK):
     out = np.full(nl.npairs, float(floor))
     if rows0.shape[0] and nl.npairs:
         rows = _pair_rows(nl)
-        # exact matching of the rows of both lists through one sort
-        _, ids = np.unique(np.vstack([rows0, rows]), axis=0, return_inverse=True)
-        ids = ids.reshape(-1)
-        gap_of = np.full(ids.max() + 1, np.inf)
-        gap_of[ids[:rows0.shape[0]]] = g0
-        out = np.minimum(out, gap_of[ids[rows0.shape[0]:]])
+        keys0, keys = _row_keys(rows0, rows)
+        if keys is None:  # (a key range beyond int64: exact matching of the rows by a sort)
+            _, ids = np.unique(np.vstack([rows0, rows]), axis=0, return_inverse=True)
+            ids = ids.reshape(-1)
+            gap_of = np.full(ids.max() + 1, np.inf)
+            gap_of[ids[:rows0.shape[0]]] = g0
+            out = np.minimum(out, gap_of[ids[rows0.shape[0]:]])
+        else:
+            order = np.argsort(keys0, kind="stable")
+            sorted0 = keys0[order]
+            at = np.minimum(np.searchsorted(sorted0, keys), sorted0.size - 1)
+            hit = sorted0[at] == keys
+            matched = np.full(keys.size, np.inf)
+            matched[hit] = g0[order[at[hit]]]
+            out = np.minimum(out, matched)
     return slack * out
+
+
+def _row_keys(rows0, rows):
+    """One int64 per pair row (i, j, S) of both lists, equal exactly when the rows are equal;
+    (rows0's keys, None) when the rows' range does not fit."""
+    lo = np.minimum(rows0.min(axis=0), rows.min(axis=0))
+    span = np.maximum(rows0.max(axis=0), rows.max(axis=0)) - lo + 1
+    if float(np.prod(span.astype(float))) >= 2.0**62:
+        return None, None
+    keys = []
+    for r in (rows0, rows):
+        k = r[:, 0] - lo[0]
+        for c in range(1, r.shape[1]):
+            k = k * span[c] + (r[:, c] - lo[c])
+        keys.append(k)
+    return keys[0], keys[1]
