@@ -10,6 +10,8 @@ Aggregates are the sets of atoms with one tag.  Which copies of two particles of
 belong to the *same* copy of the aggregate is found by unwrapping each aggregate along its own
 contacts (:func:`aggregate_images`); an aggregate and its own periodic image do interact.
 """
+import functools
+
 import numpy as np
 
 from ._jit import jit
@@ -22,12 +24,22 @@ def lattice_geometry(cell, pbc):
     """Lattice for binning: periodic rows of ``cell`` kept, non-periodic ones replaced by unit
     vectors spanning the orthogonal complement (positions there are not wrapped).
 
-    Returns ``(lattice, perp)``: (d, d) rows and the distance between lattice planes per axis, Å.
-    Raises :class:`GeometryError` for a degenerate periodic cell, naming the axis.
+    Returns ``(lattice, perp)``: (d, d) rows and the distance between lattice planes per axis, Å
+    (new arrays on each call).  Raises :class:`GeometryError` for a degenerate periodic cell,
+    naming the axis.
     """
-    cell = np.asarray(cell, dtype=float)
+    cell = np.ascontiguousarray(cell, dtype=float)
+    pbc = np.ascontiguousarray(pbc, dtype=bool)
+    # (a neighbour-list build asks twice per cell, a strain step's evaluations for few cells)
+    lattice, perp = _lattice_geometry(cell.tobytes(), cell.shape, pbc.tobytes())
+    return lattice.copy(), perp.copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _lattice_geometry(cell_bytes, shape, pbc_bytes):
+    cell = np.frombuffer(cell_bytes, dtype=float).reshape(shape)
+    pbc = np.frombuffer(pbc_bytes, dtype=bool)
     d = cell.shape[0]
-    pbc = np.asarray(pbc, dtype=bool)
     lattice = cell.copy()
     per = np.flatnonzero(pbc)
     for k in per:
@@ -170,8 +182,7 @@ def aggregate_images(positions, cell, pbc, tags, contact, tolerance=CONTACT_TOLE
     st = tags[order]
     starts = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1, [len(tags)]))
     lo, hi = contact * (1 - tolerance), contact * (1 + tolerance)
-    axes = [np.array([0, -1, 1]) if p else np.array([0]) for p in pbc]
-    offsets = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    offsets = _image_offsets(pbc.tobytes())
     perp_min = perp[pbc].min(initial=np.inf)
     images, status, g, a, b, r2 = _aggregate_images(frac, lattice, pbc, offsets, order, starts,
                                                     lo * lo, hi * hi, perp_min)
@@ -192,6 +203,16 @@ def aggregate_images(positions, cell, pbc, tags, contact, tolerance=CONTACT_TOLE
         raise AggregateError(f"aggregate with tag {tag}: {what}")
     images[:, ~pbc] = 0
     return images
+
+
+@functools.lru_cache(maxsize=8)
+def _image_offsets(pbc_bytes):
+    """The neighbouring images {−1, 0, 1} on periodic axes (0 elsewhere), row 0 the zero
+    offset, (n_o, d) int."""
+    pbc = np.frombuffer(pbc_bytes, dtype=bool)
+    axes = [np.array([0, -1, 1]) if p else np.array([0]) for p in pbc]
+    out = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    return out
 
 
 def _short(idx, n=10):

@@ -133,3 +133,36 @@ def test_a_periodic_scene_pins_without_rotational_zero_modes():
     open_system = RigidSystem(atoms)
     assert open_system.zero_modes().shape[1] == system.dim + 1
     assert open_system.pinned() is None
+
+
+def test_the_deformations_target_gaps_match_rows_by_key_as_by_a_sort():
+    from types import SimpleNamespace
+
+    from ase_vdwcomposite.protocols import deformation
+
+    rng = np.random.default_rng(4)
+    rows0 = np.unique(np.column_stack([rng.integers(0, 60, (400, 2)),
+                                       rng.integers(-2, 3, (400, 2))]), axis=0)
+    pick = rng.permutation(len(rows0))[:250]
+    rows = np.vstack([rows0[pick], np.column_stack([rng.integers(0, 60, (80, 2)),
+                                                    rng.integers(-2, 3, (80, 2))])])
+    g0 = rng.uniform(-1.0, 5.0, len(rows0))
+    nl = SimpleNamespace(npairs=len(rows), i_p=rows[:, 0], j_p=rows[:, 1], S_p=rows[:, 2:])
+    _, ids = np.unique(np.vstack([rows0, rows]), axis=0, return_inverse=True)
+    ids = ids.reshape(-1)
+    gap_of = np.full(ids.max() + 1, np.inf)
+    gap_of[ids[:len(rows0)]] = g0
+    expect = 0.5 * np.minimum(np.full(len(rows), 3.0), gap_of[ids[len(rows0):]])
+    assert same(deformation._targets(nl, (rows0, g0), 3.0, 0.5), expect)
+
+
+def test_lattice_geometry_gives_new_arrays_of_the_same_bits():
+    from ase_vdwcomposite.neighbours import lattice_geometry
+
+    cell = np.array([[3000.0, 10.0], [-20.0, 2500.0]])
+    first = lattice_geometry(cell, np.array([True, False]))
+    first[0][1] *= 7.0  # (a caller may change them)
+    again = lattice_geometry(cell.copy(), [True, False])
+    assert again[0][1, 0] != first[0][1, 0]
+    lattice, perp = lattice_geometry(cell, [True, True])
+    assert same(lattice, cell) and perp.shape == (2,)
