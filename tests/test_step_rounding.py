@@ -166,3 +166,16 @@ def test_lattice_geometry_gives_new_arrays_of_the_same_bits():
     assert again[0][1, 0] != first[0][1, 0]
     lattice, perp = lattice_geometry(cell, [True, True])
     assert same(lattice, cell) and perp.shape == (2,)
+
+
+def test_a_bond_pattern_is_shared_by_equal_pair_arrays_only():
+    from ase_vdwcomposite.calculators.hessian import HessianPattern
+
+    i_b, j_b = np.array([0, 1, 2, 0]), np.array([1, 2, 3, 3])
+    first = HessianPattern.of(5, i_b, j_b)
+    assert HessianPattern.of(5, i_b.copy(), j_b.copy()) is first
+    assert HessianPattern.of(5, i_b, j_b[::-1].copy()) is not first
+    assert HessianPattern.of(6, i_b, j_b) is not first
+    plain = HessianPattern(5, i_b, j_b)
+    for name in ("indptr", "indices", "slot_ij", "slot_ji", "slot_d"):
+        assert same(getattr(first, name), getattr(plain, name))

@@ -419,7 +419,8 @@ class BondTerm:
     @property
     def pattern(self):
         if self._pattern is None:
-            self._pattern = HessianPattern(self.state.natoms, self.state.i_b, self.state.j_b)
+            self._pattern = HessianPattern.of(self.state.natoms, self.state.i_b,
+                                              self.state.j_b)
         return self._pattern
 
     def _shifts(self, scene):

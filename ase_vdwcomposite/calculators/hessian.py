@@ -68,6 +68,10 @@ def _pattern(n, i_p, j_p):
     return indptr, indices[:nnz].copy(), slot_ij, slot_ji, slot_d
 
 
+_SHARED = {}  # the last patterns of HessianPattern.of, oldest first
+_SHARED_SIZE = 4
+
+
 class HessianPattern:
     """BSR pattern for ``n`` atoms and the pairs (i_p, j_p); ``slot_ij``, ``slot_ji`` and
     ``slot_d`` give the block index of H[i, j], H[j, i] and H[i, i]."""
@@ -76,6 +80,21 @@ class HessianPattern:
         self.n = int(n)
         (self.indptr, self.indices, self.slot_ij, self.slot_ji,
          self.slot_d) = _pattern(self.n, i_p, j_p)
+
+    @classmethod
+    def of(cls, n, i_p, j_p):
+        """The pattern for these pairs, shared with the last patterns asked for with the same
+        ``n`` and pair arrays (equal content: a bond list kept from one strain step to the
+        next); read its arrays, do not change them."""
+        i_p, j_p = np.ascontiguousarray(i_p), np.ascontiguousarray(j_p)
+        key = (int(n), i_p.dtype.str, j_p.dtype.str, i_p.tobytes(), j_p.tobytes())
+        pattern = _SHARED.get(key)
+        if pattern is None:
+            pattern = cls(n, i_p, j_p)
+            _SHARED[key] = pattern
+            while len(_SHARED) > _SHARED_SIZE:
+                del _SHARED[next(iter(_SHARED))]
+        return pattern
 
     @property
     def nblocks(self):
