@@ -50,6 +50,7 @@ RUNGS_2D = {
     **{f"smooth-{c}nm": dict(cutoff=c * NM, cutoff_mode="smooth")
        for c in (800, 600, 400, 300, 200, 150)},
     **{f"truncate-{c}nm": dict(cutoff=c * NM, cutoff_mode="truncate") for c in (400, 200)},
+    "auto": dict(cutoff="auto", cutoff_mode="smooth"),
     "horizon-2000": dict(cutoff=800 * NM, cutoff_mode="truncate", horizon=2000.0),
     "horizon-4000": dict(cutoff=800 * NM, cutoff_mode="truncate", horizon=4000.0),
 }
@@ -58,6 +59,7 @@ RUNGS_3D = {
     REFERENCE: dict(cutoff=800 * NM, cutoff_mode="truncate"),
     **{f"smooth-{c}nm": dict(cutoff=c * NM, cutoff_mode="smooth")
        for c in (800, 400, 300, 200, 150)},
+    "auto": dict(cutoff="auto", cutoff_mode="smooth"),
 }
 LABEL = DEFAULT_MODEL.label
 #: Phenomena compared: (name, measure, statistic) with measure "rho" (ρ̄) or "ik" (1/k̄).
@@ -114,7 +116,7 @@ def start_cost(traj, calculator, reference):
     from ase_vdwcomposite.rigid.system import RigidSystem
 
     atoms = read_frame(traj, 0, rigid=True)
-    i, j = neighbor_list("ij", atoms, calculator["cutoff"])
+    i, j = neighbor_list("ij", atoms, CompositeCalculator(**calculator).cutoff_for(atoms))
     tags = atoms.get_tags()
     pairs = np.count_nonzero(tags[i] != tags[j]) / 2 / len(atoms)
     grads = []
@@ -216,6 +218,11 @@ def compare(ref_series, rung_series, phases):
         else:
             out[name] = _paired([ref_series[s]["rho"][k] for s in seeds],
                                 [rung_series[s]["rho"][k] for s in seeds], True)
+    # how often the start (a verified minimum from the same build) has the reference's
+    # contact network: a resolved measure of how far a setting moves the minima it finds
+    same = [abs(1.0 / ref_series[s]["ik"][0] - 1.0 / rung_series[s]["ik"][0]) < 1e-9
+            for s in seeds]
+    out["same start"] = (float(np.mean(same)), np.nan)
     return out, len(seeds)
 
 
@@ -299,14 +306,21 @@ def main(argv=None):
         gmax = max(c[1] for c in costs)
         grms = np.sqrt(np.mean([c[2]**2 for c in costs]))
         g = growth(ref["by_f"], d["by_f"], phases, fractions)
-        worst = [abs(g[0])] if np.isfinite(g[0]) else []
+        devs = [g]
         for f in fractions:
             dev, nseed = compare(ref["by_f"][f], d["by_f"][f], phases)
             dev_rows[f].append((n, nseed, dev))
-            worst += [abs(v[0]) for k, v in dev.items() if not k.startswith("start")
-                      and np.isfinite(v[0])]
+            devs += [v for k, v in dev.items() if not k.startswith("start")
+                     and k != "same start"]
+        devs = np.array([v for v in devs if np.isfinite(v[0]) and np.isfinite(v[1])])
         row = dict(rung=n, pairs=pairs, wall=d["wall"], ratio=d["wall"] / ref["wall"],
-                   gmax=gmax, grms=grms, growth=g, worst=max(worst) if worst else np.nan)
+                   gmax=gmax, grms=grms, growth=g,
+                   worst=np.abs(devs[:, 0]).max() if len(devs) else np.nan,
+                   # deviations beyond 0.3 that the seeds resolve (|D| > 2u)
+                   resolved=int(np.sum((np.abs(devs[:, 0]) > 0.3) &
+                                       (np.abs(devs[:, 0]) > 2 * devs[:, 1]))) if len(devs)
+                   else 0,
+                   u=float(np.median(devs[:, 1])) if len(devs) else np.nan)
         if n in s1 and s1[n]:
             common = sorted(set(s1[n]) & set(s1[REFERENCE]))
             row["s1_kbar"] = _paired([s1[REFERENCE][s]["kbar"] for s in common],
@@ -323,12 +337,15 @@ def main(argv=None):
           f"{', '.join(f'{f:.2f}' for f in fractions)}; reference `{REFERENCE}` "
           f"(800 nm, truncate)\n")
     print("| rung | pairs/particle | member time (s) | × reference | max / RMS gradient error "
-          "(eV/Å) | growth of peak (D ± u) | worst abs(D) |"
+          "(eV/Å) | growth of peak (D ± u) | largest abs(D) | resolved abs(D) > 0.3 | median u "
+          "| seeds for u = 0.15 |"
           + (" System 1 k̄ | System 1 log10 ρ̄ | System 1 time (s) |" if s1 else ""))
-    print("|---|---|---|---|---|---|---|" + ("---|---|---|" if s1 else ""))
+    print("|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|" if s1 else ""))
     for r in cost_rows:
+        need = len(seeds) * (r["u"] / 0.15)**2 if np.isfinite(r["u"]) else np.nan
         line = (f"| {r['rung']} | {r['pairs']:.1f} | {r['wall']:.0f} | {r['ratio']:.2f} | "
-                f"{r['gmax']:.1e} / {r['grms']:.1e} | {fmt(*r['growth'])} | {r['worst']:.2f} |")
+                f"{r['gmax']:.1e} / {r['grms']:.1e} | {fmt(*r['growth'])} | {r['worst']:.2f} | "
+                f"{r['resolved']} | {r['u']:.2f} | {need:.0f} |")
         if s1:
             line += (f" {fmt(*r.get('s1_kbar', (np.nan, np.nan)))} | "
                      f"{fmt(*r.get('s1_rho', (np.nan, np.nan)))} | "
@@ -336,6 +353,8 @@ def main(argv=None):
         print(line)
     for f in fractions:
         names_ = [p[0] for p in PHENOMENA] + ["start k̄", "start log10 ρ̄"]
+        print(f"\n### fraction {f:.2f}: seeds whose start has the reference's contact network\n")
+        print(" · ".join(f"{n} {dev['same start'][0]:.0%}" for n, _, dev in dev_rows[f]))
         print(f"\n### fraction {f:.2f}: deviation D ± u in reference standard errors\n")
         print("| rung | seeds | " + " | ".join(names_) + " |")
         print("|---|---|" + "---|" * len(names_))
