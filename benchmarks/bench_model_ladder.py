@@ -51,6 +51,7 @@ RUNGS_2D = {
        for c in (800, 600, 400, 300, 200, 150)},
     **{f"truncate-{c}nm": dict(cutoff=c * NM, cutoff_mode="truncate") for c in (400, 200)},
     "auto": dict(cutoff="auto", cutoff_mode="smooth"),
+    "far-field-1e-6": dict(cutoff="auto", cutoff_mode="smooth", far_field_tol=1e-6),
     "horizon-2000": dict(cutoff=800 * NM, cutoff_mode="truncate", horizon=2000.0),
     "horizon-4000": dict(cutoff=800 * NM, cutoff_mode="truncate", horizon=4000.0),
 }
@@ -60,6 +61,7 @@ RUNGS_3D = {
     **{f"smooth-{c}nm": dict(cutoff=c * NM, cutoff_mode="smooth")
        for c in (800, 400, 300, 200, 150)},
     "auto": dict(cutoff="auto", cutoff_mode="smooth"),
+    "far-field-1e-6": dict(cutoff="auto", cutoff_mode="smooth", far_field_tol=1e-6),
 }
 LABEL = DEFAULT_MODEL.label
 #: Phenomena compared: (name, measure, statistic) with measure "rho" (ρ̄) or "ik" (1/k̄).
@@ -68,6 +70,11 @@ PHENOMENA = (("rise ρ̄", "rho", "rise"), ("ramp end ρ̄", "rho", "ramp_end"),
              ("τ ρ̄", "rho", "tau"), ("τ stress", "stress", "tau"),
              ("rise 1/k̄", "ik", "rise"), ("peak 1/k̄", "ik", "peak"))
 LOG_STATS = ("rise", "ramp_end")  # ratios: compared in log10, as the report summarises them
+
+
+def calculator_of(rung):
+    """The CompositeCalculator parameters of a rung."""
+    return {k: rung[k] for k in ("cutoff", "cutoff_mode", "far_field_tol") if k in rung}
 
 
 # --- members ----------------------------------------------------------------------------------
@@ -129,6 +136,25 @@ def start_cost(traj, calculator, reference):
         grads.append(system.gradient(forces, system.arms()))
     d = np.abs(grads[0] - grads[1])
     return pairs, float(d.max()), float(np.sqrt(np.mean(d**2)))
+
+
+def timing(rungs, names, fraction, seeds, steps, dim):
+    """{rung: mean wall time of one strain member, s}: ``seeds`` members of each rung at
+    ``fraction`` rerun in this process one after another, the rungs interleaved seed by seed,
+    so that every rung sees the same machine."""
+    import tempfile
+
+    from ase_vdwcomposite.experiments.runs import StrainCase, strain_member
+
+    times = {n: [] for n in names}
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in seeds:
+            for n in names:
+                case = StrainCase(fraction, steps=steps, **dict(rungs[n], dim=dim))
+                t0 = time.perf_counter()
+                strain_member(str(Path(tmp) / f"{n}-{s}.traj"), case.todict(), s)
+                times[n].append(time.perf_counter() - t0)
+    return {n: float(np.mean(t)) for n, t in times.items()}
 
 
 # --- statistics -------------------------------------------------------------------------------
@@ -274,6 +300,10 @@ def main(argv=None):
     ap.add_argument("--rungs", default=None, help="comma-separated rung names (default all)")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--no-system1", action="store_true")
+    ap.add_argument("--timing", type=int, default=2, metavar="N",
+                    help="rerun N members of each rung at the first fraction, interleaved, for "
+                         "the wall-time column (0: the runs' own times, which share the machine "
+                         "with whatever ran beside them)")
     args = ap.parse_args(argv)
     rungs = RUNGS_2D if args.dim == 2 else RUNGS_3D
     names = list(rungs) if args.rungs is None else args.rungs.split(",")
@@ -289,18 +319,18 @@ def main(argv=None):
     phases = Phases.from_steps(steps)
     data = {n: run_rung(args, n, rungs[n], seeds, steps, fractions) for n in names}
     ref = data[REFERENCE]
-    ref_calc = dict(cutoff=rungs[REFERENCE]["cutoff"], cutoff_mode=rungs[REFERENCE]["cutoff_mode"])
+    ref_calc = calculator_of(rungs[REFERENCE])
 
+    timed = timing(rungs, names, fractions[0], range(1, args.timing + 1), steps, args.dim) \
+        if args.timing else None
     cost_rows, dev_rows = [], {f: [] for f in fractions}
     s1 = {}
     if args.dim == 2 and not args.no_system1:
         for n in names:
-            calc = dict(cutoff=rungs[n]["cutoff"], cutoff_mode=rungs[n]["cutoff_mode"])
-            s1[n] = ensure_system1(args.out, n, calc, seeds, args.workers)
+            s1[n] = ensure_system1(args.out, n, calculator_of(rungs[n]), seeds, args.workers)
     for n in names:
         d = data[n]
-        calc = dict(cutoff=rungs[n]["cutoff"], cutoff_mode=rungs[n]["cutoff_mode"])
-        costs = [start_cost(d["runs"][case, s], calc, ref_calc)
+        costs = [start_cost(d["runs"][case, s], calculator_of(rungs[n]), ref_calc)
                  for (case, s) in list(d["runs"])[:5]]
         pairs = np.mean([c[0] for c in costs])
         gmax = max(c[1] for c in costs)
@@ -313,7 +343,9 @@ def main(argv=None):
             devs += [v for k, v in dev.items() if not k.startswith("start")
                      and k != "same start"]
         devs = np.array([v for v in devs if np.isfinite(v[0]) and np.isfinite(v[1])])
-        row = dict(rung=n, pairs=pairs, wall=d["wall"], ratio=d["wall"] / ref["wall"],
+        wall = timed[n] if timed else d["wall"]
+        row = dict(rung=n, pairs=pairs, wall=wall,
+                   ratio=wall / (timed[REFERENCE] if timed else ref["wall"]),
                    gmax=gmax, grms=grms, growth=g,
                    worst=np.abs(devs[:, 0]).max() if len(devs) else np.nan,
                    # deviations beyond 0.3 that the seeds resolve (|D| > 2u)
@@ -336,6 +368,11 @@ def main(argv=None):
     print(f"## Model ladder, {what}: {len(seeds)} seeds, fractions "
           f"{', '.join(f'{f:.2f}' for f in fractions)}; reference `{REFERENCE}` "
           f"(800 nm, truncate)\n")
+    if timed:
+        print(f"Member time: one strain run at {fractions[0]:.2f}, the mean of seeds "
+              f"1–{args.timing} rerun in one process, the rungs interleaved.\n")
+    else:
+        print("Member time: the runs' own wall times summed (they shared the machine).\n")
     print("| rung | pairs/particle | member time (s) | × reference | max / RMS gradient error "
           "(eV/Å) | growth of peak (D ± u) | largest abs(D) | resolved abs(D) > 0.3 | median u "
           "| seeds for u = 0.15 |"
@@ -343,7 +380,7 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|" if s1 else ""))
     for r in cost_rows:
         need = len(seeds) * (r["u"] / 0.15)**2 if np.isfinite(r["u"]) else np.nan
-        line = (f"| {r['rung']} | {r['pairs']:.1f} | {r['wall']:.0f} | {r['ratio']:.2f} | "
+        line = (f"| {r['rung']} | {r['pairs']:.1f} | {r['wall']:.1f} | {r['ratio']:.2f} | "
                 f"{r['gmax']:.1e} / {r['grms']:.1e} | {fmt(*r['growth'])} | {r['worst']:.2f} | "
                 f"{r['resolved']} | {r['u']:.2f} | {need:.0f} |")
         if s1:

@@ -74,7 +74,7 @@ def test_the_calculator_resolves_auto_per_scene_and_computes_as_with_that_number
     calc = CompositeCalculator()
     assert calc.parameters["cutoff"] == "auto"
     rc = calc.cutoff_for(scene)
-    assert 2000.0 < rc < 4000.0
+    assert 3500.0 < rc < 4500.0
     a = scene.copy()
     a.calc = calc
     same = _forces(scene, cutoff=rc)

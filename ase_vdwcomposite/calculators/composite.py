@@ -23,8 +23,11 @@ from .bonds import BondState, BondTerm
 from .vdw import VdWTerm
 
 
-#: Default far-field force tolerance of ``cutoff="auto"``, eV/Å per particle.
-FAR_FIELD_TOL = 1e-6
+#: Default far-field force tolerance of ``cutoff="auto"``, eV/Å per particle: a hundredth of
+#: the verified minimum's default gtol (1e-5 eV/Å), the tightest minimisation a strain run
+#: makes.  The model ladder (docs/model.md §4) finds the starts' minima moved at cutoffs whose
+#: far-field error reaches that gtol.
+FAR_FIELD_TOL = 1e-7
 #: Significant digits of the particle density the ``"auto"`` cutoff is resolved from.
 _DENSITY_DIGITS = 9
 

@@ -62,4 +62,4 @@ def add_model_options(group):
                             "force bound at the scene's density is within --far-field-tol")
     group.add_argument("--far-field-tol", type=float, default=None, metavar="F",
                        help="the force error an 'auto' cutoff may leave on one particle, "
-                            "eV/Å (1e-6)")
+                            "eV/Å (1e-7)")

@@ -290,7 +290,7 @@ def _models_report(exp, result):
 
 
 def _system1_cutoff(exp):
-    """"cutoff 261 nm (smooth, auto)" of System 1's model."""
+    """"cutoff 390 nm (smooth, auto)" of System 1's model."""
     from ..calculators import CompositeCalculator
     from .paper import system1_calculator
 
