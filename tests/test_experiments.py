@@ -144,8 +144,8 @@ def test_strain_case_validates_and_keys_by_every_setting():
         StrainCase(0.3, start_gtol=0.0)
     assert StrainCase(0.30, cutoff=4000).key == at_4000.key  # an int is the same setting
     # the "auto" cutoff's tolerance is a setting of its own; beside a number it shapes nothing
-    assert StrainCase(0.30, far_field_tol=1e-7).key != a.key
-    assert StrainCase(0.30, cutoff=4000.0, far_field_tol=1e-7).key == at_4000.key
+    assert StrainCase(0.30, far_field_tol=1e-6).key != a.key
+    assert StrainCase(0.30, cutoff=4000.0, far_field_tol=1e-6).key == at_4000.key
     assert StrainCase(0.30, cutoff=4000.0, cutoff_mode="truncate").key != at_4000.key
     from ase_vdwcomposite.experiments import Experiment
     with pytest.raises(ValueError, match="seed is given twice"):
