@@ -176,13 +176,14 @@ energy, strains and stresses: :meth:`get_bond_results`.
                              "then follows info) or make the two equal")
         return float(p)
 
-    def cutoff_for(self, atoms):
+    def cutoff_for(self, atoms, scene=None):
         """The cutoff the energy of ``atoms`` uses, Å: the ``cutoff`` parameter, or for
-        ``"auto"`` :meth:`cutoff_at` the scene's particle density and dimension.  Raises
+        ``"auto"`` :meth:`cutoff_at` the scene's particle density and dimension (``scene``:
+        the atoms' :class:`~ase_vdwcomposite.geometry.Scene`, when the caller has it).  Raises
         ValueError for ``"auto"`` on a scene without a cell (no density)."""
         if self.parameters["cutoff"] != "auto":
             return float(self.parameters["cutoff"])
-        scene = Scene.from_atoms(atoms)
+        scene = Scene.from_atoms(atoms) if scene is None else scene
         size = abs(float(np.linalg.det(scene.cell)))
         if not size > 0:
             raise ValueError("cutoff='auto' resolves the cutoff from the particle density, "
@@ -206,11 +207,11 @@ energy, strains and stresses: :meth:`get_bond_results`.
         return _auto_cutoff(float(radius), float(p["sigma"]), float(p["hamaker"]), density,
                             int(dim), float(p["far_field_tol"]), p["cutoff_mode"])
 
-    def terms_for(self, atoms):
+    def terms_for(self, atoms, scene=None):
         """The terms of the energy of ``atoms`` (for its :meth:`radius_for` and
-        :meth:`cutoff_for`)."""
+        :meth:`cutoff_for`; ``scene`` as there)."""
         self._sync_parameters()
-        key = (self.radius_for(atoms), self.cutoff_for(atoms))
+        key = (self.radius_for(atoms), self.cutoff_for(atoms, scene))
         if key != self._terms_key:
             self._terms, self._terms_key = self._make_terms(self.parameters, *key), key
         return list(self._terms)
@@ -308,7 +309,7 @@ energy, strains and stresses: :meth:`get_bond_results`.
         virial = np.zeros((scene.dim, scene.dim)) if want_s else None
         hessian = None
         by_term = {}
-        for term in self.terms_for(self.atoms):
+        for term in self.terms_for(self.atoms, scene):
             out = term.compute(scene, forces=want_f, virial=want_s, hessian=want_h)
             by_term[term.name] = out["energy"]
             if term.name == "bonds":

@@ -33,7 +33,7 @@ def cutoff(text):
                                          "'auto'") from None
 
 
-#: ``--model``: the model settings each name stands for (None: the options' defaults).
+#: The help of ``--model``.
 MODEL_HELP = ("the model: 'auto' (default), the cheapest the model ladder shows as accurate "
               "as the paper's (docs/model.md); 'paper', the paper's own: 800 nm cutoff with "
               "plain truncation as in LAMMPS")

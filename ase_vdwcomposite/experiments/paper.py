@@ -360,6 +360,10 @@ def _strain_results(exp, tables, models, written=None):
     return dict(cases=cases, phases=phases, models=models, growth=growth)
 
 
+#: The side of System 1's periodic square, Å (the paper's 3900 nm).
+SYSTEM1_SIDE = 3900 * units.nm
+
+
 def system1_member(traj, seed, gtols, maxiter, calculator=None):
     """System 1 (the paper's mixture in a 3900 nm square) from the RSA start of ``seed``,
     minimised once to a verified minimum (:func:`~ase_vdwcomposite.minimise` with its default
@@ -377,7 +381,7 @@ def system1_member(traj, seed, gtols, maxiter, calculator=None):
     from .runs import PAPER_MIXTURE
 
     atoms = composite([list(m) for m in PAPER_MIXTURE], radius=units.PAPER_RADIUS,
-                      cell=[3900 * units.nm] * 2, seed=int(seed))
+                      cell=[SYSTEM1_SIDE] * 2, seed=int(seed))
     params = dict(calculator or {})
     atoms.calc = CompositeCalculator(**params)
     todo = sorted((float(g) for g in gtols), reverse=True)

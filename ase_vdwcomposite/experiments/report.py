@@ -292,11 +292,12 @@ def _models_report(exp, result):
 def _system1_cutoff(exp):
     """"cutoff 390 nm (smooth, auto)" of System 1's model."""
     from ..calculators import CompositeCalculator
-    from .paper import system1_calculator
+    from .paper import SYSTEM1_SIDE, system1_calculator
+    from .runs import PAPER_MIXTURE
 
     calc = CompositeCalculator(**system1_calculator(exp))
-    side = 3900 * units.nm
-    value = calc.cutoff_at(500 / side**2, 2) / units.nm
+    particles = sum(count * size for count, size in PAPER_MIXTURE)
+    value = calc.cutoff_at(particles / SYSTEM1_SIDE**2, 2) / units.nm
     auto = ", auto" if calc.parameters["cutoff"] == "auto" else ""
     return f"cutoff {value:g} nm ({calc.parameters['cutoff_mode']}{auto})"
 
