@@ -177,7 +177,7 @@ def aggregate_images(positions, cell, pbc, tags, contact, tolerance=CONTACT_TOLE
     positions = np.asarray(positions, dtype=float)
     lattice, perp = lattice_geometry(cell, pbc)
     pbc = np.asarray(pbc, dtype=bool)
-    frac = positions @ np.linalg.inv(lattice)
+    frac = positions @ _inverse_lattice(cell, pbc)
     order = np.argsort(tags, kind="stable")
     st = tags[order]
     starts = np.concatenate(([0], np.flatnonzero(st[1:] != st[:-1]) + 1, [len(tags)]))
@@ -361,6 +361,78 @@ def _moved_beyond(positions, pos0, limit2):
     return False
 
 
+@jit
+def _grid(frac, lattice, perp, pbc, rl):
+    """The cell-list grid of a build, in place and in one pass: ``frac`` (N, d) wrapped into
+    [0, 1) on periodic axes and rescaled to [0, 1) on the others (whose ``lattice`` rows and
+    ``perp`` entries are stretched by the same span).  Returns (wrap (N, d) int: the periodic
+    images removed, nbins (d,), reach (d,) bins searched each way, smax (d,) the largest
+    wrapped shift), with ``rl`` the list's radius (Å)."""
+    n, d = frac.shape
+    wrap = np.zeros((n, d), dtype=np.int64)
+    for k in range(d):
+        if pbc[k]:
+            for a in range(n):
+                w = np.int64(np.floor(frac[a, k]))
+                wrap[a, k] = w
+                frac[a, k] = frac[a, k] - w
+        else:  # the extent of the atoms rescaled to [0, 1)
+            lo, hi = 0.0, 0.0
+            for a in range(n):
+                lo = min(lo, frac[a, k])
+                hi = max(hi, frac[a, k])
+            span = hi - lo + 1.0
+            for m in range(d):
+                lattice[k, m] *= span
+            perp[k] *= span
+            for a in range(n):
+                frac[a, k] = (frac[a, k] - lo) / span
+    top = max(8 * n, 64)
+    nbins = np.empty(d, dtype=np.int64)
+    total = 1
+    for k in range(d):
+        nbins[k] = np.int64(np.floor(min(max(perp[k] / rl, 1.0), float(top))))
+        total *= nbins[k]
+    while total > top:  # bounded memory for tiny cutoffs in huge cells
+        total = 1
+        for k in range(d):
+            nbins[k] = max(1, nbins[k] // 2)
+            total *= nbins[k]
+    reach = np.empty(d, dtype=np.int64)
+    smax = np.zeros(d, dtype=np.int64)
+    for k in range(d):
+        reach[k] = np.int64(np.ceil(rl * nbins[k] / perp[k]))
+        if pbc[k]:
+            smax[k] = reach[k] // nbins[k] + 1
+        else:
+            reach[k] = min(reach[k], nbins[k])
+    return wrap, nbins, reach, smax
+
+
+def _inverse_lattice(cell, pbc):
+    """np.linalg.inv of :func:`lattice_geometry`'s lattice (kept for the last few cells;
+    read-only)."""
+    cell = np.ascontiguousarray(cell, dtype=float)
+    pbc = np.ascontiguousarray(pbc, dtype=bool)
+    return _inverse_of(cell.tobytes(), cell.shape, pbc.tobytes())
+
+
+@functools.lru_cache(maxsize=8)
+def _inverse_of(cell_bytes, shape, pbc_bytes):
+    out = np.linalg.inv(_lattice_geometry(cell_bytes, shape, pbc_bytes)[0])
+    out.flags.writeable = False
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _shift_table(smax):
+    """S_w (n_s, d) int of every wrapped shift id, |S_w[k]| ≤ smax[k] (read-only)."""
+    grids = np.meshgrid(*[np.arange(-m, m + 1) for m in smax], indexing="ij")
+    out = np.stack([g.ravel() for g in grids], axis=1)
+    out.flags.writeable = False
+    return out
+
+
 class NeighbourList:
     """Verlet list of inter-aggregate pairs within ``cutoff + skin``.
 
@@ -428,29 +500,14 @@ class NeighbourList:
         n, d = positions.shape
         rl = self.cutoff + self.skin
         lattice, perp = lattice_geometry(cell, pbc)
-        frac = positions @ np.linalg.inv(lattice)
-        wrap = np.zeros((n, d), dtype=np.int64)
-        wrap[:, pbc] = np.floor(frac[:, pbc]).astype(np.int64)
-        frac = frac - wrap
-        # non-periodic axes: rescale the extent of the atoms to [0, 1)
-        for k in np.flatnonzero(~pbc):
-            lo, hi = frac[:, k].min(initial=0.0), frac[:, k].max(initial=0.0)
-            span = hi - lo + 1.0
-            lattice[k] *= span
-            perp[k] *= span
-            frac[:, k] = (frac[:, k] - lo) / span
-        nbins = np.floor(np.clip(perp / rl, 1, max(8 * n, 64))).astype(np.int64)
-        while np.prod(nbins) > max(8 * n, 64):  # bounded memory for tiny cutoffs in huge cells
-            nbins = np.maximum(1, nbins // 2)
-        reach = np.ceil(rl * nbins / perp).astype(np.int64)
-        reach[~pbc] = np.minimum(reach[~pbc], nbins[~pbc])
+        frac = positions @ _inverse_lattice(cell, pbc)
+        wrap, nbins, reach, smax = _grid(frac, lattice, perp, pbc, rl)
         body = aggregate_images(positions, cell, pbc, tags, self.contact, self.contact_tolerance)
         # body image relative to the wrapped position: u = w + (wrap + body) @ cell
         gw = wrap + body
         density = n / np.prod(perp)
         vol = np.pi * rl**2 if d == 2 else 4.0 / 3.0 * np.pi * rl**3
         capacity = int(1.3 * 0.5 * n * density * vol) + 16 * n + 64
-        smax = np.where(pbc, reach // nbins + 1, 0).astype(np.int64)
         while True:
             i_p, j_p, sid_p, count = _build(frac, lattice, pbc, nbins, reach, smax, tags, gw,
                                             rl * rl, capacity)
@@ -459,8 +516,7 @@ class NeighbourList:
             capacity = count
         self.indptr_n, self.i_p, self.j_p, self.sid_p = _sort_by_first(
             n, i_p[:count], j_p[:count], sid_p[:count])
-        grids = np.meshgrid(*[np.arange(-m, m + 1) for m in smax], indexing="ij")
-        self.shift_s = np.stack([g.ravel() for g in grids], axis=1)  # S_w of each shift id
+        self.shift_s = _shift_table(tuple(int(m) for m in smax)).copy()  # S_w of each shift id
         self.shift_sc = self.shift_s @ cell
         self.wrap_n = wrap
         self.wrap_nc = wrap @ cell

@@ -179,3 +179,60 @@ def test_a_bond_pattern_is_shared_by_equal_pair_arrays_only():
     plain = HessianPattern(5, i_b, j_b)
     for name in ("indptr", "indices", "slot_ij", "slot_ji", "slot_d"):
         assert same(getattr(first, name), getattr(plain, name))
+
+
+def _plain_rebuild(nl, positions, cell, pbc, tags):
+    """The neighbour list's build in its plain numpy form: the arrays it stores."""
+    from ase_vdwcomposite import neighbours as nb
+
+    n, d = positions.shape
+    rl = nl.cutoff + nl.skin
+    lattice, perp = nb.lattice_geometry(cell, pbc)
+    frac = positions @ np.linalg.inv(lattice)
+    wrap = np.zeros((n, d), dtype=np.int64)
+    wrap[:, pbc] = np.floor(frac[:, pbc]).astype(np.int64)
+    frac = frac - wrap
+    for k in np.flatnonzero(~pbc):
+        lo, hi = frac[:, k].min(initial=0.0), frac[:, k].max(initial=0.0)
+        span = hi - lo + 1.0
+        lattice[k] *= span
+        perp[k] *= span
+        frac[:, k] = (frac[:, k] - lo) / span
+    nbins = np.floor(np.clip(perp / rl, 1, max(8 * n, 64))).astype(np.int64)
+    while np.prod(nbins) > max(8 * n, 64):
+        nbins = np.maximum(1, nbins // 2)
+    reach = np.ceil(rl * nbins / perp).astype(np.int64)
+    reach[~pbc] = np.minimum(reach[~pbc], nbins[~pbc])
+    body = nb.aggregate_images(positions, cell, pbc, tags, nl.contact, nl.contact_tolerance)
+    smax = np.where(pbc, reach // nbins + 1, 0).astype(np.int64)
+    i_p, j_p, sid_p, count = nb._build(frac, lattice, pbc, nbins, reach, smax, tags,
+                                       wrap + body, rl * rl, 10**6)
+    indptr, i_p, j_p, sid_p = nb._sort_by_first(n, i_p[:count], j_p[:count], sid_p[:count])
+    grids = np.meshgrid(*[np.arange(-m, m + 1) for m in smax], indexing="ij")
+    shift_s = np.stack([g.ravel() for g in grids], axis=1)
+    return dict(indptr_n=indptr, i_p=i_p, j_p=j_p, sid_p=sid_p, shift_s=shift_s,
+                shift_sc=shift_s @ cell, wrap_n=wrap, wrap_nc=wrap @ cell, images_n=body)
+
+
+@pytest.mark.parametrize("pbc", [(True, True), (True, False), (False, False)])
+def test_the_neighbour_list_build_gives_the_arrays_of_its_numpy_form(pbc):
+    from ase_vdwcomposite.neighbours import NeighbourList
+
+    atoms = random_composite([4, 4, 3, 3, 2, 1], area_fraction=0.3, seed=3)
+    rng = np.random.default_rng(0)
+    pbc = np.array(pbc)
+    tags = atoms.get_tags().astype(np.int64)
+    cell = atoms.cell.array[:2, :2].copy()
+    cell[0, 1] = 0.1 * cell[1, 1]  # (triclinic)
+    radius = atoms.info["radius"]
+    pairs = []
+    for cutoff, shift in ((6.0 * radius, 0.0), (0.9 * cell[0, 0], 0.37), (3.0 * radius, -1.3)):
+        # (rigidly moved out of the cell: wrapped images on the periodic axes)
+        pos = atoms.positions[:, :2] + shift * cell[0] + rng.normal(0, 1e-9, 2)
+        nl = NeighbourList(cutoff, 0.1 * radius, 2.0 * radius)
+        nl.update(pos, cell, pbc, tags)
+        expect = _plain_rebuild(nl, pos, cell, pbc, tags)
+        pairs.append(nl.npairs)
+        for name, value in expect.items():
+            assert same(getattr(nl, name), value), name
+    assert min(pairs) > 0 and max(pairs) > 2 * len(pos)  # (and several images in one)
