@@ -236,3 +236,37 @@ def test_the_neighbour_list_build_gives_the_arrays_of_its_numpy_form(pbc):
         for name, value in expect.items():
             assert same(getattr(nl, name), value), name
     assert min(pairs) > 0 and max(pairs) > 2 * len(pos)  # (and several images in one)
+
+
+def test_the_contact_vectors_are_numpys_fancy_indexed_differences():
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    system.evaluate()
+    contacts = Contacts(system, system.centres, system.rotations, 2000.0)
+    assert len(contacts) > 3
+    moved = system.moved(np.random.default_rng(1).normal(0, 30.0, system.ndof))
+    pos = system.positions(*moved)
+    x = contacts._vectors(*moved)
+    assert same(x, pos[contacts.j_c] - pos[contacts.i_c] + contacts.offset_cd)
+    # (and the joined contacts' offsets, concatenated)
+    both = contacts.joined(Contacts(system, *moved, 0.0, sel=np.array([0, 2])))
+    assert same(both._vectors(*moved), pos[both.j_c] - pos[both.i_c] + both.offset_cd)
+
+
+def test_the_step_bounds_near_pairs_are_the_searchsorted_subset():
+    from ase_vdwcomposite.rigid.system import _close_pairs, _subset_csr
+
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    system.evaluate()
+    nl = system._vdw.pair_list()
+    w = system.positions() - nl.wrap_nc
+    sizes = []
+    r = np.linalg.norm(system.pair_vectors()[2], axis=1)
+    for reach in (*np.quantile(r, [0.2, 0.6]), 1e9):
+        sel = _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, reach)
+        sizes.append(len(sel))
+        indptr, j_s, sid_s = _subset_csr(len(w), nl.i_p, nl.j_p, nl.sid_p, sel)
+        assert same(indptr, np.searchsorted(nl.i_p[sel], np.arange(len(w) + 1)).astype(np.int64))
+        assert same(j_s, nl.j_p[sel]) and same(sid_s, nl.sid_p[sel])
+    assert 0 < sizes[0] < sizes[1] < sizes[2] == nl.npairs  # (subsets, then all)

@@ -47,6 +47,23 @@ def _close_pairs(w_nc, indptr, j_p, sid_p, shift_sc, below):
 
 
 @jit
+def _subset_csr(n, i_p, j_p, sid_p, sel):
+    """The pairs ``sel`` (ascending indices into a CSR list sorted by i) as a CSR list:
+    (indptr (n+1), j, image ids); indptr is np.searchsorted(i_p[sel], np.arange(n + 1))."""
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    j_s = np.empty(sel.shape[0], dtype=j_p.dtype)
+    sid_s = np.empty(sel.shape[0], dtype=sid_p.dtype)
+    for t in range(sel.shape[0]):
+        q = sel[t]
+        indptr[i_p[q] + 1] += 1
+        j_s[t] = j_p[q]
+        sid_s[t] = sid_p[q]
+    for a in range(n):
+        indptr[a + 1] += indptr[a]
+    return indptr, j_s, sid_s
+
+
+@jit
 def _model_values(w_nc, indptr, j_p, sid_p, shift_sc, values, below, drop):
     """A copy of a PairHessian's ``values`` in which pairs at a centre distance of at least
     ``below`` (Å; ≤ 0: none) have U'' ≥ 0, and pairs with |U'/r|, |U''| ≤ ``drop`` (eV/Å²,
@@ -519,8 +536,7 @@ class RigidSystem:
         if cached is None or cached[1] < far:
             reach = self.contact_distance + 1.5 * (far - self.contact_distance)
             sel = _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, reach)
-            indptr = np.searchsorted(nl.i_p[sel], np.arange(len(w) + 1)).astype(np.int64)
-            cached = (key, reach, (sel, indptr, nl.j_p[sel], nl.sid_p[sel]))
+            cached = (key, reach, (sel,) + _subset_csr(len(w), nl.i_p, nl.j_p, nl.sid_p, sel))
             # (two poses: an iteration's start, and the end point its projection checks)
             self._near = [cached] + others[:1]
         return cached[2] if len(cached[2][0]) else None

@@ -31,6 +31,17 @@ from ..linalg import cholesky_solve
 from .options import NewtonOptions
 
 
+@jit
+def _pair_vectors(pos_nd, i_c, j_c, offset_cd):
+    """pos[j] − pos[i] + offset (nc, d), Å, in one pass (numpy's order of operations)."""
+    nc, d = offset_cd.shape
+    out = np.empty((nc, d))
+    for c in range(nc):
+        i, j = i_c[c], j_c[c]
+        for m in range(d):
+            out[c, m] = (pos_nd[j, m] - pos_nd[i, m]) + offset_cd[c, m]
+    return out
+
 
 @jit
 def _jacobian_rows(x_cd, i_c, j_c, arms_n, agg_n, dof_ak, length):
@@ -264,8 +275,8 @@ class Contacts:
         return out
 
     def _vectors(self, centres, rotations):
-        pos = self.system.positions(centres, rotations)
-        return pos[self.j_c] - pos[self.i_c] + self.offset_cd
+        return _pair_vectors(self.system.positions(centres, rotations), self.i_c, self.j_c,
+                             self.offset_cd)
 
     def _rows(self, centres, rotations):
         """Distances (nc,) Å and the Jacobian ∂r/∂q in row form (cols, vals (nc, 2k))."""
