@@ -270,3 +270,24 @@ def test_the_step_bounds_near_pairs_are_the_searchsorted_subset():
         assert same(indptr, np.searchsorted(nl.i_p[sel], np.arange(len(w) + 1)).astype(np.int64))
         assert same(j_s, nl.j_p[sel]) and same(sid_s, nl.sid_p[sel])
     assert 0 < sizes[0] < sizes[1] < sizes[2] == nl.npairs  # (subsets, then all)
+
+
+def test_the_lowest_mode_is_scipy_eigh_of_the_lifted_hessian():
+    from ase_vdwcomposite.rigid.equilibrium import lowest_mode
+
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    _, forces, hess = system.evaluate(hessian=True)
+    h = system.hessian(hess, forces, system.arms())
+    zero = system.zero_modes()
+    lam, vec = lowest_mode(h, zero)
+    ref_lam, ref_vec = scipy.linalg.eigh(lifted(h, zero), subset_by_index=[0, 0],
+                                         check_finite=False)
+    assert same(np.float64(lam), np.float64(ref_lam[0])) and same(vec, ref_vec[:, 0])
+    # (and on matrices of other sizes, indefinite ones too)
+    for n in (1, 2, 7, 40):
+        a = np.random.default_rng(n).normal(size=(n, n))
+        a = a + a.T
+        lam, vec = lowest_mode(a, np.zeros((n, 0)))
+        ref_lam, ref_vec = scipy.linalg.eigh(a, subset_by_index=[0, 0], check_finite=False)
+        assert same(np.float64(lam), np.float64(ref_lam[0])) and same(vec, ref_vec[:, 0])

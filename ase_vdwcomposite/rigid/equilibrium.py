@@ -24,6 +24,7 @@ eigensolver: the inertia of H + tol·I from a sparse LDLᵀ factorisation counts
 below −tol exactly (Sylvester's law of inertia), and a negative pivot gives a direction of
 negative curvature to leave along.
 """
+import functools
 import warnings
 
 import numpy as np
@@ -108,12 +109,37 @@ def lowest_mode(h, zero_modes, curvature_tol=CURVATURE_TOL, keep=None):
     if n == 0:
         return np.inf, np.zeros(0)
     if not scipy.sparse.issparse(a):
-        lam, vec = scipy.linalg.eigh(a, subset_by_index=[0, 0], check_finite=False)
+        lam, vec = _lowest_dense(a)
         return float(lam[0]), vec[:, 0]
     if n <= 2:
         lam, vec = np.linalg.eigh(a.toarray())
         return float(lam[0]), vec[:, 0]
     return _sparse_lowest(a.tocsc(), float(curvature_tol))
+
+
+def _lowest_dense(a):
+    """``scipy.linalg.eigh(a, subset_by_index=[0, 0], check_finite=False)`` of a dense
+    symmetric float64 ``a``: the same LAPACK call (dsyevr, its workspace sizes from the same
+    query, kept per n) without the wrapper's checks (~0.1 ms at n = 150).  Other inputs, and
+    a failed call, go through scipy."""
+    if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != a.shape[1]:
+        return scipy.linalg.eigh(a, subset_by_index=[0, 0], check_finite=False)
+    lwork, liwork = _syevr_workspace(a.shape[0])
+    w, v, m, _, info = scipy.linalg.lapack.dsyevr(a, compute_v=1, range="I", il=1, iu=1,
+                                                   lower=1, lwork=lwork, liwork=liwork,
+                                                   overwrite_a=0)
+    if info != 0:
+        return scipy.linalg.eigh(a, subset_by_index=[0, 0], check_finite=False)
+    return w[:m], v[:, :m]
+
+
+@functools.lru_cache(maxsize=8)
+def _syevr_workspace(n):
+    """(lwork, liwork) of dsyevr for an n × n matrix, as scipy.linalg.eigh asks LAPACK."""
+    work, iwork, info = scipy.linalg.lapack.dsyevr_lwork(n, lower=1)
+    if info != 0:
+        raise ValueError(f"dsyevr_lwork failed: {info}")
+    return int(work), int(iwork)
 
 
 def _sparse_lowest(a, tol):
