@@ -291,3 +291,25 @@ def test_the_lowest_mode_is_scipy_eigh_of_the_lifted_hessian():
         lam, vec = lowest_mode(a, np.zeros((n, 0)))
         ref_lam, ref_vec = scipy.linalg.eigh(a, subset_by_index=[0, 0], check_finite=False)
         assert same(np.float64(lam), np.float64(ref_lam[0])) and same(vec, ref_vec[:, 0])
+
+
+def test_selected_pair_vectors_and_contact_offsets_are_their_numpy_forms():
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    system.evaluate()
+    nl = system._vdw.pair_list()
+    pose = system.moved(np.random.default_rng(2).normal(0, 30.0, system.ndof))
+    pos = system.positions(*pose)
+    w = pos - nl.wrap_nc
+    for sel in (np.array([3, 0, 7, 7]), np.arange(nl.npairs), np.zeros(0, dtype=np.int64)):
+        i_p, j_p, x = system.pair_vectors(*pose, sel=sel)
+        ri, rj, rs = nl.i_p[sel], nl.j_p[sel], nl.sid_p[sel]
+        assert same(i_p, ri) and same(j_p, rj)
+        assert same(x, w[rj] + nl.shift_sc[rs] - w[ri])
+    mask = np.zeros(nl.npairs, bool)
+    mask[[1, 4]] = True  # (a mask picks the same pairs)
+    assert same(system.pair_vectors(*pose, sel=mask)[2], system.pair_vectors(*pose, [1, 4])[2])
+    contacts = Contacts(system, *pose, 2000.0)
+    assert len(contacts) > 3
+    _, _, x = system.pair_vectors(*pose, sel=system.close_pairs(2000.0, *pose))
+    assert same(contacts.offset_cd, x - (pos[contacts.j_c] - pos[contacts.i_c]))

@@ -64,6 +64,24 @@ def _subset_csr(n, i_p, j_p, sid_p, sel):
 
 
 @jit
+def _listed_vectors(pos_nd, wrap_nc, i_p, j_p, sid_p, shift_sc, sel):
+    """The pairs ``sel`` of a list: (i, j, x) with x = (w[j] + shift_sc[sid]) − w[i], w = pos −
+    wrap_nc (numpy's order of operations), Å."""
+    ns, d = sel.shape[0], pos_nd.shape[1]
+    i_s = np.empty(ns, dtype=i_p.dtype)
+    j_s = np.empty(ns, dtype=j_p.dtype)
+    x = np.empty((ns, d))
+    for t in range(ns):
+        q = sel[t]
+        i, j = i_p[q], j_p[q]
+        i_s[t], j_s[t] = i, j
+        for m in range(d):
+            x[t, m] = ((pos_nd[j, m] - wrap_nc[j, m]) + shift_sc[sid_p[q], m]) \
+                - (pos_nd[i, m] - wrap_nc[i, m])
+    return i_s, j_s, x
+
+
+@jit
 def _model_values(w_nc, indptr, j_p, sid_p, shift_sc, values, below, drop):
     """A copy of a PairHessian's ``values`` in which pairs at a centre distance of at least
     ``below`` (Å; ≤ 0: none) have U'' ≥ 0, and pairs with |U'/r|, |U''| ≤ ``drop`` (eV/Å²,
@@ -347,10 +365,14 @@ class RigidSystem:
         if nl is None:
             e = np.zeros(0, dtype=np.int64)
             return e, e, np.zeros((0, self.dim))
+        pos = self.positions(centres, rotations)
+        if sel is not None and np.asarray(sel).dtype.kind in "iu":  # (indices: one pass)
+            return _listed_vectors(pos, nl.wrap_nc, nl.i_p, nl.j_p, nl.sid_p, nl.shift_sc,
+                                   np.asarray(sel, dtype=np.int64))
         i_p, j_p, sid_p = nl.i_p, nl.j_p, nl.sid_p
         if sel is not None:
             i_p, j_p, sid_p = i_p[sel], j_p[sel], sid_p[sel]
-        w = self.positions(centres, rotations) - nl.wrap_nc
+        w = pos - nl.wrap_nc
         return i_p, j_p, w[j_p] + nl.shift_sc[sid_p] - w[i_p]
 
     def pair_count(self):
@@ -530,9 +552,14 @@ class RigidSystem:
         further calls; None where there are none (the smallest gap is then a farther pair's).
         The trial steps of one iteration all start at its pose."""
         key = (self.centres, self.rotations, nl.j_p, nl.wrap_nc, nl.shift_sc)
-        same = [all(a is b for a, b in zip(c[0], key)) for c in self._near]
-        others = [c for c, m in zip(self._near, same) if not m]
-        cached = next((c for c, m in zip(self._near, same) if m), None)
+        cached, others = None, []
+        for c in self._near:  # (at most one entry has the key)
+            k = c[0]
+            if k[0] is key[0] and k[1] is key[1] and k[2] is key[2] and k[3] is key[3] \
+                    and k[4] is key[4]:
+                cached = c
+            else:
+                others.append(c)
         if cached is None or cached[1] < far:
             reach = self.contact_distance + 1.5 * (far - self.contact_distance)
             sel = _close_pairs(w, nl.indptr_n, nl.j_p, nl.sid_p, nl.shift_sc, reach)

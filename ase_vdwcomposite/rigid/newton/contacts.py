@@ -30,6 +30,9 @@ from ..jacobian import particle_jacobian, reduced_block, scatter_add
 from ..linalg import cholesky_solve
 from .options import NewtonOptions
 
+#: The settings of contacts made without options (frozen: one instance serves them all).
+DEFAULT_OPTIONS = NewtonOptions()
+
 
 @jit
 def _pair_vectors(pos_nd, i_c, j_c, offset_cd):
@@ -40,6 +43,18 @@ def _pair_vectors(pos_nd, i_c, j_c, offset_cd):
         i, j = i_c[c], j_c[c]
         for m in range(d):
             out[c, m] = (pos_nd[j, m] - pos_nd[i, m]) + offset_cd[c, m]
+    return out
+
+
+@jit
+def _offsets(x_cd, pos_nd, i_c, j_c):
+    """x − (pos[j] − pos[i]) (nc, d), Å: the periodic offsets of pair vectors x."""
+    nc, d = x_cd.shape
+    out = np.empty((nc, d))
+    for c in range(nc):
+        i, j = i_c[c], j_c[c]
+        for m in range(d):
+            out[c, m] = x_cd[c, m] - (pos_nd[j, m] - pos_nd[i, m])
     return out
 
 
@@ -247,14 +262,13 @@ class Contacts:
 
     def __init__(self, system, centres, rotations, gap, sel=None, options=None):
         self.system = system
-        self.options = NewtonOptions() if options is None else options
+        self.options = DEFAULT_OPTIONS if options is None else options
         if sel is None:
             sel = system.close_pairs(gap, centres, rotations)
         self.i_c, self.j_c, x = system.pair_vectors(centres, rotations,
                                                     np.asarray(sel, dtype=np.int64))
         # the pairs' periodic offsets, fixed: the neighbour list may be rebuilt meanwhile
-        pos = system.positions(centres, rotations)
-        self.offset_cd = x - (pos[self.j_c] - pos[self.i_c])
+        self.offset_cd = _offsets(x, system.positions(centres, rotations), self.i_c, self.j_c)
         self.gap = float(gap)
         self._start = None  # (distances, Jacobian, normal factor) where they were found
         self._agg_cs = None
