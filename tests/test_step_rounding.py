@@ -313,3 +313,17 @@ def test_selected_pair_vectors_and_contact_offsets_are_their_numpy_forms():
     assert len(contacts) > 3
     _, _, x = system.pair_vectors(*pose, sel=system.close_pairs(2000.0, *pose))
     assert same(contacts.offset_cd, x - (pos[contacts.j_c] - pos[contacts.i_c]))
+
+
+def test_the_systems_positions_are_the_bodies_positions_from_its_shared_arms():
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    for seed in range(3):
+        pose = system.moved(np.random.default_rng(seed).normal(0, 30.0, system.ndof))
+        arms = system.arms(pose[1])  # (arms first: positions then reuse them)
+        pos = system.positions(*pose)
+        assert same(pos, system.bodies.positions(*pose) - system.images_nc)
+        assert system.arms(pose[1]) is arms
+    pose = system.moved(np.ones(system.ndof))
+    assert same(system.positions(*pose), system.bodies.positions(*pose) - system.images_nc)
+    assert same(system.arms(pose[1]), system.bodies.arms(pose[1]))

@@ -254,8 +254,9 @@ class RigidSystem:
             if cc is c and rr is r:
                 return pos
         # (writable, like the atoms' own positions: numba compiles a kernel once per array
-        # type, and read-only is a type of its own)
-        pos = self.bodies.positions(c, r) - self.images_nc
+        # type, and read-only is a type of its own; centre + arm is Bodies.positions, the
+        # arms shared with :meth:`arms` at the same rotations)
+        pos = c[self.bodies.agg_n] + self.arms(r) - self.images_nc
         self._positions = [(c, r, pos)] + self._positions[:1]
         return pos
 
