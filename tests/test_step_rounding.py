@@ -327,3 +327,22 @@ def test_the_systems_positions_are_the_bodies_positions_from_its_shared_arms():
     pose = system.moved(np.ones(system.ndof))
     assert same(system.positions(*pose), system.bodies.positions(*pose) - system.images_nc)
     assert same(system.arms(pose[1]), system.bodies.arms(pose[1]))
+
+
+def test_a_step_about_the_pivots_is_the_plain_rigid_motion_formula():
+    from ase_vdwcomposite.rigid.bodies import rotation_matrices
+
+    atoms, _ = bonded()
+    system = RigidSystem(atoms)
+    system.set_pivots(np.arange(0, len(atoms), 3))
+    assert system.pivots.any()
+    q = np.random.default_rng(4).normal(0, 30.0, system.ndof)
+    for pivots in (True, False, 0.5 * system.pivots):
+        centres, rotations = system.moved(q, pivots=pivots)
+        dc, rot = system.split(q)
+        rmat = rotation_matrices(rot, 2)
+        o = system.pivots if pivots is True else pivots
+        shift = 0.0 if o is False else \
+            o + rot[:, None] * np.stack([-o[:, 1], o[:, 0]], -1) - np.einsum("aij,aj->ai", rmat, o)
+        assert same(centres, system.centres + dc + shift)
+        assert same(rotations, rotation_matrices(rot, 2) @ system.rotations)

@@ -246,7 +246,7 @@ class RigidSystem:
     # --- poses -------------------------------------------------------------------------------
     def positions(self, centres=None, rotations=None):
         """Particle positions (N, d), Å, of a pose (default: the current one), with the
-        particles' periodic images as in the atoms.  (The last two poses are remembered by
+        particles' periodic images as in the atoms.  (The last four poses are remembered by
         identity: poses are new arrays, never changed in place.)"""
         c = self.centres if centres is None else centres
         r = self.rotations if rotations is None else rotations
@@ -257,18 +257,18 @@ class RigidSystem:
         # type, and read-only is a type of its own; centre + arm is Bodies.positions, the
         # arms shared with :meth:`arms` at the same rotations)
         pos = c[self.bodies.agg_n] + self.arms(r) - self.images_nc
-        self._positions = [(c, r, pos)] + self._positions[:1]
+        self._positions = [(c, r, pos)] + self._positions[:3]
         return pos
 
     def arms(self, rotations=None):
-        """Arms R_a b_n (N, d), Å, at ``rotations`` (default the current ones; the last two
+        """Arms R_a b_n (N, d), Å, at ``rotations`` (default the current ones; the last four
         are remembered by identity, as :meth:`positions`)."""
         r = self.rotations if rotations is None else rotations
         for rr, arms in self._arms:
             if rr is r:
                 return arms
         arms = self.bodies.arms(r)
-        self._arms = [(r, arms)] + self._arms[:1]
+        self._arms = [(r, arms)] + self._arms[:3]
         return arms
 
     def split(self, q):
@@ -279,13 +279,14 @@ class RigidSystem:
         rot = full[:, d:] / self.length
         return full[:, :d], (rot[:, 0] if d == 2 else rot)
 
-    def _pivot_shift(self, rot, pivots):
+    def _pivot_shift(self, rot, pivots, rmat=None):
         """Centre shift (A, d) that turns a rotation about the centre into one about the
-        pivot with the same first-order motion: o + θ × o − R(θ) o, o the pivot offset."""
+        pivot with the same first-order motion: o + θ × o − R(θ) o, o the pivot offset
+        (``rmat``: R(θ), when the caller has it)."""
         o = self.pivots if pivots is True else pivots
         if o is False or o is None or not o.any():
             return 0.0
-        rmat = rotation_matrices(rot, self.dim)
+        rmat = rotation_matrices(rot, self.dim) if rmat is None else rmat
         if self.dim == 2:
             lin = rot[:, None] * np.stack([-o[:, 1], o[:, 0]], -1)
         else:
@@ -300,7 +301,8 @@ class RigidSystem:
         c = self.centres if centres is None else centres
         r = self.rotations if rotations is None else rotations
         dc, rot = self.split(q)
-        return c + dc + self._pivot_shift(rot, pivots), rotation_matrices(rot, self.dim) @ r
+        rmat = rotation_matrices(rot, self.dim)
+        return c + dc + self._pivot_shift(rot, pivots, rmat), rmat @ r
 
     def step_between(self, c1, r1, c2, r2, pivots=True):
         """Reduced step (ndof,) that takes pose (c1, r1) to (c2, r2): the inverse of
