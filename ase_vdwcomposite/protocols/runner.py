@@ -166,10 +166,11 @@ def _evaluated(atoms):
 
 def _record(atoms, calc, state_after, step, settings, res, sep, yields=()):
     """The frame of a finished step (or of the start, step 0); ``yields``: the necks that
-    yielded in it."""
+    yielded in it.  ``calc`` is ``atoms.calc``."""
     _evaluated(atoms)
-    terms = calc.get_energy_terms(atoms)
-    bonds = calc.get_bond_results(atoms)
+    # the results belong to the atoms now (checked once above): read without a state check
+    terms = calc.get_energy_terms()
+    bonds = calc.get_bond_results()
     dim = state_after.dim
     prot = settings.protocol
     f3 = np.eye(3)
@@ -194,11 +195,11 @@ def _record(atoms, calc, state_after, step, settings, res, sep, yields=()):
                 bonds=state_after.todict(), strain_run=settings.todict())
     # forces: the residual after the rigid projection (what ASE's fmax judges); the particle
     # forces beside them in info
-    info[frames.PARTICLE_FORCES] = calc.get_forces(atoms).copy()
-    results = dict(energy=float(calc.get_potential_energy(atoms)),
-                   free_energy=float(calc.get_potential_energy(atoms)),
+    info[frames.PARTICLE_FORCES] = calc.get_forces()
+    energy = float(calc.get_potential_energy())
+    results = dict(energy=energy, free_energy=energy,
                    forces=frames.residual_forces(atoms, info[frames.PARTICLE_FORCES]),
-                   stress=calc.get_stress(atoms).copy())
+                   stress=calc.get_stress())
     return frames.frame(atoms, info, results)
 
 
