@@ -179,3 +179,36 @@ def test_a_bond_pattern_is_shared_by_equal_pair_arrays_only():
     plain = HessianPattern(5, i_b, j_b)
     for name in ("indptr", "indices", "slot_ij", "slot_ji", "slot_d"):
         assert same(getattr(first, name), getattr(plain, name))
+
+
+def test_a_frame_records_the_results_of_its_own_atoms_not_of_an_earlier_state():
+    from ase_vdwcomposite.protocols import Protocol
+    from ase_vdwcomposite.protocols.runner import _record, _settings
+
+    atoms, state = bonded()
+    calc = atoms.calc
+    settings = _settings(atoms, Protocol.paper(), dict(cutoff=2500.0), 1e-3, "newton", 100)
+    before = (calc.get_potential_energy(atoms), calc.get_forces(atoms), calc.get_stress(atoms))
+    tags = atoms.get_tags()
+    atoms.positions[tags == tags[0]] += [3.0, -2.0, 0.0]  # one aggregate moved rigidly
+    frame = _record(atoms, calc, state, 1, settings, None, None)
+    energy, forces, stress = (calc.get_potential_energy(atoms), calc.get_forces(atoms),
+                              calc.get_stress(atoms))
+    assert energy != before[0] and not same(forces, before[1]) and not same(stress, before[2])
+    assert frame.get_potential_energy() == energy and same(frame.get_stress(), stress)
+    assert same(frame.info["particle_forces"], forces)
+    terms = calc.get_energy_terms(atoms)
+    assert frame.info["energy_vdw"] == terms["vdw"] and frame.info["energy_bonds"] == terms["bonds"]
+    assert frame.info["bond_stress_sum"] == calc.get_bond_results(atoms)["stress_sum"]
+
+
+def test_bodies_made_for_their_centres_rank_their_shapes_as_ever():
+    from ase_vdwcomposite.rigid.bodies import RigidBodies
+
+    line = [[0, 0], [1000, 0], [2000, 0]]
+    tri = [[5000, 0], [6000, 0], [5500, 866.0254037844386]]
+    pos = np.array(line + tri + [[9000, 9000]], dtype=float)
+    bodies, centres = RigidBodies.from_positions(pos, [0, 0, 0, 1, 1, 1, 2])
+    assert bodies.rank_a.tolist() == [1, 2, 0] and bodies.rank_a is bodies.rank_a
+    assert same(centres, bodies.centres(pos))
+    assert bodies.rotational_dof().tolist() == [1, 1, 0]

@@ -22,6 +22,8 @@ do, in a few passes instead of ~60 array operations: they serve the constraint's
 compare the kernels with, and what the minimiser uses, so that its trajectories (and the
 committed results) keep their rounding.
 """
+import functools
+
 import numpy as np
 
 from .._jit import jit
@@ -378,7 +380,12 @@ class RigidBodies:
         # order/starts: particles grouped by aggregate, for reduceat sums
         self._order = np.argsort(self.agg_n, kind="stable")
         self._starts = np.concatenate(([0], np.cumsum(self.count_a)[:-1]))
-        self.rank_a = self._ranks()
+
+    @functools.cached_property
+    def rank_a(self):
+        """Rank of each body's shape (A,): 0 single particle, 1 linear, else d (computed on
+        first use: bodies made only for their centres never need it)."""
+        return self._ranks()
 
     @classmethod
     def from_positions(cls, positions_n, tags, masses_n=None):
