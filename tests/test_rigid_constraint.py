@@ -234,3 +234,27 @@ def test_projection_at_the_remembered_pose_equals_the_fitted_one(dim):
     np.testing.assert_allclose(got[:, :dim], want(), rtol=0, atol=1e-12)
     with pytest.raises(TypeError, match="float vectors"):
         con.adjust_forces(atoms, np.zeros((len(atoms), 3), dtype=int))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_poses_are_the_fit_of_the_atoms_from_attach_on(dim):
+    """The poses (what RigidSystem starts from) are the array form's fit to the bit, on the
+    atoms as the constraint was built from them (taken as rigid) and after they moved past it
+    (a rigid shift, and a wrap that re-images particles)."""
+    atoms = scene(dim, seed=4, sizes=(6, 4, 2, 1, 1, 5))
+    con = RigidAggregates.attach(atoms)
+    b = con.bodies
+    rng = np.random.default_rng(9)
+    u = con._unwrapped(atoms) + rng.normal(0.0, 3.0, (len(atoms), dim))  # off-rigid
+    for got, want in zip(b.pose(u), b.fit(u)[:2]):
+        assert got.tobytes() == want.tobytes()
+    for move in (None, "shift", "wrap"):
+        if move == "shift":
+            atoms.positions[:, :dim] += rng.normal(0.0, 40.0, dim)
+        elif move == "wrap":
+            atoms.wrap()
+        centres, rotations = con.poses(atoms)
+        want = b.fit(con._unwrapped(atoms))
+        assert centres.tobytes() == want[0].tobytes()
+        assert rotations.tobytes() == want[1].tobytes()
+        assert want[2].max() < 1e-6 * con.radius

@@ -432,6 +432,15 @@ class RigidBodies:
         Single particles get the identity; a linear 3D body a rotation about its axis that is
         arbitrary (it moves no particle)."""
         positions_n = np.asarray(positions_n, dtype=float)
+        centres_a, rot = self.pose(positions_n)
+        res = positions_n - self.positions(centres_a, rot)
+        rms = np.sqrt(self.sum(np.einsum("ni,ni->n", res, res)) / self.count_a)
+        return centres_a, rot, rms
+
+    def pose(self, positions_n):
+        """``(centres_a, rotations_a)`` of :meth:`fit` (the same arrays), without the
+        residual."""
+        positions_n = np.asarray(positions_n, dtype=float)
         centres_a = self.centres(positions_n)
         rel = (positions_n - centres_a[self.agg_n]) * self.masses_n[:, None]
         m = self.sum(np.einsum("ni,nj->nij", rel, self.body_n))  # Σ m u' bᵀ
@@ -445,9 +454,7 @@ class RigidBodies:
             u[:, :, 2] *= det[:, None]
             rot = u @ vt
             rot[self.rank_a == 0] = np.eye(3)
-        res = positions_n - self.positions(centres_a, rot)
-        rms = np.sqrt(self.sum(np.einsum("ni,ni->n", res, res)) / self.count_a)
-        return centres_a, rot, rms
+        return centres_a, rot
 
     def arms(self, rotations_a):
         """Arms a_n = R_a b_n (N, d), Å."""

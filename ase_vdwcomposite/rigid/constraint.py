@@ -56,7 +56,8 @@ class RigidAggregates:
         self.images_n = self._unwrap(scene)
         u = scene.positions + self.images_n @ scene.cell
         self.bodies, _ = RigidBodies.from_positions(u, scene.tags, atoms.get_masses())
-        self._last = None
+        # the atoms as built are rigid by construction: no fit checks them until they move
+        self._last = (atoms.positions.copy(), self._cell(atoms).copy(), None)
         self._shift_key = None
 
     @classmethod
@@ -159,13 +160,12 @@ class RigidAggregates:
 
     def arms(self, atoms):
         """Arms a_n = r_n − c_a (N, d) of the current state, Å."""
-        return self.bodies.arms(self.bodies.fit(self._unwrapped(atoms))[1])
+        return self.bodies.arms(self.bodies.pose(self._unwrapped(atoms))[1])
 
     def poses(self, atoms):
         """Pose of every aggregate in the current state: centres (A, d), Å, of the unwrapped
         aggregates, and rotations (A, d, d) from the body frame."""
-        centres, rotations, _ = self.bodies.fit(self._unwrapped(atoms))
-        return centres, rotations
+        return self.bodies.pose(self._unwrapped(atoms))
 
     def set_poses(self, atoms, centres, rotations):
         """Move every aggregate exactly to the pose (centres (A, d) Å, rotations (A, d, d)),
