@@ -274,3 +274,31 @@ def test_a_step_without_a_minimum_from_any_start_raises_naming_the_step(tmp_path
     assert re.search(r"the closest pair, particles \d+ and \d+ \(aggregates \d+ and \d+\), at "
                      r"a gap of \S+ Å; the step needs more than maxiter 1 iterations", text)
     assert "at step 1 of 4" in text and read_frame(path, 0).info["step"] == 0  # frame 0 kept
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_load_bound_lies_above_every_neck_and_yield_decides_as_the_loads_do(dim):
+    """load_bound (what lets yield_neck skip the necks' loads) bounds the largest load from
+    above, and yield_neck yields exactly when the largest load exceeds the strength: at
+    strengths above the bound, between the largest load and the bound, and below it."""
+    from ase_vdwcomposite.protocols.yielding import load_bound
+
+    base = random_composite([12, 9, 7, 5, 3, 1], area_fraction=0.2, dim=dim, seed=4)
+    rng = np.random.default_rng(2)
+    for scale in (1.0, 1e3, 1e5):
+        forces = rng.normal(size=(len(base), 3)) * scale
+        if dim == 2:
+            forces[:, 2] = 0.0
+        top = neck_loads(base, forces, R).max_load
+        bound = load_bound(base, forces)
+        assert top <= bound
+        for strength in (2 * bound, bound, 0.5 * (top + bound), top * (1 + 1e-12),
+                         top * (1 - 1e-12), 0.5 * top):
+            atoms = base.copy()
+            RigidAggregates.attach(atoms)
+            done = yield_neck(atoms, strength, 1.93, forces=forces)
+            assert (done is not None) == (top > strength), (scale, strength)
+            if done is not None:
+                assert done.load == top
+    nan = np.full((len(base), 3), np.nan)
+    assert np.isnan(load_bound(base, nan)) and yield_neck(base.copy(), 1.0, 1.93, nan) is None

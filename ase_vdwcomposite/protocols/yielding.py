@@ -20,6 +20,9 @@ from .deformation import SLACK, open_pair
 
 #: Most necks that may yield in one minimisation before it is refused.
 MAX_YIELDS = 50
+#: Relative margin below the strength under which :func:`load_bound` settles that no neck
+#: yields (far above the rounding of the loads' sums, ~N × 1e-16).
+BOUND_MARGIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,16 @@ class YieldError(RuntimeError):
     """More necks yielded in one minimisation than :data:`MAX_YIELDS`."""
 
 
+def load_bound(atoms, forces):
+    """An upper bound of the load of every neck of ``atoms`` under particle ``forces`` (N × 3,
+    eV/Å), eV/Å: the largest Σ_n |f_n| over the particles of one aggregate (a neck carries
+    the sum of the forces on one side of it; NaN forces give NaN)."""
+    f = np.asarray(forces, dtype=float)
+    _, agg_n = np.unique(atoms.get_tags(), return_inverse=True)
+    size = np.sqrt(np.einsum("nc,nc->n", f, f))
+    return float(np.bincount(agg_n.reshape(-1), weights=size).max(initial=0.0))
+
+
 def yield_neck(atoms, strength, floor, forces=None):
     """Split the aggregate of the most loaded neck of ``atoms`` if it carries more than
     ``strength`` (eV/Å) and open the broken neck to ``SLACK × floor`` (Å; ``floor`` the gap of
@@ -44,6 +57,8 @@ def yield_neck(atoms, strength, floor, forces=None):
     radius = particle_radius(atoms)
     if forces is None:
         forces = atoms.calc.get_forces(atoms)
+    if load_bound(atoms, forces) <= strength * (1.0 - BOUND_MARGIN):
+        return None  # (every neck holds: its load is at most the bound)
     loads = neck_loads(atoms, forces, radius)
     if not loads.load_k.size:
         return None
