@@ -202,13 +202,21 @@ def test_a_frame_records_the_results_of_its_own_atoms_not_of_an_earlier_state():
     assert frame.info["bond_stress_sum"] == calc.get_bond_results(atoms)["stress_sum"]
 
 
-def test_bodies_made_for_their_centres_rank_their_shapes_as_ever():
-    from ase_vdwcomposite.rigid.bodies import RigidBodies
+def test_bodies_from_positions_are_the_bodies_of_the_plain_two_step_form():
+    from ase_vdwcomposite.rigid.bodies import RigidBodies, group
 
     line = [[0, 0], [1000, 0], [2000, 0]]
     tri = [[5000, 0], [6000, 0], [5500, 866.0254037844386]]
-    pos = np.array(line + tri + [[9000, 9000]], dtype=float)
-    bodies, centres = RigidBodies.from_positions(pos, [0, 0, 0, 1, 1, 1, 2])
-    assert bodies.rank_a.tolist() == [1, 2, 0] and bodies.rank_a is bodies.rank_a
-    assert same(centres, bodies.centres(pos))
-    assert bodies.rotational_dof().tolist() == [1, 1, 0]
+    pos = np.array(line + tri + [[9000, 9000]], dtype=float) + 0.1234567
+    tags = [3, 3, 3, 1, 1, 1, 7]
+    masses = np.array([1.0, 2.0, 3.0, 12.0, 12.0, 1.5, 4.0])
+    bodies, centres = RigidBodies.from_positions(pos, tags, masses)
+    agg, _ = group(tags)
+    plain_centres = RigidBodies(agg, np.zeros_like(pos), masses).centres(pos)
+    plain = RigidBodies(agg, pos - plain_centres[agg], masses)
+    assert same(centres, plain_centres)
+    for name in ("agg_n", "body_n", "masses_n", "mass_a", "count_a", "rank_a"):
+        assert same(getattr(bodies, name), getattr(plain, name)), name
+    assert bodies.rank_a.tolist() == [2, 1, 0] and bodies.rotational_dof().tolist() == [1, 1, 0]
+    for a, b in zip(bodies.fit(pos), plain.fit(pos)):
+        assert same(a, b)

@@ -393,9 +393,11 @@ class RigidBodies:
         Returns ``(bodies, centres_a)``; the reference orientation is the identity."""
         positions_n = np.asarray(positions_n, dtype=float)
         agg_n, _ = group(tags)
-        probe = cls(agg_n, np.zeros_like(positions_n), masses_n)
-        centres_a = probe.centres(positions_n)
-        return cls(agg_n, positions_n - centres_a[agg_n], masses_n), centres_a
+        bodies = cls(agg_n, np.zeros_like(positions_n), masses_n)
+        centres_a = bodies.centres(positions_n)
+        # the membership (masses, counts, order) is that of the probe: only the vectors change
+        bodies.body_n = positions_n - centres_a[agg_n]
+        return bodies, centres_a
 
     def sum(self, values_n):
         """Σ over the particles of each aggregate: (A, ...) from (N, ...)."""
