@@ -352,3 +352,41 @@ def test_equal_arrays_compares_bits():
     assert not equal_arrays(big, big[:-1])
     assert equal_arrays(None, None) and not equal_arrays(big, None)
     assert equal_arrays(big[::2], big[::2].copy())  # strided: compared by bytes
+
+
+@pytest.mark.parametrize("cutoff", [2500.0, "auto"])
+def test_the_terms_are_built_once_for_the_atoms_and_again_only_when_a_parameter_changes(
+        cutoff, monkeypatch):
+    """A calculator builds its van der Waals term (and neighbour list) for the first atoms it
+    evaluates, not before; it keeps it while radius and cutoff stay, and builds a new one for
+    new parameters (set, or an in-place edit), with the energy of a fresh calculator."""
+    import ase_vdwcomposite.calculators.composite as composite
+
+    built = []
+
+    class Counted(composite.VdWTerm):
+        def __init__(self, *args, **kw):
+            built.append(args[1].cutoff)
+            super().__init__(*args, **kw)
+
+    monkeypatch.setattr(composite, "VdWTerm", Counted)
+    atoms = scene(2, seed=6)
+    calc = CompositeCalculator(cutoff=cutoff)
+    assert built == []
+    atoms.calc = calc
+    e0 = atoms.get_potential_energy()
+    first = calc.terms_for(atoms)[0]
+    atoms.positions[atoms.get_tags() == 0] += [5.0, 0.0, 0.0]
+    atoms.get_forces()
+    assert len(built) == 1 and calc.terms_for(atoms)[0] is first
+    atoms.positions[atoms.get_tags() == 0] -= [5.0, 0.0, 0.0]
+    assert atoms.get_potential_energy() == e0
+    calc.set(hamaker=2 * calc.parameters["hamaker"])
+    e1 = atoms.get_potential_energy()
+    assert len(built) == 2 and calc.terms_for(atoms)[0] is not first
+    fresh = CompositeCalculator(cutoff=cutoff, hamaker=calc.parameters["hamaker"])
+    assert e1 == fresh.get_potential_energy(atoms.copy())
+    if cutoff != "auto":  # (the auto cutoff follows the Hamaker constant)
+        assert e1 == pytest.approx(2 * e0, rel=1e-12)
+    calc.parameters["hamaker"] /= 2  # in place
+    assert atoms.get_potential_energy() == e0 and len(built) == 4

@@ -101,14 +101,14 @@ energy, strains and stresses: :meth:`get_bond_results`.
     )
 
     def __init__(self, bonds=None, **kwargs):
-        self._terms = None
+        self._terms = None  # the terms, built on first use (terms_for, terms)
         self._terms_key = None  # (radius, cutoff) the terms were built with, Å
-        self._used = None
+        self._used = None  # the parameters the terms are (or will be) built from
         self._bonds = self._checked_bonds(bonds)
         self._bond_term = None
-        super().__init__(**kwargs)
-        if self._terms is None:
-            self._terms = self._make_terms(self.parameters)
+        super().__init__(**kwargs)  # (ASE's __init__ calls set, which checks the parameters)
+        if self._used is None:
+            self._term_parts(self.parameters)
             self._used = dict(self.parameters)
 
     def set(self, **kwargs):
@@ -120,10 +120,10 @@ energy, strains and stresses: :meth:`get_bond_results`.
             raise TypeError(f"CompositeCalculator got an unknown parameter {k!r}{hint} "
                             f"Known parameters: {', '.join(self.default_parameters)}")
         candidate = dict(self.parameters or self.get_default_parameters()) | kwargs
-        terms = self._make_terms(candidate)  # validates before anything is stored
+        self._term_parts(candidate)  # validates before anything is stored
         changed = super().set(**kwargs)
-        if changed or self._terms is None:
-            self._terms, self._terms_key = terms, None
+        if changed or self._used is None:
+            self._terms, self._terms_key = None, None
             self._used = dict(self.parameters)
             self.reset()
         return changed
@@ -138,6 +138,13 @@ energy, strains and stresses: :meth:`get_bond_results`.
         with ``energy`` and what was asked.  The viscoelastic bond term joins this list when a
         bond state with bonds is set; a term that is absent costs nothing.
         """
+        pot, cut, skin = self._term_parts(p, radius, cutoff)
+        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms()
+
+    def _term_parts(self, p, radius=None, cutoff=None):
+        """(potential, cutoff, skin Å) of the van der Waals term for ``p``, ``radius`` and
+        ``cutoff`` as :meth:`_make_terms` takes them, after checking the parameters (what
+        ``set`` refuses)."""
         if not (np.isfinite(p["contact_tolerance"]) and p["contact_tolerance"] >= 0):
             raise ValueError("contact_tolerance must be a non-negative number, got "
                              f"{plain(p['contact_tolerance'])}")
@@ -160,7 +167,7 @@ energy, strains and stresses: :meth:`get_bond_results`.
             raise ValueError(f"cutoff {plain(cut.cutoff)} Å must exceed the contact distance 2R = "
                              f"{plain(pot.contact)} Å")
         skin = 0.05 * cut.cutoff if p["skin"] is None else p["skin"]
-        return [VdWTerm(pot, cut, skin, p["contact_tolerance"])] + self._bond_terms()
+        return pot, cut, skin
 
     def radius_for(self, atoms):
         """The particle radius the energy of ``atoms`` uses, Å: the ``radius`` parameter, else
@@ -212,7 +219,7 @@ energy, strains and stresses: :meth:`get_bond_results`.
         :meth:`cutoff_for`; ``scene`` as there)."""
         self._sync_parameters()
         key = (self.radius_for(atoms), self.cutoff_for(atoms, scene))
-        if key != self._terms_key:
+        if self._terms is None or key != self._terms_key:
             self._terms, self._terms_key = self._make_terms(self.parameters, *key), key
         return list(self._terms)
 
@@ -232,6 +239,8 @@ energy, strains and stresses: :meth:`get_bond_results`.
         if self.atoms is not None:
             return self.terms_for(self.atoms)
         self._sync_parameters()
+        if self._terms is None:
+            self._terms = self._make_terms(self.parameters)
         return list(self._terms)
 
     # --- viscoelastic bonds ----------------------------------------------------------------------
@@ -253,7 +262,9 @@ energy, strains and stresses: :meth:`get_bond_results`.
         if state is self._bonds:
             return
         self._bonds = state
-        self._terms = [t for t in self._terms if t.name != BondTerm.name] + self._bond_terms()
+        if self._terms is not None:
+            self._terms = [t for t in self._terms if t.name != BondTerm.name] + \
+                self._bond_terms()
         self.reset()
 
     _ARRAYS = ("positions", "numbers", "initial_charges", "initial_magmoms", "tags")
@@ -289,10 +300,12 @@ energy, strains and stresses: :meth:`get_bond_results`.
         return super().get_property(name, atoms, allow_calculation)
 
     def _sync_parameters(self):
-        """Rebuild the terms if ``parameters`` was edited in place (not through ``set``)."""
+        """Check ``parameters`` edited in place (not through ``set``) and drop the terms built
+        from the old ones (they are built again on first use); whether they were edited."""
         if self._used == dict(self.parameters):
             return False
-        self._terms, self._terms_key = self._make_terms(self.parameters), None
+        self._term_parts(self.parameters)
+        self._terms, self._terms_key = None, None
         self._used = dict(self.parameters)
         return True
 
