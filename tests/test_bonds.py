@@ -343,3 +343,21 @@ def test_single_bond_strain_cycle_against_the_closed_form():
     assert np.allclose(energy, np.array(w_ref) * r0 * DEFAULT_BOND_AREA, rtol=1e-12,
                        atol=1e-20)
     assert state.time == 280.0
+
+
+def test_a_new_step_is_the_state_replace_makes_with_only_dt_changed():
+    atoms, state = strained(2, seed=7)
+    state = advance(state.with_step(1.0), atoms)
+    new = state.with_step(0.25)
+    plain = replace(state, dt=0.25)
+    assert new.dt == plain.dt == 0.25 and state.dt == 1.0 and type(new.dt) is float
+    for name in ("i_b", "j_b", "S_b", "r0_b", "eps_b", "h_bk", "frac_n"):
+        a, b = getattr(new, name), getattr(plain, name)
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+        assert not a.flags.writeable and a.flags.c_contiguous
+    for name in ("time", "area", "horizon", "prony"):
+        assert getattr(new, name) == getattr(plain, name)
+    assert new.todict().keys() == plain.todict().keys()
+    for bad in (np.nan, np.inf, -1e-9):
+        with pytest.raises(ValueError, match="dt must be a finite time step"):
+            state.with_step(bad)

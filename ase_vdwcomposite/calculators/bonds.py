@@ -27,6 +27,7 @@ U = ½ σ ε r₀ a_b is reported beside it (``"elastic"``), not minimised.
 re-imaged, so a bond stays the same bond.  (Atoms moving more than half a cell between two
 states would be taken as wrapped — far beyond any strain step.)
 """
+import copy
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -126,8 +127,7 @@ class BondState:
             object.__setattr__(self, name, value)
         for name in ("time", "dt", "area", "horizon"):
             object.__setattr__(self, name, float(getattr(self, name)))
-        if not (np.isfinite(self.dt) and self.dt >= 0):
-            raise ValueError(f"dt must be a finite time step >= 0 in s, got {plain(self.dt)}")
+        _check_dt(self.dt)
         if not (np.isfinite(self.area) and self.area > 0):
             raise ValueError(f"area must be a positive cross-section in Å², got {plain(self.area)}")
 
@@ -146,8 +146,11 @@ class BondState:
 
     # --- steps -----------------------------------------------------------------------------------
     def with_step(self, dt):
-        """The same history with the open step set to ``dt`` s."""
-        return replace(self, dt=dt)
+        """The same history with the open step set to ``dt`` s (sharing the read-only arrays,
+        checked when this state was made)."""
+        new = copy.copy(self)
+        object.__setattr__(new, "dt", _check_dt(float(dt)))
+        return new
 
     def relaxed_history(self):
         """η_b = Σ_k a_k h_bk (eV/Å³) and b = Σ_k b_k (eV/Å³) of the open step."""
@@ -188,6 +191,13 @@ class BondState:
         return (f"BondState({self.nbonds} bonds, {self.natoms} atoms, {self.dim}D, t = "
                 f"{self.time:g} s, open step dt = {self.dt:g} s, {self.prony}, "
                 f"area = {self.area:g} Å²)")
+
+
+def _check_dt(dt):
+    """``dt`` (s), refused unless a finite time step >= 0."""
+    if not (np.isfinite(dt) and dt >= 0):
+        raise ValueError(f"dt must be a finite time step >= 0 in s, got {plain(dt)}")
+    return dt
 
 
 def _scene(atoms_or_scene):
