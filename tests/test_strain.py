@@ -241,6 +241,19 @@ def test_paper_protocol_and_specs():
         hold(0)
 
 
+def test_the_strain_of_a_step_is_the_entry_of_the_protocols_strains():
+    """strain(k) (what a step reads from the protocol it rebuilt from its frame) is strains()[k]
+    to the bit, on ramps of every length, holds, and steps counted from the end."""
+    for p in (Protocol.paper(), SMALL, Protocol.parse(
+            "ramp:0.37:7,hold:3,ramp:0.1:13,ramp:-0.29:11,hold:5,ramp:0:9,ramp:0.3:1")):
+        s = p.strains()
+        got = np.array([p.strain(k) for k in range(p.nsteps + 1)])
+        assert got.tobytes() == s.tobytes()
+        assert p.strain(-1) == s[-1] and p.strain(-p.nsteps - 1) == 0.0
+        with pytest.raises(IndexError):
+            p.strain(p.nsteps + 1)
+
+
 # --- the runner --------------------------------------------------------------------------------
 def chain():
     """Two particles along x, bonded directly and through the periodic image: a bond chain

@@ -162,7 +162,19 @@ class Protocol:
         return self._strains.copy()
 
     def strain(self, step):
-        return float(self._strains[step])
+        """Strain after ``step`` (:meth:`strains`' entry, computed from the segments alone: a
+        step of a run reads its protocol back from the frame)."""
+        if not 0 < step <= self.nsteps:
+            return float(self._strains[step])
+        start, first = 0.0, 1  # the strain where a segment starts; its first step
+        for seg in self.segments:
+            if step < first + seg.steps:
+                k = step - first + 1
+                return start if seg.to is None else start + (seg.to - start) * k / seg.steps
+            if seg.steps and seg.to is not None:
+                start = start + (seg.to - start) * seg.steps / seg.steps
+            first += seg.steps
+        return start
 
     def time(self, step):
         """t_k = k Δt, s."""
