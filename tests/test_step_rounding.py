@@ -346,3 +346,44 @@ def test_a_step_about_the_pivots_is_the_plain_rigid_motion_formula():
             o + rot[:, None] * np.stack([-o[:, 1], o[:, 0]], -1) - np.einsum("aij,aj->ai", rmat, o)
         assert same(centres, system.centres + dc + shift)
         assert same(rotations, rotation_matrices(rot, 2) @ system.rotations)
+
+
+def test_a_frame_records_the_results_of_its_own_atoms_not_of_an_earlier_state():
+    from ase_vdwcomposite.protocols import Protocol
+    from ase_vdwcomposite.protocols.runner import _record, _settings
+
+    atoms, state = bonded()
+    calc = atoms.calc
+    settings = _settings(atoms, Protocol.paper(), dict(cutoff=2500.0), 1e-3, "newton", 100)
+    before = (calc.get_potential_energy(atoms), calc.get_forces(atoms), calc.get_stress(atoms))
+    tags = atoms.get_tags()
+    atoms.positions[tags == tags[0]] += [3.0, -2.0, 0.0]  # one aggregate moved rigidly
+    frame = _record(atoms, calc, state, 1, settings, None, None)
+    energy, forces, stress = (calc.get_potential_energy(atoms), calc.get_forces(atoms),
+                              calc.get_stress(atoms))
+    assert energy != before[0] and not same(forces, before[1]) and not same(stress, before[2])
+    assert frame.get_potential_energy() == energy and same(frame.get_stress(), stress)
+    assert same(frame.info["particle_forces"], forces)
+    terms = calc.get_energy_terms(atoms)
+    assert frame.info["energy_vdw"] == terms["vdw"] and frame.info["energy_bonds"] == terms["bonds"]
+    assert frame.info["bond_stress_sum"] == calc.get_bond_results(atoms)["stress_sum"]
+
+
+def test_bodies_from_positions_are_the_bodies_of_the_plain_two_step_form():
+    from ase_vdwcomposite.rigid.bodies import RigidBodies, group
+
+    line = [[0, 0], [1000, 0], [2000, 0]]
+    tri = [[5000, 0], [6000, 0], [5500, 866.0254037844386]]
+    pos = np.array(line + tri + [[9000, 9000]], dtype=float) + 0.1234567
+    tags = [3, 3, 3, 1, 1, 1, 7]
+    masses = np.array([1.0, 2.0, 3.0, 12.0, 12.0, 1.5, 4.0])
+    bodies, centres = RigidBodies.from_positions(pos, tags, masses)
+    agg, _ = group(tags)
+    plain_centres = RigidBodies(agg, np.zeros_like(pos), masses).centres(pos)
+    plain = RigidBodies(agg, pos - plain_centres[agg], masses)
+    assert same(centres, plain_centres)
+    for name in ("agg_n", "body_n", "masses_n", "mass_a", "count_a", "rank_a"):
+        assert same(getattr(bodies, name), getattr(plain, name)), name
+    assert bodies.rank_a.tolist() == [2, 1, 0] and bodies.rotational_dof().tolist() == [1, 1, 0]
+    for a, b in zip(bodies.fit(pos), plain.fit(pos)):
+        assert same(a, b)

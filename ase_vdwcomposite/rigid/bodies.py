@@ -22,6 +22,8 @@ do, in a few passes instead of ~60 array operations: they serve the constraint's
 compare the kernels with, and what the minimiser uses, so that its trajectories (and the
 committed results) keep their rounding.
 """
+import functools
+
 import numpy as np
 
 from .._jit import jit
@@ -378,7 +380,12 @@ class RigidBodies:
         # order/starts: particles grouped by aggregate, for reduceat sums
         self._order = np.argsort(self.agg_n, kind="stable")
         self._starts = np.concatenate(([0], np.cumsum(self.count_a)[:-1]))
-        self.rank_a = self._ranks()
+
+    @functools.cached_property
+    def rank_a(self):
+        """Rank of each body's shape (A,): 0 single particle, 1 linear, else d (computed on
+        first use: bodies made only for their centres never need it)."""
+        return self._ranks()
 
     @classmethod
     def from_positions(cls, positions_n, tags, masses_n=None):
@@ -386,9 +393,11 @@ class RigidBodies:
         Returns ``(bodies, centres_a)``; the reference orientation is the identity."""
         positions_n = np.asarray(positions_n, dtype=float)
         agg_n, _ = group(tags)
-        probe = cls(agg_n, np.zeros_like(positions_n), masses_n)
-        centres_a = probe.centres(positions_n)
-        return cls(agg_n, positions_n - centres_a[agg_n], masses_n), centres_a
+        bodies = cls(agg_n, np.zeros_like(positions_n), masses_n)
+        centres_a = bodies.centres(positions_n)
+        # the membership (masses, counts, order) is that of the probe: only the vectors change
+        bodies.body_n = positions_n - centres_a[agg_n]
+        return bodies, centres_a
 
     def sum(self, values_n):
         """Σ over the particles of each aggregate: (A, ...) from (N, ...)."""
@@ -425,6 +434,15 @@ class RigidBodies:
         Single particles get the identity; a linear 3D body a rotation about its axis that is
         arbitrary (it moves no particle)."""
         positions_n = np.asarray(positions_n, dtype=float)
+        centres_a, rot = self.pose(positions_n)
+        res = positions_n - self.positions(centres_a, rot)
+        rms = np.sqrt(self.sum(np.einsum("ni,ni->n", res, res)) / self.count_a)
+        return centres_a, rot, rms
+
+    def pose(self, positions_n):
+        """``(centres_a, rotations_a)`` of :meth:`fit` (the same arrays), without the
+        residual."""
+        positions_n = np.asarray(positions_n, dtype=float)
         centres_a = self.centres(positions_n)
         rel = (positions_n - centres_a[self.agg_n]) * self.masses_n[:, None]
         m = self.sum(np.einsum("ni,nj->nij", rel, self.body_n))  # Σ m u' bᵀ
@@ -438,9 +456,7 @@ class RigidBodies:
             u[:, :, 2] *= det[:, None]
             rot = u @ vt
             rot[self.rank_a == 0] = np.eye(3)
-        res = positions_n - self.positions(centres_a, rot)
-        rms = np.sqrt(self.sum(np.einsum("ni,ni->n", res, res)) / self.count_a)
-        return centres_a, rot, rms
+        return centres_a, rot
 
     def arms(self, rotations_a):
         """Arms a_n = R_a b_n (N, d), Å."""
