@@ -387,3 +387,17 @@ def test_bodies_from_positions_are_the_bodies_of_the_plain_two_step_form():
     assert bodies.rank_a.tolist() == [2, 1, 0] and bodies.rotational_dof().tolist() == [1, 1, 0]
     for a, b in zip(bodies.fit(pos), plain.fit(pos)):
         assert same(a, b)
+
+
+def test_a_systems_terms_use_the_cutoff_read_from_the_atoms_themselves():
+    # RigidSystem hands the constraint's scene to terms_for; the "auto" cutoff must be the
+    # one a fresh calculator derives from the atoms alone (a 2D cell: the density is the area's)
+    atoms = random_composite([4, 4, 3, 3, 2, 1], area_fraction=0.3, seed=4)
+    atoms.calc = CompositeCalculator()
+    RigidAggregates.attach(atoms)
+    system = RigidSystem(atoms)
+    alone = CompositeCalculator().terms_for(atoms)
+    cut = [t.cutoff.cutoff for t in system.terms if hasattr(t, "cutoff")]
+    assert cut and same(cut, [t.cutoff.cutoff for t in alone if hasattr(t, "cutoff")])
+    assert same(cut[0], CompositeCalculator().cutoff_at(
+        len(atoms) / abs(np.linalg.det(atoms.cell.array[:2, :2])), 2))

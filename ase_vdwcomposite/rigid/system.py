@@ -186,24 +186,24 @@ class RigidSystem:
             raise TypeError("minimise needs atoms with a calculator attached (a "
                             "CompositeCalculator, or any ASE calculator with forces)")
         self.calc = calc
-        if hasattr(calc, "terms_for"):
-            self.terms = calc.terms_for(atoms)
-        elif hasattr(calc, "terms"):
-            self.terms = calc.terms
-        else:  # any ASE calculator, through its public properties
-            self.terms = [CalculatorTerm(atoms, calc)]
         con = next((c for c in atoms.constraints if isinstance(c, RigidAggregates)), None)
         if con is None:  # the radius from info, else the calculator's (particle_radius)
             con = RigidAggregates(atoms)
         else:  # the constraint's radius, refused when info or the calculator disagree
             particle_radius(atoms, con.radius)
+        scene = con.scene(atoms)  # the scene the constraint read, while the atoms are unchanged
+        if hasattr(calc, "terms_for"):  # (the cutoff from this scene: no second read of it)
+            self.terms = calc.terms_for(atoms, scene)
+        elif hasattr(calc, "terms"):
+            self.terms = calc.terms
+        else:  # any ASE calculator, through its public properties
+            self.terms = [CalculatorTerm(atoms, calc)]
         self.constraint = con
         self.atoms = atoms
         self.radius = con.radius
         self.length = float(self.radius if length is None else length)
         if not (np.isfinite(self.length) and self.length > 0):
             raise ValueError(f"length must be a positive length in Å, got {plain(length)}")
-        scene = con.scene(atoms)  # the scene the constraint read, while the atoms are unchanged
         if scene.dim != con.dim:
             raise ValueError("the scene's dimension changed since RigidAggregates was built")
         self.dim, self.cell, self.pbc, self.tags = scene.dim, scene.cell, scene.pbc, scene.tags
