@@ -376,9 +376,38 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
     """Gauss–Seidel sweeps over the pairs: a pair closer than its target gap pushes its two
     aggregates apart along the pair's line (in inverse proportion to their sizes).  Returns
     (status, sweeps, pushes, smallest gap); status 0 done, 1 moved more than ``max_move``
-    (rebuild the list), 2 a pair inside one aggregate, 3 ``max_sweeps`` reached."""
-    npair = i_p.shape[0]
+    (rebuild the list), 2 a pair inside one aggregate, 3 ``max_sweeps`` reached.  ``pos``
+    (N, d, Å) is moved in place; the sweeps work on a copy in aggregate order (``order``,
+    ``start_a``), each aggregate's particles contiguous, with the same arithmetic."""
+    n_at = pos.shape[0]
     d = pos.shape[1]
+    ps = np.empty((n_at, d))
+    rank = np.empty(n_at, dtype=np.int64)
+    for m in range(n_at):
+        rank[order[m]] = m
+        for k in range(d):
+            ps[m, k] = pos[order[m], k]
+    npair = i_p.shape[0]
+    ri_p = np.empty(npair, dtype=np.int64)
+    rj_p = np.empty(npair, dtype=np.int64)
+    for p in range(npair):
+        ri_p[p] = rank[i_p[p]]
+        rj_p[p] = rank[j_p[p]]
+    out = _sweeps(ps, ri_p, rj_p, off_pc, i_p, j_p, agg_n, start_a, size_a, target_p,
+                  contact, max_sweeps, max_move, shift_a)
+    for m in range(n_at):
+        for k in range(d):
+            pos[order[m], k] = ps[m, k]
+    return out
+
+
+@jit
+def _sweeps(ps, ri_p, rj_p, off_pc, i_p, j_p, agg_n, start_a, size_a, target_p, contact,
+            max_sweeps, max_move, shift_a):
+    """The sweeps of :func:`_separate` on positions ``ps`` in aggregate order (``ri_p``,
+    ``rj_p`` the pairs' rows there; ``i_p``, ``j_p`` their particles)."""
+    npair = ri_p.shape[0]
+    d = ps.shape[1]
     dv = np.empty(d)
     shift0_a = shift_a.copy()
     pushes = 0
@@ -386,11 +415,11 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
         bad = 0
         gmin = np.inf
         for p in range(npair):
-            i = i_p[p]
-            j = j_p[p]
+            i = ri_p[p]
+            j = rj_p[p]
             r2 = 0.0
             for k in range(d):
-                dv[k] = pos[j, k] + off_pc[p, k] - pos[i, k]
+                dv[k] = ps[j, k] + off_pc[p, k] - ps[i, k]
                 r2 += dv[k] * dv[k]
             r = np.sqrt(r2)
             gap = r - contact
@@ -400,8 +429,8 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
                 continue
             if sweep == max_sweeps:
                 return 3, sweep, pushes, gmin
-            ai = agg_n[i]
-            aj = agg_n[j]
+            ai = agg_n[i_p[p]]
+            aj = agg_n[j_p[p]]
             if ai == aj:
                 return 2, sweep, pushes, gmin
             delta = (target_p[p] - gap) * (1 + 1e-6) + 1e-9
@@ -411,9 +440,9 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
                 si = -wi * delta * n
                 sj = (1.0 - wi) * delta * n
                 for m in range(start_a[ai], start_a[ai + 1]):
-                    pos[order[m], k] += si
+                    ps[m, k] += si
                 for m in range(start_a[aj], start_a[aj + 1]):
-                    pos[order[m], k] += sj
+                    ps[m, k] += sj
                 shift_a[ai, k] += si
                 shift_a[aj, k] += sj
             bad += 1
