@@ -67,10 +67,10 @@ def _separate_plain(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target
     return 3, max_sweeps, pushes, gmin
 
 
-def _crowd(seed, dim, n=120, naggregates=25, box=4000.0, contact=1000.0):
+def _crowd(seed, dim, n=120, naggregates=25, box=4000.0, contact=1000.0, target=2.0):
     """Sweep inputs of a crowded scene: particles of random aggregates (unsorted ids), the
-    pairs of different aggregates within 1.5 contacts (some across a periodic offset) and
-    target gaps of up to 2 Å."""
+    pairs of different aggregates within 3 contacts (a list with a skin; some across a
+    periodic offset) and target gaps between ``target`` / 2 and ``target``, Å."""
     rng = np.random.default_rng(seed)
     agg_n = rng.integers(0, naggregates, n).astype(np.int64)
     agg_n[:naggregates] = np.arange(naggregates)
@@ -83,20 +83,25 @@ def _crowd(seed, dim, n=120, naggregates=25, box=4000.0, contact=1000.0):
             if agg_n[i] == agg_n[j]:
                 continue
             for o in (np.zeros(dim), off):
-                if np.linalg.norm(pos[j] + o - pos[i]) < 1.5 * contact:
+                if np.linalg.norm(pos[j] + o - pos[i]) < 3.0 * contact:
                     i_p.append(i), j_p.append(j), off_p.append(o)
     order = np.argsort(agg_n, kind="stable")
     count = np.bincount(agg_n)
     start_a = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
     return (pos, np.array(i_p, np.int64), np.array(j_p, np.int64), np.array(off_p), agg_n,
-            order, start_a, count.astype(float), rng.uniform(0.0, 2.0, len(i_p)), contact)
+            order, start_a, count.astype(float), rng.uniform(0.5 * target, target, len(i_p)), contact)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("max_sweeps, max_move", [(3, np.inf), (500, np.inf), (500, 50.0)])
-def test_the_separation_sweeps_in_aggregate_order_are_the_plain_sweeps(dim, max_sweeps,
-                                                                         max_move):
-    args = _crowd(7 + dim, dim)
+@pytest.mark.parametrize("dim, n, box, max_sweeps, max_move, target, status", [
+    (2, 120, 4000.0, 3, np.inf, 2.0, 3), (2, 120, 4000.0, 500, np.inf, 2.0, 3),
+    (2, 120, 4000.0, 500, 50.0, 2.0, 1), (3, 120, 4000.0, 3, np.inf, 2.0, 3),
+    (2, 30, 8000.0, 500, np.inf, 2.0, 0), (3, 40, 6000.0, 500, np.inf, 2.0, 0),
+    (3, 40, 6000.0, 500, np.inf, 800.0, 0)])
+def test_the_separation_sweeps_are_the_plain_sweeps(dim, n, box, max_sweeps, max_move, target,
+                                                     status):
+    """In aggregate order and passing over the pairs far above their targets, the sweeps push
+    the same pairs by the same bits; the smallest gap is the same when they end (status 0)."""
+    args = _crowd(7 + dim, dim, n=n, box=box, target=target)
     results = []
     for kernel in (_separate_plain, deformation._separate):
         pos = args[0].copy()
@@ -104,6 +109,22 @@ def test_the_separation_sweeps_in_aggregate_order_are_the_plain_sweeps(dim, max_
         out = kernel(pos, *args[1:], max_sweeps, max_move, shift_a)
         results.append((out, pos, shift_a))
     (out0, pos0, sh0), (out1, pos1, sh1) = results
-    assert out0[2] > 0  # the crowd was pushed apart
-    assert out0 == out1
+    gaps = np.linalg.norm(args[0][args[2]] + args[3] - args[0][args[1]], axis=1) - args[9]
+    assert (gaps > args[8] + 0.5 * args[9]).any()  # pairs far above their targets
+    assert out0[0] == status and out0[2] > 0  # the crowd was pushed apart
+    assert out0[:3] == out1[:3]
+    if status == 0:
+        assert np.float64(out0[3]).tobytes() == np.float64(out1[3]).tobytes()
     assert pos0.tobytes() == pos1.tobytes() and sh0.tobytes() == sh1.tobytes()
+
+
+def test_the_smallest_gap_counts_the_pairs_passed_over():
+    """A pair far above its target (gap 600 Å, target 0) is passed over by the sweeps, yet it
+    is the smallest gap when the near pairs' are all wide (795 Å)."""
+    pos = np.array([[0.0, 0.0], [1795.0, 0.0], [0.0, 1600.0]])
+    i_p, j_p = np.array([0, 0], np.int64), np.array([1, 2], np.int64)
+    agg_n = np.arange(3, dtype=np.int64)
+    args = (i_p, j_p, np.zeros((2, 2)), agg_n, agg_n.copy(), np.arange(4, dtype=np.int64),
+            np.ones(3), np.array([790.0, 0.0]), 1000.0, 500, np.inf)
+    for kernel in (_separate_plain, deformation._separate):
+        assert kernel(pos.copy(), *args, np.zeros((3, 2))) == (0, 0, 0, 600.0)

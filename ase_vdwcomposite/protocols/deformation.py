@@ -402,19 +402,56 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
 
 
 @jit
+def _gap(ps, i, j, off_pc, p, contact, dv):
+    """Surface gap (Å) of pair ``p`` (rows ``i``, ``j`` of ``ps``); its vector j − i in
+    ``dv``.  Returns (gap, centre distance)."""
+    r2 = 0.0
+    for k in range(ps.shape[1]):
+        dv[k] = ps[j, k] + off_pc[p, k] - ps[i, k]
+        r2 += dv[k] * dv[k]
+    r = np.sqrt(r2)
+    return r - contact, r
+
+
+@jit
 def _sweeps(ps, ri_p, rj_p, off_pc, i_p, j_p, agg_n, start_a, size_a, target_p, contact,
             max_sweeps, max_move, shift_a):
     """The sweeps of :func:`_separate` on positions ``ps`` in aggregate order (``ri_p``,
-    ``rj_p`` the pairs' rows there; ``i_p``, ``j_p`` their particles)."""
+    ``rj_p`` the pairs' rows there; ``i_p``, ``j_p`` their particles).
+
+    A pair more than ``near`` = contact / 2 above its target gap when the pairs were last
+    classified is passed over while no aggregate has moved by more than near / 4 since: its
+    gap is then still above target + near / 2, a pair the plain sweeps pass as well; the
+    first push beyond that has every later pair of the sweep computed and the pairs
+    classified again at the next sweep.  The smallest gap of the last sweep (status 0) is the
+    near pairs' when it is below near / 2 (every passed-over gap is above), else every
+    pair's; with another status it is of the pairs computed."""
     npair = ri_p.shape[0]
     d = ps.shape[1]
+    naggregates = shift_a.shape[0]
     dv = np.empty(d)
     shift0_a = shift_a.copy()
+    near = 0.5 * contact
+    far_p = np.zeros(npair, dtype=np.bool_)
+    class_a = shift_a.copy()  # the shifts when the pairs were classified, Å
+    budget2 = (0.25 * near) ** 2
+    stale = True
     pushes = 0
     for sweep in range(max_sweeps + 1):
+        if stale:
+            for p in range(npair):
+                gap, r = _gap(ps, ri_p[p], rj_p[p], off_pc, p, contact, dv)
+                far_p[p] = gap - target_p[p] > near
+            for a in range(naggregates):
+                for k in range(d):
+                    class_a[a, k] = shift_a[a, k]
+            stale = False
+        every = False  # this sweep computes every pair from here on
         bad = 0
         gmin = np.inf
         for p in range(npair):
+            if far_p[p] and not every:
+                continue
             i = ri_p[p]
             j = rj_p[p]
             r2 = 0.0
@@ -447,10 +484,25 @@ def _sweeps(ps, ri_p, rj_p, off_pc, i_p, j_p, agg_n, start_a, size_a, target_p, 
                 shift_a[aj, k] += sj
             bad += 1
             pushes += 1
+            mi = 0.0
+            mj = 0.0
+            for k in range(d):
+                x = shift_a[ai, k] - class_a[ai, k]
+                y = shift_a[aj, k] - class_a[aj, k]
+                mi += x * x
+                mj += y * y
+            if not (mi <= budget2 and mj <= budget2):
+                every = True
+                stale = True
         if bad == 0:
+            if not gmin < 0.5 * near:
+                for p in range(npair):
+                    gap, r = _gap(ps, ri_p[p], rj_p[p], off_pc, p, contact, dv)
+                    if gap < gmin:
+                        gmin = gap
             return 0, sweep, pushes, gmin
         moved = 0.0  # largest move of an aggregate since the list was built
-        for a in range(shift_a.shape[0]):
+        for a in range(naggregates):
             m2 = 0.0
             for k in range(d):
                 x = shift_a[a, k] - shift0_a[a, k]
