@@ -3,7 +3,9 @@ their plain forms (a strain run's frames depend on every rounding of the separat
 import numpy as np
 import pytest
 
+from ase_vdwcomposite import RigidAggregates
 from ase_vdwcomposite._jit import jit
+from ase_vdwcomposite.build import random_composite
 from ase_vdwcomposite.protocols import deformation
 
 
@@ -128,3 +130,19 @@ def test_the_smallest_gap_counts_the_pairs_passed_over():
             np.ones(3), np.array([790.0, 0.0]), 1000.0, 500, np.inf)
     for kernel in (_separate_plain, deformation._separate):
         assert kernel(pos.copy(), *args, np.zeros((3, 2))) == (0, 0, 0, 600.0)
+
+
+def test_the_start_gaps_of_a_split_steps_first_half_are_the_steps():
+    """A jammed increment is undone by ``restore``; the first half of the split step starts
+    from that state and takes the start gaps of the whole step: the gaps made again there
+    have the same bits."""
+    atoms = random_composite([5, 4, 4, 3, 3, 2, 2, 1], area_fraction=0.3, seed=1, min_gap=1.0)
+    con = RigidAggregates.attach(atoms)
+    pos0, cell0 = atoms.positions.copy(), atoms.cell.array.copy()
+    rows0, g0 = deformation._start_gaps(atoms, con, 2.0 * con.radius, 50.0)
+    assert rows0.shape[0] > 0  # pairs closer than the floor (50 Å)
+    con.set_cell(atoms, cell0 @ np.diag([1.1, 1.0 / 1.1, 1.0]))  # a trial increment ...
+    atoms.positions[:, :2] += 3.0  # ... and its pushes
+    con.restore(atoms, pos0, cell0)
+    rows1, g1 = deformation._start_gaps(atoms, con, 2.0 * con.radius, 50.0)
+    assert rows0.tobytes() == rows1.tobytes() and g0.tobytes() == g1.tobytes()

@@ -250,12 +250,14 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
 
 
 def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth, out,
-           predict=None):
+           predict=None, gaps0=None):
     """Deform to ``cell`` in one affine increment — with the predicted non-affine motion when
     ``predict`` is given, and without it when that one jams — or split it (see
-    :func:`deform`)."""
+    :func:`deform`).  ``gaps0``: what :func:`_start_gaps` gives at the state of ``atoms``
+    (made when None)."""
     pos0, cell0 = atoms.positions.copy(), atoms.cell.array.copy()
-    gaps0 = _start_gaps(atoms, con, contact, floor)  # (the retry starts from the same state)
+    if gaps0 is None:  # (the retry starts from the same state)
+        gaps0 = _start_gaps(atoms, con, contact, floor)
     for pred in ((predict, None) if predict is not None else (None,)):
         try:
             _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, pred,
@@ -271,8 +273,10 @@ def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, dept
             f"; the last relaxation between increments: {out.last_relaxation}"
         raise JammedError(f"{jam} in an increment of 2^-{depth} of the step{last}") from None
     mid = cell0 + 0.5 * (cell - cell0)
+    # (the first half starts from the state restored exactly: gaps0 is its start gaps, a
+    # function of the positions, cell, pbc and tags alone)
     _reach(atoms, _constraint(atoms), mid, contact, floor, relax, max_sweeps, max_splits,
-           depth + 1, out, predict)
+           depth + 1, out, predict, gaps0)
     done = relax(atoms)
     out.relaxations += 1
     if done is not None:
