@@ -250,12 +250,14 @@ def deform(atoms, cell, floor=None, *, relax=None, radius=None, max_sweeps=500, 
 
 
 def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, depth, out,
-           predict=None):
+           predict=None, gaps0=None):
     """Deform to ``cell`` in one affine increment — with the predicted non-affine motion when
     ``predict`` is given, and without it when that one jams — or split it (see
-    :func:`deform`)."""
+    :func:`deform`).  ``gaps0``: what :func:`_start_gaps` gives at the state of ``atoms``
+    (made when None)."""
     pos0, cell0 = atoms.positions.copy(), atoms.cell.array.copy()
-    gaps0 = _start_gaps(atoms, con, contact, floor)  # (the retry starts from the same state)
+    if gaps0 is None:  # (the retry starts from the same state)
+        gaps0 = _start_gaps(atoms, con, contact, floor)
     for pred in ((predict, None) if predict is not None else (None,)):
         try:
             _affine_increment(atoms, con, cell, contact, floor, max_sweeps, out, pred,
@@ -271,8 +273,10 @@ def _reach(atoms, con, cell, contact, floor, relax, max_sweeps, max_splits, dept
             f"; the last relaxation between increments: {out.last_relaxation}"
         raise JammedError(f"{jam} in an increment of 2^-{depth} of the step{last}") from None
     mid = cell0 + 0.5 * (cell - cell0)
+    # (the first half starts from the state restored exactly: gaps0 is its start gaps, a
+    # function of the positions, cell, pbc and tags alone)
     _reach(atoms, _constraint(atoms), mid, contact, floor, relax, max_sweeps, max_splits,
-           depth + 1, out, predict)
+           depth + 1, out, predict, gaps0)
     done = relax(atoms)
     out.relaxations += 1
     if done is not None:
@@ -376,21 +380,87 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
     """Gauss–Seidel sweeps over the pairs: a pair closer than its target gap pushes its two
     aggregates apart along the pair's line (in inverse proportion to their sizes).  Returns
     (status, sweeps, pushes, smallest gap); status 0 done, 1 moved more than ``max_move``
-    (rebuild the list), 2 a pair inside one aggregate, 3 ``max_sweeps`` reached."""
-    npair = i_p.shape[0]
+    (rebuild the list), 2 a pair inside one aggregate, 3 ``max_sweeps`` reached.  ``pos``
+    (N, d, Å) is moved in place; the sweeps work on a copy in aggregate order (``order``,
+    ``start_a``), each aggregate's particles contiguous, with the same arithmetic."""
+    n_at = pos.shape[0]
     d = pos.shape[1]
+    ps = np.empty((n_at, d))
+    rank = np.empty(n_at, dtype=np.int64)
+    for m in range(n_at):
+        rank[order[m]] = m
+        for k in range(d):
+            ps[m, k] = pos[order[m], k]
+    npair = i_p.shape[0]
+    ri_p = np.empty(npair, dtype=np.int64)
+    rj_p = np.empty(npair, dtype=np.int64)
+    for p in range(npair):
+        ri_p[p] = rank[i_p[p]]
+        rj_p[p] = rank[j_p[p]]
+    out = _sweeps(ps, ri_p, rj_p, off_pc, i_p, j_p, agg_n, start_a, size_a, target_p,
+                  contact, max_sweeps, max_move, shift_a)
+    for m in range(n_at):
+        for k in range(d):
+            pos[order[m], k] = ps[m, k]
+    return out
+
+
+@jit
+def _gap(ps, i, j, off_pc, p, contact, dv):
+    """Surface gap (Å) of pair ``p`` (rows ``i``, ``j`` of ``ps``); its vector j − i in
+    ``dv``.  Returns (gap, centre distance)."""
+    r2 = 0.0
+    for k in range(ps.shape[1]):
+        dv[k] = ps[j, k] + off_pc[p, k] - ps[i, k]
+        r2 += dv[k] * dv[k]
+    r = np.sqrt(r2)
+    return r - contact, r
+
+
+@jit
+def _sweeps(ps, ri_p, rj_p, off_pc, i_p, j_p, agg_n, start_a, size_a, target_p, contact,
+            max_sweeps, max_move, shift_a):
+    """The sweeps of :func:`_separate` on positions ``ps`` in aggregate order (``ri_p``,
+    ``rj_p`` the pairs' rows there; ``i_p``, ``j_p`` their particles).
+
+    A pair more than ``near`` = contact / 2 above its target gap when the pairs were last
+    classified is passed over while no aggregate has moved by more than near / 4 since: its
+    gap is then still above target + near / 2, a pair the plain sweeps pass as well; the
+    first push beyond that has every later pair of the sweep computed and the pairs
+    classified again at the next sweep.  The smallest gap of the last sweep (status 0) is the
+    near pairs' when it is below near / 2 (every passed-over gap is above), else every
+    pair's; with another status it is of the pairs computed."""
+    npair = ri_p.shape[0]
+    d = ps.shape[1]
+    naggregates = shift_a.shape[0]
     dv = np.empty(d)
     shift0_a = shift_a.copy()
+    near = 0.5 * contact
+    far_p = np.zeros(npair, dtype=np.bool_)
+    class_a = shift_a.copy()  # the shifts when the pairs were classified, Å
+    budget2 = (0.25 * near) ** 2
+    stale = True
     pushes = 0
     for sweep in range(max_sweeps + 1):
+        if stale:
+            for p in range(npair):
+                gap, r = _gap(ps, ri_p[p], rj_p[p], off_pc, p, contact, dv)
+                far_p[p] = gap - target_p[p] > near
+            for a in range(naggregates):
+                for k in range(d):
+                    class_a[a, k] = shift_a[a, k]
+            stale = False
+        every = False  # this sweep computes every pair from here on
         bad = 0
         gmin = np.inf
         for p in range(npair):
-            i = i_p[p]
-            j = j_p[p]
+            if far_p[p] and not every:
+                continue
+            i = ri_p[p]
+            j = rj_p[p]
             r2 = 0.0
             for k in range(d):
-                dv[k] = pos[j, k] + off_pc[p, k] - pos[i, k]
+                dv[k] = ps[j, k] + off_pc[p, k] - ps[i, k]
                 r2 += dv[k] * dv[k]
             r = np.sqrt(r2)
             gap = r - contact
@@ -400,8 +470,8 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
                 continue
             if sweep == max_sweeps:
                 return 3, sweep, pushes, gmin
-            ai = agg_n[i]
-            aj = agg_n[j]
+            ai = agg_n[i_p[p]]
+            aj = agg_n[j_p[p]]
             if ai == aj:
                 return 2, sweep, pushes, gmin
             delta = (target_p[p] - gap) * (1 + 1e-6) + 1e-9
@@ -411,17 +481,32 @@ def _separate(pos, i_p, j_p, off_pc, agg_n, order, start_a, size_a, target_p, co
                 si = -wi * delta * n
                 sj = (1.0 - wi) * delta * n
                 for m in range(start_a[ai], start_a[ai + 1]):
-                    pos[order[m], k] += si
+                    ps[m, k] += si
                 for m in range(start_a[aj], start_a[aj + 1]):
-                    pos[order[m], k] += sj
+                    ps[m, k] += sj
                 shift_a[ai, k] += si
                 shift_a[aj, k] += sj
             bad += 1
             pushes += 1
+            mi = 0.0
+            mj = 0.0
+            for k in range(d):
+                x = shift_a[ai, k] - class_a[ai, k]
+                y = shift_a[aj, k] - class_a[aj, k]
+                mi += x * x
+                mj += y * y
+            if not (mi <= budget2 and mj <= budget2):
+                every = True
+                stale = True
         if bad == 0:
+            if not gmin < 0.5 * near:
+                for p in range(npair):
+                    gap, r = _gap(ps, ri_p[p], rj_p[p], off_pc, p, contact, dv)
+                    if gap < gmin:
+                        gmin = gap
             return 0, sweep, pushes, gmin
         moved = 0.0  # largest move of an aggregate since the list was built
-        for a in range(shift_a.shape[0]):
+        for a in range(naggregates):
             m2 = 0.0
             for k in range(d):
                 x = shift_a[a, k] - shift0_a[a, k]
