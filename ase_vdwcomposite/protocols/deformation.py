@@ -456,14 +456,7 @@ def _sweeps(ps, ri_p, rj_p, off_pc, i_p, j_p, agg_n, start_a, size_a, target_p, 
         for p in range(npair):
             if far_p[p] and not every:
                 continue
-            i = ri_p[p]
-            j = rj_p[p]
-            r2 = 0.0
-            for k in range(d):
-                dv[k] = ps[j, k] + off_pc[p, k] - ps[i, k]
-                r2 += dv[k] * dv[k]
-            r = np.sqrt(r2)
-            gap = r - contact
+            gap, r = _gap(ps, ri_p[p], rj_p[p], off_pc, p, contact, dv)
             if gap >= target_p[p] - 1e-9:
                 if gap < gmin:
                     gmin = gap
