@@ -71,6 +71,11 @@ def hold(steps):
     return Segment(steps, None)
 
 
+def _segment_strain(seg, start, k):
+    """Strain after step ``k`` (1 … seg.steps) of segment ``seg`` that starts at ``start``."""
+    return start if seg.to is None else start + (seg.to - start) * k / seg.steps
+
+
 @dataclass(frozen=True)
 class Protocol:
     """Segments, time step ``dt`` (s) and the deformation mode.
@@ -154,7 +159,7 @@ class Protocol:
         for seg in self.segments:
             start = out[-1]
             for k in range(1, seg.steps + 1):
-                out.append(start if seg.to is None else start + (seg.to - start) * k / seg.steps)
+                out.append(_segment_strain(seg, start, k))
         return np.array(out)
 
     def strains(self):
@@ -169,10 +174,9 @@ class Protocol:
         start, first = 0.0, 1  # the strain where a segment starts; its first step
         for seg in self.segments:
             if step < first + seg.steps:
-                k = step - first + 1
-                return start if seg.to is None else start + (seg.to - start) * k / seg.steps
-            if seg.steps and seg.to is not None:
-                start = start + (seg.to - start) * seg.steps / seg.steps
+                return _segment_strain(seg, start, step - first + 1)
+            if seg.steps:
+                start = _segment_strain(seg, start, seg.steps)
             first += seg.steps
         return start
 
